@@ -1,0 +1,254 @@
+"""`Floorplan`: wall footprints, openings and rooms in metres, with GeoJSON read/write (DESIGN.md §4)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import shapely
+from shapely.geometry import LineString, Polygon, mapping
+
+from f3dsg.errors import InvalidInputError
+from f3dsg.scene import MAX_COORDINATE, read_json, write_json
+
+DEFAULT_HEIGHT = 2.5
+"""Wall height (m) when a plan does not say: the planes' centroids sit at half of it."""
+OPENING_MARGIN = 0.05
+"""How far (m) an opening's region reaches past the faces of its wall, so that it always cuts them."""
+META_KEY = "f3dsg"
+"""Foreign member of the FeatureCollection that carries plan-level metadata (height, provenance)."""
+
+
+def wall_footprint(centreline: LineString, thickness: float) -> Polygon:
+    """Footprint of a wall drawn as a centreline: square caps so that walls meeting at a corner close it."""
+    return centreline.buffer(0.5 * thickness, cap_style="square", join_style="mitre")
+
+
+def opening_region(line: LineString, thickness: float) -> Polygon:
+    """Region of an opening drawn on a wall centreline: the door width across the whole wall."""
+    return line.buffer(0.5 * thickness + OPENING_MARGIN, cap_style="flat")
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A wall footprint; walls drawn as centrelines keep the line and thickness for writing back."""
+
+    footprint: Polygon
+    centreline: LineString | None = None
+    thickness: float | None = None
+
+
+@dataclass(frozen=True)
+class Opening:
+    """A door or other gap in a wall: ``region`` spans the wall's thickness, ``width`` its extent along it."""
+
+    region: Polygon
+    width: float
+    line: LineString | None = None
+
+
+@dataclass(frozen=True)
+class Room:
+    """A given room polygon with an optional label; it names the free-space cell it overlaps most."""
+
+    polygon: Polygon
+    label: str | None = None
+
+
+@dataclass(frozen=True)
+class Floorplan:
+    walls: tuple[Wall, ...]
+    openings: tuple[Opening, ...] = ()
+    rooms: tuple[Room, ...] = ()
+    height: float = DEFAULT_HEIGHT
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.walls:
+            raise InvalidInputError("floor plan has no walls")
+        if not (math.isfinite(self.height) and self.height > 0):
+            raise InvalidInputError(f"floor plan height must be positive, got {self.height!r}")
+
+    def walls_union(self):
+        """All wall material, openings closed (the definition that rooms and faces come from)."""
+        return shapely.union_all([w.footprint for w in self.walls])
+
+    def to_geojson(self) -> dict[str, Any]:
+        features = []
+        for i, w in enumerate(self.walls):
+            if w.centreline is not None and w.thickness is not None:
+                geom, props = mapping(w.centreline), {"kind": "wall", "id": i, "thickness": w.thickness}
+            else:
+                geom, props = mapping(w.footprint), {"kind": "wall", "id": i}
+            features.append({"type": "Feature", "geometry": geom, "properties": props})
+        for i, o in enumerate(self.openings):
+            geom = mapping(o.region if o.line is None else o.line)
+            features.append({"type": "Feature", "geometry": geom, "properties": {"kind": "opening", "id": i}})
+        for i, r in enumerate(self.rooms):
+            props = {"kind": "room", "id": i}
+            if r.label is not None:
+                props["label"] = r.label
+            features.append({"type": "Feature", "geometry": mapping(r.polygon), "properties": props})
+        meta = {"height": self.height, **self.meta}
+        return {"type": "FeatureCollection", META_KEY: meta, "features": _plain(features)}
+
+    @classmethod
+    def from_geojson(cls, data: Any) -> "Floorplan":
+        if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
+            raise InvalidInputError("a floor plan must be a GeoJSON FeatureCollection")
+        features = data.get("features")
+        if not isinstance(features, list):
+            raise InvalidInputError("FeatureCollection has no 'features' list")
+        meta = data.get(META_KEY, {})
+        if not isinstance(meta, dict):
+            raise InvalidInputError(f"'{META_KEY}' must be an object")
+        meta = dict(meta)
+        height = _positive(meta.pop("height", DEFAULT_HEIGHT), "plan height")
+        parsed = [_parse_feature(f, i) for i, f in enumerate(features)]
+        walls = [p for p in parsed if isinstance(p, Wall)]
+        if not walls:
+            raise InvalidInputError("floor plan has no wall features")
+        thickest = max(w.thickness or _polygon_thickness(w.footprint) for w in walls)
+        openings = []
+        for p in parsed:
+            if isinstance(p, tuple):
+                index, geometry = p
+                openings.append(_opening(geometry, thickest, index))
+        rooms = [p for p in parsed if isinstance(p, Room)]
+        return cls(tuple(walls), tuple(openings), tuple(rooms), height, meta)
+
+
+def _plain(value: Any) -> Any:
+    """GeoJSON from shapely's ``mapping`` has tuples; JSON wants lists."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _positive(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise InvalidInputError(f"{what} must be a positive number, got {value!r}")
+    if value > MAX_COORDINATE:
+        raise InvalidInputError(f"{what} is absurdly large: {value!r}")
+    return float(value)
+
+
+def _positions(coords: Any, what: str, minimum: int) -> list[tuple[float, float]]:
+    if not isinstance(coords, list) or len(coords) < minimum:
+        raise InvalidInputError(f"{what} needs at least {minimum} positions")
+    out = []
+    for c in coords:
+        if (
+            not isinstance(c, list)
+            or len(c) < 2
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in c[:2])
+        ):
+            raise InvalidInputError(f"{what} has a position that is not [x, y]: {c!r}")
+        x, y = float(c[0]), float(c[1])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise InvalidInputError(f"{what} has a non-finite position {c!r}")
+        if max(abs(x), abs(y)) > MAX_COORDINATE:
+            raise InvalidInputError(f"{what} has an absurd coordinate {c!r} (> {MAX_COORDINATE:g} m)")
+        out.append((x, y))
+    return out
+
+
+def _polygon(geometry: dict, what: str) -> Polygon:
+    rings = geometry.get("coordinates")
+    if not isinstance(rings, list) or not rings:
+        raise InvalidInputError(f"{what}: Polygon has no rings")
+    parsed = []
+    for k, ring in enumerate(rings):
+        points = _positions(ring, f"{what} ring {k}", 4)
+        if points[0] != points[-1]:
+            raise InvalidInputError(f"{what}: polygon ring {k} is not closed (first and last positions differ)")
+        parsed.append(points)
+    polygon = Polygon(parsed[0], parsed[1:])
+    if polygon.area <= 0.0:
+        raise InvalidInputError(f"{what}: polygon has zero area")
+    if not polygon.is_valid:
+        polygon = shapely.make_valid(polygon)
+        polygon = max(getattr(polygon, "geoms", [polygon]), key=lambda g: g.area)
+        if not isinstance(polygon, Polygon):
+            raise InvalidInputError(f"{what}: polygon is invalid (self-intersecting)")
+    return polygon
+
+
+def _line(geometry: dict, what: str) -> LineString:
+    line = LineString(_positions(geometry.get("coordinates"), what, 2))
+    if line.length <= 0.0:
+        raise InvalidInputError(f"{what}: line has zero length")
+    return line
+
+
+def _parse_feature(feature: Any, index: int):
+    what = f"feature {index}"
+    if not isinstance(feature, dict) or feature.get("type") != "Feature":
+        raise InvalidInputError(f"{what} is not a GeoJSON Feature")
+    props = feature.get("properties") or {}
+    if not isinstance(props, dict):
+        raise InvalidInputError(f"{what}: 'properties' must be an object")
+    if "id" in props:
+        what = f"feature {index} (id {props['id']!r})"
+    kind = props.get("kind")
+    geometry = feature.get("geometry")
+    if not isinstance(geometry, dict):
+        raise InvalidInputError(f"{what} has no geometry")
+    gtype = geometry.get("type")
+    if kind == "wall":
+        if gtype == "Polygon":
+            return Wall(_polygon(geometry, what))
+        if gtype == "LineString":
+            if "thickness" not in props:
+                raise InvalidInputError(f"{what}: a LineString wall needs properties.thickness")
+            thickness = _positive(props["thickness"], f"{what} thickness")
+            line = _line(geometry, what)
+            return Wall(wall_footprint(line, thickness), line, thickness)
+        raise InvalidInputError(f"{what}: a wall must be a Polygon or LineString, got {gtype!r}")
+    if kind == "opening":
+        if gtype == "Polygon":
+            return index, _polygon(geometry, what)
+        if gtype == "LineString":
+            return index, _line(geometry, what)
+        raise InvalidInputError(f"{what}: an opening must be a Polygon or LineString, got {gtype!r}")
+    if kind == "room":
+        if gtype != "Polygon":
+            raise InvalidInputError(f"{what}: a room must be a Polygon, got {gtype!r}")
+        label = props.get("label")
+        if label is not None and not isinstance(label, str):
+            raise InvalidInputError(f"{what}: room label must be a string")
+        return Room(_polygon(geometry, what), label)
+    raise InvalidInputError(f"{what}: properties.kind must be 'wall', 'opening' or 'room', got {kind!r}")
+
+
+def _polygon_thickness(polygon: Polygon) -> float:
+    """Thickness of a wall footprint: the short side of its minimum rotated rectangle."""
+    rect = polygon.minimum_rotated_rectangle.exterior.coords
+    sides = [math.dist(rect[i], rect[i + 1]) for i in range(2)]
+    return min(sides)
+
+
+def _opening(geometry, thickest_wall: float, index: int) -> Opening:
+    if isinstance(geometry, LineString):
+        return Opening(opening_region(geometry, thickest_wall), geometry.length, geometry)
+    rect = geometry.minimum_rotated_rectangle.exterior.coords
+    width = max(math.dist(rect[i], rect[i + 1]) for i in range(2))
+    if width <= 0:
+        raise InvalidInputError(f"feature {index}: opening has no extent")
+    return Opening(geometry, width)
+
+
+def read_floorplan(path: str | Path) -> Floorplan:
+    data = read_json(path)
+    try:
+        return Floorplan.from_geojson(data)
+    except InvalidInputError as err:
+        raise InvalidInputError(f"{path}: {err}") from None
+
+
+def write_floorplan(plan: Floorplan, path: str | Path) -> None:
+    write_json(plan.to_geojson(), path)

@@ -1,0 +1,76 @@
+"""Plane math in the horizontal map plane.
+
+A vertical plane is a 2-D segment ``centroid ± length/2 · t`` with ``t = (−ny, nx)``; its normal
+points into the free space the plane is seen from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def tangent(normal: np.ndarray) -> np.ndarray:
+    """Unit direction along a plane, ``t = (−ny, nx)``; works on ``(2,)`` or ``(N, 2)`` normals."""
+    normal = np.asarray(normal, dtype=float)
+    return np.stack([-normal[..., 1], normal[..., 0]], axis=-1)
+
+
+def segment_endpoints(centroid: np.ndarray, normal: np.ndarray, length: float) -> np.ndarray:
+    """The 2-D segment of a plane as a ``(2, 2)`` array of its two endpoints."""
+    centroid = np.asarray(centroid, dtype=float)[:2]
+    half = 0.5 * length * tangent(np.asarray(normal, dtype=float)[:2])
+    return np.stack([centroid - half, centroid + half])
+
+
+def left_normal(direction: np.ndarray) -> np.ndarray:
+    """Unit normal on the left of a direction of travel (into a counter-clockwise polygon)."""
+    direction = np.asarray(direction, dtype=float)
+    n = np.array([-direction[1], direction[0]])
+    return n / np.linalg.norm(n)
+
+
+@dataclass(frozen=True)
+class FacingOverlap:
+    """How two planes on the two faces of one wall overlap.
+
+    ``overlap``: length along plane a shared with b's projection (m); ``gap``: distance of b behind a
+    along a's normal (m, positive when b is behind a); ``centroid``: midpoint of the shared part, halfway
+    between the two faces.
+    """
+
+    overlap: float
+    gap: float
+    centroid: np.ndarray
+
+
+def facing_overlap(
+    centroid_a: np.ndarray,
+    normal_a: np.ndarray,
+    length_a: float,
+    centroid_b: np.ndarray,
+    normal_b: np.ndarray,
+    length_b: float,
+) -> FacingOverlap:
+    """Overlap of plane b projected onto plane a, in a's frame."""
+    ca = np.asarray(centroid_a, dtype=float)[:2]
+    na = np.asarray(normal_a, dtype=float)[:2]
+    ta = tangent(na)
+    ends_b = segment_endpoints(centroid_b, normal_b, length_b)
+    along_b = (ends_b - ca) @ ta
+    lo = max(-0.5 * length_a, float(along_b.min()))
+    hi = min(0.5 * length_a, float(along_b.max()))
+    overlap = max(0.0, hi - lo)
+    gap = -float((np.asarray(centroid_b, dtype=float)[:2] - ca) @ na)
+    on_a = ca + ta * (0.5 * (lo + hi))
+    cb = np.asarray(centroid_b, dtype=float)[:2]
+    nb = np.asarray(normal_b, dtype=float)[:2]
+    on_b = on_a - nb * float((on_a - cb) @ nb)
+    return FacingOverlap(overlap=overlap, gap=gap, centroid=0.5 * (on_a + on_b))
+
+
+def rotation_2d(angle: float) -> np.ndarray:
+    """Counter-clockwise rotation matrix by ``angle`` radians."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s], [s, c]])

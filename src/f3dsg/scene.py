@@ -1,0 +1,443 @@
+"""Planes, scenes and concept graphs, with validation and the versioned JSON formats.
+
+Formats (DESIGN.md §4): ``f3dsg.scene/1`` (planes and optional ground truth) and ``f3dsg.graph/1``
+(detected rooms and walls with centroids, covariances and confidences).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from f3dsg.errors import InvalidInputError
+
+SCENE_FORMAT = "f3dsg.scene/1"
+GRAPH_FORMAT = "f3dsg.graph/1"
+MAX_COORDINATE = 1.0e5
+"""Largest coordinate or length accepted (m): anything bigger is a unit or parsing mistake."""
+UNIT_TOLERANCE = 1.0e-3
+MAX_NORMAL_Z = 0.2
+"""Planes are vertical: a normal with a larger z component is rejected."""
+
+
+def _vector(value: Any, size: int, what: str) -> tuple[float, ...]:
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{what} must be a list of {size} numbers, got {value!r}") from None
+    if len(out) != size:
+        raise InvalidInputError(f"{what} must have {size} values, got {len(out)}")
+    if not all(math.isfinite(v) for v in out):
+        raise InvalidInputError(f"{what} has a non-finite value: {list(out)}")
+    if any(abs(v) > MAX_COORDINATE for v in out):
+        raise InvalidInputError(f"{what} has an absurd value (> {MAX_COORDINATE:g} m): {list(out)}")
+    return out
+
+
+def _number(value: Any, what: str, positive: bool = False) -> float:
+    if isinstance(value, bool):
+        raise InvalidInputError(f"{what} must be a number, got {value!r}")
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{what} must be a number, got {value!r}") from None
+    if not math.isfinite(out):
+        raise InvalidInputError(f"{what} is not finite: {value!r}")
+    if positive and out <= 0.0:
+        raise InvalidInputError(f"{what} must be positive, got {out:g}")
+    if abs(out) > MAX_COORDINATE:
+        raise InvalidInputError(f"{what} is absurdly large: {out:g}")
+    return out
+
+
+def _identifier(value: Any, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InvalidInputError(f"{what} must be an integer, got {value!r}")
+    return int(value)
+
+
+def _unique_ids(ids: Iterable[int], what: str) -> None:
+    seen: set[int] = set()
+    for i in ids:
+        if i in seen:
+            raise InvalidInputError(f"duplicate {what} id {i}")
+        seen.add(i)
+
+
+def _plane_refs(planes: Any, known: set[int] | None, what: str) -> tuple[int, ...]:
+    if not isinstance(planes, (list, tuple)):
+        raise InvalidInputError(f"{what}: 'planes' must be a list of plane ids")
+    out = tuple(_identifier(p, f"{what} plane id") for p in planes)
+    if len(set(out)) != len(out):
+        raise InvalidInputError(f"{what} lists a plane twice: {list(out)}")
+    if known is not None:
+        missing = [p for p in out if p not in known]
+        if missing:
+            raise InvalidInputError(f"{what} refers to unknown plane ids {missing}")
+    return out
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A vertical planar surface seen from one side (DESIGN.md §3)."""
+
+    id: int
+    centroid: tuple[float, float, float]
+    normal: tuple[float, float, float]
+    length: float
+    height: float | None = None
+
+    def __post_init__(self) -> None:
+        pid = _identifier(self.id, "plane id")
+        what = f"plane {pid}"
+        object.__setattr__(self, "id", pid)
+        object.__setattr__(self, "centroid", _vector(self.centroid, 3, f"{what} centroid"))
+        normal = _vector(self.normal, 3, f"{what} normal")
+        norm = math.sqrt(sum(v * v for v in normal))
+        if abs(norm - 1.0) > UNIT_TOLERANCE:
+            raise InvalidInputError(f"{what} normal is not a unit vector (norm {norm:.6g})")
+        if abs(normal[2]) > MAX_NORMAL_Z:
+            raise InvalidInputError(f"{what} normal {list(normal)} is not horizontal: planes are vertical")
+        object.__setattr__(self, "normal", normal)
+        object.__setattr__(self, "length", _number(self.length, f"{what} length", positive=True))
+        if self.height is not None:
+            object.__setattr__(self, "height", _number(self.height, f"{what} height", positive=True))
+
+    @property
+    def segment(self) -> np.ndarray:
+        """The plane's 2-D segment, ``(2, 2)``."""
+        from f3dsg.geometry import segment_endpoints
+
+        return segment_endpoints(np.array(self.centroid), np.array(self.normal), self.length)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "id": self.id,
+            "centroid": list(self.centroid),
+            "normal": list(self.normal),
+            "length": self.length,
+        }
+        if self.height is not None:
+            out["height"] = self.height
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Any, index: int) -> "Plane":
+        what = f"planes[{index}]"
+        if not isinstance(data, dict):
+            raise InvalidInputError(f"{what} must be an object")
+        for key in ("id", "centroid", "normal", "length"):
+            if key not in data:
+                raise InvalidInputError(f"{what} has no '{key}'")
+        return cls(data["id"], data["centroid"], data["normal"], data["length"], data.get("height"))
+
+
+@dataclass(frozen=True)
+class GroundTruthRoom:
+    """A room from the floor plan: its planes, the area centroid and the free-space polygon."""
+
+    id: int
+    planes: tuple[int, ...]
+    centroid: tuple[float, float]
+    polygon: tuple[tuple[float, float], ...]
+
+    def __post_init__(self) -> None:
+        rid = _identifier(self.id, "room id")
+        what = f"ground-truth room {rid}"
+        object.__setattr__(self, "id", rid)
+        object.__setattr__(self, "planes", _plane_refs(self.planes, None, what))
+        object.__setattr__(self, "centroid", _vector(self.centroid, 2, f"{what} centroid"))
+        if not isinstance(self.polygon, (list, tuple)) or len(self.polygon) < 3:
+            raise InvalidInputError(f"{what} polygon needs at least 3 points")
+        poly = tuple(_vector(p, 2, f"{what} polygon point") for p in self.polygon)
+        object.__setattr__(self, "polygon", poly)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "planes": list(self.planes),
+            "centroid": list(self.centroid),
+            "polygon": [list(p) for p in self.polygon],
+        }
+
+
+@dataclass(frozen=True)
+class GroundTruthWall:
+    """Two planes on opposite faces of one wall footprint, and the midpoint of their overlap."""
+
+    id: int
+    planes: tuple[int, int]
+    centroid: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        wid = _identifier(self.id, "wall id")
+        what = f"ground-truth wall {wid}"
+        object.__setattr__(self, "id", wid)
+        planes = _plane_refs(self.planes, None, what)
+        if len(planes) != 2:
+            raise InvalidInputError(f"{what} must have exactly 2 planes, got {len(planes)}")
+        object.__setattr__(self, "planes", planes)
+        object.__setattr__(self, "centroid", _vector(self.centroid, 2, f"{what} centroid"))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"id": self.id, "planes": list(self.planes), "centroid": list(self.centroid)}
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """Rooms and walls of a scene as defined by DESIGN.md §5."""
+
+    rooms: tuple[GroundTruthRoom, ...] = ()
+    walls: tuple[GroundTruthWall, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rooms", tuple(self.rooms))
+        object.__setattr__(self, "walls", tuple(self.walls))
+        _unique_ids((r.id for r in self.rooms), "ground-truth room")
+        _unique_ids((w.id for w in self.walls), "ground-truth wall")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"rooms": [r.to_dict() for r in self.rooms], "walls": [w.to_dict() for w in self.walls]}
+
+    @classmethod
+    def from_dict(cls, data: Any) -> "GroundTruth":
+        if not isinstance(data, dict):
+            raise InvalidInputError("'ground_truth' must be an object")
+        rooms, walls = data.get("rooms", []), data.get("walls", [])
+        if not isinstance(rooms, list) or not isinstance(walls, list):
+            raise InvalidInputError("ground_truth 'rooms' and 'walls' must be lists")
+        out_rooms = []
+        for i, r in enumerate(rooms):
+            _require(r, ("id", "planes", "centroid", "polygon"), f"ground_truth.rooms[{i}]")
+            out_rooms.append(GroundTruthRoom(r["id"], r["planes"], r["centroid"], r["polygon"]))
+        out_walls = []
+        for i, w in enumerate(walls):
+            _require(w, ("id", "planes", "centroid"), f"ground_truth.walls[{i}]")
+            out_walls.append(GroundTruthWall(w["id"], w["planes"], w["centroid"]))
+        return cls(tuple(out_rooms), tuple(out_walls))
+
+
+def _require(data: Any, keys: Sequence[str], what: str) -> None:
+    if not isinstance(data, dict):
+        raise InvalidInputError(f"{what} must be an object")
+    for key in keys:
+        if key not in data:
+            raise InvalidInputError(f"{what} has no '{key}'")
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The planes a SLAM backend mapped, optionally with ground-truth rooms and walls."""
+
+    planes: tuple[Plane, ...]
+    ground_truth: GroundTruth | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "planes", tuple(self.planes))
+        _unique_ids((p.id for p in self.planes), "plane")
+        if self.ground_truth is not None:
+            known = {p.id for p in self.planes}
+            for r in self.ground_truth.rooms:
+                _plane_refs(r.planes, known, f"ground-truth room {r.id}")
+            for w in self.ground_truth.walls:
+                _plane_refs(w.planes, known, f"ground-truth wall {w.id}")
+
+    def plane(self, plane_id: int) -> Plane:
+        for p in self.planes:
+            if p.id == plane_id:
+                return p
+        raise KeyError(plane_id)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Planes as arrays: ``ids (N,)``, ``centroids (N, 3)``, ``normals (N, 3)``, ``lengths (N,)``."""
+        n = len(self.planes)
+        return {
+            "ids": np.array([p.id for p in self.planes], dtype=np.int64),
+            "centroids": np.array([p.centroid for p in self.planes], dtype=float).reshape(n, 3),
+            "normals": np.array([p.normal for p in self.planes], dtype=float).reshape(n, 3),
+            "lengths": np.array([p.length for p in self.planes], dtype=float),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"format": SCENE_FORMAT, "planes": [p.to_dict() for p in self.planes]}
+        if self.ground_truth is not None:
+            out["ground_truth"] = self.ground_truth.to_dict()
+        if self.meta:
+            out["meta"] = self.meta
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Any) -> "Scene":
+        _check_format(data, SCENE_FORMAT)
+        planes = data.get("planes")
+        if not isinstance(planes, list):
+            raise InvalidInputError("scene has no 'planes' list")
+        gt = data.get("ground_truth")
+        meta = data.get("meta", {})
+        if not isinstance(meta, dict):
+            raise InvalidInputError("'meta' must be an object")
+        return cls(
+            tuple(Plane.from_dict(p, i) for i, p in enumerate(planes)),
+            None if gt is None else GroundTruth.from_dict(gt),
+            meta,
+        )
+
+
+@dataclass(frozen=True)
+class Concept:
+    """A detected room or wall: its planes, centroid, 2×2 covariance and confidence in [0, 1]."""
+
+    id: int
+    planes: tuple[int, ...]
+    centroid: tuple[float, float]
+    covariance: tuple[tuple[float, float], tuple[float, float]]
+    confidence: float
+
+    def __post_init__(self) -> None:
+        cid = _identifier(self.id, "concept id")
+        what = f"concept {cid}"
+        object.__setattr__(self, "id", cid)
+        object.__setattr__(self, "planes", _plane_refs(self.planes, None, what))
+        object.__setattr__(self, "centroid", _vector(self.centroid, 2, f"{what} centroid"))
+        if not isinstance(self.covariance, (list, tuple)) or len(self.covariance) != 2:
+            raise InvalidInputError(f"{what} covariance must be a 2x2 matrix")
+        cov = tuple(_vector(row, 2, f"{what} covariance row") for row in self.covariance)
+        matrix = np.array(cov)
+        if abs(matrix[0, 1] - matrix[1, 0]) > 1e-9 * max(1.0, np.abs(matrix).max()):
+            raise InvalidInputError(f"{what} covariance is not symmetric")
+        if np.linalg.eigvalsh(matrix).min() < -1e-12:
+            raise InvalidInputError(f"{what} covariance is not positive semi-definite")
+        object.__setattr__(self, "covariance", cov)
+        conf = _number(self.confidence, f"{what} confidence")
+        if not 0.0 <= conf <= 1.0:
+            raise InvalidInputError(f"{what} confidence must lie in [0, 1], got {conf:g}")
+        object.__setattr__(self, "confidence", conf)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "planes": list(self.planes),
+            "centroid": list(self.centroid),
+            "covariance": [list(r) for r in self.covariance],
+            "confidence": self.confidence,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, what: str) -> "Concept":
+        _require(data, ("id", "planes", "centroid", "covariance", "confidence"), what)
+        return cls(data["id"], data["planes"], data["centroid"], data["covariance"], data["confidence"])
+
+
+@dataclass(frozen=True)
+class ConceptGraph:
+    """Rooms and walls detected over a set of planes (walls have exactly two planes)."""
+
+    rooms: tuple[Concept, ...] = ()
+    walls: tuple[Concept, ...] = ()
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rooms", tuple(self.rooms))
+        object.__setattr__(self, "walls", tuple(self.walls))
+        _unique_ids((r.id for r in self.rooms), "room")
+        _unique_ids((w.id for w in self.walls), "wall")
+        for w in self.walls:
+            if len(w.planes) != 2:
+                raise InvalidInputError(f"wall {w.id} must have exactly 2 planes, got {len(w.planes)}")
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "format": GRAPH_FORMAT,
+            "rooms": [r.to_dict() for r in self.rooms],
+            "walls": [w.to_dict() for w in self.walls],
+        }
+        if self.meta:
+            out["meta"] = self.meta
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Any) -> "ConceptGraph":
+        _check_format(data, GRAPH_FORMAT)
+        rooms, walls = data.get("rooms", []), data.get("walls", [])
+        if not isinstance(rooms, list) or not isinstance(walls, list):
+            raise InvalidInputError("graph 'rooms' and 'walls' must be lists")
+        meta = data.get("meta", {})
+        if not isinstance(meta, dict):
+            raise InvalidInputError("'meta' must be an object")
+        return cls(
+            tuple(Concept.from_dict(r, f"rooms[{i}]") for i, r in enumerate(rooms)),
+            tuple(Concept.from_dict(w, f"walls[{i}]") for i, w in enumerate(walls)),
+            meta,
+        )
+
+    def check_planes(self, scene: Scene) -> None:
+        """Raise when the graph refers to planes that the scene does not have."""
+        known = {p.id for p in scene.planes}
+        for kind, concepts in (("room", self.rooms), ("wall", self.walls)):
+            for c in concepts:
+                _plane_refs(c.planes, known, f"{kind} {c.id}")
+
+
+def _check_format(data: Any, expected: str) -> None:
+    if not isinstance(data, dict):
+        raise InvalidInputError(f"expected a JSON object with \"format\": \"{expected}\"")
+    found = data.get("format")
+    if found != expected:
+        raise InvalidInputError(f"unsupported format {found!r} (expected {expected!r})")
+
+
+def read_json(path: str | Path) -> Any:
+    """Parse a JSON file; an empty or malformed file raises ``InvalidInputError`` naming the file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InvalidInputError(f"{path}: no such file") from None
+    except UnicodeDecodeError:
+        raise InvalidInputError(f"{path}: not a UTF-8 text file") from None
+    if not text.strip():
+        raise InvalidInputError(f"{path}: file is empty")
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as err:
+        raise InvalidInputError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+
+
+def _reject_constant(name: str) -> float:
+    raise InvalidInputError(f"JSON contains {name}, which is not a number")
+
+
+def write_json(data: Any, path: str | Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+
+
+def read_scene(path: str | Path) -> Scene:
+    return _with_path(path, lambda data: Scene.from_dict(data))
+
+
+def read_graph(path: str | Path) -> ConceptGraph:
+    return _with_path(path, lambda data: ConceptGraph.from_dict(data))
+
+
+def _with_path(path: str | Path, parse):
+    data = read_json(path)
+    try:
+        return parse(data)
+    except InvalidInputError as err:
+        raise InvalidInputError(f"{path}: {err}") from None
+
+
+def write_scene(scene: Scene, path: str | Path) -> None:
+    write_json(scene.to_dict(), path)
+
+
+def write_graph(graph: ConceptGraph, path: str | Path) -> None:
+    write_json(graph.to_dict(), path)
