@@ -28,7 +28,7 @@ MAX_NORMAL_Z = 0.2
 def _vector(value: Any, size: int, what: str) -> tuple[float, ...]:
     try:
         out = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InvalidInputError(f"{what} must be a list of {size} numbers, got {value!r}") from None
     if len(out) != size:
         raise InvalidInputError(f"{what} must have {size} values, got {len(out)}")
@@ -44,7 +44,7 @@ def _number(value: Any, what: str, positive: bool = False) -> float:
         raise InvalidInputError(f"{what} must be a number, got {value!r}")
     try:
         out = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InvalidInputError(f"{what} must be a number, got {value!r}") from None
     if not math.isfinite(out):
         raise InvalidInputError(f"{what} is not finite: {value!r}")
@@ -263,6 +263,18 @@ class Scene:
             "normals": np.array([p.normal for p in self.planes], dtype=float).reshape(n, 3),
             "lengths": np.array([p.length for p in self.planes], dtype=float),
         }
+
+    def summary(self) -> dict[str, Any]:
+        """Counts a person checks first: planes, rooms, walls, and rooms by their number of planes."""
+        out: dict[str, Any] = {"planes": len(self.planes)}
+        if self.ground_truth is not None:
+            by_size: dict[int, int] = {}
+            for r in self.ground_truth.rooms:
+                by_size[len(r.planes)] = by_size.get(len(r.planes), 0) + 1
+            out["rooms"] = len(self.ground_truth.rooms)
+            out["walls"] = len(self.ground_truth.walls)
+            out["rooms_by_planes"] = dict(sorted(by_size.items()))
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"format": SCENE_FORMAT, "planes": [p.to_dict() for p in self.planes]}

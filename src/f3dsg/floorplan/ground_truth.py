@@ -120,7 +120,7 @@ def derive_scene(plan: Floorplan) -> Scene:
                 length = float(np.linalg.norm(b - a))
                 if length < MIN_FACE_LENGTH:
                     continue
-                n = left_normal(b - a)
+                n = left_normal(b - a) + 0.0
                 mid = 0.5 * (a + b)
                 planes.append(Plane(len(planes), (mid[0], mid[1], z), (n[0], n[1], 0.0), length, plan.height))
                 members.append(planes[-1].id)
@@ -130,8 +130,7 @@ def derive_scene(plan: Floorplan) -> Scene:
         rooms.append(GroundTruthRoom(room_id, tuple(members), (c.x, c.y), tuple(cell.exterior.coords[:-1])))
 
     walls = _ground_truth_walls(planes, plan.walls_union())
-    meta = dict(plan.meta)
-    meta.update({"sliver_cells": slivers, "rooms_without_planes": len(cells) - len(rooms)})
+    meta = {"floorplan": dict(plan.meta), "sliver_cells": slivers, "rooms_without_planes": len(cells) - len(rooms)}
     if labels:
         meta["room_labels"] = {str(r.id): labels[r.id] for r in rooms if r.id in labels}
     return Scene(tuple(planes), GroundTruth(tuple(rooms), walls), meta)

@@ -1,0 +1,147 @@
+"""The ``f3dsg`` command: a thin layer over the library. Bad input exits with status 2 and a message."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from f3dsg.errors import InvalidInputError
+
+
+def _load_floorplan(path: Path):
+    from f3dsg.floorplan import read_floorplan
+    from f3dsg.floorplan.r2v import read_r2v
+
+    if path.suffix.lower() == ".txt":
+        return read_r2v(path)
+    return read_floorplan(path)
+
+
+def _print_summary(scene, heading: str) -> None:
+    s = scene.summary()
+    print(f"{heading}: {s['planes']} planes, {s.get('rooms', 0)} rooms, {s.get('walls', 0)} walls")
+    for size, count in s.get("rooms_by_planes", {}).items():
+        print(f"  rooms with {size:2d} planes: {count}")
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from f3dsg.corruption import corrupt
+    from f3dsg.floorplan import derive_scene, write_floorplan
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
+    from f3dsg.plotting import plot_scene
+    from f3dsg.scene import write_scene
+
+    out = Path(args.out)
+    plan = generate_floorplan(args.environment, seed=args.seed)
+    spec = ENVIRONMENTS[args.environment]
+    clean = derive_scene(plan)
+    observed = corrupt(clean, spec.corruption, seed=plan.meta["seed"])
+    print(f"environment '{args.environment}' (seed {plan.meta['seed']}): {spec.description}")
+    _print_summary(clean, "floor plan")
+    _print_summary(observed, f"as a front end sees it (corruption '{spec.corruption}')")
+    write_floorplan(plan, out / "plan.geojson")
+    write_scene(observed, out / "scene.json")
+    picture = plot_scene(observed, out / "demo.png", floorplan=plan, title=f"{args.environment}: ground truth on observed planes")
+    print(f"wrote {out / 'plan.geojson'}, {out / 'scene.json'} and {picture}")
+    return 0
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from f3dsg.floorplan import write_floorplan
+    from f3dsg.floorplan.synthetic import generate_floorplan
+
+    plan = generate_floorplan(args.environment, seed=args.seed)
+    write_floorplan(plan, args.output)
+    print(f"wrote {args.output}: {len(plan.walls)} wall features, {len(plan.openings)} openings, {len(plan.rooms)} rooms")
+    return 0
+
+
+def cmd_import_floorplan(args: argparse.Namespace) -> int:
+    from f3dsg.corruption import corrupt
+    from f3dsg.floorplan import derive_scene
+    from f3dsg.scene import write_scene
+
+    scene = corrupt(derive_scene(_load_floorplan(Path(args.input))), args.corruption, seed=args.seed)
+    write_scene(scene, args.output)
+    _print_summary(scene, f"wrote {args.output}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from f3dsg.plotting import plot_scene
+    from f3dsg.scene import read_graph, read_scene
+
+    scene = read_scene(args.scene)
+    graph = None
+    if args.graph is not None:
+        graph = read_graph(args.graph)
+        graph.check_planes(scene)
+    plan = None if args.floorplan is None else _load_floorplan(Path(args.floorplan))
+    print(f"wrote {plot_scene(scene, args.output, graph=graph, floorplan=plan)}")
+    return 0
+
+
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from f3dsg.evaluate.benchmark import benchmark_floorplan
+
+    result = benchmark_floorplan(rooms=args.rooms, repeat=args.repeat)
+    print(json.dumps(result, indent=1) if args.json else result["text"])
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from f3dsg.corruption import PROFILES
+
+    parser = argparse.ArgumentParser(prog="f3dsg", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("demo", help="generate a reference environment, derive planes and ground truth, draw it")
+    p.add_argument("--environment", default="mixed", help="reference environment (default: mixed)")
+    p.add_argument("--seed", type=int, default=None, help="fresh variant (default: the environment's own seed)")
+    p.add_argument("--out", default="f3dsg-demo", help="output folder (default: f3dsg-demo)")
+    p.set_defaults(run=cmd_demo)
+
+    p = sub.add_parser("generate", help="write a synthetic floor plan (GeoJSON)")
+    p.add_argument("environment", metavar="ENV", help="reference environment name")
+    p.add_argument("--seed", type=int, default=None, help="fresh variant (default: the environment's own seed)")
+    p.add_argument("-o", "--output", required=True, help="output .geojson")
+    p.set_defaults(run=cmd_generate)
+
+    p = sub.add_parser("import-floorplan", help="floor plan (GeoJSON or R2V .txt) -> scene.json with ground truth")
+    p.add_argument("input", help="plan.geojson or an R2V plan.txt")
+    p.add_argument("-o", "--output", required=True, help="output scene .json")
+    p.add_argument("--corruption", default="none", choices=sorted(PROFILES), help="front-end corruption (default: none)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the corruption (default: 0)")
+    p.set_defaults(run=cmd_import_floorplan)
+
+    p = sub.add_parser("plot", help="top-down picture of a scene and, optionally, a concept graph")
+    p.add_argument("scene", help="scene .json")
+    p.add_argument("graph", nargs="?", default=None, help="concept graph .json (optional)")
+    p.add_argument("-o", "--output", required=True, help="output .png")
+    p.add_argument("--floorplan", default=None, help="draw this floor plan's walls and doors underneath")
+    p.set_defaults(run=cmd_plot)
+
+    p = sub.add_parser("benchmark", help="time floor-plan generation and conversion")
+    p.add_argument("--rooms", type=int, default=200, help="rooms in the benchmark plan (default: 200)")
+    p.add_argument("--repeat", type=int, default=5, help="repetitions (default: 5)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(run=cmd_benchmark)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except InvalidInputError as err:
+        print(f"f3dsg: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"f3dsg: error: {err.filename or ''}: {err.strerror or err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

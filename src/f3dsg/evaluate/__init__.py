@@ -1,0 +1,1 @@
+"""Evaluation: metrics, timing and benchmark runners."""

@@ -1,0 +1,113 @@
+"""Top-down pictures of scenes and concept graphs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Ellipse, PathPatch  # noqa: E402
+from matplotlib.path import Path as MplPath  # noqa: E402
+from shapely.geometry import MultiPolygon, Polygon  # noqa: E402
+
+from f3dsg.floorplan.model import Floorplan  # noqa: E402
+from f3dsg.scene import ConceptGraph, Scene  # noqa: E402
+
+NORMAL_TICK = 0.25
+"""Length (m) of the tick drawn along each plane's normal."""
+ELLIPSE_SIGMAS = 2.0
+"""Covariance ellipses are drawn at this many standard deviations."""
+
+
+def _fill(ax, geometry, **style) -> None:
+    polygons = geometry.geoms if isinstance(geometry, MultiPolygon) else [geometry]
+    for poly in polygons:
+        if not isinstance(poly, Polygon) or poly.is_empty:
+            continue
+        rings = [np.asarray(poly.exterior.coords)] + [np.asarray(r.coords) for r in poly.interiors]
+        codes, verts = [], []
+        for ring in rings:
+            codes += [MplPath.MOVETO] + [MplPath.LINETO] * (len(ring) - 2) + [MplPath.CLOSEPOLY]
+            verts += ring.tolist()
+        ax.add_patch(PathPatch(MplPath(verts, codes), **style))
+
+
+def covariance_ellipse(center, covariance, sigmas: float = ELLIPSE_SIGMAS, **style) -> Ellipse:
+    """An ellipse patch for a 2×2 covariance at ``sigmas`` standard deviations."""
+    values, vectors = np.linalg.eigh(np.asarray(covariance, dtype=float))
+    values = np.clip(values, 0.0, None)
+    angle = np.degrees(np.arctan2(vectors[1, 1], vectors[0, 1]))
+    width, height = 2 * sigmas * np.sqrt(values[1]), 2 * sigmas * np.sqrt(values[0])
+    return Ellipse(center, width, height, angle=angle, **style)
+
+
+def plot_scene(
+    scene: Scene,
+    path: str | Path,
+    graph: ConceptGraph | None = None,
+    floorplan: Floorplan | None = None,
+    title: str | None = None,
+) -> Path:
+    """Draw planes coloured by room, normals as ticks, walls as links, centroids and covariance ellipses.
+
+    Rooms and walls come from ``graph`` when given (detections), else from the scene's ground truth.
+    """
+    fig, ax = plt.subplots(figsize=(10, 10))
+    if floorplan is not None:
+        _fill(ax, floorplan.walls_union(), facecolor="0.82", edgecolor="0.6", linewidth=0.4, zorder=0)
+        for opening in floorplan.openings:
+            _fill(ax, opening.region, facecolor="#f6c28b", edgecolor="none", alpha=0.8, zorder=1)
+
+    if graph is not None:
+        rooms = [(r.id, r.planes, r.centroid, r.covariance) for r in graph.rooms]
+        walls = [(w.planes, w.centroid, w.covariance) for w in graph.walls]
+    elif scene.ground_truth is not None:
+        rooms = [(r.id, r.planes, r.centroid, None) for r in scene.ground_truth.rooms]
+        walls = [(w.planes, w.centroid, None) for w in scene.ground_truth.walls]
+    else:
+        rooms, walls = [], []
+
+    colours = plt.get_cmap("tab20")
+    room_colour = {}
+    for k, (rid, members, _, _) in enumerate(rooms):
+        for pid in members:
+            room_colour.setdefault(pid, colours(k % 20))
+    planes = {p.id: p for p in scene.planes}
+    for p in scene.planes:
+        seg = p.segment
+        colour = room_colour.get(p.id, "black")
+        ax.plot(seg[:, 0], seg[:, 1], color=colour, linewidth=2.2, solid_capstyle="butt", zorder=3)
+        mid, n = np.asarray(p.centroid[:2]), np.asarray(p.normal[:2])
+        tick = np.stack([mid, mid + NORMAL_TICK * n])
+        ax.plot(tick[:, 0], tick[:, 1], color=colour, linewidth=1.0, zorder=3)
+
+    for members, centroid, covariance in walls:
+        ends = [np.asarray(planes[pid].centroid[:2]) for pid in members if pid in planes]
+        for end in ends:
+            ax.plot([end[0], centroid[0]], [end[1], centroid[1]], color="0.35", linewidth=0.7, linestyle=":", zorder=2)
+        ax.plot(*centroid, marker="s", markersize=3, color="0.25", zorder=4)
+        if covariance is not None:
+            ax.add_patch(covariance_ellipse(centroid, covariance, fill=False, edgecolor="0.25", linewidth=0.6, zorder=4))
+
+    for k, (rid, members, centroid, covariance) in enumerate(rooms):
+        colour = colours(k % 20)
+        ax.plot(*centroid, marker="*", markersize=11, color=colour, markeredgecolor="black", markeredgewidth=0.5, zorder=5)
+        if covariance is not None:
+            ax.add_patch(covariance_ellipse(centroid, covariance, fill=False, edgecolor=colour, linewidth=1.2, zorder=5))
+
+    source = "detected" if graph is not None else "ground truth"
+    ax.set_title(title or f"{len(scene.planes)} planes, {len(rooms)} rooms, {len(walls)} walls ({source})")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(True, linewidth=0.3, alpha=0.5)
+    ax.autoscale_view()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path

@@ -1,0 +1,35 @@
+"""Shared helpers: hand-built floor plans whose ground truth is worked out by hand."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from shapely.geometry import LineString
+
+from f3dsg.floorplan import Floorplan, Opening, Wall
+from f3dsg.floorplan.model import opening_region, wall_footprint
+
+THICKNESS = 0.2
+
+
+def centreline_plan(lines, doors=(), thickness: float = THICKNESS) -> Floorplan:
+    """A floor plan from wall centrelines and door segments, all of one thickness."""
+    walls = tuple(Wall(wall_footprint(LineString(l), thickness), LineString(l), thickness) for l in lines)
+    openings = tuple(Opening(opening_region(LineString(d), thickness), LineString(d).length, LineString(d)) for d in doors)
+    return Floorplan(walls, openings)
+
+
+def run_cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    """Run the real ``f3dsg`` command in a subprocess."""
+    return subprocess.run(
+        [sys.executable, "-m", "f3dsg.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
+
+
+@pytest.fixture
+def two_room_plan() -> Floorplan:
+    """Two 4 m x 4 m rooms (centrelines) side by side, one 0.9 m door in the wall between them."""
+    outline = [((0, 0), (8, 0)), ((8, 0), (8, 4)), ((8, 4), (0, 4)), ((0, 4), (0, 0))]
+    return centreline_plan(outline + [((4, 0), (4, 4))], doors=[((4, 1.5), (4, 2.4))])

@@ -1,0 +1,151 @@
+"""Scene and concept-graph model: validation, JSON formats, and robustness to junk input."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from f3dsg.errors import InvalidInputError
+from f3dsg.scene import Concept, ConceptGraph, Plane, Scene, read_graph, read_scene, write_graph, write_scene
+
+
+def _plane(pid=0, **kw):
+    data = {"id": pid, "centroid": [1.0, 2.0, 1.25], "normal": [0.0, 1.0, 0.0], "length": 3.0}
+    data.update(kw)
+    return data
+
+
+def _scene(planes, **extra):
+    return {"format": "f3dsg.scene/1", "planes": planes, **extra}
+
+
+def test_scene_round_trip(tmp_path, two_room_plan):
+    from f3dsg.floorplan import derive_scene
+
+    scene = derive_scene(two_room_plan)
+    write_scene(scene, tmp_path / "s.json")
+    again = read_scene(tmp_path / "s.json")
+    assert again == scene
+    assert json.loads((tmp_path / "s.json").read_text())["format"] == "f3dsg.scene/1"
+
+
+def test_graph_round_trip(tmp_path):
+    graph = ConceptGraph(
+        rooms=(Concept(1000, (0, 1, 2), (1.0, 2.0), ((0.01, 0.002), (0.002, 0.02)), 0.9),),
+        walls=(Concept(2000, (3, 4), (0.5, 0.0), ((1e-4, 0.0), (0.0, 1e-4)), 0.7),),
+    )
+    write_graph(graph, tmp_path / "g.json")
+    assert read_graph(tmp_path / "g.json") == graph
+
+
+@pytest.mark.parametrize(
+    "planes, message",
+    [
+        ([_plane(centroid=[math.nan, 0, 0])], "plane 0 centroid has a non-finite value"),
+        ([_plane(normal=[0, 0.5, 0])], "plane 0 normal is not a unit vector"),
+        ([_plane(normal=[0, 0, 0])], "plane 0 normal is not a unit vector"),
+        ([_plane(normal=[0, 0, 1])], "not horizontal"),
+        ([_plane(length=0)], "plane 0 length must be positive"),
+        ([_plane(length=-1)], "plane 0 length must be positive"),
+        ([_plane(length=1e9)], "absurdly large"),
+        ([_plane(centroid=[1e12, 0, 0])], "absurd value"),
+        ([_plane(0), _plane(0)], "duplicate plane id 0"),
+        ([_plane(id="a")], "plane id must be an integer"),
+        ([_plane(id=True)], "plane id must be an integer"),
+        ([{"id": 0, "centroid": [0, 0, 0]}], "has no 'normal'"),
+        ([_plane(centroid=[0, 0])], "must have 3 values"),
+    ],
+)
+def test_bad_planes_are_named(planes, message):
+    with pytest.raises(InvalidInputError, match=message):
+        Scene.from_dict(_scene(planes))
+
+
+def test_ground_truth_must_refer_to_known_planes():
+    gt = {"rooms": [{"id": 0, "planes": [0, 7], "centroid": [0, 0], "polygon": [[0, 0], [1, 0], [1, 1]]}]}
+    with pytest.raises(InvalidInputError, match=r"ground-truth room 0 refers to unknown plane ids \[7\]"):
+        Scene.from_dict(_scene([_plane(0)], ground_truth=gt))
+
+
+def test_wall_needs_exactly_two_planes():
+    wall = {"id": 5, "planes": [0], "centroid": [0, 0], "covariance": [[1, 0], [0, 1]], "confidence": 1}
+    with pytest.raises(InvalidInputError, match="wall 5 must have exactly 2 planes"):
+        ConceptGraph.from_dict({"format": "f3dsg.graph/1", "rooms": [], "walls": [wall]})
+
+
+@pytest.mark.parametrize(
+    "covariance, confidence, message",
+    [
+        ([[1, 2], [0, 1]], 0.5, "not symmetric"),
+        ([[1, 0], [0, -1]], 0.5, "not positive semi-definite"),
+        ([[1, 0], [0, 1]], 1.5, r"confidence must lie in \[0, 1\]"),
+        ([[1, 0]], 0.5, "2x2"),
+    ],
+)
+def test_bad_concepts_are_named(covariance, confidence, message):
+    room = {"id": 3, "planes": [0, 1], "centroid": [0, 0], "covariance": covariance, "confidence": confidence}
+    with pytest.raises(InvalidInputError, match=message):
+        ConceptGraph.from_dict({"format": "f3dsg.graph/1", "rooms": [room], "walls": []})
+
+
+def test_format_string_is_checked():
+    with pytest.raises(InvalidInputError, match="unsupported format 'f3dsg.scene/2'"):
+        Scene.from_dict({"format": "f3dsg.scene/2", "planes": []})
+    with pytest.raises(InvalidInputError, match="unsupported format 'f3dsg.scene/1'"):
+        ConceptGraph.from_dict({"format": "f3dsg.scene/1"})
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [("", "file is empty"), ("  \n", "file is empty"), ("{planes: 1", "not valid JSON"), ('{"a": NaN}', "NaN")],
+)
+def test_bad_files(tmp_path, text, message):
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    with pytest.raises(InvalidInputError, match=message):
+        read_scene(path)
+
+
+def test_empty_and_tiny_scenes_are_valid():
+    for n in range(3):
+        scene = Scene.from_dict(_scene([_plane(i) for i in range(n)]))
+        assert len(scene.planes) == n
+
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True) | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=20,
+)
+plane_like = st.fixed_dictionaries(
+    {"id": json_values, "centroid": json_values, "normal": json_values, "length": json_values}
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(json_values, st.lists(plane_like, max_size=3).map(lambda ps: _scene(ps))))
+def test_junk_never_crashes_the_parser(data):
+    """Whatever JSON arrives, parsing either succeeds or raises InvalidInputError, nothing else."""
+    try:
+        Scene.from_dict(data)
+    except InvalidInputError:
+        pass
+    try:
+        ConceptGraph.from_dict(data)
+    except InvalidInputError:
+        pass
+
+
+def test_plane_segment_follows_the_convention():
+    p = Plane(0, (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), 2.0)
+    # t = (-ny, nx) = (-1, 0)
+    assert p.segment.tolist() == [[1.0, 0.0], [-1.0, 0.0]]
+
+
+def test_huge_integers_are_rejected_not_crashed():
+    with pytest.raises(InvalidInputError, match="plane 0 length"):
+        Scene.from_dict(_scene([_plane(length=10**400)]))
