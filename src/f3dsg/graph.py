@@ -1,0 +1,163 @@
+"""The proximity graph over planes, with features invariant to any rigid motion of the scene.
+
+Every plane is linked to its ``k`` nearest neighbours by centroid distance. A pair that either side
+picked becomes one unordered pair ``(i, j)`` with both directed edges: edge ``e`` is ``i → j`` and edge
+``e + P`` is ``j → i``, each with features measured in its source plane's frame (x along the source
+normal, y along its tangent). Training graphs are built by the same function and then labelled, so no
+positive pair exists that inference would not see.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+from torch_geometric.data import Data
+
+from f3dsg.errors import InvalidInputError
+from f3dsg.geometry import tangent
+from f3dsg.scene import Scene
+
+DEFAULT_K = 15
+LENGTH_SCALE = 5.0
+"""Plane lengths are divided by this (m): a typical room side maps to about 1."""
+DISTANCE_SCALE = 10.0
+"""Distances are divided by this (m): the k-NN neighbourhood of a plane spans a few metres."""
+NONE, SAME_ROOM, SAME_WALL = 0, 1, 2
+CLASS_NAMES = ("none", "same-room", "same-wall")
+EDGE_FEATURES = (
+    "distance",
+    "cos_bearing",
+    "sin_bearing",
+    "cos_normal_angle",
+    "sin_normal_angle",
+    "offset_along_normal",
+    "offset_along_tangent",
+    "endpoint_gap",
+)
+"""Per directed edge, in the source frame; distances scaled by ``DISTANCE_SCALE``. ``endpoint_gap`` is the
+smallest distance between an endpoint of one segment and an endpoint of the other (corners meet)."""
+
+
+def knn_pairs(centroids: np.ndarray, k: int = DEFAULT_K) -> np.ndarray:
+    """Unordered pairs ``(P, 2)`` with ``i < j`` where j is among i's k nearest neighbours or vice versa."""
+    n = len(centroids)
+    if n < 2 or k < 1:
+        return np.zeros((0, 2), dtype=np.int64)
+    k = min(k, n - 1)
+    _, neighbours = cKDTree(centroids).query(centroids, k=k + 1)
+    src = np.repeat(np.arange(n), k + 1)
+    dst = neighbours.reshape(-1)
+    keep = src != dst
+    pairs = np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1)
+    return np.unique(pairs, axis=0)
+
+
+def edge_features(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Features ``(E, len(EDGE_FEATURES))`` of directed edges ``src → dst`` (2-D centroids and normals)."""
+    n_s, n_d = normals[src], normals[dst]
+    t_s = tangent(n_s)
+    delta = centroids[dst] - centroids[src]
+    along_n = np.einsum("ij,ij->i", delta, n_s)
+    along_t = np.einsum("ij,ij->i", delta, t_s)
+    distance = np.hypot(along_n, along_t)
+    safe = np.where(distance > 1e-9, distance, 1.0)
+    cos_b = np.where(distance > 1e-9, along_n / safe, 1.0)
+    sin_b = np.where(distance > 1e-9, along_t / safe, 0.0)
+    cos_a = np.einsum("ij,ij->i", n_s, n_d)
+    sin_a = n_s[:, 0] * n_d[:, 1] - n_s[:, 1] * n_d[:, 0]
+    ends_s = centroids[src][:, None, :] + 0.5 * lengths[src][:, None, None] * np.stack([-t_s, t_s], axis=1)
+    t_d = tangent(n_d)
+    ends_d = centroids[dst][:, None, :] + 0.5 * lengths[dst][:, None, None] * np.stack([-t_d, t_d], axis=1)
+    gaps = np.linalg.norm(ends_s[:, :, None, :] - ends_d[:, None, :, :], axis=-1).reshape(len(src), 4)
+    return np.stack(
+        [
+            distance / DISTANCE_SCALE,
+            cos_b,
+            sin_b,
+            cos_a,
+            sin_a,
+            along_n / DISTANCE_SCALE,
+            along_t / DISTANCE_SCALE,
+            gaps.min(axis=1) / DISTANCE_SCALE,
+        ],
+        axis=1,
+    )
+
+
+class PlaneGraph(Data):
+    """PyG ``Data`` whose pair tensors batch correctly: ``pair_index`` shifts by nodes, ``pair_edges`` by edges."""
+
+    def __inc__(self, key, value, *args, **kwargs):
+        if key == "pair_edges":
+            return self.edge_index.shape[1]
+        return super().__inc__(key, value, *args, **kwargs)
+
+    def __cat_dim__(self, key, value, *args, **kwargs):
+        if key == "pair_edges":
+            return -1
+        return super().__cat_dim__(key, value, *args, **kwargs)
+
+
+def build_proximity_graph(scene: Scene, k: int = DEFAULT_K) -> PlaneGraph:
+    """The k-NN graph of a scene.
+
+    ``x (N, 1)`` scaled lengths; ``edge_index (2, 2P)`` both directions of each pair; ``edge_attr (2P, F)``;
+    ``pair_index (2, P)`` the node indices of each unordered pair (i < j); ``pair_edges (2, P)`` its
+    forward and backward edge; ``plane_ids (N,)`` the scene's plane ids.
+    """
+    arrays = scene.arrays()
+    centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"][:, :2], arrays["lengths"]
+    pairs = knn_pairs(centroids, k)
+    src = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    features = edge_features(centroids, normals, lengths, src, dst) if len(src) else np.zeros((0, len(EDGE_FEATURES)))
+    forward = np.arange(len(pairs))
+    return PlaneGraph(
+        x=torch.tensor(lengths / LENGTH_SCALE, dtype=torch.float32).view(-1, 1),
+        edge_index=torch.tensor(np.stack([src, dst]), dtype=torch.long).view(2, -1),
+        edge_attr=torch.tensor(features, dtype=torch.float32),
+        pair_index=torch.tensor(pairs.T, dtype=torch.long).view(2, -1),
+        pair_edges=torch.tensor(np.stack([forward, forward + len(pairs)]), dtype=torch.long).view(2, -1),
+        plane_ids=torch.tensor(arrays["ids"], dtype=torch.long),
+        num_nodes=len(lengths),
+    )
+
+
+def ground_truth_pairs(scene: Scene) -> tuple[set[tuple[int, int]], set[tuple[int, int]]]:
+    """All same-room and same-wall plane-id pairs ``(a, b)`` with ``a < b`` of the scene's ground truth."""
+    if scene.ground_truth is None:
+        raise InvalidInputError("scene has no ground truth to label pairs with")
+    room_pairs = set()
+    for room in scene.ground_truth.rooms:
+        members = sorted(room.planes)
+        room_pairs.update((a, b) for i, a in enumerate(members) for b in members[i + 1 :])
+    wall_pairs = {tuple(sorted(w.planes)) for w in scene.ground_truth.walls}
+    return room_pairs, wall_pairs
+
+
+def pair_labels(graph: Data, scene: Scene) -> torch.Tensor:
+    """Class of each pair of the graph (``NONE``, ``SAME_ROOM``, ``SAME_WALL``); a wall wins over a room."""
+    room_pairs, wall_pairs = ground_truth_pairs(scene)
+    ids = graph.plane_ids.numpy()
+    labels = np.full(graph.pair_index.shape[1], NONE, dtype=np.int64)
+    for k, (i, j) in enumerate(graph.pair_index.T.numpy()):
+        key = tuple(sorted((int(ids[i]), int(ids[j]))))
+        if key in wall_pairs:
+            labels[k] = SAME_WALL
+        elif key in room_pairs:
+            labels[k] = SAME_ROOM
+    return torch.tensor(labels)
+
+
+def knn_recall(graph: Data, scene: Scene) -> dict[str, float]:
+    """Share of ground-truth same-room and same-wall pairs that the k-NN graph contains (the ceiling)."""
+    room_pairs, wall_pairs = ground_truth_pairs(scene)
+    ids = graph.plane_ids.numpy()
+    present = {tuple(sorted((int(ids[i]), int(ids[j])))) for i, j in graph.pair_index.T.numpy()}
+    return {
+        "same-room": len(room_pairs & present) / len(room_pairs) if room_pairs else 1.0,
+        "same-wall": len(wall_pairs & present) / len(wall_pairs) if wall_pairs else 1.0,
+        "same-room pairs": len(room_pairs),
+        "same-wall pairs": len(wall_pairs),
+    }

@@ -1,0 +1,45 @@
+"""Monte-Carlo dropout that runs M stochastic passes as one batched forward.
+
+The M passes are M copies of the input stacked along the first dimension (copy-major). Copy ``m``
+draws its masks from its own generator seeded with ``seed + m``, so one batched forward over M copies
+gives exactly the results of M separate single-copy forwards seeded ``seed, seed + 1, …``.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class MonteCarlo:
+    """Shared switch of a model's ``MCDropout`` layers: off, or M copies with their generators."""
+
+    def __init__(self) -> None:
+        self.generators: list[torch.Generator] | None = None
+
+    def start(self, copies: int, seed: int) -> None:
+        self.generators = [torch.Generator().manual_seed(seed + m) for m in range(copies)]
+
+    def stop(self) -> None:
+        self.generators = None
+
+
+class MCDropout(nn.Module):
+    """Dropout on the input of a linear layer: ordinary in training, per-copy seeded under Monte Carlo."""
+
+    def __init__(self, p: float, monte_carlo: MonteCarlo) -> None:
+        super().__init__()
+        self.p = p
+        self.monte_carlo = monte_carlo
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        generators = self.monte_carlo.generators
+        if self.p == 0.0 or (generators is None and not self.training):
+            return x
+        if generators is None:
+            return nn.functional.dropout(x, self.p, training=True)
+        rows = x.shape[0] // len(generators)
+        keep = torch.cat(
+            [torch.rand((rows, *x.shape[1:]), generator=g, dtype=x.dtype) >= self.p for g in generators]
+        )
+        return x * keep / (1.0 - self.p)

@@ -1,0 +1,103 @@
+"""Sem-GAT: classifies each plane pair of the proximity graph as none, same-room or same-wall.
+
+Encode-process-decode. Each hop updates nodes with an edge-aware GATv2 attention whose heads are
+max-pooled, ``v' = g_v([v, max_heads GAT(v, e)])``, and edges with ``e' = g_e([v_i, e_ij, v_j])``. The
+decoder scores both directions of a pair and averages them, so renumbering the planes cannot change a
+prediction. Every linear layer sees an ``MCDropout`` input, which stays on for Monte-Carlo passes.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch_geometric.nn import GATv2Conv
+
+from f3dsg.models.mc_dropout import MCDropout, MonteCarlo
+
+
+def _mlp(sizes: list[int], dropout: float, monte_carlo: MonteCarlo, last_activation: bool = True) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for k in range(len(sizes) - 1):
+        layers += [MCDropout(dropout, monte_carlo), nn.Linear(sizes[k], sizes[k + 1])]
+        if k < len(sizes) - 2 or last_activation:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class Hop(nn.Module):
+    """One message-passing hop: nodes ``(N, hv)`` and edges ``(E, he)`` in, the same shapes out."""
+
+    def __init__(self, hv: int, he: int, heads: int, dropout: float, monte_carlo: MonteCarlo) -> None:
+        super().__init__()
+        self.heads, self.hv = heads, hv
+        self.drop_nodes = MCDropout(dropout, monte_carlo)
+        self.drop_edges = MCDropout(dropout, monte_carlo)
+        self.attention = GATv2Conv(hv, hv, heads=heads, edge_dim=he, add_self_loops=False)
+        self.g_v = _mlp([2 * hv, hv, hv], dropout, monte_carlo)
+        self.g_e = _mlp([2 * hv + he, he, he], dropout, monte_carlo)
+
+    def forward(self, v: torch.Tensor, e: torch.Tensor, edge_index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        messages = self.attention(self.drop_nodes(v), edge_index, self.drop_edges(e))
+        pooled = messages.view(-1, self.heads, self.hv).max(dim=1).values
+        src, dst = edge_index
+        new_v = self.g_v(torch.cat([v, pooled], dim=1))
+        new_e = self.g_e(torch.cat([v[src], e, v[dst]], dim=1))
+        return new_v, new_e
+
+
+class SemGAT(nn.Module):
+    """Pair classifier over a proximity graph.
+
+    Input: ``x (N, node_in)``, ``edge_attr (E, edge_in)``, ``edge_index (2, E)`` and ``pair_edges (2, P)``,
+    the forward and backward edge of each unordered pair. Output: logits ``(P, 3)``.
+    """
+
+    def __init__(
+        self,
+        node_in: int = 1,
+        edge_in: int = 8,
+        hidden_nodes: int = 32,
+        hidden_edges: int = 48,
+        heads: int = 8,
+        hops: int = 2,
+        decoder: tuple[int, ...] = (64, 64),
+        dropout: float = 0.1,
+    ) -> None:
+        super().__init__()
+        self.config = dict(
+            node_in=node_in, edge_in=edge_in, hidden_nodes=hidden_nodes, hidden_edges=hidden_edges,
+            heads=heads, hops=hops, decoder=tuple(decoder), dropout=dropout,
+        )
+        self.monte_carlo = MonteCarlo()
+        self.encode_nodes = _mlp([node_in, hidden_nodes], dropout, self.monte_carlo)
+        self.encode_edges = _mlp([edge_in, hidden_edges], dropout, self.monte_carlo)
+        self.hops = nn.ModuleList(Hop(hidden_nodes, hidden_edges, heads, dropout, self.monte_carlo) for _ in range(hops))
+        sizes = [2 * hidden_nodes + hidden_edges, *decoder, 3]
+        self.decode = _mlp(sizes, dropout, self.monte_carlo, last_activation=False)
+
+    def forward(self, x: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor, pair_edges: torch.Tensor) -> torch.Tensor:
+        v, e = self.encode_nodes(x), self.encode_edges(edge_attr)
+        for hop in self.hops:
+            v, e = hop(v, e, edge_index)
+        src, dst = edge_index
+        edge_logits = self.decode(torch.cat([v[src], e, v[dst]], dim=1))
+        return 0.5 * (edge_logits[pair_edges[0]] + edge_logits[pair_edges[1]])
+
+    def monte_carlo_probabilities(self, graph, passes: int = 10, seed: int = 0) -> torch.Tensor:
+        """Class probabilities ``(passes, P, 3)`` from ``passes`` dropout samples in one batched forward."""
+        n, e, p = graph.num_nodes, graph.edge_index.shape[1], graph.pair_edges.shape[1]
+        if p == 0:
+            return torch.zeros((passes, 0, 3))
+        copies = torch.arange(passes)
+        edge_index = (graph.edge_index[:, None, :] + (copies * n)[None, :, None]).reshape(2, -1)
+        pair_edges = (graph.pair_edges[:, None, :] + (copies * e)[None, :, None]).reshape(2, -1)
+        was_training = self.training
+        self.eval()
+        self.monte_carlo.start(passes, seed)
+        try:
+            with torch.no_grad():
+                logits = self(graph.x.repeat(passes, 1), edge_index, graph.edge_attr.repeat(passes, 1), pair_edges)
+        finally:
+            self.monte_carlo.stop()
+            self.train(was_training)
+        return logits.view(passes, p, 3).softmax(dim=-1)

@@ -1,0 +1,102 @@
+"""The real ``f3dsg`` command in a subprocess: every command, and bad input exiting with status 2."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from conftest import run_cli
+from f3dsg.floorplan import write_floorplan
+
+COMMANDS = ["demo", "generate", "import-floorplan", "plot", "benchmark"]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_help_on_every_command(command):
+    result = run_cli(command, "--help")
+    assert result.returncode == 0
+    assert "usage: f3dsg " + command in result.stdout
+
+
+def test_import_and_plot_a_hand_built_plan(tmp_path, two_room_plan):
+    write_floorplan(two_room_plan, tmp_path / "plan.geojson")
+    result = run_cli("import-floorplan", str(tmp_path / "plan.geojson"), "-o", str(tmp_path / "scene.json"))
+    assert result.returncode == 0, result.stderr
+    assert "8 planes, 2 rooms, 1 walls" in result.stdout
+    scene = json.loads((tmp_path / "scene.json").read_text())
+    assert scene["format"] == "f3dsg.scene/1" and len(scene["planes"]) == 8
+    graph = {
+        "format": "f3dsg.graph/1",
+        "rooms": [{"id": 1, "planes": [0, 1, 2, 3], "centroid": [2, 2], "covariance": [[0.04, 0.01], [0.01, 0.02]], "confidence": 0.8}],
+        "walls": [],
+    }
+    (tmp_path / "graph.json").write_text(json.dumps(graph))
+    result = run_cli(
+        "plot", str(tmp_path / "scene.json"), str(tmp_path / "graph.json"), "-o", str(tmp_path / "g.png"),
+        "--floorplan", str(tmp_path / "plan.geojson"),
+    )
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "g.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _scene_text(planes):
+    return json.dumps({"format": "f3dsg.scene/1", "planes": planes})
+
+
+PLANE = {"id": 0, "centroid": [0, 0, 1], "normal": [1, 0, 0], "length": 2}
+BAD_SCENES = {
+    "nan": ('{"format": "f3dsg.scene/1", "planes": [{"id": 0, "centroid": [NaN, 0, 1], "normal": [1, 0, 0], "length": 2}]}', "NaN"),
+    "duplicate ids": (_scene_text([PLANE, PLANE]), "duplicate plane id 0"),
+    "empty file": ("", "file is empty"),
+    "not json": ("this is not json", "not valid JSON"),
+    "wrong format": (json.dumps({"format": "f3dsg.graph/1", "planes": []}), "unsupported format 'f3dsg.graph/1'"),
+    "zero normal": (_scene_text([{**PLANE, "normal": [0, 0, 0]}]), "plane 0 normal is not a unit vector"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SCENES))
+def test_bad_scene_exits_2_with_a_message(tmp_path, case):
+    text, message = BAD_SCENES[case]
+    path = tmp_path / "scene.json"
+    path.write_text(text)
+    result = run_cli("plot", str(path), "-o", str(tmp_path / "out.png"))
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "out.png").exists()
+
+
+def test_unclosed_wall_polygon_exits_2(tmp_path):
+    plan = {
+        "type": "FeatureCollection",
+        "features": [{"type": "Feature", "properties": {"kind": "wall", "id": "w1"},
+                      "geometry": {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]]]}}],
+    }
+    (tmp_path / "plan.geojson").write_text(json.dumps(plan))
+    result = run_cli("import-floorplan", str(tmp_path / "plan.geojson"), "-o", str(tmp_path / "s.json"))
+    assert result.returncode == 2
+    assert "feature 0 (id 'w1'): polygon ring 0 is not closed" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_graph_with_unknown_planes_exits_2(tmp_path, two_room_plan):
+    from f3dsg.floorplan import derive_scene
+    from f3dsg.scene import write_scene
+
+    write_scene(derive_scene(two_room_plan), tmp_path / "scene.json")
+    graph = {"format": "f3dsg.graph/1", "rooms": [{"id": 1, "planes": [0, 99], "centroid": [0, 0],
+             "covariance": [[1, 0], [0, 1]], "confidence": 0.5}], "walls": []}
+    (tmp_path / "graph.json").write_text(json.dumps(graph))
+    result = run_cli("plot", str(tmp_path / "scene.json"), str(tmp_path / "graph.json"), "-o", str(tmp_path / "o.png"))
+    assert result.returncode == 2
+    assert "room 1 refers to unknown plane ids [99]" in result.stderr
+
+
+def test_missing_file_and_bad_arguments_exit_2(tmp_path):
+    result = run_cli("plot", str(tmp_path / "nope.json"), "-o", str(tmp_path / "o.png"))
+    assert result.returncode == 2 and "no such file" in result.stderr
+    result = run_cli("generate", "no-such-environment", "-o", str(tmp_path / "p.geojson"))
+    assert result.returncode == 2 and "no-such-environment" in result.stderr
+    result = run_cli("import-floorplan", str(tmp_path / "x.geojson"), "-o", "s.json", "--corruption", "wild")
+    assert result.returncode == 2 and "invalid choice" in result.stderr

@@ -1,0 +1,70 @@
+"""Proximity graph: k-NN pairs, invariant features, labels from the ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import centreline_plan
+from f3dsg.corruption import corrupt
+from f3dsg.floorplan import derive_scene
+from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph, knn_pairs, knn_recall, pair_labels
+from f3dsg.scene import Plane, Scene
+
+
+@pytest.fixture
+def office_scene():
+    outline = [((0, 0), (12, 0)), ((12, 0), (12, 6)), ((12, 6), (0, 6)), ((0, 6), (0, 0))]
+    inner = [((0, 2), (12, 2)), ((4, 2), (4, 6)), ((8, 2), (8, 6))]
+    return corrupt(derive_scene(centreline_plan(outline + inner)), "frontend", seed=5)
+
+
+def _moved(scene: Scene, angle: float, shift) -> Scene:
+    c, s = np.cos(angle), np.sin(angle)
+    rot = np.array([[c, -s], [s, c]])
+    planes = []
+    for p in scene.planes:
+        xy = rot @ np.array(p.centroid[:2]) + shift
+        n = rot @ np.array(p.normal[:2])
+        planes.append(Plane(p.id, (xy[0], xy[1], p.centroid[2]), (n[0], n[1], 0.0), p.length))
+    return Scene(tuple(planes))
+
+
+def test_features_are_invariant_to_rigid_motion(office_scene):
+    rng = np.random.default_rng(0)
+    g0 = build_proximity_graph(office_scene, k=6)
+    for _ in range(5):
+        moved = _moved(office_scene, rng.uniform(-np.pi, np.pi), rng.uniform(-50, 50, size=2))
+        g1 = build_proximity_graph(moved, k=6)
+        assert np.array_equal(g0.pair_index.numpy(), g1.pair_index.numpy())
+        assert np.allclose(g0.edge_attr.numpy(), g1.edge_attr.numpy(), atol=1e-5)
+        assert np.allclose(g0.x.numpy(), g1.x.numpy(), atol=1e-6)
+
+
+def test_pairs_are_unordered_with_both_directions(office_scene):
+    g = build_proximity_graph(office_scene, k=4)
+    pairs = g.pair_index.numpy()
+    assert (pairs[0] < pairs[1]).all()
+    fwd, bwd = g.pair_edges.numpy()
+    assert np.array_equal(g.edge_index.numpy()[:, fwd], pairs)
+    assert np.array_equal(g.edge_index.numpy()[:, bwd], pairs[::-1])
+    assert len({tuple(p) for p in pairs.T}) == pairs.shape[1]
+
+
+def test_knn_pairs_small_inputs():
+    assert knn_pairs(np.zeros((0, 2))).shape == (0, 2)
+    assert knn_pairs(np.zeros((1, 2))).shape == (0, 2)
+    assert knn_pairs(np.array([[0.0, 0.0], [1.0, 0.0]])).tolist() == [[0, 1]]
+    empty = build_proximity_graph(Scene(()))
+    assert empty.edge_index.shape == (2, 0) and empty.pair_edges.shape == (2, 0)
+
+
+def test_labels_and_recall(office_scene):
+    g = build_proximity_graph(office_scene, k=15)
+    labels = pair_labels(g, office_scene).numpy()
+    assert (labels == SAME_WALL).sum() > 0 and (labels == SAME_ROOM).sum() > 0
+    recall = knn_recall(g, office_scene)
+    assert recall["same-room"] == pytest.approx(1.0)  # 15 neighbours cover these small rooms entirely
+    assert recall["same-wall"] == pytest.approx(1.0)
+    small = knn_recall(build_proximity_graph(office_scene, k=2), office_scene)
+    assert small["same-room"] < 1.0

@@ -1,0 +1,75 @@
+"""Sem-GAT: permutation invariance, batched Monte Carlo, and a tiny model that learns a toy plan."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from conftest import centreline_plan
+from f3dsg.corruption import corrupt
+from f3dsg.floorplan import derive_scene
+from f3dsg.graph import build_proximity_graph, pair_labels
+from f3dsg.models import SemGAT
+from f3dsg.scene import Plane, Scene
+
+
+def _toy_scene(seed=0):
+    outline = [((0, 0), (12, 0)), ((12, 0), (12, 6)), ((12, 6), (0, 6)), ((0, 6), (0, 0))]
+    inner = [((0, 2), (12, 2)), ((4, 2), (4, 6)), ((8, 2), (8, 6))]
+    return corrupt(derive_scene(centreline_plan(outline + inner)), "frontend", seed=seed)
+
+
+def _forward(model, g):
+    return model(g.x, g.edge_index, g.edge_attr, g.pair_edges)
+
+
+def test_renumbering_planes_does_not_change_predictions():
+    torch.manual_seed(0)
+    model = SemGAT().eval()
+    scene = _toy_scene()
+    g = build_proximity_graph(scene)
+    order = np.random.default_rng(1).permutation(len(scene.planes))
+    renumbered = Scene(tuple(Plane(100 + k, **{f: getattr(scene.planes[i], f) for f in ("centroid", "normal", "length")})
+                             for k, i in enumerate(order)))
+    g2 = build_proximity_graph(renumbered)
+    with torch.no_grad():
+        p1, p2 = _forward(model, g), _forward(model, g2)
+    # map each pair of the renumbered graph back to the original plane indices
+    back = order[g2.pair_index.numpy()]
+    key1 = {tuple(sorted(p)): k for k, p in enumerate(g.pair_index.numpy().T)}
+    index = [key1[tuple(sorted(p))] for p in back.T]
+    assert len(index) == p1.shape[0]
+    assert torch.allclose(p1[index], p2, atol=1e-5)
+
+
+def test_batched_monte_carlo_equals_separate_seeded_passes():
+    torch.manual_seed(0)
+    model = SemGAT(dropout=0.2)
+    g = build_proximity_graph(_toy_scene())
+    batched = model.monte_carlo_probabilities(g, passes=10, seed=7)
+    separate = torch.cat([model.monte_carlo_probabilities(g, passes=1, seed=7 + m) for m in range(10)])
+    assert batched.shape == (10, g.pair_edges.shape[1], 3)
+    assert torch.allclose(batched, separate, atol=1e-6)
+    assert not torch.allclose(batched[0], batched[1])  # dropout really is on
+    assert model.training  # the training flag is restored
+
+
+def test_tiny_model_learns_a_toy_plan():
+    torch.manual_seed(0)
+    graphs = []
+    for seed in range(6):
+        scene = _toy_scene(seed)
+        g = build_proximity_graph(scene)
+        g.y = pair_labels(g, scene)
+        graphs.append(g)
+    model = SemGAT(hidden_nodes=16, hidden_edges=16, heads=2, decoder=(32,), dropout=0.0)
+    optimiser = torch.optim.Adam(model.parameters(), lr=1e-2)
+    for _ in range(60):
+        for g in graphs[:5]:
+            optimiser.zero_grad()
+            torch.nn.functional.cross_entropy(_forward(model, g), g.y).backward()
+            optimiser.step()
+    test = graphs[5]
+    with torch.no_grad():
+        accuracy = (_forward(model.eval(), test).argmax(1) == test.y).float().mean().item()
+    assert accuracy > 0.9
