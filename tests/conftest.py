@@ -9,7 +9,7 @@ import pytest
 from shapely.geometry import LineString
 
 from f3dsg.floorplan import Floorplan, Opening, Wall
-from f3dsg.floorplan.model import opening_region, wall_footprint
+from f3dsg.floorplan.model import wall_footprint
 
 THICKNESS = 0.2
 
@@ -17,7 +17,7 @@ THICKNESS = 0.2
 def centreline_plan(lines, doors=(), thickness: float = THICKNESS) -> Floorplan:
     """A floor plan from wall centrelines and door segments, all of one thickness."""
     walls = tuple(Wall(wall_footprint(LineString(l), thickness), LineString(l), thickness) for l in lines)
-    openings = tuple(Opening(opening_region(LineString(d), thickness), LineString(d).length, LineString(d)) for d in doors)
+    openings = tuple(Opening.on_centreline(LineString(d), thickness) for d in doors)
     return Floorplan(walls, openings)
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import centreline_plan
-from f3dsg.corruption import PROFILES, CorruptionProfile, corrupt
+from f3dsg.corruption import NORMAL_NOISE_LENGTH, PROFILES, CorruptionProfile, corrupt
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan import derive_scene
 
@@ -62,7 +62,8 @@ def test_noise_has_the_documented_size(corridor_scene):
         out = corrupt(corridor_scene, profile, seed=seed)
         for clean, noisy in zip(corridor_scene.planes, out.planes):
             n0, n1 = np.array(clean.normal[:2]), np.array(noisy.normal[:2])
-            angles.append(np.arctan2(n0[0] * n1[1] - n0[1] * n1[0], n0 @ n1))
+            scale = min(1.0, NORMAL_NOISE_LENGTH / clean.length)  # long planes are fitted better
+            angles.append(np.arctan2(n0[0] * n1[1] - n0[1] * n1[0], n0 @ n1) / scale)
             offsets.append((np.array(noisy.centroid[:2]) - clean.centroid[:2]) @ n0)
     assert np.degrees(np.std(angles)) == pytest.approx(2.0, rel=0.2)
     assert np.std(offsets) == pytest.approx(0.03, rel=0.2)

@@ -9,7 +9,7 @@ from conftest import centreline_plan
 from f3dsg.corruption import corrupt
 from f3dsg.floorplan import derive_scene
 from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph, knn_pairs, knn_recall, pair_labels
-from f3dsg.scene import Plane, Scene
+from f3dsg.scene import Scene
 
 
 @pytest.fixture
@@ -19,22 +19,11 @@ def office_scene():
     return corrupt(derive_scene(centreline_plan(outline + inner)), "frontend", seed=5)
 
 
-def _moved(scene: Scene, angle: float, shift) -> Scene:
-    c, s = np.cos(angle), np.sin(angle)
-    rot = np.array([[c, -s], [s, c]])
-    planes = []
-    for p in scene.planes:
-        xy = rot @ np.array(p.centroid[:2]) + shift
-        n = rot @ np.array(p.normal[:2])
-        planes.append(Plane(p.id, (xy[0], xy[1], p.centroid[2]), (n[0], n[1], 0.0), p.length))
-    return Scene(tuple(planes))
-
-
 def test_features_are_invariant_to_rigid_motion(office_scene):
     rng = np.random.default_rng(0)
     g0 = build_proximity_graph(office_scene, k=6)
     for _ in range(5):
-        moved = _moved(office_scene, rng.uniform(-np.pi, np.pi), rng.uniform(-50, 50, size=2))
+        moved = office_scene.transformed(rng.uniform(-np.pi, np.pi), rng.uniform(-50, 50, size=2))
         g1 = build_proximity_graph(moved, k=6)
         assert np.array_equal(g0.pair_index.numpy(), g1.pair_index.numpy())
         assert np.allclose(g0.edge_attr.numpy(), g1.edge_attr.numpy(), atol=1e-5)

@@ -20,6 +20,10 @@ from f3dsg.geometry import facing_overlap, rotation_2d, tangent
 from f3dsg.scene import GroundTruth, GroundTruthRoom, GroundTruthWall, Plane, Scene
 
 
+NORMAL_NOISE_LENGTH = 2.0
+"""Plane length (m) up to which the full normal noise applies."""
+
+
 @dataclass(frozen=True)
 class CorruptionProfile:
     """Knobs of the front-end model; probabilities are per plane, noise values are standard deviations."""
@@ -27,7 +31,8 @@ class CorruptionProfile:
     position_noise: float = 0.0
     """Centroid noise along the normal and along the plane (m)."""
     normal_noise: float = 0.0
-    """Rotation noise of the normal about z (rad)."""
+    """Rotation noise of the normal about z (rad) of a plane up to ``NORMAL_NOISE_LENGTH`` long; a longer
+    plane is fitted to more points, so its noise shrinks as ``NORMAL_NOISE_LENGTH / length``."""
     dropout: float = 0.0
     """Probability that a plane is never observed."""
     occlusion: float = 0.0
@@ -136,7 +141,8 @@ def corrupt(scene: Scene, profile: CorruptionProfile | str, seed: int | np.rando
 
     planes = []
     for k, piece in enumerate(pieces):
-        normal = rotation_2d(rng.normal(0.0, profile.normal_noise)) @ piece.normal if profile.normal_noise else piece.normal
+        sigma = profile.normal_noise * min(1.0, NORMAL_NOISE_LENGTH / piece.length)
+        normal = rotation_2d(rng.normal(0.0, sigma)) @ piece.normal if sigma else piece.normal
         shift = rng.normal(0.0, profile.position_noise, size=2) if profile.position_noise else np.zeros(2)
         centroid = piece.centroid + shift[0] * piece.normal + shift[1] * tangent(piece.normal)
         planes.append(

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse, PathPatch  # noqa: E402
 from matplotlib.path import Path as MplPath  # noqa: E402
 from shapely.geometry import MultiPolygon, Polygon  # noqa: E402
+from shapely.geometry.polygon import orient  # noqa: E402
 
 from f3dsg.floorplan.model import Floorplan  # noqa: E402
 from f3dsg.scene import ConceptGraph, Scene  # noqa: E402
@@ -28,6 +29,7 @@ def _fill(ax, geometry, **style) -> None:
     for poly in polygons:
         if not isinstance(poly, Polygon) or poly.is_empty:
             continue
+        poly = orient(poly, sign=1.0)  # holes wind the other way, so the non-zero fill leaves them empty
         rings = [np.asarray(poly.exterior.coords)] + [np.asarray(r.coords) for r in poly.interiors]
         codes, verts = [], []
         for ring in rings:

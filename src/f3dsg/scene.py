@@ -264,6 +264,28 @@ class Scene:
             "lengths": np.array([p.length for p in self.planes], dtype=float),
         }
 
+    def transformed(self, angle: float, translation: Sequence[float]) -> "Scene":
+        """The scene after a rigid motion in the plane: rotation by ``angle`` (rad), then ``translation``."""
+        c, s = math.cos(angle), math.sin(angle)
+        tx, ty = float(translation[0]), float(translation[1])
+
+        def point(xy):
+            return (c * xy[0] - s * xy[1] + tx, s * xy[0] + c * xy[1] + ty)
+
+        def direction(v):
+            return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
+
+        planes = tuple(
+            Plane(p.id, (*point(p.centroid), p.centroid[2]), direction(p.normal), p.length, p.height) for p in self.planes
+        )
+        gt = self.ground_truth
+        if gt is not None:
+            gt = GroundTruth(
+                tuple(GroundTruthRoom(r.id, r.planes, point(r.centroid), tuple(point(q) for q in r.polygon)) for r in gt.rooms),
+                tuple(GroundTruthWall(w.id, w.planes, point(w.centroid)) for w in gt.walls),
+            )
+        return Scene(planes, gt, self.meta)
+
     def summary(self) -> dict[str, Any]:
         """Counts a person checks first: planes, rooms, walls, and rooms by their number of planes."""
         out: dict[str, Any] = {"planes": len(self.planes)}

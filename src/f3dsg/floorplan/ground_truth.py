@@ -187,7 +187,8 @@ def _is_wall_material(fo, normal_a: np.ndarray, wall_material) -> bool:
     strip = Polygon(corners)
     if strip.area <= 0:
         return False
-    return strip.intersection(wall_material).area >= WALL_MATERIAL_SHARE * strip.area
+    # area minus the free part: GEOS can return an invalid intersection when strip edges lie on wall faces
+    return strip.area - strip.difference(wall_material).area >= WALL_MATERIAL_SHARE * strip.area
 
 
 def door_graph(plan: Floorplan, scene: Scene) -> nx.Graph:

@@ -17,6 +17,8 @@ DEFAULT_HEIGHT = 2.5
 """Wall height (m) when a plan does not say: the planes' centroids sit at half of it."""
 OPENING_MARGIN = 0.05
 """How far (m) an opening's region reaches past the faces of its wall, so that it always cuts them."""
+DEFAULT_OPENING_DEPTH = 0.5
+"""Depth (m) across the wall of a LineString opening when neither it nor any centreline wall gives one."""
 META_KEY = "f3dsg"
 """Foreign member of the FeatureCollection that carries plan-level metadata (height, provenance)."""
 
@@ -47,6 +49,13 @@ class Opening:
     region: Polygon
     width: float
     line: LineString | None = None
+    depth: float | None = None
+    """For an opening drawn as a line: how deep across the wall its region reaches (the wall thickness)."""
+
+    @classmethod
+    def on_centreline(cls, line: LineString, depth: float) -> "Opening":
+        """A door drawn as a segment on a wall centreline, cutting a wall ``depth`` thick."""
+        return cls(opening_region(line, depth), line.length, line, depth)
 
 
 @dataclass(frozen=True)
@@ -84,8 +93,11 @@ class Floorplan:
                 geom, props = mapping(w.footprint), {"kind": "wall", "id": i}
             features.append({"type": "Feature", "geometry": geom, "properties": props})
         for i, o in enumerate(self.openings):
-            geom = mapping(o.region if o.line is None else o.line)
-            features.append({"type": "Feature", "geometry": geom, "properties": {"kind": "opening", "id": i}})
+            if o.line is not None and o.depth is not None:
+                geom, props = mapping(o.line), {"kind": "opening", "id": i, "thickness": o.depth}
+            else:
+                geom, props = mapping(o.region), {"kind": "opening", "id": i}
+            features.append({"type": "Feature", "geometry": geom, "properties": props})
         for i, r in enumerate(self.rooms):
             props = {"kind": "room", "id": i}
             if r.label is not None:
@@ -110,12 +122,9 @@ class Floorplan:
         walls = [p for p in parsed if isinstance(p, Wall)]
         if not walls:
             raise InvalidInputError("floor plan has no wall features")
-        thickest = max(w.thickness or _polygon_thickness(w.footprint) for w in walls)
-        openings = []
-        for p in parsed:
-            if isinstance(p, tuple):
-                index, geometry = p
-                openings.append(_opening(geometry, thickest, index))
+        drawn = [w.thickness for w in walls if w.thickness is not None]
+        depth = max(drawn) if drawn else DEFAULT_OPENING_DEPTH
+        openings = [_opening(p[1], p[2] or depth, p[0]) for p in parsed if isinstance(p, tuple)]
         rooms = [p for p in parsed if isinstance(p, Room)]
         return cls(tuple(walls), tuple(openings), tuple(rooms), height, meta)
 
@@ -210,10 +219,11 @@ def _parse_feature(feature: Any, index: int):
             return Wall(wall_footprint(line, thickness), line, thickness)
         raise InvalidInputError(f"{what}: a wall must be a Polygon or LineString, got {gtype!r}")
     if kind == "opening":
+        depth = _positive(props["thickness"], f"{what} thickness") if "thickness" in props else None
         if gtype == "Polygon":
-            return index, _polygon(geometry, what)
+            return index, _polygon(geometry, what), depth
         if gtype == "LineString":
-            return index, _line(geometry, what)
+            return index, _line(geometry, what), depth
         raise InvalidInputError(f"{what}: an opening must be a Polygon or LineString, got {gtype!r}")
     if kind == "room":
         if gtype != "Polygon":
@@ -225,16 +235,9 @@ def _parse_feature(feature: Any, index: int):
     raise InvalidInputError(f"{what}: properties.kind must be 'wall', 'opening' or 'room', got {kind!r}")
 
 
-def _polygon_thickness(polygon: Polygon) -> float:
-    """Thickness of a wall footprint: the short side of its minimum rotated rectangle."""
-    rect = polygon.minimum_rotated_rectangle.exterior.coords
-    sides = [math.dist(rect[i], rect[i + 1]) for i in range(2)]
-    return min(sides)
-
-
-def _opening(geometry, thickest_wall: float, index: int) -> Opening:
+def _opening(geometry, depth: float, index: int) -> Opening:
     if isinstance(geometry, LineString):
-        return Opening(opening_region(geometry, thickest_wall), geometry.length, geometry)
+        return Opening.on_centreline(geometry, depth)
     rect = geometry.minimum_rotated_rectangle.exterior.coords
     width = max(math.dist(rect[i], rect[i + 1]) for i in range(2))
     if width <= 0:
