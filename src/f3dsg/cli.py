@@ -91,6 +91,33 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from f3dsg.evaluate.sem_gat_report import evaluate_test_sets, write_report
+    from f3dsg.train import SemGATTraining, save_sem_gat, sem_gat_test_sets, train_sem_gat
+
+    settings = SemGATTraining(seed=args.seed)
+    if args.quick:
+        settings = SemGATTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_val_per_environment=1,
+                                  r2v_train=0, r2v_val=0, epochs=2, patience=2)
+    if args.output is None:
+        from f3dsg.models.loading import SEM_GAT_WEIGHTS
+
+        args.output = SEM_GAT_WEIGHTS
+    model, history = train_sem_gat(settings)
+    print(f"best epoch {history['best_epoch'] + 1}: validation mean F1 {history['best_val_score']:.3f}")
+    print(f"wrote {save_sem_gat(model, settings, history, args.output)}")
+    test_sets = sem_gat_test_sets(1 if args.quick else 10, settings.k, r2v_limit=0 if args.quick else None)
+    results = evaluate_test_sets(model, test_sets)
+    command = "f3dsg train sem-gat" + (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
+    report = write_report(results, history, asdict(settings), command, args.report)
+    for name, m in results.items():
+        print(f"  {name:14s} F1 same-room {m['same-room']['f1']:.3f}  same-wall {m['same-wall']['f1']:.3f}  ECE {m['ece']:.3f}")
+    print(f"wrote {report}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from f3dsg.corruption import PROFILES
 
@@ -122,6 +149,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="output .png")
     p.add_argument("--floorplan", default=None, help="draw this floor plan's walls and doors underneath")
     p.set_defaults(run=cmd_plot)
+
+    p = sub.add_parser("train", help="train a model and write its weights and training report")
+    p.add_argument("model", choices=["sem-gat"], help="which model")
+    p.add_argument("--seed", type=int, default=0, help="training seed (default: 0, the shipped weights)")
+    p.add_argument("--output", default=None, help="weights file (default: the package's shipped weights)")
+    p.add_argument("--report", default="reports/sem_gat", help="report folder (default: reports/sem_gat)")
+    p.add_argument("--quick", action="store_true", help="a seconds-long smoke run on a handful of plans")
+    p.set_defaults(run=cmd_train)
 
     p = sub.add_parser("benchmark", help="time floor-plan generation and conversion")
     p.add_argument("--rooms", type=int, default=200, help="rooms in the benchmark plan (default: 200)")

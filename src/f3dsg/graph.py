@@ -10,6 +10,7 @@ positive pair exists that inference would not see.
 from __future__ import annotations
 
 import numpy as np
+import shapely
 import torch
 from scipy.spatial import cKDTree
 from torch_geometric.data import Data
@@ -34,9 +35,13 @@ EDGE_FEATURES = (
     "offset_along_normal",
     "offset_along_tangent",
     "endpoint_gap",
+    "planes_between",
 )
 """Per directed edge, in the source frame; distances scaled by ``DISTANCE_SCALE``. ``endpoint_gap`` is the
-smallest distance between an endpoint of one segment and an endpoint of the other (corners meet)."""
+smallest distance between an endpoint of one segment and an endpoint of the other (corners meet);
+``planes_between`` the number of other planes that the line between the two centroids crosses (a wall in
+between), capped at ``MAX_PLANES_BETWEEN`` and divided by it."""
+MAX_PLANES_BETWEEN = 3
 
 
 def knn_pairs(centroids: np.ndarray, k: int = DEFAULT_K) -> np.ndarray:
@@ -53,8 +58,35 @@ def knn_pairs(centroids: np.ndarray, k: int = DEFAULT_K) -> np.ndarray:
     return np.unique(pairs, axis=0)
 
 
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z of (a − o) × (b − o) for rows of 2-D points: which side of line o→a the point b lies on."""
+    return (a[:, 0] - o[:, 0]) * (b[:, 1] - o[:, 1]) - (a[:, 1] - o[:, 1]) * (b[:, 0] - o[:, 0])
+
+
+def planes_between(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """For each edge, how many other plane segments the centroid-to-centroid line crosses ``(E,)``.
+
+    Candidates come from a bounding-box query of a shapely STRtree; the exact test is vectorised numpy
+    (proper crossings only: both segments strictly separate each other's endpoints).
+    """
+    half = 0.5 * lengths[:, None] * tangent(normals)
+    a, b = centroids - half, centroids + half
+    p, q = centroids[src], centroids[dst]
+    boxes = shapely.box(np.minimum(p[:, 0], q[:, 0]), np.minimum(p[:, 1], q[:, 1]),
+                        np.maximum(p[:, 0], q[:, 0]), np.maximum(p[:, 1], q[:, 1]))
+    planes = shapely.box(np.minimum(a[:, 0], b[:, 0]), np.minimum(a[:, 1], b[:, 1]),
+                         np.maximum(a[:, 0], b[:, 0]), np.maximum(a[:, 1], b[:, 1]))
+    edge, plane = shapely.STRtree(planes).query(boxes)
+    other = (plane != src[edge]) & (plane != dst[edge])
+    edge, plane = edge[other], plane[other]
+    pe, qe, ap, bp = p[edge], q[edge], a[plane], b[plane]
+    crossing = (_cross(pe, qe, ap) * _cross(pe, qe, bp) < 0) & (_cross(ap, bp, pe) * _cross(ap, bp, qe) < 0)
+    return np.bincount(edge[crossing], minlength=len(src))
+
+
 def edge_features(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Features ``(E, len(EDGE_FEATURES))`` of directed edges ``src → dst`` (2-D centroids and normals)."""
+    """Per-direction features ``(E, len(EDGE_FEATURES) − 1)`` of edges ``src → dst`` (all but the symmetric
+    ``planes_between``)."""
     n_s, n_d = normals[src], normals[dst]
     t_s = tangent(n_s)
     delta = centroids[dst] - centroids[src]
@@ -111,7 +143,12 @@ def build_proximity_graph(scene: Scene, k: int = DEFAULT_K) -> PlaneGraph:
     pairs = knn_pairs(centroids, k)
     src = np.concatenate([pairs[:, 0], pairs[:, 1]])
     dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    features = edge_features(centroids, normals, lengths, src, dst) if len(src) else np.zeros((0, len(EDGE_FEATURES)))
+    if len(src):
+        between = planes_between(centroids, normals, lengths, pairs[:, 0], pairs[:, 1])
+        between = np.tile(np.minimum(between, MAX_PLANES_BETWEEN) / MAX_PLANES_BETWEEN, 2)
+        features = np.column_stack([edge_features(centroids, normals, lengths, src, dst), between])
+    else:
+        features = np.zeros((0, len(EDGE_FEATURES)))
     forward = np.arange(len(pairs))
     return PlaneGraph(
         x=torch.tensor(lengths / LENGTH_SCALE, dtype=torch.float32).view(-1, 1),

@@ -2,8 +2,8 @@
 
 Encode-process-decode. Each hop updates nodes with an edge-aware GATv2 attention whose heads are
 max-pooled, ``v' = g_v([v, max_heads GAT(v, e)])``, and edges with ``e' = g_e([v_i, e_ij, v_j])``. The
-decoder scores both directions of a pair and averages them, so renumbering the planes cannot change a
-prediction. Every linear layer sees an ``MCDropout`` input, which stays on for Monte-Carlo passes.
+decoder reads a pair as ``g_d([v_i, e_ij, e_ji, v_j])`` from both ends and averages the two, so
+renumbering the planes cannot change a prediction. Every linear layer sees an ``MCDropout`` input, which stays on for Monte-Carlo passes.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ class SemGAT(nn.Module):
     def __init__(
         self,
         node_in: int = 1,
-        edge_in: int = 8,
+        edge_in: int = 9,
         hidden_nodes: int = 32,
         hidden_edges: int = 48,
         heads: int = 8,
@@ -72,7 +72,7 @@ class SemGAT(nn.Module):
         self.encode_nodes = _mlp([node_in, hidden_nodes], dropout, self.monte_carlo)
         self.encode_edges = _mlp([edge_in, hidden_edges], dropout, self.monte_carlo)
         self.hops = nn.ModuleList(Hop(hidden_nodes, hidden_edges, heads, dropout, self.monte_carlo) for _ in range(hops))
-        sizes = [2 * hidden_nodes + hidden_edges, *decoder, 3]
+        sizes = [2 * hidden_nodes + 2 * hidden_edges, *decoder, 3]
         self.decode = _mlp(sizes, dropout, self.monte_carlo, last_activation=False)
 
     def forward(self, x: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor, pair_edges: torch.Tensor) -> torch.Tensor:
@@ -80,8 +80,11 @@ class SemGAT(nn.Module):
         for hop in self.hops:
             v, e = hop(v, e, edge_index)
         src, dst = edge_index
-        edge_logits = self.decode(torch.cat([v[src], e, v[dst]], dim=1))
-        return 0.5 * (edge_logits[pair_edges[0]] + edge_logits[pair_edges[1]])
+        forward, backward = pair_edges
+        i, j = src[forward], dst[forward]
+        one_way = self.decode(torch.cat([v[i], e[forward], e[backward], v[j]], dim=1))
+        other_way = self.decode(torch.cat([v[j], e[backward], e[forward], v[i]], dim=1))
+        return 0.5 * (one_way + other_way)
 
     def monte_carlo_probabilities(self, graph, passes: int = 10, seed: int = 0) -> torch.Tensor:
         """Class probabilities ``(passes, P, 3)`` from ``passes`` dropout samples in one batched forward."""

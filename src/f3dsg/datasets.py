@@ -1,0 +1,84 @@
+"""Labelled scene sets for training and evaluation, with fixed, disjoint splits.
+
+Synthetic scenes: every reference environment, with seeds from disjoint ranges per split
+(``SPLIT_SEEDS``), so training never sees a validation or test plan. Real scenes: the R2V plans of
+the split named by ``r2v_split`` (a hash of the plan id). Training scenes are corrupted with a random
+profile per scene (augmentation: rotation, noise, dropout, splits, occlusion); validation and test
+scenes with the environment's documented profile (``frontend``; ``heavy`` for ``mixed``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from f3dsg.corruption import PROFILES, CorruptionProfile, corrupt
+from f3dsg.floorplan import derive_scene
+from f3dsg.scene import Scene
+
+SPLIT_SEEDS = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
+"""First generator seed of each split; split ``s`` uses seeds ``SPLIT_SEEDS[s] + i``."""
+R2V_PROFILE = "frontend"
+
+
+@dataclass(frozen=True)
+class LabelledScene:
+    """A scene with ground truth and where it came from (environment name or ``r2v``)."""
+
+    source: str
+    scene: Scene
+
+
+def random_profile(rng: np.random.Generator) -> CorruptionProfile:
+    """Augmentation: a front-end model drawn around and beyond the ``heavy`` profile."""
+    return CorruptionProfile(
+        position_noise=rng.uniform(0.0, 0.06),
+        normal_noise=math.radians(rng.uniform(0.0, 4.0)),
+        dropout=rng.uniform(0.0, 0.2),
+        occlusion=rng.uniform(0.0, 0.45),
+        split=rng.uniform(0.0, 0.3),
+        shuffle_ids=True,
+    )
+
+
+def rotated(scene: Scene, angle: float) -> Scene:
+    """The scene turned about the origin by ``angle`` (rad), ground truth included."""
+    return scene.transformed(angle, (0.0, 0.0))
+
+
+def synthetic_scenes(split: str, per_environment: int, environments=None, progress: bool = True) -> list[LabelledScene]:
+    """``per_environment`` plans of each environment for ``split``, derived and corrupted."""
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
+
+    names = list(environments or ENVIRONMENTS)
+    out = []
+    jobs = [(name, i) for name in names for i in range(per_environment)]
+    for name, i in tqdm(jobs, desc=f"synthetic {split}", unit="plan", disable=not progress):
+        seed = SPLIT_SEEDS[split] + i
+        scene = derive_scene(generate_floorplan(name, seed=seed))
+        out.append(LabelledScene(name, _observe(scene, split, ENVIRONMENTS[name].corruption, seed)))
+    return out
+
+
+def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> list[LabelledScene]:
+    """The imported R2V plans of ``split`` (rejected plans are counted in the import report, not here)."""
+    from f3dsg.floorplan.r2v import import_r2v_dataset
+
+    if limit == 0:
+        return []
+    report = import_r2v_dataset(split=split, progress=progress)
+    ids = sorted(report.scenes)[:limit]
+    return [
+        LabelledScene("r2v", _observe(report.scenes[i], split, R2V_PROFILE, SPLIT_SEEDS[split] + k))
+        for k, i in enumerate(ids)
+    ]
+
+
+def _observe(scene: Scene, split: str, profile: str, seed: int) -> Scene:
+    if split != "train":
+        return corrupt(scene, PROFILES[profile], seed=seed)
+    rng = np.random.default_rng(seed)
+    return rotated(corrupt(scene, random_profile(rng), seed=rng), rng.uniform(-math.pi, math.pi))

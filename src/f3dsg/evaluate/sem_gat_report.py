@@ -1,0 +1,125 @@
+"""The Sem-GAT training report: test-set metrics per environment and for R2V, curves, confusion matrices."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from f3dsg.evaluate.classification import classification_metrics, monte_carlo_predictions  # noqa: E402
+from f3dsg.graph import CLASS_NAMES, knn_recall  # noqa: E402
+
+MC_PASSES = 10
+
+
+def evaluate_test_sets(model, test_sets: dict[str, list], passes: int = MC_PASSES) -> dict[str, Any]:
+    """Metrics of MC-averaged probabilities and the k-NN recall ceiling for each named set of labelled graphs."""
+    out = {}
+    for name, items in test_sets.items():
+        graphs = [g for g, _ in items]
+        probabilities, labels = monte_carlo_predictions(model, graphs, passes=passes)
+        metrics = classification_metrics(probabilities, labels)
+        recalls = [knn_recall(g, scene) for g, scene in items]
+        room_pairs = sum(r["same-room pairs"] for r in recalls)
+        wall_pairs = sum(r["same-wall pairs"] for r in recalls)
+        metrics["knn_recall"] = {
+            "same-room": sum(r["same-room"] * r["same-room pairs"] for r in recalls) / max(room_pairs, 1),
+            "same-wall": sum(r["same-wall"] * r["same-wall pairs"] for r in recalls) / max(wall_pairs, 1),
+        }
+        metrics["scenes"] = len(items)
+        out[name] = metrics
+    return out
+
+
+def _plot_curves(history: dict[str, Any], path: Path) -> None:
+    fig, (ax_loss, ax_score) = plt.subplots(1, 2, figsize=(11, 4))
+    epochs = np.arange(1, len(history["train_loss"]) + 1)
+    ax_loss.plot(epochs, history["train_loss"], label="train")
+    ax_loss.plot(epochs, history["val_loss"], label="validation")
+    ax_loss.set_xlabel("epoch")
+    ax_loss.set_ylabel("weighted cross-entropy")
+    ax_loss.legend()
+    ax_score.plot(epochs, history["val_score"], color="tab:green")
+    ax_score.axvline(history["best_epoch"] + 1, color="0.5", linestyle=":", label="selected")
+    ax_score.set_xlabel("epoch")
+    ax_score.set_ylabel("validation mean F1 (same-room, same-wall)")
+    ax_score.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_confusions(results: dict[str, Any], path: Path) -> None:
+    names = list(results)
+    cols = 3
+    rows = int(np.ceil(len(names) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.6 * rows), squeeze=False)
+    for ax, name in zip(axes.flat, names):
+        matrix = np.array(results[name]["confusion"], dtype=float)
+        share = matrix / np.maximum(matrix.sum(axis=1, keepdims=True), 1)
+        ax.imshow(share, vmin=0, vmax=1, cmap="Blues")
+        for (r, c), value in np.ndenumerate(matrix):
+            ax.text(c, r, f"{int(value)}\n{share[r, c]:.1%}", ha="center", va="center", fontsize=7,
+                    color="white" if share[r, c] > 0.6 else "black")
+        ax.set_xticks(range(3), CLASS_NAMES, fontsize=7)
+        ax.set_yticks(range(3), CLASS_NAMES, fontsize=7)
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("predicted", fontsize=7)
+        ax.set_ylabel("true", fontsize=7)
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(results: dict[str, Any], history: dict[str, Any], settings: dict[str, Any], command: str, folder: str | Path) -> Path:
+    """``REPORT.md``, ``metrics.json``, ``curves.png`` and ``confusion.png`` in ``folder``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    _plot_curves(history, folder / "curves.png")
+    _plot_confusions(results, folder / "confusion.png")
+    (folder / "metrics.json").write_text(json.dumps({"test": results, "history": history, "settings": settings}, indent=1))
+    lines = [
+        "# Sem-GAT training report",
+        "",
+        f"Reproduce: `{command}` ({history['total_seconds'] / 60:.1f} min on this machine, "
+        f"{settings['threads']} CPU threads; data {history['data_seconds']:.0f} s). "
+        f"Training graphs: {history['train_graphs']} ({history['train_pairs']} pairs: "
+        + ", ".join(f"{k} {v}" for k, v in history["train_pairs_by_class"].items())
+        + f"), validation graphs: {history['val_graphs']}; best epoch {history['best_epoch'] + 1} of "
+        f"{len(history['train_loss'])}, validation mean F1 {history['best_val_score']:.3f}.",
+        "",
+        f"Test sets (never seen in training or model selection), MC-averaged over {MC_PASSES} dropout passes:",
+        "",
+        "| test set | scenes | same-room P / R / F1 | same-wall P / R / F1 | none F1 | accuracy | ECE | k-NN recall room / wall |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, m in results.items():
+        room, wall = m["same-room"], m["same-wall"]
+        lines.append(
+            f"| {name} | {m['scenes']} | {room['precision']:.3f} / {room['recall']:.3f} / **{room['f1']:.3f}** | "
+            f"{wall['precision']:.3f} / {wall['recall']:.3f} / **{wall['f1']:.3f}** | {m['none']['f1']:.3f} | "
+            f"{m['accuracy']:.3f} | {m['ece']:.3f} | {m['knn_recall']['same-room']:.3f} / {m['knn_recall']['same-wall']:.3f} |"
+        )
+    lines += [
+        "",
+        "F1 is measured over the pairs of the k-NN graph; the k-NN recall is the share of ground-truth pairs that",
+        "the graph contains at all (the ceiling of any pair classifier on it). ECE: 15 equal-width bins of the",
+        "top-class probability.",
+        "",
+        "![curves](curves.png)",
+        "",
+        "![confusion matrices](confusion.png)",
+        "",
+    ]
+    path = folder / "REPORT.md"
+    path.write_text("\n".join(lines))
+    return path

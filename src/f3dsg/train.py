@@ -1,0 +1,158 @@
+"""Training entry points: ``f3dsg train sem-gat`` reproduces the shipped Sem-GAT weights from a seed."""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch_geometric.loader import DataLoader
+from tqdm import tqdm
+
+from f3dsg.datasets import LabelledScene, r2v_scenes, synthetic_scenes
+from f3dsg.evaluate.classification import classification_metrics
+from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph, pair_labels
+from f3dsg.models.sem_gat import SemGAT
+
+
+@dataclass(frozen=True)
+class SemGATTraining:
+    """Everything that determines the shipped Sem-GAT weights."""
+
+    seed: int = 0
+    synthetic_train_per_environment: int = 120
+    synthetic_val_per_environment: int = 12
+    r2v_train: int | None = None
+    """R2V training plans to use (None: the whole training split)."""
+    r2v_val: int | None = None
+    k: int = DEFAULT_K
+    epochs: int = 40
+    patience: int = 8
+    batch_size: int = 1
+    learning_rate: float = 3e-3
+    weight_decay: float = 1e-5
+    threads: int = 2
+    model: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of ``SemGAT`` (defaults when empty)."""
+
+
+def labelled_graphs(scenes: list[LabelledScene], k: int = DEFAULT_K) -> list:
+    """Proximity graphs built exactly as at inference, each with pair labels ``y`` from the ground truth."""
+    graphs = []
+    for item in scenes:
+        graph = build_proximity_graph(item.scene, k=k)
+        graph.y = pair_labels(graph, item.scene)
+        graph.source = item.source
+        graphs.append(graph)
+    return graphs
+
+
+def class_weights(graphs) -> torch.Tensor:
+    """Inverse-frequency weights, square-rooted: rare classes count more without drowning ``none``."""
+    counts = torch.bincount(torch.cat([g.y for g in graphs]), minlength=3).double().clamp(min=1)
+    weights = (counts.sum() / (3 * counts)).sqrt()
+    return (weights / weights.mean()).float()
+
+
+def _forward(model: SemGAT, batch) -> torch.Tensor:
+    return model(batch.x, batch.edge_index, batch.edge_attr, batch.pair_edges)
+
+
+def _evaluate(model: SemGAT, graphs, weights: torch.Tensor) -> dict[str, Any]:
+    model.eval()
+    with torch.no_grad():
+        logits = [_forward(model, g) for g in graphs]
+    logits_all = torch.cat(logits)
+    labels = torch.cat([g.y for g in graphs])
+    loss = torch.nn.functional.cross_entropy(logits_all, labels, weight=weights).item()
+    metrics = classification_metrics(logits_all.softmax(1).numpy(), labels.numpy())
+    score = 0.5 * (metrics["same-room"]["f1"] + metrics["same-wall"]["f1"])
+    return {"loss": loss, "score": score, "metrics": metrics}
+
+
+def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = True) -> tuple[SemGAT, dict[str, Any]]:
+    """Train Sem-GAT on synthetic and R2V training scenes, early-stopped on the validation score.
+
+    The validation score is the mean of the same-room and same-wall F1; the best epoch's weights are
+    returned with the history (losses, scores, timings).
+    """
+    torch.manual_seed(settings.seed)
+    np.random.seed(settings.seed)
+    torch.set_num_threads(settings.threads)
+    start = time.perf_counter()
+    train_scenes = synthetic_scenes("train", settings.synthetic_train_per_environment, progress=progress)
+    train_scenes += r2v_scenes("train", limit=settings.r2v_train, progress=progress)
+    val_scenes = synthetic_scenes("val", settings.synthetic_val_per_environment, progress=progress)
+    val_scenes += r2v_scenes("val", limit=settings.r2v_val, progress=progress)
+    train_graphs = [g for g in labelled_graphs(train_scenes, settings.k) if g.y.numel()]
+    val_graphs = [g for g in labelled_graphs(val_scenes, settings.k) if g.y.numel()]
+    data_seconds = time.perf_counter() - start
+
+    weights = class_weights(train_graphs)
+    model = SemGAT(edge_in=train_graphs[0].edge_attr.shape[1], **settings.model)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=settings.epochs)
+    loader = DataLoader(
+        train_graphs, batch_size=settings.batch_size, shuffle=True,
+        generator=torch.Generator().manual_seed(settings.seed),
+    )
+    history: dict[str, Any] = {"train_loss": [], "val_loss": [], "val_score": [], "epoch_seconds": []}
+    best_state, best_score, best_epoch, stale = None, -1.0, -1, 0
+    epochs = tqdm(range(settings.epochs), desc="Sem-GAT", unit="epoch", disable=not progress)
+    for epoch in epochs:
+        t0 = time.perf_counter()
+        model.train()
+        total, count = 0.0, 0
+        for batch in loader:
+            optimiser.zero_grad()
+            loss = torch.nn.functional.cross_entropy(_forward(model, batch), batch.y, weight=weights)
+            loss.backward()
+            optimiser.step()
+            total += loss.item() * batch.y.numel()
+            count += batch.y.numel()
+        scheduler.step()
+        val = _evaluate(model, val_graphs, weights)
+        history["train_loss"].append(total / count)
+        history["val_loss"].append(val["loss"])
+        history["val_score"].append(val["score"])
+        history["epoch_seconds"].append(time.perf_counter() - t0)
+        epochs.set_postfix(train=f"{total / count:.3f}", val=f"{val['loss']:.3f}", f1=f"{val['score']:.3f}")
+        if val["score"] > best_score:
+            best_state, best_score, best_epoch, stale = copy.deepcopy(model.state_dict()), val["score"], epoch, 0
+        else:
+            stale += 1
+            if stale >= settings.patience:
+                break
+    model.load_state_dict(best_state)
+    history.update(
+        best_epoch=best_epoch, best_val_score=best_score, data_seconds=data_seconds,
+        total_seconds=time.perf_counter() - start, class_weights=weights.tolist(),
+        train_graphs=len(train_graphs), val_graphs=len(val_graphs),
+        train_pairs=int(sum(g.y.numel() for g in train_graphs)),
+        train_pairs_by_class={name: int(sum((g.y == c).sum() for g in train_graphs)) for c, name in
+                              ((0, "none"), (SAME_ROOM, "same-room"), (SAME_WALL, "same-wall"))},
+    )
+    return model, history
+
+
+def save_sem_gat(model: SemGAT, settings: SemGATTraining, history: dict[str, Any], path: str | Path) -> Path:
+    """Weights with the model configuration and the settings that produced them."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"config": model.config, "state_dict": model.state_dict(), "training": asdict(settings),
+                "history": history}, path)
+    return path
+
+
+def sem_gat_test_sets(per_environment: int, k: int = DEFAULT_K, r2v_limit: int | None = None, progress: bool = True) -> dict[str, list]:
+    """Labelled ``(graph, scene)`` test sets: one per reference environment, and the R2V test split."""
+    scenes = synthetic_scenes("test", per_environment, progress=progress)
+    scenes += r2v_scenes("test", limit=r2v_limit, progress=progress)
+    sets: dict[str, list] = {}
+    for item, graph in zip(scenes, labelled_graphs(scenes, k)):
+        sets.setdefault(item.source, []).append((graph, item.scene))
+    return sets
