@@ -100,3 +100,44 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
     assert result.returncode == 2 and "no-such-environment" in result.stderr
     result = run_cli("import-floorplan", str(tmp_path / "x.geojson"), "-o", "s.json", "--corruption", "wild")
     assert result.returncode == 2 and "invalid choice" in result.stderr
+
+
+@pytest.mark.parametrize("environment", ["rect", "l-shaped", "eight-plane", "triangular", "large-nonrect",
+                                         "non-manhattan", "dense-office", "mixed"])
+def test_every_environment_generates_converts_and_plots(tmp_path, environment):
+    from f3dsg.corruption import corrupt
+    from f3dsg.floorplan import derive_scene, read_floorplan
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
+    from f3dsg.plotting import plot_scene
+
+    write_floorplan(generate_floorplan(environment), tmp_path / "plan.geojson")
+    plan = read_floorplan(tmp_path / "plan.geojson")
+    scene = corrupt(derive_scene(plan), ENVIRONMENTS[environment].corruption, seed=1)
+    png = plot_scene(scene, tmp_path / "scene.png", floorplan=plan)
+    assert png.stat().st_size > 20_000  # a real picture, not an empty canvas
+    assert scene.summary()["rooms"] >= 10
+
+
+def test_generate_import_plot_chain_and_demo(tmp_path):
+    plan, scene, png = tmp_path / "p.geojson", tmp_path / "s.json", tmp_path / "s.png"
+    assert run_cli("generate", "triangular", "--seed", "4", "-o", str(plan)).returncode == 0
+    result = run_cli("import-floorplan", str(plan), "-o", str(scene), "--corruption", "frontend")
+    assert result.returncode == 0, result.stderr
+    assert run_cli("plot", str(scene), "-o", str(png), "--floorplan", str(plan)).returncode == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+    demo = run_cli("demo", "--out", str(tmp_path / "demo"))
+    assert demo.returncode == 0, demo.stderr
+    assert "environment 'mixed'" in demo.stdout and "rooms with" in demo.stdout
+    assert (tmp_path / "demo" / "demo.png").stat().st_size > 20_000
+    scene = json.loads((tmp_path / "demo" / "scene.json").read_text())
+    assert scene["meta"]["corruption"]["profile"] == "heavy"
+
+
+def test_r2v_text_plan_imports_through_the_cli(tmp_path):
+    from pathlib import Path
+
+    fixture = next((Path(__file__).parent / "fixtures" / "r2v").rglob("*.txt"))
+    result = run_cli("import-floorplan", str(fixture), "-o", str(tmp_path / "s.json"))
+    assert result.returncode == 0, result.stderr
+    assert json.loads((tmp_path / "s.json").read_text())["ground_truth"]["rooms"]

@@ -84,9 +84,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
-    from f3dsg.evaluate.benchmark import benchmark_floorplan
+    from f3dsg.evaluate.benchmark import benchmark_floorplan, benchmark_sem_gat
 
-    result = benchmark_floorplan(rooms=args.rooms, repeat=args.repeat)
+    if args.target == "floorplan":
+        result = benchmark_floorplan(rooms=args.rooms, repeat=args.repeat)
+    else:
+        result = benchmark_sem_gat(repeat=args.repeat)
     print(json.dumps(result, indent=1) if args.json else result["text"])
     return 0
 
@@ -158,8 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="a seconds-long smoke run on a handful of plans")
     p.set_defaults(run=cmd_train)
 
-    p = sub.add_parser("benchmark", help="time floor-plan generation and conversion")
-    p.add_argument("--rooms", type=int, default=200, help="rooms in the benchmark plan (default: 200)")
+    p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, or Sem-GAT")
+    p.add_argument("target", choices=["floorplan", "sem-gat"], help="what to time")
+    p.add_argument("--rooms", type=int, default=200, help="floorplan: rooms in the plan (default: 200)")
     p.add_argument("--repeat", type=int, default=5, help="repetitions (default: 5)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(run=cmd_benchmark)

@@ -1,7 +1,7 @@
 """The proximity graph over planes, with features invariant to any rigid motion of the scene.
 
-Every plane is linked to its ``k`` nearest neighbours by centroid distance. A pair that either side
-picked becomes one unordered pair ``(i, j)`` with both directed edges: edge ``e`` is ``i → j`` and edge
+Every plane is linked to its ``k`` nearest neighbours by centroid distance, and to every plane whose
+segment comes within ``NEAR`` of its own. A pair that either side picked becomes one unordered pair ``(i, j)`` with both directed edges: edge ``e`` is ``i → j`` and edge
 ``e + P`` is ``j → i``, each with features measured in its source plane's frame (x along the source
 normal, y along its tangent). Training graphs are built by the same function and then labelled, so no
 positive pair exists that inference would not see.
@@ -24,6 +24,9 @@ LENGTH_SCALE = 5.0
 """Plane lengths are divided by this (m): a typical room side maps to about 1."""
 DISTANCE_SCALE = 10.0
 """Distances are divided by this (m): the k-NN neighbourhood of a plane spans a few metres."""
+NEAR = 0.5
+"""Pairs whose segments come this close (m) are linked too, whatever k: the faces of one wall always meet
+in the graph, even when one of them is a long corridor face whose centroid is far away."""
 NONE, SAME_ROOM, SAME_WALL = 0, 1, 2
 CLASS_NAMES = ("none", "same-room", "same-wall")
 EDGE_FEATURES = (
@@ -56,6 +59,30 @@ def knn_pairs(centroids: np.ndarray, k: int = DEFAULT_K) -> np.ndarray:
     keep = src != dst
     pairs = np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1)
     return np.unique(pairs, axis=0)
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
+def near_pairs(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, distance: float) -> np.ndarray:
+    """Unordered pairs ``(P, 2)``, ``i < j``, whose segments come within ``distance`` of each other."""
+    if len(centroids) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    half = 0.5 * lengths[:, None] * tangent(normals)
+    a, b = centroids - half, centroids + half
+    boxes = shapely.box(np.minimum(a[:, 0], b[:, 0]) - distance, np.minimum(a[:, 1], b[:, 1]) - distance,
+                        np.maximum(a[:, 0], b[:, 0]) + distance, np.maximum(a[:, 1], b[:, 1]) + distance)
+    i, j = shapely.STRtree(boxes).query(boxes)
+    keep = i < j
+    i, j = i[keep], j[keep]
+    gap = np.minimum.reduce([
+        _point_segment_distance(a[i], a[j], b[j]), _point_segment_distance(b[i], a[j], b[j]),
+        _point_segment_distance(a[j], a[i], b[i]), _point_segment_distance(b[j], a[i], b[i]),
+    ])
+    return np.stack([i[gap <= distance], j[gap <= distance]], axis=1).astype(np.int64)
 
 
 def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -140,7 +167,7 @@ def build_proximity_graph(scene: Scene, k: int = DEFAULT_K) -> PlaneGraph:
     """
     arrays = scene.arrays()
     centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"][:, :2], arrays["lengths"]
-    pairs = knn_pairs(centroids, k)
+    pairs = np.unique(np.concatenate([knn_pairs(centroids, k), near_pairs(centroids, normals, lengths, NEAR)]), axis=0)
     src = np.concatenate([pairs[:, 0], pairs[:, 1]])
     dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
     if len(src):

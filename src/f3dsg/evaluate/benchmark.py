@@ -44,3 +44,40 @@ def benchmark_floorplan(rooms: int = 200, repeat: int = 5, environment: str = "d
     )
     return {"environment": environment, "rooms": rooms_found, "planes": planes, "median_s": median,
             "generate_and_convert_s": total, "text": text}
+
+
+def scene_with_planes(planes: int, seed: int = 0):
+    """A corrupted ``dense-office`` scene with about ``planes`` planes (for timing against graph order)."""
+    from f3dsg.corruption import corrupt
+    from f3dsg.floorplan import derive_scene
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
+
+    config = dataclasses.replace(ENVIRONMENTS["dense-office"].config, rooms=max(1, round(planes / 4.2)))
+    return corrupt(derive_scene(generate_floorplan("dense-office", seed=seed, config=config)), "frontend", seed=seed)
+
+
+def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30) -> dict[str, Any]:
+    """Median ms of Sem-GAT's batched Monte-Carlo forward on one CPU thread, against a loop of passes."""
+    import torch
+
+    from f3dsg.graph import build_proximity_graph
+    from f3dsg.models.loading import load_sem_gat
+
+    torch.set_num_threads(1)
+    model = load_sem_gat()
+    rows = []
+    for size in tqdm(sizes, desc="Sem-GAT", unit="size"):
+        scene = scene_with_planes(size)
+        graph = build_proximity_graph(scene)
+        batched, looped = [], []
+        for r in range(repeat):
+            batched.append(_timed(lambda: model.monte_carlo_probabilities(graph, passes=passes, seed=r))[1])
+            looped.append(_timed(lambda: [model.monte_carlo_probabilities(graph, passes=1, seed=r + m) for m in range(passes)])[1])
+        b, lo = statistics.median(batched) * 1e3, statistics.median(looped) * 1e3
+        rows.append({"planes": len(scene.planes), "pairs": int(graph.pair_edges.shape[1]), "batched_ms": b,
+                     "loop_ms": lo, "speed_up": lo / b})
+    text = "\n".join(
+        f"Sem-GAT, M = {passes}, {r['planes']} planes ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms, "
+        f"loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)" for r in rows
+    )
+    return {"passes": passes, "rows": rows, "text": text}

@@ -124,7 +124,7 @@ class Floorplan:
             raise InvalidInputError("floor plan has no wall features")
         drawn = [w.thickness for w in walls if w.thickness is not None]
         depth = max(drawn) if drawn else DEFAULT_OPENING_DEPTH
-        openings = [_opening(p[1], p[2] or depth, p[0]) for p in parsed if isinstance(p, tuple)]
+        openings = [_opening(p, depth) for p in parsed if isinstance(p, _DrawnOpening)]
         rooms = [p for p in parsed if isinstance(p, Room)]
         return cls(tuple(walls), tuple(openings), tuple(rooms), height, meta)
 
@@ -221,9 +221,9 @@ def _parse_feature(feature: Any, index: int):
     if kind == "opening":
         depth = _positive(props["thickness"], f"{what} thickness") if "thickness" in props else None
         if gtype == "Polygon":
-            return index, _polygon(geometry, what), depth
+            return _DrawnOpening(index, _polygon(geometry, what), depth)
         if gtype == "LineString":
-            return index, _line(geometry, what), depth
+            return _DrawnOpening(index, _line(geometry, what), depth)
         raise InvalidInputError(f"{what}: an opening must be a Polygon or LineString, got {gtype!r}")
     if kind == "room":
         if gtype != "Polygon":
@@ -235,9 +235,19 @@ def _parse_feature(feature: Any, index: int):
     raise InvalidInputError(f"{what}: properties.kind must be 'wall', 'opening' or 'room', got {kind!r}")
 
 
-def _opening(geometry, depth: float, index: int) -> Opening:
+@dataclass(frozen=True)
+class _DrawnOpening:
+    """An opening feature as read, before its depth is known (it may come from the walls)."""
+
+    index: int
+    geometry: Polygon | LineString
+    depth: float | None
+
+
+def _opening(drawn: _DrawnOpening, default_depth: float) -> Opening:
+    geometry, index = drawn.geometry, drawn.index
     if isinstance(geometry, LineString):
-        return Opening.on_centreline(geometry, depth)
+        return Opening.on_centreline(geometry, drawn.depth or default_depth)
     rect = geometry.minimum_rotated_rectangle.exterior.coords
     width = max(math.dist(rect[i], rect[i + 1]) for i in range(2))
     if width <= 0:

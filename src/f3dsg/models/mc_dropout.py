@@ -1,8 +1,12 @@
 """Monte-Carlo dropout that runs M stochastic passes as one batched forward.
 
-The M passes are M copies of the input stacked along the first dimension (copy-major). Copy ``m``
-draws its masks from its own generator seeded with ``seed + m``, so one batched forward over M copies
-gives exactly the results of M separate single-copy forwards seeded ``seed, seed + 1, …``.
+The M passes are M copies of the input stacked along the first dimension (copy-major). Each pass
+samples one thinned network: a layer drops the same input units for every row (node, edge or pair)
+of that pass, which is the weight-space reading of dropout (Gal & Ghahramani) and costs one mask per
+layer instead of one per row. Every row still sees each unit dropped with probability p, as in
+training. Copy ``m`` draws its masks from its own generator seeded with ``seed + m``, so one batched
+forward over M copies gives exactly the results of M separate single-copy forwards seeded
+``seed, seed + 1, …``.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ class MonteCarlo:
 
 
 class MCDropout(nn.Module):
-    """Dropout on the input of a linear layer: ordinary in training, per-copy seeded under Monte Carlo."""
+    """Dropout on the input of a linear layer: ordinary in training, one seeded mask per pass under Monte Carlo."""
 
     def __init__(self, p: float, monte_carlo: MonteCarlo) -> None:
         super().__init__()
@@ -38,8 +42,7 @@ class MCDropout(nn.Module):
             return x
         if generators is None:
             return nn.functional.dropout(x, self.p, training=True)
-        rows = x.shape[0] // len(generators)
-        keep = torch.cat(
-            [torch.rand((rows, *x.shape[1:]), generator=g, dtype=x.dtype) >= self.p for g in generators]
-        )
-        return x * keep / (1.0 - self.p)
+        copies = len(generators)
+        keep = torch.stack([torch.rand(x.shape[1:], generator=g, dtype=x.dtype) >= self.p for g in generators])
+        thinned = x.view(copies, -1, *x.shape[1:]) * (keep.unsqueeze(1) / (1.0 - self.p))
+        return thinned.view_as(x)

@@ -2,8 +2,9 @@
 
 Encode-process-decode. Each hop updates nodes with an edge-aware GATv2 attention whose heads are
 max-pooled, ``v' = g_v([v, max_heads GAT(v, e)])``, and edges with ``e' = g_e([v_i, e_ij, v_j])``. The
-decoder reads a pair as ``g_d([v_i, e_ij, e_ji, v_j])`` from both ends and averages the two, so
-renumbering the planes cannot change a prediction. Every linear layer sees an ``MCDropout`` input, which stays on for Monte-Carlo passes.
+decoder reads a pair through symmetric functions of its two ends and two directions,
+``g_d([v_i + v_j, v_i ⊙ v_j, e_ij + e_ji, e_ij ⊙ e_ji])``, so renumbering the planes cannot change a
+prediction. Every linear layer sees an ``MCDropout`` input, which stays on for Monte-Carlo passes.
 """
 
 from __future__ import annotations
@@ -27,18 +28,18 @@ def _mlp(sizes: list[int], dropout: float, monte_carlo: MonteCarlo, last_activat
 class Hop(nn.Module):
     """One message-passing hop: nodes ``(N, hv)`` and edges ``(E, he)`` in, the same shapes out."""
 
-    def __init__(self, hv: int, he: int, heads: int, dropout: float, monte_carlo: MonteCarlo) -> None:
+    def __init__(self, hv: int, he: int, heads: int, head_channels: int, dropout: float, monte_carlo: MonteCarlo) -> None:
         super().__init__()
-        self.heads, self.hv = heads, hv
+        self.heads, self.head_channels = heads, head_channels
         self.drop_nodes = MCDropout(dropout, monte_carlo)
         self.drop_edges = MCDropout(dropout, monte_carlo)
-        self.attention = GATv2Conv(hv, hv, heads=heads, edge_dim=he, add_self_loops=False)
-        self.g_v = _mlp([2 * hv, hv, hv], dropout, monte_carlo)
+        self.attention = GATv2Conv(hv, head_channels, heads=heads, edge_dim=he, add_self_loops=False)
+        self.g_v = _mlp([hv + head_channels, hv, hv], dropout, monte_carlo)
         self.g_e = _mlp([2 * hv + he, he, he], dropout, monte_carlo)
 
     def forward(self, v: torch.Tensor, e: torch.Tensor, edge_index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         messages = self.attention(self.drop_nodes(v), edge_index, self.drop_edges(e))
-        pooled = messages.view(-1, self.heads, self.hv).max(dim=1).values
+        pooled = messages.view(-1, self.heads, self.head_channels).max(dim=1).values
         src, dst = edge_index
         new_v = self.g_v(torch.cat([v, pooled], dim=1))
         new_e = self.g_e(torch.cat([v[src], e, v[dst]], dim=1))
@@ -56,22 +57,23 @@ class SemGAT(nn.Module):
         self,
         node_in: int = 1,
         edge_in: int = 9,
-        hidden_nodes: int = 32,
-        hidden_edges: int = 48,
+        hidden_nodes: int = 24,
+        hidden_edges: int = 24,
         heads: int = 8,
+        head_channels: int = 8,
         hops: int = 2,
-        decoder: tuple[int, ...] = (64, 64),
+        decoder: tuple[int, ...] = (48, 32),
         dropout: float = 0.1,
     ) -> None:
         super().__init__()
         self.config = dict(
             node_in=node_in, edge_in=edge_in, hidden_nodes=hidden_nodes, hidden_edges=hidden_edges,
-            heads=heads, hops=hops, decoder=tuple(decoder), dropout=dropout,
+            heads=heads, head_channels=head_channels, hops=hops, decoder=tuple(decoder), dropout=dropout,
         )
         self.monte_carlo = MonteCarlo()
         self.encode_nodes = _mlp([node_in, hidden_nodes], dropout, self.monte_carlo)
         self.encode_edges = _mlp([edge_in, hidden_edges], dropout, self.monte_carlo)
-        self.hops = nn.ModuleList(Hop(hidden_nodes, hidden_edges, heads, dropout, self.monte_carlo) for _ in range(hops))
+        self.hops = nn.ModuleList(Hop(hidden_nodes, hidden_edges, heads, head_channels, dropout, self.monte_carlo) for _ in range(hops))
         sizes = [2 * hidden_nodes + 2 * hidden_edges, *decoder, 3]
         self.decode = _mlp(sizes, dropout, self.monte_carlo, last_activation=False)
 
@@ -79,12 +81,10 @@ class SemGAT(nn.Module):
         v, e = self.encode_nodes(x), self.encode_edges(edge_attr)
         for hop in self.hops:
             v, e = hop(v, e, edge_index)
-        src, dst = edge_index
         forward, backward = pair_edges
-        i, j = src[forward], dst[forward]
-        one_way = self.decode(torch.cat([v[i], e[forward], e[backward], v[j]], dim=1))
-        other_way = self.decode(torch.cat([v[j], e[backward], e[forward], v[i]], dim=1))
-        return 0.5 * (one_way + other_way)
+        i, j = edge_index[0, forward], edge_index[1, forward]
+        vi, vj, eij, eji = v[i], v[j], e[forward], e[backward]
+        return self.decode(torch.cat([vi + vj, vi * vj, eij + eji, eij * eji], dim=1))
 
     def monte_carlo_probabilities(self, graph, passes: int = 10, seed: int = 0) -> torch.Tensor:
         """Class probabilities ``(passes, P, 3)`` from ``passes`` dropout samples in one batched forward."""
