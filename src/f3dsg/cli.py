@@ -27,11 +27,13 @@ def _print_summary(scene, heading: str) -> None:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from f3dsg.concepts import detect
     from f3dsg.corruption import corrupt
+    from f3dsg.evaluate.detection import evaluate_graph, format_metrics
     from f3dsg.floorplan import derive_scene, write_floorplan
     from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
     from f3dsg.plotting import plot_scene
-    from f3dsg.scene import write_scene
+    from f3dsg.scene import write_graph, write_scene
 
     out = Path(args.out)
     plan = generate_floorplan(args.environment, seed=args.seed)
@@ -41,10 +43,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(f"environment '{args.environment}' (seed {plan.meta['seed']}): {spec.description}")
     _print_summary(clean, "floor plan")
     _print_summary(observed, f"as a front end sees it (corruption '{spec.corruption}')")
+    graph = detect(observed)
+    print(f"detected: {len(graph.rooms)} rooms, {len(graph.walls)} walls")
+    print(format_metrics(evaluate_graph(observed, graph)))
     write_floorplan(plan, out / "plan.geojson")
     write_scene(observed, out / "scene.json")
-    picture = plot_scene(observed, out / "demo.png", floorplan=plan, title=f"{args.environment}: ground truth on observed planes")
-    print(f"wrote {out / 'plan.geojson'}, {out / 'scene.json'} and {picture}")
+    write_graph(graph, out / "graph.json")
+    plot_scene(observed, out / "ground_truth.png", floorplan=plan, title=f"{args.environment}: ground truth on observed planes")
+    plot_scene(observed, out / "demo.png", graph=graph, floorplan=plan, title=f"{args.environment}: detected rooms and walls")
+    print(f"wrote plan.geojson, scene.json, graph.json, ground_truth.png and demo.png in {out}")
     return 0
 
 
@@ -84,13 +91,43 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
-    from f3dsg.evaluate.benchmark import benchmark_floorplan, benchmark_sem_gat
+    from f3dsg.evaluate.benchmark import benchmark_detect, benchmark_floorplan, benchmark_sem_gat
 
     if args.target == "floorplan":
         result = benchmark_floorplan(rooms=args.rooms, repeat=args.repeat)
-    else:
+    elif args.target == "sem-gat":
         result = benchmark_sem_gat(repeat=args.repeat)
+    else:
+        result = benchmark_detect(repeat=args.repeat, out_png=args.png)
     print(json.dumps(result, indent=1) if args.json else result["text"])
+    return 0
+
+
+def cmd_detect(args: argparse.Namespace) -> int:
+    from f3dsg.concepts import DetectionSettings, detect
+    from f3dsg.models.loading import load_sem_gat
+    from f3dsg.scene import read_scene, write_graph
+
+    scene = read_scene(args.scene)
+    graph = detect(scene, load_sem_gat(args.weights), DetectionSettings(seed=args.seed))
+    write_graph(graph, args.output)
+    print(f"wrote {args.output}: {len(graph.rooms)} rooms, {len(graph.walls)} walls over {len(scene.planes)} planes")
+    if args.png:
+        from f3dsg.plotting import plot_scene
+
+        print(f"wrote {plot_scene(scene, args.png, graph=graph)}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from f3dsg.evaluate.detection import evaluate_graph, format_metrics
+    from f3dsg.scene import read_graph, read_scene
+
+    metrics = evaluate_graph(read_scene(args.scene), read_graph(args.graph))
+    if args.json:
+        print(json.dumps({k: v.as_dict() for k, v in metrics.items()}, indent=1))
+    else:
+        print(format_metrics(metrics))
     return 0
 
 
@@ -153,6 +190,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--floorplan", default=None, help="draw this floor plan's walls and doors underneath")
     p.set_defaults(run=cmd_plot)
 
+    p = sub.add_parser("detect", help="planes in, rooms and walls out (concept graph JSON)")
+    p.add_argument("scene", help="scene .json")
+    p.add_argument("-o", "--output", required=True, help="output concept graph .json")
+    p.add_argument("--png", default=None, help="also draw the detected graph here")
+    p.add_argument("--weights", default=None, help="Sem-GAT weights (default: the shipped ones)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo dropout passes")
+    p.set_defaults(run=cmd_detect)
+
+    p = sub.add_parser("evaluate", help="plane-level precision / recall / IoU of a concept graph against the scene's ground truth")
+    p.add_argument("scene", help="scene .json with ground truth")
+    p.add_argument("graph", help="concept graph .json")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(run=cmd_evaluate)
+
     p = sub.add_parser("train", help="train a model and write its weights and training report")
     p.add_argument("model", choices=["sem-gat"], help="which model")
     p.add_argument("--seed", type=int, default=0, help="training seed (default: 0, the shipped weights)")
@@ -162,7 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_train)
 
     p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, or Sem-GAT")
-    p.add_argument("target", choices=["floorplan", "sem-gat"], help="what to time")
+    p.add_argument("target", choices=["floorplan", "sem-gat", "detect"], help="what to time")
+    p.add_argument("--png", default="benchmark_detect.png", help="detect: plot of time per stage (default: benchmark_detect.png)")
     p.add_argument("--rooms", type=int, default=200, help="floorplan: rooms in the plan (default: 200)")
     p.add_argument("--repeat", type=int, default=5, help="repetitions (default: 5)")
     p.add_argument("--json", action="store_true", help="print JSON")

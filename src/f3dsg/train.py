@@ -30,8 +30,8 @@ class SemGATTraining:
     """R2V training plans to use (None: the whole training split)."""
     r2v_val: int | None = None
     k: int = DEFAULT_K
-    epochs: int = 40
-    patience: int = 8
+    epochs: int = 30
+    patience: int = 6
     batch_size: int = 1
     learning_rate: float = 3e-3
     weight_decay: float = 1e-5

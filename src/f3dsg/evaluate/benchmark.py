@@ -81,3 +81,61 @@ def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30) -> 
         f"loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)" for r in rows
     )
     return {"passes": passes, "rows": rows, "text": text}
+
+
+def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_png: str | None = None) -> dict[str, Any]:
+    """Median ms per stage of the online detector (one thread) against the number of planes."""
+    import torch
+
+    from f3dsg.concepts import DetectionSettings
+    from f3dsg.concepts.detector import concepts_from_probabilities
+    from f3dsg.concepts.tracker import CommunityTracker
+    from f3dsg.graph import build_proximity_graph
+    from f3dsg.models.loading import load_sem_gat
+
+    torch.set_num_threads(1)
+    model = load_sem_gat()
+    settings = DetectionSettings()
+    rows = []
+    for size in tqdm(sizes, desc="detect", unit="size"):
+        scene = scene_with_planes(size)
+        stages: dict[str, list[float]] = {"graph": [], "sem-gat": [], "rooms + walls": [], "tracking": []}
+        for r in range(repeat):
+            graph, t_graph = _timed(lambda: build_proximity_graph(scene, k=settings.k))
+            probabilities, t_model = _timed(lambda: model.monte_carlo_probabilities(graph, passes=settings.passes, seed=r))
+            found, t_concepts = _timed(lambda: concepts_from_probabilities(scene, graph.pair_index, probabilities, settings))
+            rooms, walls = CommunityTracker(), CommunityTracker()
+            _, t_track = _timed(lambda: (rooms.update(found.rooms), walls.update(found.walls)))
+            for name, t in zip(stages, (t_graph, t_model, t_concepts, t_track)):
+                stages[name].append(t * 1e3)
+        median = {k: statistics.median(v) for k, v in stages.items()}
+        totals = [sum(v[i] for v in stages.values()) for i in range(repeat)]
+        rows.append({"planes": len(scene.planes), **median, "total": statistics.median(totals)})
+    if out_png:
+        _plot_stage_times(rows, list(stages), out_png)
+    text = "\n".join(
+        f"detect, {r['planes']:4d} planes, 1 thread: total {r['total']:.1f} ms (" +
+        ", ".join(f"{k} {r[k]:.1f}" for k in stages) + ")" for r in rows
+    )
+    return {"rows": rows, "text": text}
+
+
+def _plot_stage_times(rows, stages, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    planes = [r["planes"] for r in rows]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for name in [*stages, "total"]:
+        ax.plot(planes, [r[name] for r in rows], marker="o", label=name, linewidth=2.5 if name == "total" else 1.2)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("planes (graph order)")
+    ax.set_ylabel("median time (ms), one CPU thread")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -57,12 +57,12 @@ class SemGAT(nn.Module):
         self,
         node_in: int = 1,
         edge_in: int = 9,
-        hidden_nodes: int = 24,
-        hidden_edges: int = 24,
+        hidden_nodes: int = 32,
+        hidden_edges: int = 48,
         heads: int = 8,
-        head_channels: int = 8,
+        head_channels: int = 16,
         hops: int = 2,
-        decoder: tuple[int, ...] = (48, 32),
+        decoder: tuple[int, ...] = (64, 64),
         dropout: float = 0.1,
     ) -> None:
         super().__init__()

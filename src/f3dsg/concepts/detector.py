@@ -1,0 +1,146 @@
+"""Rooms and walls from planes: proximity graph → Sem-GAT (MC) → communities and walls → tracking.
+
+``detect(scene)`` is the one-shot batch form (no temporal stabilization); ``ConceptDetector.update``
+is the online form: call it each time the plane layer changes and it returns what was added, updated
+and removed, with ids that stay stable.
+
+Until learned centroids exist (Met-GNN), concepts carry the classic geometric centroid — the mean of
+the plane centroids for a room, the middle of the overlap for a wall — with the classic fixed
+covariance ``CLASSIC_COVARIANCE``·I.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from f3dsg.concepts.pairs import confident_classes
+from f3dsg.concepts.rooms import room_communities
+from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
+from f3dsg.concepts.walls import validated_walls
+from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph
+from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
+
+CLASSIC_COVARIANCE = 1e-3
+"""Variance (m²) per axis of the classic centroid (the fixed covariance of S-Graphs-style factors)."""
+
+
+@dataclass(frozen=True)
+class DetectionSettings:
+    k: int = DEFAULT_K
+    passes: int = 10
+    """Monte-Carlo dropout passes of Sem-GAT (one batched forward)."""
+    tau_e: float = 0.5
+    """Least edge confidence for a same-room or same-wall pair to count."""
+    resolution: float = 1.0
+    """Resolution of greedy modularity (above 1: smaller rooms)."""
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What one detection step found: rooms and walls as ``(plane ids, confidence, centroid)``."""
+
+    rooms: list[tuple[frozenset[int], float, np.ndarray]]
+    walls: list[tuple[frozenset[int], float, np.ndarray]]
+
+
+def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings()) -> Observation:
+    """One pass of the pipeline over a plane set, before tracking."""
+    if len(scene.planes) < 2:
+        return Observation([], [])
+    graph = build_proximity_graph(scene, k=settings.k)
+    probabilities = model.monte_carlo_probabilities(graph, passes=settings.passes, seed=settings.seed)
+    return concepts_from_probabilities(scene, graph.pair_index, probabilities, settings)
+
+
+def concepts_from_probabilities(scene: Scene, pair_index, probabilities, settings: DetectionSettings) -> Observation:
+    """Rooms and walls from Sem-GAT's MC probabilities ``(M, P, 3)`` over the graph's pairs."""
+    classes = confident_classes(probabilities, pair_index, settings.tau_e)
+    arrays = scene.arrays()
+    ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
+    normals, lengths = arrays["normals"][:, :2], arrays["lengths"]
+    rooms = []
+    for members, q in room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution):
+        index = sorted(members)
+        rooms.append((frozenset(int(ids[i]) for i in index), q, centroids[index].mean(axis=0)))
+    walls = [
+        (frozenset(int(ids[i]) for i in members), q, centroid)
+        for members, q, centroid in validated_walls(*classes.of_class(SAME_WALL), centroids, normals, lengths)
+    ]
+    return Observation(rooms, walls)
+
+
+def _concept(concept_id: int, planes, confidence: float, centroid) -> Concept:
+    cov = ((CLASSIC_COVARIANCE, 0.0), (0.0, CLASSIC_COVARIANCE))
+    return Concept(concept_id, tuple(sorted(planes)), (float(centroid[0]), float(centroid[1])), cov,
+                   float(min(max(confidence, 0.0), 1.0)))
+
+
+def detect(scene: Scene, model=None, settings: DetectionSettings = DetectionSettings()) -> ConceptGraph:
+    """Rooms and walls of one plane set (batch, no temporal stabilization)."""
+    if model is None:
+        from f3dsg.models.loading import load_sem_gat
+
+        model = load_sem_gat()
+    found = observe(model, scene, settings)
+    return ConceptGraph(
+        tuple(_concept(k, *room) for k, room in enumerate(found.rooms)),
+        tuple(_concept(k, *wall) for k, wall in enumerate(found.walls)),
+    )
+
+
+@dataclass(frozen=True)
+class ConceptDiff:
+    """Changes of the concept graph in one update, by concept id."""
+
+    added: ConceptGraph
+    updated: ConceptGraph
+    removed: ConceptGraph
+
+
+@dataclass
+class ConceptDetector:
+    """Online detection with temporal stabilization; ``graph`` is the current concept graph."""
+
+    model: object = None
+    settings: DetectionSettings = field(default_factory=DetectionSettings)
+    tracking: TrackerSettings = field(default_factory=TrackerSettings)
+
+    def __post_init__(self) -> None:
+        if self.model is None:
+            from f3dsg.models.loading import load_sem_gat
+
+            self.model = load_sem_gat()
+        self.room_tracks = CommunityTracker(self.tracking)
+        self.wall_tracks = CommunityTracker(self.tracking)
+        self.graph = ConceptGraph()
+        self.steps = 0
+
+    def update(self, planes: Scene | list[Plane]) -> ConceptDiff:
+        """Detect on the current plane set, track, and return what changed since the last update."""
+        scene = planes if isinstance(planes, Scene) else Scene(tuple(planes))
+        found = observe(self.model, scene, replace(self.settings, seed=self.settings.seed + self.steps))
+        self.steps += 1
+        self.room_tracks.update(found.rooms)
+        self.wall_tracks.update(found.walls)
+        before = self.graph
+        self.graph = ConceptGraph(
+            tuple(_concept(t.id, t.members, t.confidence, t.payload) for t in self.room_tracks.nodes()),
+            tuple(_concept(t.id, t.members, t.confidence, t.payload) for t in self.wall_tracks.nodes()),
+        )
+        rooms = _changes(before.rooms, self.graph.rooms)
+        walls = _changes(before.walls, self.graph.walls)
+        return ConceptDiff(*(ConceptGraph(r, w) for r, w in zip(rooms, walls)))
+
+
+def _changes(before: tuple[Concept, ...], after: tuple[Concept, ...]):
+    """``(added, updated, removed)`` concepts between two versions, matched by id."""
+    old = {c.id: c for c in before}
+    new = {c.id: c for c in after}
+    return (
+        tuple(c for i, c in new.items() if i not in old),
+        tuple(c for i, c in new.items() if i in old and c != old[i]),
+        tuple(c for i, c in old.items() if i not in new),
+    )

@@ -1,0 +1,39 @@
+"""From Monte-Carlo class probabilities to confident undirected pair classes.
+
+Sem-GAT already scores each unordered pair once from both directions, so the two directions are one
+edge by construction. Edge confidence ``q_e`` is the MC-averaged probability of the winning class:
+it is what the calibration report measures (ECE), it lies in [0, 1] with a meaning (how often that
+class is right), and unlike the vote share over passes it does not jump in steps of 1/M. A pair whose
+confidence is below ``tau_e`` becomes ``none``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from f3dsg.graph import NONE
+
+
+@dataclass(frozen=True)
+class PairClasses:
+    """Per unordered pair: node indices ``pairs (P, 2)``, class ``(P,)`` and confidence ``(P,)``."""
+
+    pairs: np.ndarray
+    classes: np.ndarray
+    confidence: np.ndarray
+
+    def of_class(self, cls: int) -> tuple[np.ndarray, np.ndarray]:
+        keep = self.classes == cls
+        return self.pairs[keep], self.confidence[keep]
+
+
+def confident_classes(probabilities: torch.Tensor, pair_index: torch.Tensor, tau_e: float) -> PairClasses:
+    """Classes from MC probabilities ``(M, P, 3)``: argmax of the mean, ``none`` below ``tau_e``."""
+    mean = probabilities.mean(dim=0).numpy()
+    classes = mean.argmax(axis=1) if len(mean) else np.zeros(0, dtype=np.int64)
+    confidence = mean[np.arange(len(mean)), classes] if len(mean) else np.zeros(0)
+    classes = np.where(confidence >= tau_e, classes, NONE)
+    return PairClasses(pair_index.numpy().T.reshape(-1, 2), classes, confidence)

@@ -1,0 +1,86 @@
+"""Temporal stabilization: communities matched to tracks over time, with hit/miss rules and EMA confidence.
+
+At each step the current communities are matched one-to-one to the live tracks (Hungarian assignment
+on IoU, a match needs IoU ≥ ``tau_j``); a track that missed a few steps can still be matched. A new
+track is tentative until it has ``confirm_hits`` hits, and is retired after more than ``max_misses``
+misses in a row. Its confidence follows ``q_t = β·q_{t−1} + (1 − β)·q'_t`` (``q'_t = 0`` on a miss),
+and it is a node while it is confirmed and ``q_t > tau_sn``. Track ids never change or get reused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    tau_j: float = 0.5
+    """Least IoU between a community and a track to match."""
+    confirm_hits: int = 2
+    """Hits before a tentative track can become a node (a community seen once never does)."""
+    max_misses: int = 2
+    """Misses in a row after which a track is retired."""
+    beta: float = 0.5
+    """Weight of the past in the confidence EMA."""
+    tau_sn: float = 0.3
+    """Least EMA confidence for a confirmed track to be a node."""
+
+
+@dataclass
+class Track:
+    id: int
+    members: frozenset[int]
+    confidence: float
+    hits: int = 1
+    misses: int = 0
+    payload: object = None
+    """Whatever the caller attaches to the latest observation (e.g. a wall's centroid)."""
+
+    def is_node(self, settings: TrackerSettings) -> bool:
+        return self.hits >= settings.confirm_hits and self.confidence > settings.tau_sn
+
+
+def iou(a: frozenset, b: frozenset) -> float:
+    union = len(a | b)
+    return len(a & b) / union if union else 0.0
+
+
+@dataclass
+class CommunityTracker:
+    settings: TrackerSettings = field(default_factory=TrackerSettings)
+    tracks: list[Track] = field(default_factory=list)
+    next_id: int = 0
+
+    def update(self, communities: list[tuple[frozenset[int], float, object]]) -> None:
+        """Match this step's ``(members, confidence, payload)`` communities to the tracks and update them."""
+        s = self.settings
+        matched_tracks, matched_communities = set(), set()
+        if self.tracks and communities:
+            similarity = np.array([[iou(c[0], t.members) for t in self.tracks] for c in communities])
+            rows, cols = linear_sum_assignment(similarity, maximize=True)
+            for r, c in zip(rows, cols):
+                if similarity[r, c] >= s.tau_j:
+                    track = self.tracks[c]
+                    members, q, payload = communities[r]
+                    track.members, track.payload = members, payload
+                    track.confidence = s.beta * track.confidence + (1 - s.beta) * q
+                    track.hits += 1
+                    track.misses = 0
+                    matched_tracks.add(c)
+                    matched_communities.add(r)
+        for k, track in enumerate(self.tracks):
+            if k not in matched_tracks:
+                track.misses += 1
+                track.confidence *= s.beta
+        self.tracks = [t for t in self.tracks if t.misses <= s.max_misses]
+        for r, (members, q, payload) in enumerate(communities):
+            if r not in matched_communities:
+                self.tracks.append(Track(self.next_id, members, q, payload=payload))
+                self.next_id += 1
+
+    def nodes(self) -> list[Track]:
+        """The tracks that are nodes now."""
+        return [t for t in self.tracks if t.is_node(self.settings)]

@@ -1,0 +1,121 @@
+"""Detection metrics of DESIGN.md §6: plane-level precision / recall / IoU, and community variance.
+
+Each predicted entity (a set of plane ids) is paired one-to-one with the ground-truth entity sharing
+the most planes (Hungarian assignment on the shared counts; a pair sharing nothing is no match).
+TP = shared planes, FP = predicted-only planes, FN = ground-truth-only planes, summed over the scene;
+an unmatched ground-truth entity counts all its planes as FN, an unmatched prediction all as FP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+
+@dataclass
+class Counts:
+    tp: int = 0
+    fp: int = 0
+    fn: int = 0
+
+    def add(self, tp: int, fp: int, fn: int) -> None:
+        self.tp += tp
+        self.fp += fp
+        self.fn += fn
+
+    @property
+    def precision(self) -> float:
+        return self.tp / (self.tp + self.fp) if self.tp + self.fp else 0.0
+
+    @property
+    def recall(self) -> float:
+        return self.tp / (self.tp + self.fn) if self.tp + self.fn else 0.0
+
+    @property
+    def iou(self) -> float:
+        total = self.tp + self.fp + self.fn
+        return self.tp / total if total else 1.0
+
+    def as_dict(self) -> dict[str, float]:
+        return {"tp": self.tp, "fp": self.fp, "fn": self.fn, "precision": self.precision,
+                "recall": self.recall, "iou": self.iou}
+
+
+@dataclass
+class EntityMetrics:
+    """Totals, and the same counts broken down by the ground-truth entity's number of planes."""
+
+    total: Counts = field(default_factory=Counts)
+    by_size: dict[int, Counts] = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {**self.total.as_dict(), "by_planes": {str(k): v.as_dict() for k, v in sorted(self.by_size.items())}}
+
+
+def match_entities(predicted: Sequence[frozenset], truth: Sequence[frozenset]) -> list[tuple[int, int]]:
+    """One-to-one ``(predicted index, truth index)`` pairs maximising the shared planes (none sharing zero)."""
+    if not predicted or not truth:
+        return []
+    shared = np.array([[len(p & t) for t in truth] for p in predicted])
+    rows, cols = linear_sum_assignment(shared, maximize=True)
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if shared[r, c] > 0]
+
+
+def entity_metrics(predicted: Iterable[Iterable[int]], truth: Iterable[Iterable[int]], into: EntityMetrics | None = None) -> EntityMetrics:
+    """Plane-level counts of predicted against ground-truth entities (added to ``into`` when given)."""
+    predicted = [frozenset(p) for p in predicted]
+    truth = [frozenset(t) for t in truth]
+    out = into if into is not None else EntityMetrics()
+    matched_p, matched_t = set(), set()
+    for i, j in match_entities(predicted, truth):
+        tp = len(predicted[i] & truth[j])
+        fp, fn = len(predicted[i]) - tp, len(truth[j]) - tp
+        out.total.add(tp, fp, fn)
+        out.by_size.setdefault(len(truth[j]), Counts()).add(tp, fp, fn)
+        matched_p.add(i)
+        matched_t.add(j)
+    for j, t in enumerate(truth):
+        if j not in matched_t:
+            out.total.add(0, 0, len(t))
+            out.by_size.setdefault(len(t), Counts()).add(0, 0, len(t))
+    for i, p in enumerate(predicted):
+        if i not in matched_p:
+            out.total.add(0, len(p), 0)
+    return out
+
+
+def community_variance(snapshots: Sequence[Mapping[int, Iterable[int]]]) -> float:
+    """Mean plane memberships added plus removed per time step, over all tracks (``{track id: planes}``)."""
+    if len(snapshots) < 2:
+        return 0.0
+    changes = []
+    for before, after in zip(snapshots[:-1], snapshots[1:]):
+        ids = set(before) | set(after)
+        changes.append(sum(len(set(before.get(k, ())) ^ set(after.get(k, ()))) for k in ids))
+    return float(np.mean(changes))
+
+
+def evaluate_graph(scene, graph, rooms: EntityMetrics | None = None, walls: EntityMetrics | None = None) -> dict:
+    """Room and wall metrics of a concept graph against the scene's ground truth (accumulating when given)."""
+    from f3dsg.errors import InvalidInputError
+
+    if scene.ground_truth is None:
+        raise InvalidInputError("the scene has no ground truth to evaluate against")
+    graph.check_planes(scene)
+    rooms = entity_metrics([r.planes for r in graph.rooms], [r.planes for r in scene.ground_truth.rooms], rooms)
+    walls = entity_metrics([w.planes for w in graph.walls], [w.planes for w in scene.ground_truth.walls], walls)
+    return {"rooms": rooms, "walls": walls}
+
+
+def format_metrics(metrics: dict) -> str:
+    """A small text table of room and wall metrics, with rooms broken down by their number of planes."""
+    lines = [f"{'':8s} {'precision':>9s} {'recall':>7s} {'IoU':>7s}"]
+    for name in ("rooms", "walls"):
+        c = metrics[name].total
+        lines.append(f"{name:8s} {c.precision:9.3f} {c.recall:7.3f} {c.iou:7.3f}")
+    for size, c in sorted(metrics["rooms"].by_size.items()):
+        lines.append(f"  rooms of {size:2d} planes: precision {c.precision:.3f} recall {c.recall:.3f} IoU {c.iou:.3f}")
+    return "\n".join(lines)

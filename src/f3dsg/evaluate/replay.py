@@ -1,0 +1,105 @@
+"""Online replay: a scene revealed in an exploration-like order, fed to the online detector step by step.
+
+The robot's order is modelled as a seeded walk through the ground-truth rooms (breadth-first over rooms
+that share a wall, neighbours in random order); each room's planes are revealed in random order, a few
+planes per step. Measured: community variance with and without temporal stabilization (the latter is
+the same tracker with no confirmation, no memory and no smoothing), and for each room how many steps
+pass between the step where two of its planes are known and the first step where a node covers it
+(IoU ≥ 0.5 with its known planes).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from f3dsg.concepts import ConceptDetector, DetectionSettings, TrackerSettings
+from f3dsg.concepts.tracker import iou
+from f3dsg.evaluate.detection import community_variance
+from f3dsg.scene import Scene
+
+UNSTABILIZED = TrackerSettings(tau_j=0.5, confirm_hits=1, max_misses=0, beta=0.0, tau_sn=0.0)
+APPEAR_IOU = 0.5
+
+
+def exploration_order(scene: Scene, seed: int = 0, per_step: tuple[int, int] = (2, 5)) -> list[list[int]]:
+    """Plane ids revealed at each step (every plane once), rooms in a breadth-first walk."""
+    rng = np.random.default_rng(seed)
+    gt = scene.ground_truth
+    room_of = {p: r.id for r in gt.rooms for p in r.planes}
+    adjacency = nx.Graph()
+    adjacency.add_nodes_from(r.id for r in gt.rooms)
+    for w in gt.walls:
+        a, b = (room_of.get(p) for p in w.planes)
+        if a is not None and b is not None and a != b:
+            adjacency.add_edge(a, b)
+    planes_of = {r.id: list(r.planes) for r in gt.rooms}
+    order, seen = [], set()
+    rooms = [r.id for r in gt.rooms]
+    for start in rng.permutation(rooms):
+        if start in seen:
+            continue
+        queue = deque([start])
+        seen.add(start)
+        while queue:
+            room = queue.popleft()
+            order += [int(p) for p in rng.permutation(planes_of[room])]
+            for nb in rng.permutation(list(adjacency.neighbors(room))):
+                if nb not in seen:
+                    seen.add(nb)
+                    queue.append(nb)
+    in_rooms = set(order)
+    order += [p.id for p in scene.planes if p.id not in in_rooms]  # planes of no room come last
+    steps, k = [], 0
+    while k < len(order):
+        n = int(rng.integers(per_step[0], per_step[1] + 1))
+        steps.append(order[k : k + n])
+        k += n
+    return steps
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    steps: int
+    variance_stabilized: float
+    variance_unstabilized: float
+    steps_to_appear: list[int]
+    rooms_never_appeared: int
+    final_graph: object
+
+
+def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = DetectionSettings(),
+           tracking: TrackerSettings = TrackerSettings()) -> ReplayResult:
+    """Feed the scene to a stabilized and an unstabilized detector in exploration order."""
+    stabilized = ConceptDetector(model, settings, tracking)
+    raw = ConceptDetector(model, settings, UNSTABILIZED)
+    planes = {p.id: p for p in scene.planes}
+    known: list[int] = []
+    snapshots_s, snapshots_r = [], []
+    known_twice: dict[int, int] = {}
+    appeared: dict[int, int] = {}
+    for step, revealed in enumerate(exploration_order(scene, seed)):
+        known += revealed
+        stabilized.update([planes[i] for i in known])
+        raw.update([planes[i] for i in known])
+        snapshots_s.append({r.id: set(r.planes) for r in stabilized.graph.rooms})
+        snapshots_r.append({r.id: set(r.planes) for r in raw.graph.rooms})
+        known_set = set(known)
+        for room in scene.ground_truth.rooms:
+            seen = frozenset(room.planes) & known_set
+            if len(seen) >= 2:
+                known_twice.setdefault(room.id, step)
+                if room.id not in appeared and any(iou(seen, frozenset(r.planes)) >= APPEAR_IOU for r in stabilized.graph.rooms):
+                    appeared[room.id] = step
+    delays = [appeared[r] - known_twice[r] for r in known_twice if r in appeared]
+    return ReplayResult(
+        steps=len(snapshots_s),
+        variance_stabilized=community_variance(snapshots_s),
+        variance_unstabilized=community_variance(snapshots_r),
+        steps_to_appear=delays,
+        rooms_never_appeared=len(known_twice) - len(delays),
+        final_graph=stabilized.graph,
+    )

@@ -1,0 +1,103 @@
+"""Concept pieces on hand-made cases: pair classes, rooms, walls, and the tracker."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from f3dsg.concepts.pairs import confident_classes
+from f3dsg.concepts.rooms import room_communities
+from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
+from f3dsg.concepts.walls import wall_geometry
+from f3dsg.graph import NONE, SAME_ROOM, SAME_WALL
+
+
+def test_confidence_is_the_mc_mean_of_the_winning_class_and_tau_e_rejects():
+    # 2 passes, 3 pairs
+    probabilities = torch.tensor([
+        [[0.1, 0.8, 0.1], [0.2, 0.3, 0.5], [0.6, 0.2, 0.2]],
+        [[0.1, 0.6, 0.3], [0.2, 0.5, 0.3], [0.4, 0.3, 0.3]],
+    ])
+    pair_index = torch.tensor([[0, 1, 2], [1, 2, 3]])
+    out = confident_classes(probabilities, pair_index, tau_e=0.5)
+    assert out.pairs.tolist() == [[0, 1], [1, 2], [2, 3]]
+    assert out.confidence == pytest.approx([0.7, 0.4, 0.5])
+    assert out.classes.tolist() == [SAME_ROOM, NONE, NONE]  # 0.4 < tau_e; the third is none anyway
+
+
+def test_rooms_are_communities_of_two_or_more():
+    # two squares of same-room pairs joined by one weak pair
+    square = [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)]
+    pairs = np.array(square + [(a + 4, b + 4) for a, b in square] + [(3, 4)])
+    confidence = np.array([0.9] * 12 + [0.55])
+    rooms = room_communities(pairs, confidence)
+    assert [sorted(r) for r, _ in rooms] == [[0, 1, 2, 3], [4, 5, 6, 7]]
+    assert rooms[0][1] == pytest.approx(0.9)
+    assert room_communities(np.zeros((0, 2), dtype=int), np.zeros(0)) == []
+
+
+def _planes(*rows):
+    c = np.array([r[0] for r in rows], dtype=float)
+    n = np.array([r[1] for r in rows], dtype=float)
+    length = np.array([r[2] for r in rows], dtype=float)
+    return c, n, length
+
+
+@pytest.mark.parametrize(
+    "b, ok",
+    [
+        (((0.0, -0.2), (0, -1), 3.0), True),   # the other face of a 0.2 m wall
+        (((0.0, -0.2), (0, 1), 3.0), False),   # parallel, not antiparallel
+        (((0.0, 2.0), (0, -1), 3.0), False),   # facing each other across a 2 m room
+        (((0.0, -0.01), (0, -1), 3.0), False),  # 1 cm apart: one surface seen twice
+        (((0.0, -1.5), (0, -1), 3.0), False),  # too thick for a wall
+        (((2.9, -0.2), (0, -1), 3.0), False),  # overlap 0.1 m < 0.3 m
+    ],
+)
+def test_wall_geometry(b, ok):
+    c, n, length = _planes(((0.0, 0.0), (0, 1), 3.0), b)
+    fo = wall_geometry(c, n, length, 0, 1)
+    assert (fo is not None) == ok
+    if ok:
+        assert fo.centroid == pytest.approx([0.0, -0.1])
+
+
+def _step(tracker, *communities):
+    tracker.update([(frozenset(c), 0.9, None) for c in communities])
+    return {t.id: set(t.members) for t in tracker.nodes()}
+
+
+def test_a_room_growing_one_plane_at_a_time_keeps_its_id():
+    tracker = CommunityTracker()
+    seen = [_step(tracker, set(range(n))) for n in range(2, 8)]
+    assert seen[0] == {}  # tentative after one sighting
+    assert all(list(s) == [0] for s in seen[1:])
+    assert seen[-1][0] == set(range(7))
+
+
+def test_a_room_missing_for_one_step_keeps_its_id():
+    tracker = CommunityTracker()
+    _step(tracker, {1, 2, 3})
+    _step(tracker, {1, 2, 3})
+    during = _step(tracker)
+    after = _step(tracker, {1, 2, 3, 4})
+    assert list(during) == [0] and list(after) == [0]
+
+
+def test_a_community_seen_once_never_becomes_a_node():
+    tracker = CommunityTracker()
+    steps = [_step(tracker, {1, 2, 3}, {7, 8})] + [_step(tracker, {1, 2, 3}) for _ in range(5)]
+    assert all(set(s) <= {0} for s in steps)
+    assert all(t.members != frozenset({7, 8}) for t in tracker.tracks)  # retired
+
+
+def test_matching_is_one_to_one_and_low_confidence_is_not_a_node():
+    tracker = CommunityTracker(TrackerSettings(tau_sn=0.5))
+    tracker.update([(frozenset({1, 2, 3, 4}), 0.9, None)])
+    # the room splits: only one half may continue the track, the other starts a new one
+    tracker.update([(frozenset({1, 2, 3}), 0.9, None), (frozenset({4, 5}), 0.9, None)])
+    assert sorted(t.id for t in tracker.tracks) == [0, 1]
+    assert tracker.tracks[0].members == frozenset({1, 2, 3})
+    tracker.update([(frozenset({1, 2, 3}), 0.1, None)])  # q = 0.5·0.9 + 0.5·0.1 = 0.5, not above 0.5
+    assert [t.id for t in tracker.nodes()] == []
