@@ -9,7 +9,7 @@ import pytest
 from conftest import run_cli
 from f3dsg.floorplan import write_floorplan
 
-COMMANDS = ["demo", "generate", "import-floorplan", "plot", "benchmark"]
+COMMANDS = ["demo", "generate", "import-floorplan", "plot", "detect", "evaluate", "train", "benchmark"]
 
 
 @pytest.mark.parametrize("command", COMMANDS)
@@ -100,6 +100,8 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
     assert result.returncode == 2 and "no-such-environment" in result.stderr
     result = run_cli("import-floorplan", str(tmp_path / "x.geojson"), "-o", "s.json", "--corruption", "wild")
     assert result.returncode == 2 and "invalid choice" in result.stderr
+    result = run_cli("benchmark", "floorplan", "--repeat", "0")
+    assert result.returncode == 2 and "must be at least 1" in result.stderr
 
 
 @pytest.mark.parametrize("environment", ["rect", "l-shaped", "eight-plane", "triangular", "large-nonrect",

@@ -61,6 +61,17 @@ def test_wall_geometry(b, ok):
     assert (fo is not None) == ok
     if ok:
         assert fo.centroid == pytest.approx([0.0, -0.1])
+        swapped = wall_geometry(c[::-1].copy(), n[::-1].copy(), length[::-1].copy(), 0, 1)
+        assert swapped.centroid == pytest.approx(fo.centroid)  # the order of the two faces does not matter
+
+
+def test_detection_settings_are_checked():
+    from f3dsg.concepts import DetectionSettings
+    from f3dsg.errors import InvalidInputError
+
+    for bad in (dict(passes=0), dict(tau_e=1.5), dict(resolution=0.0), dict(k=0)):
+        with pytest.raises(InvalidInputError):
+            DetectionSettings(**bad)
 
 
 def _step(tracker, *communities):

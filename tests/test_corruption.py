@@ -80,5 +80,7 @@ def test_profiles_validate():
     assert set(PROFILES) >= {"none", "frontend", "heavy"}
     with pytest.raises(InvalidInputError, match="dropout"):
         CorruptionProfile(dropout=1.5)
+    with pytest.raises(InvalidInputError, match="split_gap"):
+        CorruptionProfile(split_gap=(0.5, 0.1))
     with pytest.raises(InvalidInputError, match="unknown corruption profile 'wild'"):
         corrupt(derive_scene(centreline_plan([((0, 0), (4, 0)), ((4, 0), (4, 4)), ((4, 4), (0, 4)), ((0, 4), (0, 0))])), "wild")

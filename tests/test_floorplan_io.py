@@ -34,6 +34,8 @@ SQUARE = {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]
         ([_feature("door", SQUARE)], "properties.kind must be"),
         ([_feature("room", SQUARE)], "no wall features"),
         ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [1e9, 0]]}, thickness=0.1)], "absurd coordinate"),
+        ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [10**400, 0]]}, thickness=0.1)], "absurd coordinate"),
+        ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [1, 0]]}, thickness=10**400)], "absurdly large"),
     ],
 )
 def test_malformed_features_are_named(tmp_path, features, message):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -149,3 +150,19 @@ def test_plane_segment_follows_the_convention():
 def test_huge_integers_are_rejected_not_crashed():
     with pytest.raises(InvalidInputError, match="plane 0 length"):
         Scene.from_dict(_scene([_plane(length=10**400)]))
+
+
+def test_ids_beyond_json_and_int64_range_are_rejected():
+    with pytest.raises(InvalidInputError, match="out of range"):
+        Scene.from_dict(_scene([_plane(2**63)]))
+
+
+def test_slightly_tilted_normals_work_downstream():
+    from f3dsg.corruption import corrupt
+
+    n = [0.0, 0.995, 0.0999]
+    scene = Scene.from_dict(_scene([_plane(0, normal=n), _plane(1, normal=n, centroid=[5.0, 2.0, 1.0])]))
+    out = corrupt(scene, "frontend", seed=0)
+    assert all(abs(np.linalg.norm(p.normal) - 1.0) < 1e-9 for p in out.planes)
+    assert np.linalg.norm(scene.arrays()["normals"], axis=1) == pytest.approx([1.0, 1.0])
+    assert np.linalg.norm(np.diff(scene.planes[0].segment, axis=0)) == pytest.approx(3.0)

@@ -9,6 +9,8 @@ from pathlib import Path
 
 from f3dsg.errors import InvalidInputError
 
+DEFAULT_REPORT = "reports/sem_gat"
+
 
 def _load_floorplan(path: Path):
     from f3dsg.floorplan import read_floorplan
@@ -141,6 +143,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.quick:
         settings = SemGATTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_val_per_environment=1,
                                   r2v_train=0, r2v_val=0, epochs=2, patience=2)
+    if args.quick:  # a smoke run never overwrites the shipped weights or report
+        args.output = args.output or "f3dsg-train-quick/sem_gat.pt"
+        args.report = "f3dsg-train-quick" if args.report == DEFAULT_REPORT else args.report
     if args.output is None:
         from f3dsg.models.loading import SEM_GAT_WEIGHTS
 
@@ -156,6 +161,16 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"  {name:14s} F1 same-room {m['same-room']['f1']:.3f}  same-wall {m['same-wall']['f1']:.3f}  ECE {m['ece']:.3f}")
     print(f"wrote {report}")
     return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -208,15 +223,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model", choices=["sem-gat"], help="which model")
     p.add_argument("--seed", type=int, default=0, help="training seed (default: 0, the shipped weights)")
     p.add_argument("--output", default=None, help="weights file (default: the package's shipped weights)")
-    p.add_argument("--report", default="reports/sem_gat", help="report folder (default: reports/sem_gat)")
-    p.add_argument("--quick", action="store_true", help="a seconds-long smoke run on a handful of plans")
+    p.add_argument("--report", default=DEFAULT_REPORT, help=f"report folder (default: {DEFAULT_REPORT})")
+    p.add_argument("--quick", action="store_true",
+                   help="a seconds-long smoke run on a handful of plans, written to f3dsg-train-quick/")
     p.set_defaults(run=cmd_train)
 
     p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, or Sem-GAT")
     p.add_argument("target", choices=["floorplan", "sem-gat", "detect"], help="what to time")
-    p.add_argument("--png", default="benchmark_detect.png", help="detect: plot of time per stage (default: benchmark_detect.png)")
-    p.add_argument("--rooms", type=int, default=200, help="floorplan: rooms in the plan (default: 200)")
-    p.add_argument("--repeat", type=int, default=5, help="repetitions (default: 5)")
+    p.add_argument("--png", default=None, help="detect: also plot the time per stage against graph order here")
+    p.add_argument("--rooms", type=_positive_int, default=200, help="floorplan: rooms in the plan (default: 200)")
+    p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(run=cmd_benchmark)
     return parser

@@ -52,6 +52,9 @@ class CorruptionProfile:
         for name in ("position_noise", "normal_noise"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0):
                 raise InvalidInputError(f"corruption {name} must be a non-negative number")
+        lo, hi = self.split_gap
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
+            raise InvalidInputError(f"corruption split_gap must be a range 0 <= lo <= hi, got {self.split_gap!r}")
 
 
 PROFILES: dict[str, CorruptionProfile] = {
@@ -96,7 +99,7 @@ class _Piece:
 
 def _observe(plane: Plane, profile: CorruptionProfile, rng: np.random.Generator) -> list[_Piece]:
     centroid = np.asarray(plane.centroid[:2])
-    normal = np.asarray(plane.normal[:2])
+    normal = plane.normal_2d
     t = tangent(normal)
     lo, hi = -0.5 * plane.length, 0.5 * plane.length
     if rng.random() < profile.dropout:

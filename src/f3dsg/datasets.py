@@ -44,11 +44,6 @@ def random_profile(rng: np.random.Generator) -> CorruptionProfile:
     )
 
 
-def rotated(scene: Scene, angle: float) -> Scene:
-    """The scene turned about the origin by ``angle`` (rad), ground truth included."""
-    return scene.transformed(angle, (0.0, 0.0))
-
-
 def synthetic_scenes(split: str, per_environment: int, environments=None, progress: bool = True) -> list[LabelledScene]:
     """``per_environment`` plans of each environment for ``split``, derived and corrupted."""
     from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
@@ -59,7 +54,7 @@ def synthetic_scenes(split: str, per_environment: int, environments=None, progre
     for name, i in tqdm(jobs, desc=f"synthetic {split}", unit="plan", disable=not progress):
         seed = SPLIT_SEEDS[split] + i
         scene = derive_scene(generate_floorplan(name, seed=seed))
-        out.append(LabelledScene(name, _observe(scene, split, ENVIRONMENTS[name].corruption, seed)))
+        out.append(LabelledScene(name, _front_end_view(scene, split, ENVIRONMENTS[name].corruption, seed)))
     return out
 
 
@@ -72,13 +67,15 @@ def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> l
     report = import_r2v_dataset(split=split, progress=progress)
     ids = sorted(report.scenes)[:limit]
     return [
-        LabelledScene("r2v", _observe(report.scenes[i], split, R2V_PROFILE, SPLIT_SEEDS[split] + k))
+        LabelledScene("r2v", _front_end_view(report.scenes[i], split, R2V_PROFILE, SPLIT_SEEDS[split] + k))
         for k, i in enumerate(ids)
     ]
 
 
-def _observe(scene: Scene, split: str, profile: str, seed: int) -> Scene:
+def _front_end_view(scene: Scene, split: str, profile: str, seed: int) -> Scene:
+    """Validation and test scenes under the documented profile; training scenes under a random one."""
     if split != "train":
         return corrupt(scene, PROFILES[profile], seed=seed)
     rng = np.random.default_rng(seed)
-    return rotated(corrupt(scene, random_profile(rng), seed=rng), rng.uniform(-math.pi, math.pi))
+    # Sem-GAT's features do not see the turn (they are invariant); the centroid models do
+    return corrupt(scene, random_profile(rng), seed=rng).transformed(rng.uniform(-math.pi, math.pi), (0.0, 0.0))

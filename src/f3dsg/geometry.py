@@ -17,11 +17,22 @@ def tangent(normal: np.ndarray) -> np.ndarray:
     return np.stack([-normal[..., 1], normal[..., 0]], axis=-1)
 
 
-def segment_endpoints(centroid: np.ndarray, normal: np.ndarray, length: float) -> np.ndarray:
-    """The 2-D segment of a plane as a ``(2, 2)`` array of its two endpoints."""
-    centroid = np.asarray(centroid, dtype=float)[:2]
-    half = 0.5 * length * tangent(np.asarray(normal, dtype=float)[:2])
-    return np.stack([centroid - half, centroid + half])
+MAX_WALL_THICKNESS = 0.5
+"""Two faces further apart than this (m) are never the two sides of one wall: the one bound shared by the
+ground truth, the proximity graph and the detector's wall check."""
+
+
+def segment_endpoints(centroid: np.ndarray, normal: np.ndarray, length) -> np.ndarray:
+    """Ends of plane segments: ``(2, 2)`` for one plane, ``(N, 2, 2)`` for ``(N, 2)`` centroids and normals."""
+    centroid = np.asarray(centroid, dtype=float)[..., :2]
+    half = 0.5 * np.asarray(length, dtype=float)[..., None] * tangent(np.asarray(normal, dtype=float)[..., :2])
+    return np.stack([centroid - half, centroid + half], axis=-2)
+
+
+def boundary_centroid(centroids: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Length-weighted mean of plane midpoints: the classic centroid of a set of planes, which does not
+    move when a plane is seen split into pieces."""
+    return (centroids * lengths[:, None]).sum(axis=0) / lengths.sum()
 
 
 def left_normal(direction: np.ndarray) -> np.ndarray:

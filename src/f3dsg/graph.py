@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 from torch_geometric.data import Data
 
 from f3dsg.errors import InvalidInputError
-from f3dsg.geometry import tangent
+from f3dsg.geometry import MAX_WALL_THICKNESS, segment_endpoints, tangent
 from f3dsg.scene import Scene
 
 DEFAULT_K = 15
@@ -24,7 +24,7 @@ LENGTH_SCALE = 5.0
 """Plane lengths are divided by this (m): a typical room side maps to about 1."""
 DISTANCE_SCALE = 10.0
 """Distances are divided by this (m): the k-NN neighbourhood of a plane spans a few metres."""
-NEAR = 0.5
+NEAR = MAX_WALL_THICKNESS
 """Pairs whose segments come this close (m) are linked too, whatever k: the faces of one wall always meet
 in the graph, even when one of them is a long corridor face whose centroid is far away."""
 NONE, SAME_ROOM, SAME_WALL = 0, 1, 2
@@ -39,12 +39,18 @@ EDGE_FEATURES = (
     "offset_along_tangent",
     "endpoint_gap",
     "planes_between",
+    "clearest_sight",
 )
 """Per directed edge, in the source frame; distances scaled by ``DISTANCE_SCALE``. ``endpoint_gap`` is the
 smallest distance between an endpoint of one segment and an endpoint of the other (corners meet);
 ``planes_between`` the number of other planes that the line between the two centroids crosses (a wall in
-between), capped at ``MAX_PLANES_BETWEEN`` and divided by it."""
+between), and ``clearest_sight`` the fewest crossed by any of nine lines between points of the two planes
+(zero when they see each other, as planes of one room do even around an L's corner); both capped at
+``MAX_PLANES_BETWEEN`` and divided by it."""
 MAX_PLANES_BETWEEN = 3
+SIGHT_INSET = 0.1
+SIGHT_OFFSET = 0.05
+"""Sight points sit ``SIGHT_INSET`` of a plane's length in from its ends and ``SIGHT_OFFSET`` (m) in front."""
 
 
 def knn_pairs(centroids: np.ndarray, k: int = DEFAULT_K) -> np.ndarray:
@@ -71,8 +77,8 @@ def near_pairs(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, 
     """Unordered pairs ``(P, 2)``, ``i < j``, whose segments come within ``distance`` of each other."""
     if len(centroids) < 2:
         return np.zeros((0, 2), dtype=np.int64)
-    half = 0.5 * lengths[:, None] * tangent(normals)
-    a, b = centroids - half, centroids + half
+    ends = segment_endpoints(centroids, normals, lengths)
+    a, b = ends[:, 0], ends[:, 1]
     boxes = shapely.box(np.minimum(a[:, 0], b[:, 0]) - distance, np.minimum(a[:, 1], b[:, 1]) - distance,
                         np.maximum(a[:, 0], b[:, 0]) + distance, np.maximum(a[:, 1], b[:, 1]) + distance)
     i, j = shapely.STRtree(boxes).query(boxes)
@@ -90,30 +96,46 @@ def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a[:, 0] - o[:, 0]) * (b[:, 1] - o[:, 1]) - (a[:, 1] - o[:, 1]) * (b[:, 0] - o[:, 0])
 
 
-def planes_between(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """For each edge, how many other plane segments the centroid-to-centroid line crosses ``(E,)``.
-
-    Candidates come from a bounding-box query of a shapely STRtree; the exact test is vectorised numpy
-    (proper crossings only: both segments strictly separate each other's endpoints).
-    """
-    half = 0.5 * lengths[:, None] * tangent(normals)
-    a, b = centroids - half, centroids + half
-    p, q = centroids[src], centroids[dst]
+def planes_crossed(p: np.ndarray, q: np.ndarray, ends: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """For each line ``p[k] → q[k]``, how many plane segments (``ends (N, 2, 2)``) other than ``src[k]`` and
+    ``dst[k]`` it crosses. Candidates come from a bounding-box query of a shapely STRtree; the exact test
+    is vectorised numpy (proper crossings only: both segments strictly separate each other's ends)."""
+    a, b = ends[:, 0], ends[:, 1]
     boxes = shapely.box(np.minimum(p[:, 0], q[:, 0]), np.minimum(p[:, 1], q[:, 1]),
                         np.maximum(p[:, 0], q[:, 0]), np.maximum(p[:, 1], q[:, 1]))
     planes = shapely.box(np.minimum(a[:, 0], b[:, 0]), np.minimum(a[:, 1], b[:, 1]),
                          np.maximum(a[:, 0], b[:, 0]), np.maximum(a[:, 1], b[:, 1]))
-    edge, plane = shapely.STRtree(planes).query(boxes)
-    other = (plane != src[edge]) & (plane != dst[edge])
-    edge, plane = edge[other], plane[other]
-    pe, qe, ap, bp = p[edge], q[edge], a[plane], b[plane]
+    line, plane = shapely.STRtree(planes).query(boxes)
+    other = (plane != src[line]) & (plane != dst[line])
+    line, plane = line[other], plane[other]
+    pe, qe, ap, bp = p[line], q[line], a[plane], b[plane]
     crossing = (_cross(pe, qe, ap) * _cross(pe, qe, bp) < 0) & (_cross(ap, bp, pe) * _cross(ap, bp, qe) < 0)
-    return np.bincount(edge[crossing], minlength=len(src))
+    return np.bincount(line[crossing], minlength=len(p))
+
+
+def sight_points(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Three points ``(N, 3, 2)`` per plane from which it looks at others: its middle and two points
+    ``SIGHT_INSET`` of its length in from the ends, all ``SIGHT_OFFSET`` out into its free space (so a
+    line between collinear faces does not run along the wall line through the corners)."""
+    t = tangent(normals)
+    along = np.array([-0.5 + SIGHT_INSET, 0.0, 0.5 - SIGHT_INSET])
+    return (centroids[:, None, :] + along[None, :, None] * lengths[:, None, None] * t[:, None, :]
+            + SIGHT_OFFSET * normals[:, None, :])
+
+
+def clearest_sight(points: np.ndarray, ends: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """For each pair, the fewest planes crossed by any of the 3 × 3 lines between their sight points."""
+    a = np.repeat(np.arange(3), 3)
+    b = np.tile(np.arange(3), 3)
+    p = points[i][:, a].reshape(-1, 2)
+    q = points[j][:, b].reshape(-1, 2)
+    counts = planes_crossed(p, q, ends, np.repeat(i, 9), np.repeat(j, 9))
+    return counts.reshape(len(i), 9).min(axis=1)
 
 
 def edge_features(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Per-direction features ``(E, len(EDGE_FEATURES) − 1)`` of edges ``src → dst`` (all but the symmetric
-    ``planes_between``)."""
+    """Per-direction features ``(E, len(EDGE_FEATURES) − 2)`` of edges ``src → dst`` (all but the symmetric
+    ``planes_between`` and ``clearest_sight``)."""
     n_s, n_d = normals[src], normals[dst]
     t_s = tangent(n_s)
     delta = centroids[dst] - centroids[src]
@@ -125,10 +147,8 @@ def edge_features(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarra
     sin_b = np.where(distance > 1e-9, along_t / safe, 0.0)
     cos_a = np.einsum("ij,ij->i", n_s, n_d)
     sin_a = n_s[:, 0] * n_d[:, 1] - n_s[:, 1] * n_d[:, 0]
-    ends_s = centroids[src][:, None, :] + 0.5 * lengths[src][:, None, None] * np.stack([-t_s, t_s], axis=1)
-    t_d = tangent(n_d)
-    ends_d = centroids[dst][:, None, :] + 0.5 * lengths[dst][:, None, None] * np.stack([-t_d, t_d], axis=1)
-    gaps = np.linalg.norm(ends_s[:, :, None, :] - ends_d[:, None, :, :], axis=-1).reshape(len(src), 4)
+    ends = segment_endpoints(centroids, normals, lengths)
+    gaps = np.linalg.norm(ends[src][:, :, None, :] - ends[dst][:, None, :, :], axis=-1).reshape(len(src), 4)
     return np.stack(
         [
             distance / DISTANCE_SCALE,
@@ -166,14 +186,17 @@ def build_proximity_graph(scene: Scene, k: int = DEFAULT_K) -> PlaneGraph:
     forward and backward edge; ``plane_ids (N,)`` the scene's plane ids.
     """
     arrays = scene.arrays()
-    centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"][:, :2], arrays["lengths"]
+    centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
     pairs = np.unique(np.concatenate([knn_pairs(centroids, k), near_pairs(centroids, normals, lengths, NEAR)]), axis=0)
     src = np.concatenate([pairs[:, 0], pairs[:, 1]])
     dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
     if len(src):
-        between = planes_between(centroids, normals, lengths, pairs[:, 0], pairs[:, 1])
-        between = np.tile(np.minimum(between, MAX_PLANES_BETWEEN) / MAX_PLANES_BETWEEN, 2)
-        features = np.column_stack([edge_features(centroids, normals, lengths, src, dst), between])
+        i, j = pairs[:, 0], pairs[:, 1]
+        ends = segment_endpoints(centroids, normals, lengths)
+        between = planes_crossed(centroids[i], centroids[j], ends, i, j)
+        sight = clearest_sight(sight_points(centroids, normals, lengths), ends, i, j)
+        symmetric = np.minimum(np.stack([between, sight], axis=1), MAX_PLANES_BETWEEN) / MAX_PLANES_BETWEEN
+        features = np.column_stack([edge_features(centroids, normals, lengths, src, dst), np.tile(symmetric, (2, 1))])
     else:
         features = np.zeros((0, len(EDGE_FEATURES)))
     forward = np.arange(len(pairs))

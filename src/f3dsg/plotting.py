@@ -5,18 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
+from matplotlib.figure import Figure
+import numpy as np
+from matplotlib.patches import Ellipse, PathPatch
+from matplotlib.path import Path as MplPath
+from shapely.geometry import MultiPolygon, Polygon
+from shapely.geometry.polygon import orient
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Ellipse, PathPatch  # noqa: E402
-from matplotlib.path import Path as MplPath  # noqa: E402
-from shapely.geometry import MultiPolygon, Polygon  # noqa: E402
-from shapely.geometry.polygon import orient  # noqa: E402
-
-from f3dsg.floorplan.model import Floorplan  # noqa: E402
-from f3dsg.scene import ConceptGraph, Scene  # noqa: E402
+from f3dsg.floorplan.model import Floorplan
+from f3dsg.scene import ConceptGraph, Scene
 
 NORMAL_TICK = 0.25
 """Length (m) of the tick drawn along each plane's normal."""
@@ -58,7 +55,8 @@ def plot_scene(
 
     Rooms and walls come from ``graph`` when given (detections), else from the scene's ground truth.
     """
-    fig, ax = plt.subplots(figsize=(10, 10))
+    fig = Figure(figsize=(10, 10))
+    ax = fig.subplots()
     if floorplan is not None:
         _fill(ax, floorplan.walls_union(), facecolor="0.82", edgecolor="0.6", linewidth=0.4, zorder=0)
         for opening in floorplan.openings:
@@ -73,7 +71,7 @@ def plot_scene(
     else:
         rooms, walls = [], []
 
-    colours = plt.get_cmap("tab20")
+    colours = matplotlib.colormaps["tab20"]
     room_colour = {}
     for k, (rid, members, _, _) in enumerate(rooms):
         for pid in members:
@@ -83,7 +81,7 @@ def plot_scene(
         seg = p.segment
         colour = room_colour.get(p.id, "black")
         ax.plot(seg[:, 0], seg[:, 1], color=colour, linewidth=2.2, solid_capstyle="butt", zorder=3)
-        mid, n = np.asarray(p.centroid[:2]), np.asarray(p.normal[:2])
+        mid, n = np.asarray(p.centroid[:2]), p.normal_2d
         tick = np.stack([mid, mid + NORMAL_TICK * n])
         ax.plot(tick[:, 0], tick[:, 1], color=colour, linewidth=1.0, zorder=3)
 
@@ -111,5 +109,4 @@ def plot_scene(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
     return path

@@ -15,6 +15,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from f3dsg.errors import InvalidInputError
+from f3dsg.geometry import segment_endpoints
 
 SCENE_FORMAT = "f3dsg.scene/1"
 GRAPH_FORMAT = "f3dsg.graph/1"
@@ -55,9 +56,15 @@ def _number(value: Any, what: str, positive: bool = False) -> float:
     return out
 
 
+MAX_ID = 2**53
+"""Ids must stay below this in magnitude: exact in JSON numbers and in int64 arrays."""
+
+
 def _identifier(value: Any, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InvalidInputError(f"{what} must be an integer, got {value!r}")
+    if abs(int(value)) >= MAX_ID:
+        raise InvalidInputError(f"{what} {value} is out of range (|id| < 2**53)")
     return int(value)
 
 
@@ -109,11 +116,15 @@ class Plane:
             object.__setattr__(self, "height", _number(self.height, f"{what} height", positive=True))
 
     @property
+    def normal_2d(self) -> np.ndarray:
+        """The horizontal unit normal (the normal's x, y, renormalised)."""
+        n = np.array(self.normal[:2])
+        return n / np.linalg.norm(n)
+
+    @property
     def segment(self) -> np.ndarray:
         """The plane's 2-D segment, ``(2, 2)``."""
-        from f3dsg.geometry import segment_endpoints
-
-        return segment_endpoints(np.array(self.centroid), np.array(self.normal), self.length)
+        return segment_endpoints(np.array(self.centroid), self.normal_2d, self.length)
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -255,12 +266,14 @@ class Scene:
         raise KeyError(plane_id)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """Planes as arrays: ``ids (N,)``, ``centroids (N, 3)``, ``normals (N, 3)``, ``lengths (N,)``."""
+        """Planes as arrays: ``ids (N,)``, ``centroids (N, 3)``, horizontal unit ``normals (N, 2)``,
+        ``lengths (N,)``."""
         n = len(self.planes)
+        normals = np.array([p.normal[:2] for p in self.planes], dtype=float).reshape(n, 2)
         return {
             "ids": np.array([p.id for p in self.planes], dtype=np.int64),
             "centroids": np.array([p.centroid for p in self.planes], dtype=float).reshape(n, 3),
-            "normals": np.array([p.normal for p in self.planes], dtype=float).reshape(n, 3),
+            "normals": normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-12),
             "lengths": np.array([p.length for p in self.planes], dtype=float),
         }
 
@@ -284,7 +297,7 @@ class Scene:
                 tuple(GroundTruthRoom(r.id, r.planes, point(r.centroid), tuple(point(q) for q in r.polygon)) for r in gt.rooms),
                 tuple(GroundTruthWall(w.id, w.planes, point(w.centroid)) for w in gt.walls),
             )
-        return Scene(planes, gt, self.meta)
+        return Scene(planes, gt, dict(self.meta))
 
     def summary(self) -> dict[str, Any]:
         """Counts a person checks first: planes, rooms, walls, and rooms by their number of planes."""
@@ -441,6 +454,8 @@ def read_json(path: str | Path) -> Any:
         return json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as err:
         raise InvalidInputError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+    except InvalidInputError as err:
+        raise InvalidInputError(f"{path}: {err}") from None
 
 
 def _reject_constant(name: str) -> float:

@@ -8,12 +8,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from torch_geometric.loader import DataLoader
 from tqdm import tqdm
 
 from f3dsg.datasets import LabelledScene, r2v_scenes, synthetic_scenes
+from f3dsg.errors import InvalidInputError
+from f3dsg.floorplan.r2v import find_r2v_root
 from f3dsg.evaluate.classification import classification_metrics
 from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph, pair_labels
 from f3dsg.models.sem_gat import SemGAT
@@ -81,8 +82,9 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     returned with the history (losses, scores, timings).
     """
     torch.manual_seed(settings.seed)
-    np.random.seed(settings.seed)
     torch.set_num_threads(settings.threads)
+    if settings.r2v_train != 0 or settings.r2v_val != 0:
+        find_r2v_root()  # fail now, not after generating the synthetic plans
     start = time.perf_counter()
     train_scenes = synthetic_scenes("train", settings.synthetic_train_per_environment, progress=progress)
     train_scenes += r2v_scenes("train", limit=settings.r2v_train, progress=progress)
@@ -90,6 +92,8 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     val_scenes += r2v_scenes("val", limit=settings.r2v_val, progress=progress)
     train_graphs = [g for g in labelled_graphs(train_scenes, settings.k) if g.y.numel()]
     val_graphs = [g for g in labelled_graphs(val_scenes, settings.k) if g.y.numel()]
+    if not train_graphs or not val_graphs:
+        raise InvalidInputError(f"nothing to train on: {len(train_graphs)} training and {len(val_graphs)} validation graphs")
     data_seconds = time.perf_counter() - start
 
     weights = class_weights(train_graphs)

@@ -14,24 +14,24 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from f3dsg.concepts.walls import THICKNESS_RANGE, wall_geometry
-from f3dsg.geometry import tangent
+from f3dsg.concepts.detector import MIN_PLANES, make_concept
+from f3dsg.geometry import boundary_centroid, segment_endpoints
 from f3dsg.graph import near_pairs
-from f3dsg.scene import Concept, ConceptGraph, Scene
+from f3dsg.scene import ConceptGraph, Scene
 
-CORNER_TOLERANCE = 0.1
-"""Ends closer than this (m) meet at a corner: less than the thinnest wall, so rooms do not leak."""
-_COVARIANCE = ((1e-3, 0.0), (0.0, 1e-3))
+CORNER_TOLERANCE = 0.05
+"""Ends closer than this (m) meet at a corner: below the thinnest wall (0.08 m), so rooms do not leak."""
 
 
 def geometric_concepts(scene: Scene) -> ConceptGraph:
     arrays = scene.arrays()
     ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
-    normals, lengths = arrays["normals"][:, :2], arrays["lengths"]
+    normals, lengths = arrays["normals"], arrays["lengths"]
     n = len(ids)
-    if n < 2:
+    if n < MIN_PLANES:
         return ConceptGraph()
-    half = 0.5 * lengths[:, None] * tangent(normals)
-    ends = np.concatenate([centroids - half, centroids + half])
+    segments = segment_endpoints(centroids, normals, lengths)
+    ends = np.concatenate([segments[:, 0], segments[:, 1]])
     owner = np.concatenate([np.arange(n), np.arange(n)])
     close = cKDTree(ends).query_pairs(CORNER_TOLERANCE, output_type="ndarray")
     corners = nx.Graph()
@@ -43,11 +43,11 @@ def geometric_concepts(scene: Scene) -> ConceptGraph:
     for a, b in near_pairs(centroids, normals, lengths, THICKNESS_RANGE[1]):
         fo = wall_geometry(centroids, normals, lengths, a, b)
         if fo is not None:
-            walls.append(Concept(len(walls), tuple(sorted((int(ids[a]), int(ids[b])))), tuple(fo.centroid), _COVARIANCE, 1.0))
+            walls.append(make_concept(len(walls), (int(ids[a]), int(ids[b])), 1.0, fo.centroid))
     rooms = []
     for group in sorted(nx.connected_components(corners), key=min):
         if len(group) >= 2:
             index = sorted(group)
-            c = centroids[index].mean(axis=0)
-            rooms.append(Concept(len(rooms), tuple(sorted(int(ids[i]) for i in index)), (c[0], c[1]), _COVARIANCE, 1.0))
+            planes = [int(ids[i]) for i in index]
+            rooms.append(make_concept(len(rooms), planes, 1.0, boundary_centroid(centroids[index], lengths[index])))
     return ConceptGraph(tuple(rooms), tuple(walls))

@@ -5,7 +5,7 @@ is the online form: call it each time the plane layer changes and it returns wha
 and removed, with ids that stay stable.
 
 Until learned centroids exist (Met-GNN), concepts carry the classic geometric centroid — the mean of
-the plane centroids for a room, the middle of the overlap for a wall — with the classic fixed
+the plane midpoints weighted by length for a room, the middle of the overlap for a wall — with the classic fixed
 covariance ``CLASSIC_COVARIANCE``·I.
 """
 
@@ -16,18 +16,24 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from f3dsg.concepts.pairs import confident_classes
+from f3dsg.errors import InvalidInputError
 from f3dsg.concepts.rooms import room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
+from f3dsg.geometry import boundary_centroid
 from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
 CLASSIC_COVARIANCE = 1e-3
 """Variance (m²) per axis of the classic centroid (the fixed covariance of S-Graphs-style factors)."""
+MIN_PLANES = 3
+"""Fewer planes than this give an empty graph (DESIGN.md §3: 0, 1 and 2 planes are valid, and empty)."""
 
 
 @dataclass(frozen=True)
 class DetectionSettings:
+    """Knobs of one detection step; the defaults were chosen on the validation split (``evaluate.tuning``)."""
+
     k: int = DEFAULT_K
     passes: int = 10
     """Monte-Carlo dropout passes of Sem-GAT (one batched forward)."""
@@ -36,6 +42,14 @@ class DetectionSettings:
     resolution: float = 1.0
     """Resolution of greedy modularity (above 1: smaller rooms)."""
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.k < 1 or self.passes < 1:
+            raise InvalidInputError(f"k and passes must be at least 1, got k={self.k}, passes={self.passes}")
+        if not 0.0 <= self.tau_e <= 1.0:
+            raise InvalidInputError(f"tau_e must lie in [0, 1], got {self.tau_e}")
+        if not self.resolution > 0:
+            raise InvalidInputError(f"resolution must be positive, got {self.resolution}")
 
 
 @dataclass(frozen=True)
@@ -48,7 +62,7 @@ class Observation:
 
 def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings()) -> Observation:
     """One pass of the pipeline over a plane set, before tracking."""
-    if len(scene.planes) < 2:
+    if len(scene.planes) < MIN_PLANES:
         return Observation([], [])
     graph = build_proximity_graph(scene, k=settings.k)
     probabilities = model.monte_carlo_probabilities(graph, passes=settings.passes, seed=settings.seed)
@@ -60,11 +74,11 @@ def concepts_from_probabilities(scene: Scene, pair_index, probabilities, setting
     classes = confident_classes(probabilities, pair_index, settings.tau_e)
     arrays = scene.arrays()
     ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
-    normals, lengths = arrays["normals"][:, :2], arrays["lengths"]
+    normals, lengths = arrays["normals"], arrays["lengths"]
     rooms = []
     for members, q in room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution):
         index = sorted(members)
-        rooms.append((frozenset(int(ids[i]) for i in index), q, centroids[index].mean(axis=0)))
+        rooms.append((frozenset(int(ids[i]) for i in index), q, boundary_centroid(centroids[index], lengths[index])))
     walls = [
         (frozenset(int(ids[i]) for i in members), q, centroid)
         for members, q, centroid in validated_walls(*classes.of_class(SAME_WALL), centroids, normals, lengths)
@@ -72,7 +86,8 @@ def concepts_from_probabilities(scene: Scene, pair_index, probabilities, setting
     return Observation(rooms, walls)
 
 
-def _concept(concept_id: int, planes, confidence: float, centroid) -> Concept:
+def make_concept(concept_id: int, planes, confidence: float, centroid) -> Concept:
+    """A concept with the classic covariance and its confidence clipped to [0, 1]."""
     cov = ((CLASSIC_COVARIANCE, 0.0), (0.0, CLASSIC_COVARIANCE))
     return Concept(concept_id, tuple(sorted(planes)), (float(centroid[0]), float(centroid[1])), cov,
                    float(min(max(confidence, 0.0), 1.0)))
@@ -86,8 +101,8 @@ def detect(scene: Scene, model=None, settings: DetectionSettings = DetectionSett
         model = load_sem_gat()
     found = observe(model, scene, settings)
     return ConceptGraph(
-        tuple(_concept(k, *room) for k, room in enumerate(found.rooms)),
-        tuple(_concept(k, *wall) for k, wall in enumerate(found.walls)),
+        tuple(make_concept(k, *room) for k, room in enumerate(found.rooms)),
+        tuple(make_concept(k, *wall) for k, wall in enumerate(found.walls)),
     )
 
 
@@ -127,8 +142,8 @@ class ConceptDetector:
         self.wall_tracks.update(found.walls)
         before = self.graph
         self.graph = ConceptGraph(
-            tuple(_concept(t.id, t.members, t.confidence, t.payload) for t in self.room_tracks.nodes()),
-            tuple(_concept(t.id, t.members, t.confidence, t.payload) for t in self.wall_tracks.nodes()),
+            tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in self.room_tracks.nodes()),
+            tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in self.wall_tracks.nodes()),
         )
         rooms = _changes(before.rooms, self.graph.rooms)
         walls = _changes(before.walls, self.graph.walls)

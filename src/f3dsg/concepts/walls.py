@@ -12,10 +12,10 @@ import math
 import numpy as np
 
 from f3dsg.floorplan.ground_truth import MIN_OVERLAP
-from f3dsg.geometry import FacingOverlap, facing_overlap
+from f3dsg.geometry import MAX_WALL_THICKNESS, FacingOverlap, facing_overlap
 
 MAX_ANTIPARALLEL_DEG = 20.0
-THICKNESS_RANGE = (0.02, 0.8)
+THICKNESS_RANGE = (0.02, MAX_WALL_THICKNESS)
 """Accepted gap between the two faces (m): thinner is one surface seen twice, thicker is not one wall."""
 
 
@@ -30,7 +30,7 @@ def wall_geometry(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarra
         return None
     if min(fo.overlap, back.overlap) < MIN_OVERLAP:
         return None
-    return fo
+    return FacingOverlap(fo.overlap, fo.gap, 0.5 * (fo.centroid + back.centroid))
 
 
 def validated_walls(pairs: np.ndarray, confidence: np.ndarray, centroids: np.ndarray, normals: np.ndarray,

@@ -26,13 +26,14 @@ class Counts:
         self.fp += fp
         self.fn += fn
 
+    # with nothing to count, a ratio is perfect: no wrong plane was claimed, none was missed
     @property
     def precision(self) -> float:
-        return self.tp / (self.tp + self.fp) if self.tp + self.fp else 0.0
+        return self.tp / (self.tp + self.fp) if self.tp + self.fp else 1.0
 
     @property
     def recall(self) -> float:
-        return self.tp / (self.tp + self.fn) if self.tp + self.fn else 0.0
+        return self.tp / (self.tp + self.fn) if self.tp + self.fn else 1.0
 
     @property
     def iou(self) -> float:

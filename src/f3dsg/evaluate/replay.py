@@ -11,15 +11,16 @@ pass between the step where two of its planes are known and the first step where
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import networkx as nx
 import numpy as np
 
-from f3dsg.concepts import ConceptDetector, DetectionSettings, TrackerSettings
+from f3dsg.concepts import CommunityTracker, DetectionSettings, TrackerSettings, observe
+from f3dsg.concepts.detector import make_concept
 from f3dsg.concepts.tracker import iou
 from f3dsg.evaluate.detection import community_variance
-from f3dsg.scene import Scene
+from f3dsg.scene import ConceptGraph, Scene
 
 UNSTABILIZED = TrackerSettings(tau_j=0.5, confirm_hits=1, max_misses=0, beta=0.0, tau_sn=0.0)
 APPEAR_IOU = 0.5
@@ -73,9 +74,9 @@ class ReplayResult:
 
 def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = DetectionSettings(),
            tracking: TrackerSettings = TrackerSettings()) -> ReplayResult:
-    """Feed the scene to a stabilized and an unstabilized detector in exploration order."""
-    stabilized = ConceptDetector(model, settings, tracking)
-    raw = ConceptDetector(model, settings, UNSTABILIZED)
+    """Feed the scene in exploration order to a stabilized and an unstabilized tracker (one detection per step)."""
+    stabilized = (CommunityTracker(tracking), CommunityTracker(tracking))
+    raw = CommunityTracker(UNSTABILIZED)
     planes = {p.id: p for p in scene.planes}
     known: list[int] = []
     snapshots_s, snapshots_r = [], []
@@ -83,23 +84,28 @@ def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = Det
     appeared: dict[int, int] = {}
     for step, revealed in enumerate(exploration_order(scene, seed)):
         known += revealed
-        stabilized.update([planes[i] for i in known])
-        raw.update([planes[i] for i in known])
-        snapshots_s.append({r.id: set(r.planes) for r in stabilized.graph.rooms})
-        snapshots_r.append({r.id: set(r.planes) for r in raw.graph.rooms})
+        found = observe(model, Scene(tuple(planes[i] for i in known)), replace(settings, seed=settings.seed + step))
+        stabilized[0].update(found.rooms)
+        stabilized[1].update(found.walls)
+        raw.update(found.rooms)
+        nodes = stabilized[0].nodes()
+        snapshots_s.append({t.id: set(t.members) for t in nodes})
+        snapshots_r.append({t.id: set(t.members) for t in raw.nodes()})
         known_set = set(known)
         for room in scene.ground_truth.rooms:
             seen = frozenset(room.planes) & known_set
             if len(seen) >= 2:
                 known_twice.setdefault(room.id, step)
-                if room.id not in appeared and any(iou(seen, frozenset(r.planes)) >= APPEAR_IOU for r in stabilized.graph.rooms):
+                if room.id not in appeared and any(iou(seen, t.members) >= APPEAR_IOU for t in nodes):
                     appeared[room.id] = step
     delays = [appeared[r] - known_twice[r] for r in known_twice if r in appeared]
+    rooms = tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in stabilized[0].nodes())
+    walls = tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in stabilized[1].nodes())
     return ReplayResult(
         steps=len(snapshots_s),
         variance_stabilized=community_variance(snapshots_s),
         variance_unstabilized=community_variance(snapshots_r),
         steps_to_appear=delays,
         rooms_never_appeared=len(known_twice) - len(delays),
-        final_graph=stabilized.graph,
+        final_graph=ConceptGraph(rooms, walls),
     )

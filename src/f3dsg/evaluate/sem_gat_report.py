@@ -6,15 +6,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+from matplotlib.figure import Figure
+import numpy as np
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from f3dsg.evaluate.classification import classification_metrics, monte_carlo_predictions  # noqa: E402
-from f3dsg.graph import CLASS_NAMES, knn_recall  # noqa: E402
+from f3dsg.evaluate.classification import classification_metrics, monte_carlo_predictions
+from f3dsg.graph import CLASS_NAMES, knn_recall
 
 MC_PASSES = 10
 
@@ -34,12 +30,14 @@ def evaluate_test_sets(model, test_sets: dict[str, list], passes: int = MC_PASSE
             "same-wall": sum(r["same-wall"] * r["same-wall pairs"] for r in recalls) / max(wall_pairs, 1),
         }
         metrics["scenes"] = len(items)
+        metrics["passes"] = passes
         out[name] = metrics
     return out
 
 
 def _plot_curves(history: dict[str, Any], path: Path) -> None:
-    fig, (ax_loss, ax_score) = plt.subplots(1, 2, figsize=(11, 4))
+    fig = Figure(figsize=(11, 4))
+    ax_loss, ax_score = fig.subplots(1, 2)
     epochs = np.arange(1, len(history["train_loss"]) + 1)
     ax_loss.plot(epochs, history["train_loss"], label="train")
     ax_loss.plot(epochs, history["val_loss"], label="validation")
@@ -53,14 +51,14 @@ def _plot_curves(history: dict[str, Any], path: Path) -> None:
     ax_score.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _plot_confusions(results: dict[str, Any], path: Path) -> None:
     names = list(results)
     cols = 3
     rows = int(np.ceil(len(names) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.6 * rows), squeeze=False)
+    fig = Figure(figsize=(4 * cols, 3.6 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     for ax, name in zip(axes.flat, names):
         matrix = np.array(results[name]["confusion"], dtype=float)
         share = matrix / np.maximum(matrix.sum(axis=1, keepdims=True), 1)
@@ -77,7 +75,6 @@ def _plot_confusions(results: dict[str, Any], path: Path) -> None:
         ax.axis("off")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def write_report(results: dict[str, Any], history: dict[str, Any], settings: dict[str, Any], command: str, folder: str | Path) -> Path:
@@ -97,7 +94,8 @@ def write_report(results: dict[str, Any], history: dict[str, Any], settings: dic
         + f"), validation graphs: {history['val_graphs']}; best epoch {history['best_epoch'] + 1} of "
         f"{len(history['train_loss'])}, validation mean F1 {history['best_val_score']:.3f}.",
         "",
-        f"Test sets (never seen in training or model selection), MC-averaged over {MC_PASSES} dropout passes:",
+        f"Test sets (never seen in training or model selection), MC-averaged over "
+        f"{next(iter(results.values()))['passes']} dropout passes:",
         "",
         "| test set | scenes | same-room P / R / F1 | same-wall P / R / F1 | none F1 | accuracy | ECE | k-NN recall room / wall |",
         "|---|---|---|---|---|---|---|---|",

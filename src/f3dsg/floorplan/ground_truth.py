@@ -18,7 +18,7 @@ from shapely.geometry import LineString, Polygon
 from shapely.geometry.polygon import orient
 
 from f3dsg.floorplan.model import Floorplan
-from f3dsg.geometry import facing_overlap, left_normal, tangent
+from f3dsg.geometry import MAX_WALL_THICKNESS, facing_overlap, left_normal, tangent
 from f3dsg.scene import GroundTruth, GroundTruthRoom, GroundTruthWall, Plane, Scene
 
 MIN_FACE_LENGTH = 0.3
@@ -27,8 +27,6 @@ MERGE_GAP = 2.0
 """Openings narrower than this (m) do not split a face into two planes."""
 MIN_OVERLAP = 0.3
 """Two faces form a wall only where they overlap by at least this much (m) along it."""
-MAX_WALL_THICKNESS = 1.0
-"""Faces further apart than this (m) are never the two sides of one wall."""
 MIN_ROOM_AREA = 0.5
 """Enclosed cells smaller than this (m²) are slivers between walls, not rooms."""
 STRAIGHT_TOLERANCE = 0.02
@@ -156,7 +154,7 @@ def _ground_truth_walls(planes: list[Plane], wall_material) -> tuple[GroundTruth
     if len(planes) < 2:
         return ()
     centroids = np.array([p.centroid[:2] for p in planes])
-    normals = np.array([p.normal[:2] for p in planes])
+    normals = np.array([p.normal_2d for p in planes])
     lengths = np.array([p.length for p in planes])
     segments = [LineString(p.segment) for p in planes]
     tree = shapely.STRtree(segments)

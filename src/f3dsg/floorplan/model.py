@@ -139,6 +139,8 @@ def _plain(value: Any) -> Any:
 
 
 def _positive(value: Any, what: str) -> float:
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_COORDINATE:
+        raise InvalidInputError(f"{what} is absurdly large: {value!r}")
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
         raise InvalidInputError(f"{what} must be a positive number, got {value!r}")
     if value > MAX_COORDINATE:
@@ -157,7 +159,10 @@ def _positions(coords: Any, what: str, minimum: int) -> list[tuple[float, float]
             or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in c[:2])
         ):
             raise InvalidInputError(f"{what} has a position that is not [x, y]: {c!r}")
-        x, y = float(c[0]), float(c[1])
+        try:
+            x, y = float(c[0]), float(c[1])
+        except OverflowError:
+            raise InvalidInputError(f"{what} has an absurd coordinate {c!r}") from None
         if not (math.isfinite(x) and math.isfinite(y)):
             raise InvalidInputError(f"{what} has a non-finite position {c!r}")
         if max(abs(x), abs(y)) > MAX_COORDINATE:

@@ -26,7 +26,8 @@ from shapely import affinity
 from shapely.geometry import LineString, Polygon
 
 from f3dsg.errors import InvalidInputError
-from f3dsg.floorplan.ground_truth import MAX_WALL_THICKNESS, MERGE_GAP, MIN_FACE_LENGTH, derive_scene, door_graph
+from f3dsg.floorplan.ground_truth import MERGE_GAP, MIN_FACE_LENGTH, derive_scene, door_graph
+from f3dsg.geometry import MAX_WALL_THICKNESS
 from f3dsg.floorplan.model import DEFAULT_HEIGHT, Floorplan, Opening, Room, Wall, opening_region
 
 Range = tuple[float, float]

@@ -28,7 +28,11 @@ def load_checkpoint(path: str | Path) -> dict:
 
 def load_sem_gat(path: str | Path | None = None) -> SemGAT:
     """The shipped Sem-GAT (or the one at ``path``), in eval mode."""
-    checkpoint = load_checkpoint(SEM_GAT_WEIGHTS if path is None else path)
-    model = SemGAT(**checkpoint["config"])
-    model.load_state_dict(checkpoint["state_dict"])
+    path = SEM_GAT_WEIGHTS if path is None else path
+    checkpoint = load_checkpoint(path)
+    try:
+        model = SemGAT(**checkpoint["config"])
+        model.load_state_dict(checkpoint["state_dict"])
+    except (TypeError, RuntimeError) as err:
+        raise InvalidInputError(f"{path}: weights do not fit Sem-GAT ({str(err).splitlines()[0]})") from None
     return model.eval()

@@ -13,6 +13,7 @@ import torch
 from torch import nn
 from torch_geometric.nn import GATv2Conv
 
+from f3dsg.graph import EDGE_FEATURES
 from f3dsg.models.mc_dropout import MCDropout, MonteCarlo
 
 
@@ -56,7 +57,7 @@ class SemGAT(nn.Module):
     def __init__(
         self,
         node_in: int = 1,
-        edge_in: int = 9,
+        edge_in: int = len(EDGE_FEATURES),
         hidden_nodes: int = 32,
         hidden_edges: int = 48,
         heads: int = 8,

@@ -1,0 +1,72 @@
+"""The detector with the shipped Sem-GAT weights: batch, online, and through the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from conftest import run_cli
+from f3dsg.concepts import ConceptDetector, detect
+from f3dsg.corruption import corrupt
+from f3dsg.evaluate.detection import evaluate_graph
+from f3dsg.floorplan import derive_scene
+from f3dsg.floorplan.synthetic import generate_floorplan
+from f3dsg.models.loading import load_sem_gat
+from f3dsg.scene import Plane, Scene, write_scene
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_sem_gat()
+
+
+@pytest.fixture(scope="module")
+def office():
+    return corrupt(derive_scene(generate_floorplan("rect", seed=77)), "frontend", seed=77)
+
+
+def test_detect_finds_the_rooms_and_walls_of_a_corrupted_plan(model, office):
+    graph = detect(office, model)
+    metrics = evaluate_graph(office, graph)
+    assert metrics["rooms"].total.iou > 0.8
+    assert metrics["walls"].total.iou > 0.8
+    assert all(len(w.planes) == 2 for w in graph.walls)
+    assert all(0.0 <= r.confidence <= 1.0 for r in graph.rooms)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2])
+def test_tiny_inputs_give_an_empty_or_small_graph(model, n):
+    planes = [Plane(i, (float(i), 0.0, 1.0), (0.0, 1.0, 0.0), 1.0) for i in range(n)]
+    graph = detect(Scene(tuple(planes)), model)
+    assert len(graph.walls) == 0 and len(graph.rooms) <= 1
+
+
+def test_online_ids_are_stable_and_nodes_need_two_sightings(model, office):
+    detector = ConceptDetector(model)
+    first = detector.update(office)
+    assert first.added.rooms == () and first.added.walls == ()  # tentative after one sighting
+    second = detector.update(office)
+    assert len(second.added.rooms) > 5 and len(second.added.walls) > 5
+    ids = {r.id for r in detector.graph.rooms}
+    third = detector.update(office)
+    assert third.added.rooms == () and third.removed.rooms == ()
+    assert {r.id for r in detector.graph.rooms} == ids
+    for _ in range(4):
+        last = detector.update([])
+    assert detector.graph.rooms == ()
+    assert last.added.rooms == ()
+
+
+def test_detect_and_evaluate_commands(tmp_path, office):
+    write_scene(office, tmp_path / "scene.json")
+    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "graph.json"), "--png", str(tmp_path / "g.png"))
+    assert result.returncode == 0, result.stderr
+    graph = json.loads((tmp_path / "graph.json").read_text())
+    assert graph["format"] == "f3dsg.graph/1" and graph["rooms"]
+    assert (tmp_path / "g.png").stat().st_size > 20_000
+    result = run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "graph.json"), "--json")
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads(result.stdout)
+    assert 0.8 < metrics["rooms"]["iou"] <= 1.0
+    assert "by_planes" in metrics["rooms"]
