@@ -9,7 +9,7 @@ import pytest
 from conftest import run_cli
 from f3dsg.floorplan import write_floorplan
 
-COMMANDS = ["demo", "generate", "import-floorplan", "plot", "detect", "evaluate", "train", "benchmark"]
+COMMANDS = ["demo", "generate", "import-floorplan", "plot", "detect", "evaluate", "tune", "report", "train", "benchmark"]
 
 
 @pytest.mark.parametrize("command", COMMANDS)

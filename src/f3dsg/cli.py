@@ -133,6 +133,45 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scene_sets(split: str, per_environment: int, r2v_limit: int | None) -> dict[str, list]:
+    from f3dsg.datasets import r2v_scenes, synthetic_scenes
+
+    sets: dict[str, list] = {}
+    for item in synthetic_scenes(split, per_environment) + r2v_scenes(split, limit=r2v_limit):
+        sets.setdefault(item.source, []).append(item.scene)
+    return sets
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from f3dsg.evaluate.tuning import tune_detection
+    from f3dsg.models.loading import load_sem_gat
+
+    sets = _scene_sets("val", args.per_environment, args.r2v)
+    result = tune_detection(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
+    for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
+        print(f"tau_e {row['tau_e']:.2f}  resolution {row['resolution']:.2f}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
+    print(f"best: {result['best']}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from f3dsg.evaluate.detection_report import detection_metrics, replay_metrics, write_detection_report
+    from f3dsg.concepts import DetectionSettings
+    from f3dsg.models.loading import load_sem_gat
+
+    model, settings = load_sem_gat(), DetectionSettings()
+    sets = _scene_sets("test", args.per_environment, args.r2v)
+    results = detection_metrics(model, sets, settings)
+    replays = replay_metrics(model, sets, per_set=args.replays, settings=settings)
+    command = f"f3dsg report detection --per-environment {args.per_environment}" + (f" --r2v {args.r2v}" if args.r2v else "")
+    path = write_detection_report(results, replays, settings, command, args.out)
+    for name, m in results.items():
+        print(f"  {name:14s} rooms IoU {m['rooms'].total.iou:.3f} (baseline {m['baseline_rooms'].total.iou:.3f})  "
+              f"walls IoU {m['walls'].total.iou:.3f} (baseline {m['baseline_walls'].total.iou:.3f})")
+    print(f"wrote {path}")
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
@@ -218,6 +257,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("graph", help="concept graph .json")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(run=cmd_evaluate)
+
+    p = sub.add_parser("tune", help="choose the detection thresholds on the validation split")
+    p.add_argument("--per-environment", type=_positive_int, default=6, help="validation plans per environment (default: 6)")
+    p.add_argument("--r2v", type=int, default=None, help="R2V validation plans (default: all)")
+    p.set_defaults(run=cmd_tune)
+
+    p = sub.add_parser("report", help="detection accuracy on the test sets, against the baseline, with the online replay")
+    p.add_argument("what", choices=["detection"], help="which report")
+    p.add_argument("--per-environment", type=_positive_int, default=5, help="test plans per environment (default: 5)")
+    p.add_argument("--r2v", type=int, default=None, help="R2V test plans (default: the whole test split)")
+    p.add_argument("--replays", type=_positive_int, default=2, help="replayed scenes per test set (default: 2)")
+    p.add_argument("--out", default="reports/detection", help="report folder (default: reports/detection)")
+    p.set_defaults(run=cmd_report)
 
     p = sub.add_parser("train", help="train a model and write its weights and training report")
     p.add_argument("model", choices=["sem-gat"], help="which model")

@@ -37,9 +37,9 @@ class DetectionSettings:
     k: int = DEFAULT_K
     passes: int = 10
     """Monte-Carlo dropout passes of Sem-GAT (one batched forward)."""
-    tau_e: float = 0.5
+    tau_e: float = 0.7
     """Least edge confidence for a same-room or same-wall pair to count."""
-    resolution: float = 1.0
+    resolution: float = 2.0
     """Resolution of greedy modularity (above 1: smaller rooms)."""
     seed: int = 0
 

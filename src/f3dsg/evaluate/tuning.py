@@ -16,8 +16,8 @@ from f3dsg.concepts.detector import DetectionSettings, concepts_from_probabiliti
 from f3dsg.evaluate.detection import EntityMetrics, entity_metrics
 from f3dsg.graph import build_proximity_graph
 
-TAU_E = (0.4, 0.5, 0.6, 0.7, 0.8)
-RESOLUTION = (0.6, 0.8, 1.0, 1.2, 1.5)
+TAU_E = (0.5, 0.6, 0.7, 0.8)
+RESOLUTION = (1.0, 1.5, 2.0, 3.0, 4.0)
 
 
 def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(), progress: bool = True) -> dict:

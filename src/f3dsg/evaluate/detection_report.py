@@ -1,0 +1,96 @@
+"""The detection report: room and wall plane-IoU per reference environment and on R2V, against the
+geometric baseline, broken down by room complexity, plus the online replay."""
+
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+from typing import Any
+
+from matplotlib.figure import Figure
+from tqdm import tqdm
+
+from f3dsg.baselines import geometric_concepts
+from f3dsg.concepts import DetectionSettings, detect
+from f3dsg.evaluate.detection import EntityMetrics, evaluate_graph
+from f3dsg.evaluate.replay import replay
+
+
+def detection_metrics(model, sets: dict[str, list], settings: DetectionSettings = DetectionSettings(), progress: bool = True) -> dict:
+    """Learned and baseline metrics summed over each named list of scenes."""
+    out = {}
+    for name, scenes in sets.items():
+        learned = (EntityMetrics(), EntityMetrics())
+        baseline = (EntityMetrics(), EntityMetrics())
+        for scene in tqdm(scenes, desc=f"detect {name}", unit="scene", disable=not progress):
+            evaluate_graph(scene, detect(scene, model, settings), *learned)
+            evaluate_graph(scene, geometric_concepts(scene), *baseline)
+        out[name] = {"scenes": len(scenes), "rooms": learned[0], "walls": learned[1],
+                     "baseline_rooms": baseline[0], "baseline_walls": baseline[1]}
+    return out
+
+
+def replay_metrics(model, sets: dict[str, list], per_set: int = 2, settings: DetectionSettings = DetectionSettings()) -> dict:
+    """Community variance with and without stabilization, and steps for a room to appear, per set."""
+    out = {}
+    for name, scenes in tqdm(sets.items(), desc="replay", unit="set"):
+        runs = [replay(model, scene, seed=k, settings=settings) for k, scene in enumerate(scenes[:per_set])]
+        delays = [d for r in runs for d in r.steps_to_appear]
+        out[name] = {
+            "steps": statistics.mean(r.steps for r in runs),
+            "variance_stabilized": statistics.mean(r.variance_stabilized for r in runs),
+            "variance_unstabilized": statistics.mean(r.variance_unstabilized for r in runs),
+            "median_steps_to_appear": statistics.median(delays) if delays else None,
+            "rooms_never_appeared": sum(r.rooms_never_appeared for r in runs),
+        }
+    return out
+
+
+def _plot_by_planes(results: dict, path: Path) -> None:
+    fig = Figure(figsize=(8, 4.5))
+    ax = fig.subplots()
+    for name, m in results.items():
+        sizes = sorted(k for k in m["rooms"].by_size if k <= 14)
+        ax.plot(sizes, [m["rooms"].by_size[k].iou for k in sizes], marker="o", label=name)
+    ax.set_xlabel("planes of the ground-truth room")
+    ax.set_ylabel("room plane-IoU")
+    ax.set_ylim(0, 1.02)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def write_detection_report(results: dict, replays: dict, settings: DetectionSettings, command: str, folder: str | Path) -> Path:
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    _plot_by_planes(results, folder / "iou_by_room_planes.png")
+    plain = {name: {k: (v.as_dict() if isinstance(v, EntityMetrics) else v) for k, v in m.items()} for name, m in results.items()}
+    (folder / "metrics.json").write_text(json.dumps({"detection": plain, "replay": replays, "settings": settings.__dict__}, indent=1))
+    lines = [
+        "# Detection report",
+        "",
+        f"Reproduce: `{command}`. Settings: {settings.__dict__}. Test scenes only (synthetic test seeds, R2V test split),",
+        "corrupted as a front end would see them. Plane-level metrics, one-to-one (Hungarian) matching.",
+        "",
+        "| test set | scenes | rooms P / R / **IoU** | walls P / R / **IoU** | baseline rooms IoU | baseline walls IoU |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, m in results.items():
+        r, w = m["rooms"].total, m["walls"].total
+        lines.append(
+            f"| {name} | {m['scenes']} | {r.precision:.3f} / {r.recall:.3f} / **{r.iou:.3f}** | "
+            f"{w.precision:.3f} / {w.recall:.3f} / **{w.iou:.3f}** | {m['baseline_rooms'].total.iou:.3f} | "
+            f"{m['baseline_walls'].total.iou:.3f} |"
+        )
+    lines += ["", "Room IoU by the ground-truth room's number of planes: ![by planes](iou_by_room_planes.png)", "",
+              "## Online replay (exploration order, a few planes per step)", "",
+              "| set | steps | community variance, stabilized | unstabilized | median steps for a room to appear | rooms never appeared |",
+              "|---|---|---|---|---|---|"]
+    for name, r in replays.items():
+        lines.append(f"| {name} | {r['steps']:.0f} | {r['variance_stabilized']:.2f} | {r['variance_unstabilized']:.2f} | "
+                     f"{r['median_steps_to_appear']} | {r['rooms_never_appeared']} |")
+    path = folder / "REPORT.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
