@@ -400,15 +400,18 @@ def _ray(p, direction, c, d):
     return s, u
 
 
-def _extend(p, direction, near, coords, tolerance):
-    best = None
+def _ray_hits(p, direction, near, coords):
+    """``(s, u, length)`` for each nearby wall that the ray ``p + s·direction`` meets at ``c + u·(d − c)``."""
     for j in near:
         c, d = coords[j]
         hit = _ray(p, direction, c, d)
-        if hit is None:
-            continue
-        s, u = hit
-        length = np.linalg.norm(d - c)
+        if hit is not None:
+            yield hit[0], hit[1], np.linalg.norm(d - c)
+
+
+def _extend(p, direction, near, coords, tolerance):
+    best = None
+    for s, u, length in _ray_hits(p, direction, near, coords):
         inside = _EPS / length < u < 1 - _EPS / length
         if abs(s) <= _EPS:
             if inside:
@@ -437,13 +440,7 @@ def _join(p, direction, near, coords, tolerance):
 
 def _trim(p, direction, near, coords, tolerance):
     best = None
-    for j in near:
-        c, d = coords[j]
-        hit = _ray(p, direction, c, d)
-        if hit is None:
-            continue
-        s, u = hit
-        length = np.linalg.norm(d - c)
+    for s, u, _ in _ray_hits(p, direction, near, coords):
         if -tolerance <= s < -_EPS and 0.0 <= u <= 1.0 and (best is None or s > best[0]):
             best = (s, p + s * direction)
     return None if best is None else best[1]
