@@ -237,8 +237,8 @@ def pair_labels(graph: Data, scene: Scene) -> torch.Tensor:
     return torch.tensor(labels)
 
 
-def knn_recall(graph: Data, scene: Scene) -> dict[str, float]:
-    """Share of ground-truth same-room and same-wall pairs that the k-NN graph contains (the ceiling)."""
+def graph_recall(graph: Data, scene: Scene) -> dict[str, float]:
+    """Share of ground-truth same-room and same-wall pairs that the proximity graph contains (the ceiling)."""
     room_pairs, wall_pairs = ground_truth_pairs(scene)
     ids = graph.plane_ids.numpy()
     present = {tuple(sorted((int(ids[i]), int(ids[j])))) for i, j in graph.pair_index.T.numpy()}

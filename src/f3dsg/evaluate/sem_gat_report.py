@@ -10,22 +10,22 @@ from matplotlib.figure import Figure
 import numpy as np
 
 from f3dsg.evaluate.classification import classification_metrics, monte_carlo_predictions
-from f3dsg.graph import CLASS_NAMES, knn_recall
+from f3dsg.graph import CLASS_NAMES, graph_recall
 
 MC_PASSES = 10
 
 
 def evaluate_test_sets(model, test_sets: dict[str, list], passes: int = MC_PASSES) -> dict[str, Any]:
-    """Metrics of MC-averaged probabilities and the k-NN recall ceiling for each named set of labelled graphs."""
+    """Metrics of MC-averaged probabilities and the graph-recall ceiling for each named set of labelled graphs."""
     out = {}
     for name, items in test_sets.items():
         graphs = [g for g, _ in items]
         probabilities, labels = monte_carlo_predictions(model, graphs, passes=passes)
         metrics = classification_metrics(probabilities, labels)
-        recalls = [knn_recall(g, scene) for g, scene in items]
+        recalls = [graph_recall(g, scene) for g, scene in items]
         room_pairs = sum(r["same-room pairs"] for r in recalls)
         wall_pairs = sum(r["same-wall pairs"] for r in recalls)
-        metrics["knn_recall"] = {
+        metrics["graph_recall"] = {
             "same-room": sum(r["same-room"] * r["same-room pairs"] for r in recalls) / max(room_pairs, 1),
             "same-wall": sum(r["same-wall"] * r["same-wall pairs"] for r in recalls) / max(wall_pairs, 1),
         }
@@ -97,7 +97,7 @@ def write_report(results: dict[str, Any], history: dict[str, Any], settings: dic
         f"Test sets (never seen in training or model selection), MC-averaged over "
         f"{next(iter(results.values()))['passes']} dropout passes:",
         "",
-        "| test set | scenes | same-room P / R / F1 | same-wall P / R / F1 | none F1 | accuracy | ECE | k-NN recall room / wall |",
+        "| test set | scenes | same-room P / R / F1 | same-wall P / R / F1 | none F1 | accuracy | ECE | graph recall room / wall |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, m in results.items():
@@ -105,11 +105,11 @@ def write_report(results: dict[str, Any], history: dict[str, Any], settings: dic
         lines.append(
             f"| {name} | {m['scenes']} | {room['precision']:.3f} / {room['recall']:.3f} / **{room['f1']:.3f}** | "
             f"{wall['precision']:.3f} / {wall['recall']:.3f} / **{wall['f1']:.3f}** | {m['none']['f1']:.3f} | "
-            f"{m['accuracy']:.3f} | {m['ece']:.3f} | {m['knn_recall']['same-room']:.3f} / {m['knn_recall']['same-wall']:.3f} |"
+            f"{m['accuracy']:.3f} | {m['ece']:.3f} | {m['graph_recall']['same-room']:.3f} / {m['graph_recall']['same-wall']:.3f} |"
         )
     lines += [
         "",
-        "F1 is measured over the pairs of the k-NN graph; the k-NN recall is the share of ground-truth pairs that",
+        "F1 is measured over the pairs of the proximity graph; the graph recall is the share of ground-truth pairs that",
         "the graph contains at all (the ceiling of any pair classifier on it). ECE: 15 equal-width bins of the",
         "top-class probability.",
         "",

@@ -36,14 +36,20 @@ WALL_MATERIAL_SHARE = 0.95
 """Share of the strip between two faces that must be wall material for them to be one wall."""
 
 
-def free_space_cells(plan: Floorplan) -> tuple[list[Polygon], int]:
-    """Inside cells of the plan that are rooms, and the number of sliver cells left out."""
-    walls = plan.walls_union()
+def free_space(walls) -> tuple[list[Polygon], list[Polygon]]:
+    """Free-space cells of wall material (openings closed): ``(inside cells, outside cells)``; the
+    outside is what touches a bounding box 1 m larger than the walls."""
     minx, miny, maxx, maxy = walls.bounds
     box = shapely.box(minx - 1.0, miny - 1.0, maxx + 1.0, maxy + 1.0)
     free = box.difference(walls)
     cells = [g for g in getattr(free, "geoms", [free]) if isinstance(g, Polygon) and not g.is_empty]
-    inside = [c for c in cells if not c.intersects(box.exterior)]
+    outside = [c for c in cells if c.intersects(box.exterior)]
+    return [c for c in cells if not c.intersects(box.exterior)], outside
+
+
+def free_space_cells(plan: Floorplan) -> tuple[list[Polygon], int]:
+    """Inside cells of the plan that are rooms, and the number of sliver cells left out."""
+    inside, _ = free_space(plan.walls_union())
     rooms = [c for c in inside if c.area >= MIN_ROOM_AREA]
     rooms.sort(key=lambda c: (round(c.centroid.y, 3), round(c.centroid.x, 3)))
     return rooms, len(inside) - len(rooms)

@@ -63,7 +63,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from f3dsg.errors import InvalidInputError
-from f3dsg.floorplan.ground_truth import MERGE_GAP, derive_scene
+from f3dsg.floorplan.ground_truth import MERGE_GAP, derive_scene, free_space
 from f3dsg.floorplan.model import Floorplan, Opening, Room, Wall, wall_footprint
 from f3dsg.scene import Scene
 
@@ -538,8 +538,9 @@ def read_r2v(
 def label_rooms(plan: Floorplan, scene: Scene) -> list[int | None]:
     """For each room label of ``plan`` (in order), the GT room of ``scene`` it names, or None.
 
-    The same rule as ``derive_scene`` uses for ``meta['room_labels']``: the room whose polygon overlaps
-    the label's box most (a label in no room's polygon names none).
+    The room whose polygon overlaps the label's box most (a label in no room's polygon names none).
+    GT polygons are outer rings, so unlike ``derive_scene``'s ``meta['room_labels']`` (which matches the
+    cells themselves) a label inside a room enclosed by another room may name the outer one.
     """
     if scene.ground_truth is None or not scene.ground_truth.rooms:
         return [None] * len(plan.rooms)
@@ -586,10 +587,7 @@ def label_places(plan: Floorplan, hits: list[int | None]) -> list[str]:
     if all(places):
         return places
     walls = plan.walls_union()
-    minx, miny, maxx, maxy = walls.bounds
-    box = shapely.box(minx - 1.0, miny - 1.0, maxx + 1.0, maxy + 1.0)
-    free = box.difference(walls)
-    outside = [g for g in getattr(free, "geoms", [free]) if g.intersects(box.exterior)]
+    _, outside = free_space(walls)
     radius = 0.5 * ENVELOPE_GAP
     # simplify: collinear vertices left by the union make GEOS divide by zero in a mitred buffer
     closed = walls.simplify(1e-6).buffer(radius, join_style="mitre").buffer(-radius, join_style="mitre")
