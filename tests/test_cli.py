@@ -143,3 +143,15 @@ def test_r2v_text_plan_imports_through_the_cli(tmp_path):
     result = run_cli("import-floorplan", str(fixture), "-o", str(tmp_path / "s.json"))
     assert result.returncode == 0, result.stderr
     assert json.loads((tmp_path / "s.json").read_text())["ground_truth"]["rooms"]
+
+
+def test_quick_training_runs_and_leaves_the_shipped_weights_alone(tmp_path):
+    from f3dsg.models.loading import SEM_GAT_WEIGHTS
+
+    before = SEM_GAT_WEIGHTS.read_bytes()
+    result = run_cli("train", "sem-gat", "--quick", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "f3dsg-train-quick" / "sem_gat.pt").is_file()
+    report = (tmp_path / "f3dsg-train-quick" / "REPORT.md").read_text()
+    assert "| rect |" in report and "Reproduce: `f3dsg train sem-gat --quick`" in report
+    assert SEM_GAT_WEIGHTS.read_bytes() == before

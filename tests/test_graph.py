@@ -8,7 +8,7 @@ import pytest
 from conftest import centreline_plan
 from f3dsg.corruption import corrupt
 from f3dsg.floorplan import derive_scene
-from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph, knn_pairs, knn_recall, pair_labels
+from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph, knn_pairs, graph_recall, pair_labels
 from f3dsg.scene import Scene
 
 
@@ -52,8 +52,8 @@ def test_labels_and_recall(office_scene):
     g = build_proximity_graph(office_scene, k=15)
     labels = pair_labels(g, office_scene).numpy()
     assert (labels == SAME_WALL).sum() > 0 and (labels == SAME_ROOM).sum() > 0
-    recall = knn_recall(g, office_scene)
+    recall = graph_recall(g, office_scene)
     assert recall["same-room"] == pytest.approx(1.0)  # 15 neighbours cover these small rooms entirely
     assert recall["same-wall"] == pytest.approx(1.0)
-    small = knn_recall(build_proximity_graph(office_scene, k=2), office_scene)
+    small = graph_recall(build_proximity_graph(office_scene, k=2), office_scene)
     assert small["same-room"] < 1.0

@@ -133,20 +133,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scene_sets(split: str, per_environment: int, r2v_limit: int | None) -> dict[str, list]:
-    from f3dsg.datasets import r2v_scenes, synthetic_scenes
-
-    sets: dict[str, list] = {}
-    for item in synthetic_scenes(split, per_environment) + r2v_scenes(split, limit=r2v_limit):
-        sets.setdefault(item.source, []).append(item.scene)
-    return sets
-
-
 def cmd_tune(args: argparse.Namespace) -> int:
+    from f3dsg.datasets import scene_sets
     from f3dsg.evaluate.tuning import tune_detection
     from f3dsg.models.loading import load_sem_gat
 
-    sets = _scene_sets("val", args.per_environment, args.r2v)
+    sets = scene_sets("val", args.per_environment, args.r2v)
     result = tune_detection(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
     for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
         print(f"tau_e {row['tau_e']:.2f}  resolution {row['resolution']:.2f}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
@@ -155,12 +147,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from f3dsg.evaluate.detection_report import detection_metrics, replay_metrics, write_detection_report
     from f3dsg.concepts import DetectionSettings
+    from f3dsg.datasets import scene_sets
+    from f3dsg.evaluate.detection_report import detection_metrics, replay_metrics, write_detection_report
     from f3dsg.models.loading import load_sem_gat
 
     model, settings = load_sem_gat(), DetectionSettings()
-    sets = _scene_sets("test", args.per_environment, args.r2v)
+    sets = scene_sets("test", args.per_environment, args.r2v)
     results = detection_metrics(model, sets, settings)
     replays = replay_metrics(model, sets, per_set=args.replays, settings=settings)
     command = f"f3dsg report detection --per-environment {args.per_environment}" + (f" --r2v {args.r2v}" if args.r2v else "")

@@ -79,3 +79,12 @@ def _front_end_view(scene: Scene, split: str, profile: str, seed: int) -> Scene:
     rng = np.random.default_rng(seed)
     # Sem-GAT's features do not see the turn (they are invariant); the centroid models do
     return corrupt(scene, random_profile(rng), seed=rng).transformed(rng.uniform(-math.pi, math.pi), (0.0, 0.0))
+
+
+def scene_sets(split: str, per_environment: int, r2v_limit: int | None = None, progress: bool = True) -> dict[str, list[Scene]]:
+    """The scenes of ``split`` grouped by source: one list per reference environment, and ``r2v``."""
+    sets: dict[str, list[Scene]] = {}
+    items = synthetic_scenes(split, per_environment, progress=progress) + r2v_scenes(split, limit=r2v_limit, progress=progress)
+    for item in items:
+        sets.setdefault(item.source, []).append(item.scene)
+    return sets

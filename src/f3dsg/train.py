@@ -12,7 +12,7 @@ import torch
 from torch_geometric.loader import DataLoader
 from tqdm import tqdm
 
-from f3dsg.datasets import LabelledScene, r2v_scenes, synthetic_scenes
+from f3dsg.datasets import LabelledScene, r2v_scenes, scene_sets, synthetic_scenes
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan.r2v import find_r2v_root
 from f3dsg.evaluate.classification import classification_metrics
@@ -47,7 +47,6 @@ def labelled_graphs(scenes: list[LabelledScene], k: int = DEFAULT_K) -> list:
     for item in scenes:
         graph = build_proximity_graph(item.scene, k=k)
         graph.y = pair_labels(graph, item.scene)
-        graph.source = item.source
         graphs.append(graph)
     return graphs
 
@@ -154,9 +153,8 @@ def save_sem_gat(model: SemGAT, settings: SemGATTraining, history: dict[str, Any
 
 def sem_gat_test_sets(per_environment: int, k: int = DEFAULT_K, r2v_limit: int | None = None, progress: bool = True) -> dict[str, list]:
     """Labelled ``(graph, scene)`` test sets: one per reference environment, and the R2V test split."""
-    scenes = synthetic_scenes("test", per_environment, progress=progress)
-    scenes += r2v_scenes("test", limit=r2v_limit, progress=progress)
-    sets: dict[str, list] = {}
-    for item, graph in zip(scenes, labelled_graphs(scenes, k)):
-        sets.setdefault(item.source, []).append((graph, item.scene))
-    return sets
+    sets = scene_sets("test", per_environment, r2v_limit, progress)
+    return {
+        name: list(zip(labelled_graphs([LabelledScene(name, s) for s in scenes], k), scenes))
+        for name, scenes in sets.items()
+    }
