@@ -155,3 +155,13 @@ def test_quick_training_runs_and_leaves_the_shipped_weights_alone(tmp_path):
     report = (tmp_path / "f3dsg-train-quick" / "REPORT.md").read_text()
     assert "| rect |" in report and "Reproduce: `f3dsg train sem-gat --quick`" in report
     assert SEM_GAT_WEIGHTS.read_bytes() == before
+
+
+def test_rejected_r2v_plan_exits_2_with_its_reason(tmp_path):
+    from pathlib import Path
+
+    rejected = Path(__file__).parent / "fixtures/r2v/data/floorplan_representation/09/ec/84fddc3b9e2acb4f43d450f23c99/0002.txt"
+    result = run_cli("import-floorplan", str(rejected), "-o", str(tmp_path / "s.json"))
+    assert result.returncode == 2
+    assert "open to the outside" in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "s.json").exists()

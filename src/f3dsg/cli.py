@@ -13,12 +13,14 @@ DEFAULT_REPORT = "reports/sem_gat"
 
 
 def _load_floorplan(path: Path):
-    from f3dsg.floorplan import read_floorplan
-    from f3dsg.floorplan.r2v import read_r2v
+    """A floor plan and its derived scene; an R2V ``.txt`` goes through the importer's rejection rules."""
+    from f3dsg.floorplan import derive_scene, read_floorplan
+    from f3dsg.floorplan.r2v import import_r2v_plan
 
     if path.suffix.lower() == ".txt":
-        return read_r2v(path)
-    return read_floorplan(path)
+        return import_r2v_plan(path)
+    plan = read_floorplan(path)
+    return plan, derive_scene(plan)
 
 
 def _print_summary(scene, heading: str) -> None:
@@ -69,10 +71,10 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 def cmd_import_floorplan(args: argparse.Namespace) -> int:
     from f3dsg.corruption import corrupt
-    from f3dsg.floorplan import derive_scene
     from f3dsg.scene import write_scene
 
-    scene = corrupt(derive_scene(_load_floorplan(Path(args.input))), args.corruption, seed=args.seed)
+    _, scene = _load_floorplan(Path(args.input))
+    scene = corrupt(scene, args.corruption, seed=args.seed)
     write_scene(scene, args.output)
     _print_summary(scene, f"wrote {args.output}")
     return 0
@@ -87,7 +89,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     if args.graph is not None:
         graph = read_graph(args.graph)
         graph.check_planes(scene)
-    plan = None if args.floorplan is None else _load_floorplan(Path(args.floorplan))
+    plan = None if args.floorplan is None else _load_floorplan(Path(args.floorplan))[0]
     print(f"wrote {plot_scene(scene, args.output, graph=graph, floorplan=plan)}")
     return 0
 
