@@ -175,8 +175,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     settings = SemGATTraining(seed=args.seed)
     if args.quick:
-        settings = SemGATTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_val_per_environment=1,
-                                  r2v_train=0, r2v_val=0, epochs=2, patience=2)
+        settings = SemGATTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_train_extra={},
+                                  synthetic_val_per_environment=1, r2v_train=0, r2v_val=0, epochs=2, patience=2)
     if args.quick:  # a smoke run never overwrites the shipped weights or report
         args.output = args.output or "f3dsg-train-quick/sem_gat.pt"
         args.report = "f3dsg-train-quick" if args.report == DEFAULT_REPORT else args.report

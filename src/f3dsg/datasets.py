@@ -44,13 +44,13 @@ def random_profile(rng: np.random.Generator) -> CorruptionProfile:
     )
 
 
-def synthetic_scenes(split: str, per_environment: int, environments=None, progress: bool = True) -> list[LabelledScene]:
-    """``per_environment`` plans of each environment for ``split``, derived and corrupted."""
+def synthetic_scenes(split: str, per_environment: int, environments=None, progress: bool = True, first: int = 0) -> list[LabelledScene]:
+    """``per_environment`` plans of each environment for ``split`` (the ``first``-th on), derived and corrupted."""
     from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
 
     names = list(environments or ENVIRONMENTS)
     out = []
-    jobs = [(name, i) for name in names for i in range(per_environment)]
+    jobs = [(name, i) for name in names for i in range(first, first + per_environment)]
     for name, i in tqdm(jobs, desc=f"synthetic {split}", unit="plan", disable=not progress):
         seed = SPLIT_SEEDS[split] + i
         scene = derive_scene(generate_floorplan(name, seed=seed))

@@ -26,6 +26,10 @@ class SemGATTraining:
 
     seed: int = 0
     synthetic_train_per_environment: int = 120
+    synthetic_train_extra: dict[str, int] = field(
+        default_factory=lambda: {"large-nonrect": 120, "mixed": 120, "l-shaped": 40, "eight-plane": 40}
+    )
+    """More training plans of the environments whose non-convex rooms are hardest."""
     synthetic_val_per_environment: int = 12
     r2v_train: int | None = None
     """R2V training plans to use (None: the whole training split)."""
@@ -86,6 +90,8 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
         find_r2v_root()  # fail now, not after generating the synthetic plans
     start = time.perf_counter()
     train_scenes = synthetic_scenes("train", settings.synthetic_train_per_environment, progress=progress)
+    for name, extra in settings.synthetic_train_extra.items():
+        train_scenes += synthetic_scenes("train", extra, [name], progress, first=settings.synthetic_train_per_environment)
     train_scenes += r2v_scenes("train", limit=settings.r2v_train, progress=progress)
     val_scenes = synthetic_scenes("val", settings.synthetic_val_per_environment, progress=progress)
     val_scenes += r2v_scenes("val", limit=settings.r2v_val, progress=progress)
