@@ -104,7 +104,7 @@ def test_a_community_seen_once_never_becomes_a_node():
 
 
 def test_matching_is_one_to_one_and_low_confidence_is_not_a_node():
-    tracker = CommunityTracker(TrackerSettings(tau_sn=0.5))
+    tracker = CommunityTracker(TrackerSettings(tau_sn=0.5, beta=0.5))
     tracker.update([(frozenset({1, 2, 3, 4}), 0.9, None)])
     # the room splits: only one half may continue the track, the other starts a new one
     tracker.update([(frozenset({1, 2, 3}), 0.9, None), (frozenset({4, 5}), 0.9, None)])

@@ -17,13 +17,16 @@ from scipy.optimize import linear_sum_assignment
 
 @dataclass(frozen=True)
 class TrackerSettings:
-    tau_j: float = 0.5
+    """The defaults were chosen by ``f3dsg tune --what tracker --per-environment 3 --r2v 20`` on validation replays
+    (``evaluate.tuning.tune_tracker``): best room + wall plane-IoU over the replay steps, ties to the least community variance."""
+
+    tau_j: float = 0.1
     """Least IoU between a community and a track to match."""
     confirm_hits: int = 2
-    """Hits before a tentative track can become a node (a community seen once never does)."""
+    """Hits before a tentative track can become a node (from 2 on, a community seen once never does)."""
     max_misses: int = 2
     """Misses in a row after which a track is retired."""
-    beta: float = 0.5
+    beta: float = 0.75
     """Weight of the past in the confidence EMA."""
     tau_sn: float = 0.3
     """Least EMA confidence for a confirmed track to be a node."""
@@ -48,6 +51,19 @@ def iou(a: frozenset, b: frozenset) -> float:
     return len(a & b) / union if union else 0.0
 
 
+def _similarity(communities: list[frozenset], tracks: list[Track]) -> np.ndarray:
+    """IoU of every community with every track (only pairs sharing a plane are computed; the rest are 0)."""
+    similarity = np.zeros((len(communities), len(tracks)))
+    tracks_of: dict[int, list[int]] = {}
+    for k, track in enumerate(tracks):
+        for plane in track.members:
+            tracks_of.setdefault(plane, []).append(k)
+    for r, members in enumerate(communities):
+        for k in {k for plane in members for k in tracks_of.get(plane, ())}:
+            similarity[r, k] = iou(members, tracks[k].members)
+    return similarity
+
+
 @dataclass
 class CommunityTracker:
     settings: TrackerSettings = field(default_factory=TrackerSettings)
@@ -59,7 +75,7 @@ class CommunityTracker:
         s = self.settings
         matched_tracks, matched_communities = set(), set()
         if self.tracks and communities:
-            similarity = np.array([[iou(c[0], t.members) for t in self.tracks] for c in communities])
+            similarity = _similarity([c[0] for c in communities], self.tracks)
             rows, cols = linear_sum_assignment(similarity, maximize=True)
             for r, c in zip(rows, cols):
                 if similarity[r, c] >= s.tau_j:

@@ -3,21 +3,28 @@
 Sem-GAT's MC probabilities are computed once per scene; each setting of the grid then re-runs only
 the cheap steps (confidence threshold, communities, wall checks) and is scored by the mean of the room
 and wall plane-IoU over all validation scenes.
+
+The tracker settings are chosen the same way on online replays (``tune_tracker``): Sem-GAT runs once
+per replay step, and each tracker setting re-runs only the tracking over the cached observations.
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import replace
+from dataclasses import asdict, replace
 
+import numpy as np
 from tqdm import tqdm
 
-from f3dsg.concepts.detector import DetectionSettings, concepts_from_probabilities
-from f3dsg.evaluate.detection import EntityMetrics, entity_metrics
+from f3dsg.concepts.detector import DetectionSettings, concepts_from_probabilities, observe
+from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
+from f3dsg.evaluate.detection import EntityMetrics, community_variance, entity_metrics
+from f3dsg.evaluate.replay import UNSTABILIZED, exploration_order
 from f3dsg.graph import build_proximity_graph
+from f3dsg.scene import Scene
 
-TAU_E = (0.5, 0.6, 0.7, 0.8)
-RESOLUTION = (1.0, 1.5, 2.0, 3.0, 4.0)
+TAU_E = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
+RESOLUTION = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
 
 
 def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(), progress: bool = True) -> dict:
@@ -38,3 +45,100 @@ def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(),
                      "score": 0.5 * (rooms.total.iou + walls.total.iou)})
     best = max(rows, key=lambda r: r["score"])
     return {"grid": rows, "best": best}
+
+
+TAU_J = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
+CONFIRM_HITS = (2, 3)
+"""Not 1: new tracks are tentative by design (a community seen once never becomes a node), whatever it costs in IoU."""
+MAX_MISSES = (0, 1, 2, 3)
+BETA = (0.0, 0.25, 0.5, 0.75)
+TAU_SN = (0.0, 0.1, 0.3, 0.5)
+TIE = 0.002
+"""Settings whose score is within this of the best count as tied; the lowest community variance wins."""
+
+
+def _truth_at(scene, known: set[int]) -> tuple[list[frozenset], list[frozenset]]:
+    """The ground truth of what is known so far: rooms with at least 2 known planes (cut to them), walls fully known."""
+    gt = scene.ground_truth
+    rooms = [frozenset(r.planes) & known for r in gt.rooms]
+    return [r for r in rooms if len(r) >= 2], [frozenset(w.planes) for w in gt.walls if set(w.planes) <= known]
+
+
+def replay_observations(model, scene, seed: int = 0, settings: DetectionSettings = DetectionSettings()) -> list[tuple]:
+    """The steps of ``evaluate.replay.replay`` once: ``(observation, rooms known so far, walls known so far)`` per step.
+
+    Sem-GAT runs here only; any tracker setting can then be replayed on these observations.
+    """
+    planes = {p.id: p for p in scene.planes}
+    known: list[int] = []
+    steps = []
+    for step, revealed in enumerate(exploration_order(scene, seed)):
+        known += revealed
+        found = observe(model, Scene(tuple(planes[i] for i in known)), replace(settings, seed=settings.seed + step))
+        steps.append((found, *_truth_at(scene, set(known))))
+    return steps
+
+
+def track_replay(steps: list[tuple], tracking: TrackerSettings, rooms: EntityMetrics, walls: EntityMetrics,
+                 memo: dict | None = None) -> float:
+    """Run the room and wall trackers over one replay's cached steps; adds every step's node-vs-truth counts
+    to ``rooms`` / ``walls`` and returns the room community variance (as ``replay`` measures it). ``memo``
+    (one dict per replay) keeps each step's counts, since the same node sets recur across settings."""
+    room_tracks, wall_tracks = CommunityTracker(tracking), CommunityTracker(tracking)
+    snapshots = []
+    for k, (found, true_rooms, true_walls) in enumerate(steps):
+        room_tracks.update(found.rooms)
+        wall_tracks.update(found.walls)
+        room_nodes, wall_nodes = room_tracks.nodes(), wall_tracks.nodes()
+        snapshots.append({t.id: set(t.members) for t in room_nodes})
+        for nodes, truth, into, kind in ((room_nodes, true_rooms, rooms, 0), (wall_nodes, true_walls, walls, 1)):
+            predicted = [t.members for t in nodes]
+            key = (k, kind, tuple(sorted(tuple(sorted(m)) for m in predicted)))  # a multiset: duplicates count
+            counts = memo.get(key) if memo is not None else None
+            if counts is None:
+                one = entity_metrics(predicted, truth)
+                counts = (one.total.tp, one.total.fp, one.total.fn)
+                if memo is not None:
+                    memo[key] = counts
+            into.total.add(*counts)
+    return community_variance(snapshots)
+
+
+def tune_tracker(model, scenes, settings: DetectionSettings = DetectionSettings(), grid: dict | None = None,
+                 tie: float = TIE, progress: bool = True) -> dict:
+    """Grid over the ``TrackerSettings`` on online replays of ``scenes`` (replay seed = the scene's index).
+
+    Each scene is replayed in exploration order (``evaluate.replay``) with Sem-GAT run once per step; each
+    setting then re-runs only the tracking. Score: the mean of room and wall plane-IoU of the tracked nodes
+    against the ground truth known at each step (rooms cut to their known planes, at least 2; walls whose
+    planes are all known), counts pooled over every step of every replay. Admissible: the mean room
+    community variance is below the unstabilized tracker's (``replay.UNSTABILIZED``) on the same
+    observations. Best: the admissible setting of least variance among those within ``tie`` of the best score.
+    ``grid`` maps field names to candidate values (default: ``TAU_J`` … ``TAU_SN``).
+    """
+    grid = grid or {"tau_j": TAU_J, "confirm_hits": CONFIRM_HITS, "max_misses": MAX_MISSES, "beta": BETA, "tau_sn": TAU_SN}
+    replays = [replay_observations(model, scene, seed=k, settings=settings)
+               for k, scene in enumerate(tqdm(scenes, desc="validation replays", unit="scene", disable=not progress))]
+    memos = [{} for _ in replays]
+
+    def score(tracking: TrackerSettings) -> dict:
+        rooms, walls = EntityMetrics(), EntityMetrics()
+        variance = float(np.mean([track_replay(steps, tracking, rooms, walls, memo) for steps, memo in zip(replays, memos)])) if replays else 0.0
+        return {"rooms_iou": rooms.total.iou, "walls_iou": walls.total.iou,
+                "score": 0.5 * (rooms.total.iou + walls.total.iou), "variance": variance}
+
+    unstabilized = score(UNSTABILIZED)
+    names = list(grid)
+    rows = []
+    for values in tqdm(list(itertools.product(*grid.values())), desc="tracker grid", unit="setting", disable=not progress):
+        tracking = TrackerSettings(**dict(zip(names, values)))
+        row = {**asdict(tracking), **score(tracking)}
+        row["admissible"] = row["variance"] < unstabilized["variance"]
+        rows.append(row)
+    admissible = [r for r in rows if r["admissible"]]
+    best = None
+    if admissible:
+        top = max(r["score"] for r in admissible)
+        best = min((r for r in admissible if r["score"] >= top - tie), key=lambda r: (r["variance"], -r["score"]))
+    return {"grid": rows, "best": best, "unstabilized": unstabilized, "replays": len(replays),
+            "steps": sum(len(s) for s in replays)}

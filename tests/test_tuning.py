@@ -1,0 +1,80 @@
+"""Threshold and tracker tuning on the validation split: the grids, the choice of the best, and the CLI."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import run_cli
+from f3dsg.concepts import TrackerSettings
+from f3dsg.datasets import synthetic_scenes
+from f3dsg.evaluate.detection import EntityMetrics
+from f3dsg.evaluate.replay import UNSTABILIZED, replay
+from f3dsg.evaluate.tuning import RESOLUTION, TAU_E, replay_observations, track_replay, tune_detection, tune_tracker
+
+
+@pytest.fixture(scope="module")
+def model():
+    import torch
+
+    from f3dsg.models.loading import load_sem_gat
+
+    torch.set_num_threads(1)
+    return load_sem_gat()
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return synthetic_scenes("val", 1, environments=["rect"], progress=False)[0].scene
+
+
+def test_detection_grid_scores_every_setting_and_keeps_the_best(model, scene):
+    result = tune_detection(model, [scene], progress=False)
+    grid = result["grid"]
+    assert {(r["tau_e"], r["resolution"]) for r in grid} == {(t, s) for t in TAU_E for s in RESOLUTION}
+    for row in grid:
+        assert 0.0 <= row["rooms_iou"] <= 1.0 and 0.0 <= row["walls_iou"] <= 1.0
+        assert row["score"] == pytest.approx(0.5 * (row["rooms_iou"] + row["walls_iou"]))
+    assert result["best"]["score"] == max(r["score"] for r in grid)
+    # the grid is not flat on a corrupted plan: the threshold matters
+    assert max(r["score"] for r in grid) > min(r["score"] for r in grid)
+
+
+def test_cached_replay_reproduces_the_online_replay(model, scene):
+    steps = replay_observations(model, scene, seed=1)
+    online = replay(model, scene, seed=1)
+    assert len(steps) == online.steps
+    rooms, walls = EntityMetrics(), EntityMetrics()
+    assert track_replay(steps, TrackerSettings(), rooms, walls, {}) == pytest.approx(online.variance_stabilized)
+    assert track_replay(steps, UNSTABILIZED, EntityMetrics(), EntityMetrics()) == pytest.approx(online.variance_unstabilized)
+    # every step is scored against what is known then, so there is something to count
+    assert rooms.total.tp > 0 and walls.total.tp > 0
+    # memoised counts give the same totals as fresh ones
+    again = EntityMetrics(), EntityMetrics()
+    memo: dict = {}
+    for _ in range(2):
+        again = EntityMetrics(), EntityMetrics()
+        track_replay(steps, TrackerSettings(), *again, memo)
+    assert again[0].total.as_dict() == rooms.total.as_dict() and again[1].total.as_dict() == walls.total.as_dict()
+
+
+def test_tracker_grid_best_is_the_least_variance_among_the_top_admissible(model, scene):
+    grid = {"tau_j": (0.3, 0.6), "confirm_hits": (1, 2), "max_misses": (0, 2), "beta": (0.0, 0.5)}
+    result = tune_tracker(model, [scene], grid=grid, progress=False)
+    rows = result["grid"]
+    assert len(rows) == 16 and result["replays"] == 1 and result["steps"] > 5
+    assert all(r["tau_sn"] == TrackerSettings().tau_sn for r in rows)  # fields not in the grid keep their default
+    unstabilized = result["unstabilized"]["variance"]
+    assert all(r["admissible"] == (r["variance"] < unstabilized) for r in rows)
+    admissible = [r for r in rows if r["admissible"]]
+    assert admissible, "some stabilization should reduce the community variance"
+    best, top = result["best"], max(r["score"] for r in admissible)
+    assert best["admissible"] and best["score"] >= top - 0.002
+    assert best["variance"] == min(r["variance"] for r in admissible if r["score"] >= top - 0.002)
+
+
+def test_tune_command_on_a_tiny_validation_set():
+    result = run_cli("tune", "--what", "tracker", "--per-environment", "1", "--r2v", "0", "--sets", "rect")
+    assert result.returncode == 0, result.stderr
+    assert "1 replays" in result.stdout and "best: {'tau_j'" in result.stdout
+    bad = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "atlantis")
+    assert bad.returncode == 2 and "unknown validation set(s) atlantis" in bad.stderr
