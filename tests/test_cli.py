@@ -130,7 +130,7 @@ def test_generate_import_plot_chain_and_demo(tmp_path):
 
     demo = run_cli("demo", "--out", str(tmp_path / "demo"))
     assert demo.returncode == 0, demo.stderr
-    assert "environment 'mixed'" in demo.stdout and "rooms with" in demo.stdout
+    assert "environment 'mixed'" in demo.stdout and "rooms with" in demo.stdout and "room centroids (Met-GNN" in demo.stdout
     assert (tmp_path / "demo" / "demo.png").stat().st_size > 20_000
     scene = json.loads((tmp_path / "demo" / "scene.json").read_text())
     assert scene["meta"]["corruption"]["profile"] == "heavy"
@@ -165,3 +165,22 @@ def test_rejected_r2v_plan_exits_2_with_its_reason(tmp_path):
     assert result.returncode == 2
     assert "open to the outside" in result.stderr and "Traceback" not in result.stderr
     assert not (tmp_path / "s.json").exists()
+
+
+def test_quick_met_gnn_training_and_the_factor_benchmark(tmp_path):
+    from f3dsg.models.loading import met_gnn_weights
+
+    before = met_gnn_weights("room").read_bytes()
+    result = run_cli("train", "met-gnn", "--quick", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    for kind in ("room", "wall"):
+        assert (tmp_path / "f3dsg-train-quick" / f"met_gnn_{kind}.pt").is_file()
+    report = (tmp_path / "f3dsg-train-quick" / "met_gnn" / "REPORT.md").read_text()
+    assert "Reproduce: `f3dsg train met-gnn --quick`" in report and "## Rooms by shape" in report
+    assert (tmp_path / "f3dsg-train-quick" / "met_gnn" / "by_shape.png").read_bytes()[:4] == b"\x89PNG"
+    assert met_gnn_weights("room").read_bytes() == before
+    bench = run_cli("benchmark", "factor", "--repeat", "1", "--json")
+    assert bench.returncode == 0, bench.stderr
+    rows = json.loads(bench.stdout)["factors"]
+    assert set(rows) == {"learned room", "classic room", "learned wall"} and rows["learned wall"]["planes"] == 2
+    assert all(r["linearize_us"] > 0 for r in rows.values())

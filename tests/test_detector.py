@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from conftest import run_cli
@@ -70,3 +71,23 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     metrics = json.loads(result.stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     assert "by_planes" in metrics["rooms"]
+
+
+def test_detected_concepts_carry_learned_centroids_and_covariances(model):
+    from f3dsg.concepts.covariance import factor_covariance
+    from f3dsg.concepts.detector import located, observe
+    from f3dsg.concepts.location import Locator
+    from f3dsg.evaluate.detection import centroid_errors
+
+    scene = corrupt(derive_scene(generate_floorplan("l-shaped", seed=91)), "frontend", seed=91)
+    locator = Locator()
+    graph = detect(scene, model, locator=locator)
+    errors = centroid_errors(scene, graph)
+    assert errors["rooms"]["matched"] >= 10 and errors["walls"]["matched"] >= 20
+    assert errors["rooms"]["rmse"] < 0.6 * errors["rooms"]["mean_of_planes_rmse"]
+    assert errors["walls"]["rmse"] < 0.3 * errors["walls"]["mean_of_planes_rmse"]
+    found = located(observe(model, scene), scene, locator)
+    for (members, q, where), room in zip(found.rooms, graph.rooms):
+        assert tuple(sorted(members)) == room.planes and where.learned
+        np.testing.assert_allclose(room.covariance, factor_covariance(where.variance, q))
+        np.testing.assert_allclose(room.centroid, where.centroid)

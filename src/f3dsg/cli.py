@@ -9,7 +9,8 @@ from pathlib import Path
 
 from f3dsg.errors import InvalidInputError
 
-DEFAULT_REPORT = "reports/sem_gat"
+REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn"}
+QUICK_FOLDER = Path("f3dsg-train-quick")
 
 
 def _load_floorplan(path: Path):
@@ -33,7 +34,7 @@ def _print_summary(scene, heading: str) -> None:
 def cmd_demo(args: argparse.Namespace) -> int:
     from f3dsg.concepts import detect
     from f3dsg.corruption import corrupt
-    from f3dsg.evaluate.detection import evaluate_graph, format_metrics
+    from f3dsg.evaluate.detection import centroid_errors, evaluate_graph, format_metrics
     from f3dsg.floorplan import derive_scene, write_floorplan
     from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
     from f3dsg.plotting import plot_scene
@@ -50,6 +51,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     graph = detect(observed)
     print(f"detected: {len(graph.rooms)} rooms, {len(graph.walls)} walls")
     print(format_metrics(evaluate_graph(observed, graph)))
+    for name, e in centroid_errors(observed, graph).items():
+        print(f"{name[:-1]} centroids (Met-GNN, {e['matched']} matched with plane IoU ≥ 0.8): RMSE {e['rmse']:.3f} m; "
+              f"mean of their planes {e['mean_of_planes_rmse']:.3f} m")
     write_floorplan(plan, out / "plan.geojson")
     write_scene(observed, out / "scene.json")
     write_graph(graph, out / "graph.json")
@@ -95,12 +99,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
-    from f3dsg.evaluate.benchmark import benchmark_detect, benchmark_floorplan, benchmark_sem_gat
+    from f3dsg.evaluate.benchmark import benchmark_detect, benchmark_factor, benchmark_floorplan, benchmark_sem_gat
 
     if args.target == "floorplan":
         result = benchmark_floorplan(rooms=args.rooms, repeat=args.repeat)
     elif args.target == "sem-gat":
         result = benchmark_sem_gat(repeat=args.repeat)
+    elif args.target == "factor":
+        result = benchmark_factor(repeat=200 * args.repeat)
     else:
         result = benchmark_detect(repeat=args.repeat, out_png=args.png)
     print(json.dumps(result, indent=1) if args.json else result["text"])
@@ -137,10 +143,26 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_tune(args: argparse.Namespace) -> int:
     from f3dsg.datasets import scene_sets
-    from f3dsg.evaluate.tuning import tune_detection
+    from f3dsg.evaluate.tuning import tune_detection, tune_tracker
     from f3dsg.models.loading import load_sem_gat
 
     sets = scene_sets("val", args.per_environment, args.r2v)
+    if args.sets:
+        unknown = sorted(set(args.sets) - set(sets))
+        if unknown:
+            raise InvalidInputError(f"unknown validation set(s) {', '.join(unknown)}; valid: {', '.join(sets)}")
+        sets = {name: scenes for name, scenes in sets.items() if name in args.sets}
+    if args.what == "tracker":
+        result = tune_tracker(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
+        names = ("tau_j", "confirm_hits", "max_misses", "beta", "tau_sn")
+        u = result["unstabilized"]
+        print(f"{result['replays']} replays, {result['steps']} steps; unstabilized: rooms IoU {u['rooms_iou']:.3f}  "
+              f"walls IoU {u['walls_iou']:.3f}  community variance {u['variance']:.2f}")
+        for row in sorted(result["grid"], key=lambda r: (not r["admissible"], -r["score"], r["variance"]))[:10]:
+            print("  ".join(f"{n} {row[n]}" for n in names) + f"  rooms IoU {row['rooms_iou']:.3f}  walls IoU "
+                  f"{row['walls_iou']:.3f}  variance {row['variance']:.2f}" + ("" if row["admissible"] else "  (not admissible)"))
+        print(f"best: {result['best']}")
+        return 0
     result = tune_detection(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
     for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
         print(f"tau_e {row['tau_e']:.2f}  resolution {row['resolution']:.2f}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
@@ -168,18 +190,23 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    if args.quick:  # a smoke run never overwrites the shipped weights or report
+        args.report = args.report or QUICK_FOLDER / ("" if args.model == "sem-gat" else "met_gnn")
+    args.report = args.report or REPORT_FOLDERS[args.model]
+    return _train_sem_gat(args) if args.model == "sem-gat" else _train_met_gnn(args)
+
+
+def _train_sem_gat(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from f3dsg.evaluate.sem_gat_report import evaluate_test_sets, write_report
-    from f3dsg.train import SemGATTraining, save_sem_gat, sem_gat_test_sets, train_sem_gat
+    from f3dsg.training.sem_gat import SemGATTraining, save_sem_gat, sem_gat_test_sets, train_sem_gat
 
     settings = SemGATTraining(seed=args.seed)
     if args.quick:
         settings = SemGATTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_train_extra={},
                                   synthetic_val_per_environment=1, r2v_train=0, r2v_val=0, epochs=2, patience=2)
-    if args.quick:  # a smoke run never overwrites the shipped weights or report
-        args.output = args.output or "f3dsg-train-quick/sem_gat.pt"
-        args.report = "f3dsg-train-quick" if args.report == DEFAULT_REPORT else args.report
+        args.output = args.output or QUICK_FOLDER / "sem_gat.pt"
     if args.output is None:
         from f3dsg.models.loading import SEM_GAT_WEIGHTS
 
@@ -193,6 +220,40 @@ def cmd_train(args: argparse.Namespace) -> int:
     report = write_report(results, history, asdict(settings), command, args.report)
     for name, m in results.items():
         print(f"  {name:14s} F1 same-room {m['same-room']['f1']:.3f}  same-wall {m['same-wall']['f1']:.3f}  ECE {m['ece']:.3f}")
+    print(f"wrote {report}")
+    return 0
+
+
+def _train_met_gnn(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from f3dsg.datasets import community_set, r2v_scenes, synthetic_scenes
+    from f3dsg.evaluate.met_gnn_report import centroid_metrics, write_met_gnn_report
+    from f3dsg.models.loading import WEIGHTS_DIR
+    from f3dsg.scene import CONCEPT_KINDS
+    from f3dsg.training.met_gnn import MetGNNTraining, met_gnn_scenes, save_met_gnn, train_met_gnn
+
+    settings = MetGNNTraining(seed=args.seed)
+    if args.quick:
+        settings = MetGNNTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_val_per_environment=1,
+                                  r2v_train=0, r2v_val=0, epochs=3, patience=3)
+    folder = Path(args.output or (QUICK_FOLDER if args.quick else WEIGHTS_DIR))
+    train, val = met_gnn_scenes(settings)
+    test = synthetic_scenes("test", 1 if args.quick else 10) + r2v_scenes("test", limit=0 if args.quick else None)
+    results, histories, models = {}, {}, {}
+    for kind in CONCEPT_KINDS:
+        model, history = train_met_gnn(kind, community_set(train, kind, settings.fault_rate, settings.seed),
+                                       community_set(val, kind), settings)
+        print(f"{kind}: best epoch {history['best_epoch'] + 1}, validation RMSE {history['best_val_rmse']:.3f} m")
+        print(f"wrote {save_met_gnn(model, kind, settings, history, folder / f'met_gnn_{kind}.pt')}")
+        results[kind], histories[kind], models[kind] = centroid_metrics(model, community_set(test, kind)), history, model
+    faulted = centroid_metrics(models["room"], community_set(test, "room", fault_rate=1.0, seed=settings.seed))
+    command = "f3dsg train met-gnn" + (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
+    report = write_met_gnn_report(results, faulted, histories, asdict(settings), command, args.report)
+    for kind, result in results.items():
+        for name, r in result["source"].items():
+            print(f"  {kind} {name:14s} RMSE {r['rmse']:.3f} m (mean of planes {r['classic_rmse']:.3f} m)  "
+                  f"within 1σ {r['within_1sigma']:.2f}")
     print(f"wrote {report}")
     return 0
 
@@ -254,8 +315,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_evaluate)
 
     p = sub.add_parser("tune", help="choose the detection thresholds on the validation split")
+    p.add_argument("--what", choices=["detection", "tracker"], default="detection",
+                   help="detection: tau_e x resolution (default); tracker: the tracker settings, on online replays")
     p.add_argument("--per-environment", type=_positive_int, default=6, help="validation plans per environment (default: 6)")
     p.add_argument("--r2v", type=int, default=None, help="R2V validation plans (default: all)")
+    p.add_argument("--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)")
     p.set_defaults(run=cmd_tune)
 
     p = sub.add_parser("report", help="detection accuracy on the test sets, against the baseline, with the online replay")
@@ -267,19 +331,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_report)
 
     p = sub.add_parser("train", help="train a model and write its weights and training report")
-    p.add_argument("model", choices=["sem-gat"], help="which model")
+    p.add_argument("model", choices=sorted(REPORT_FOLDERS), help="which model (met-gnn: the room and the wall model)")
     p.add_argument("--seed", type=int, default=0, help="training seed (default: 0, the shipped weights)")
-    p.add_argument("--output", default=None, help="weights file (default: the package's shipped weights)")
-    p.add_argument("--report", default=DEFAULT_REPORT, help=f"report folder (default: {DEFAULT_REPORT})")
+    p.add_argument("--output", default=None,
+                   help="weights file (sem-gat) or folder (met-gnn) (default: the package's shipped weights)")
+    p.add_argument("--report", default=None, help="report folder (default: reports/sem_gat or reports/met_gnn)")
     p.add_argument("--quick", action="store_true",
                    help="a seconds-long smoke run on a handful of plans, written to f3dsg-train-quick/")
     p.set_defaults(run=cmd_train)
 
-    p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, or Sem-GAT")
-    p.add_argument("target", choices=["floorplan", "sem-gat", "detect"], help="what to time")
+    p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, or a factor")
+    p.add_argument("target", choices=["floorplan", "sem-gat", "detect", "factor"], help="what to time")
     p.add_argument("--png", default=None, help="detect: also plot the time per stage against graph order here")
     p.add_argument("--rooms", type=_positive_int, default=200, help="floorplan: rooms in the plan (default: 200)")
-    p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5)")
+    p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5; factor: 200× that)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(run=cmd_benchmark)
     return parser

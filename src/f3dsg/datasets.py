@@ -1,4 +1,5 @@
-"""Labelled scene sets for training and evaluation, with fixed, disjoint splits.
+"""Labelled scene sets for training and evaluation, with fixed, disjoint splits, and the labelled
+communities (ground-truth rooms and walls with their centroids) drawn from them.
 
 Synthetic scenes: every reference environment, with seeds from disjoint ranges per split
 (``SPLIT_SEEDS``), so training never sees a validation or test plan. Real scenes: the R2V plans of
@@ -16,12 +17,16 @@ import numpy as np
 from tqdm import tqdm
 
 from f3dsg.corruption import PROFILES, CorruptionProfile, corrupt
+from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan import derive_scene
-from f3dsg.scene import Scene
+from f3dsg.floorplan.ground_truth import room_shape
+from f3dsg.scene import CONCEPT_KINDS, Scene
 
 SPLIT_SEEDS = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
 """First generator seed of each split; split ``s`` uses seeds ``SPLIT_SEEDS[s] + i``."""
 R2V_PROFILE = "frontend"
+STRAY_CANDIDATES = 4
+"""A stray plane is drawn from this many planes nearest to the room that are not in it."""
 
 
 @dataclass(frozen=True)
@@ -88,3 +93,59 @@ def scene_sets(split: str, per_environment: int, r2v_limit: int | None = None, p
     for item in items:
         sets.setdefault(item.source, []).append(item.scene)
     return sets
+
+
+@dataclass(frozen=True)
+class CommunitySet:
+    """Planes of B communities ``(N, …)`` grouped by ``batch (N,)``, each one's target centroid ``(B, 2)``,
+    where it came from and its kind (the room's shape, or ``wall``)."""
+
+    centroids: np.ndarray
+    normals: np.ndarray
+    lengths: np.ndarray
+    batch: np.ndarray
+    targets: np.ndarray
+    sources: tuple[str, ...]
+    shapes: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.targets)
+
+
+def community_set(scenes: list[LabelledScene], kind: str, fault_rate: float = 0.0, seed: int = 0) -> CommunitySet:
+    """The ground-truth rooms (≥ 2 planes) or walls of ``scenes`` as Met-GNN examples."""
+    if kind not in CONCEPT_KINDS:
+        raise InvalidInputError(f"unknown concept kind {kind!r} (expected one of {', '.join(CONCEPT_KINDS)})")
+    rng = np.random.default_rng(seed)
+    planes, targets, sources, shapes = [], [], [], []
+    for item in scenes:
+        arrays = item.scene.arrays()
+        row_of = {int(i): r for r, i in enumerate(arrays["ids"])}
+        gt = item.scene.ground_truth
+        for concept in gt.rooms if kind == "room" else gt.walls:
+            members = [row_of[p] for p in concept.planes]
+            if len(members) < 2:
+                continue
+            if kind == "room" and rng.random() < fault_rate:
+                members = _with_fault(members, arrays["centroids"][:, :2], rng)
+            planes.append((arrays["centroids"][members, :2], arrays["normals"][members], arrays["lengths"][members]))
+            targets.append(concept.centroid)
+            sources.append(item.source)
+            shapes.append(room_shape(concept.polygon) if kind == "room" else "wall")
+    batch = np.repeat(np.arange(len(planes)), [len(p[0]) for p in planes])
+    if not planes:
+        return CommunitySet(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), batch, np.zeros((0, 2)), (), ())
+    return CommunitySet(*(np.concatenate([p[k] for p in planes]) for k in range(3)), batch,
+                        np.asarray(targets, dtype=float), tuple(sources), tuple(shapes))
+
+
+def _with_fault(members: list[int], centroids: np.ndarray, rng: np.random.Generator) -> list[int]:
+    """The room with one plane missing (if it keeps at least 2) or with one stray neighbouring plane."""
+    if rng.random() < 0.5 and len(members) >= 3:
+        drop = int(rng.integers(len(members)))
+        return members[:drop] + members[drop + 1:]
+    others = np.setdiff1d(np.arange(len(centroids)), members)
+    if not len(others):
+        return members
+    distance = np.linalg.norm(centroids[others] - centroids[members].mean(0), axis=1)
+    return members + [int(rng.choice(others[np.argsort(distance)[:STRAY_CANDIDATES]]))]

@@ -29,12 +29,6 @@ def segment_endpoints(centroid: np.ndarray, normal: np.ndarray, length) -> np.nd
     return np.stack([centroid - half, centroid + half], axis=-2)
 
 
-def boundary_centroid(centroids: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Length-weighted mean of plane midpoints: the classic centroid of a set of planes, which does not
-    move when a plane is seen split into pieces."""
-    return (centroids * lengths[:, None]).sum(axis=0) / lengths.sum()
-
-
 def left_normal(direction: np.ndarray) -> np.ndarray:
     """Unit normal on the left of a direction of travel (into a counter-clockwise polygon)."""
     direction = np.asarray(direction, dtype=float)

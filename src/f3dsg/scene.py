@@ -19,6 +19,7 @@ from f3dsg.geometry import segment_endpoints
 
 SCENE_FORMAT = "f3dsg.scene/1"
 GRAPH_FORMAT = "f3dsg.graph/1"
+CONCEPT_KINDS = ("room", "wall")
 MAX_COORDINATE = 1.0e5
 """Largest coordinate or length accepted (m): anything bigger is a unit or parsing mistake."""
 UNIT_TOLERANCE = 1.0e-3

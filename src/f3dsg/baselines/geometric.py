@@ -15,7 +15,8 @@ from scipy.spatial import cKDTree
 
 from f3dsg.concepts.walls import THICKNESS_RANGE, wall_geometry
 from f3dsg.concepts.detector import MIN_PLANES, make_concept
-from f3dsg.geometry import boundary_centroid, segment_endpoints
+from f3dsg.concepts.location import Location
+from f3dsg.geometry import segment_endpoints
 from f3dsg.graph import near_pairs
 from f3dsg.scene import ConceptGraph, Scene
 
@@ -43,11 +44,11 @@ def geometric_concepts(scene: Scene) -> ConceptGraph:
     for a, b in near_pairs(centroids, normals, lengths, THICKNESS_RANGE[1]):
         fo = wall_geometry(centroids, normals, lengths, a, b)
         if fo is not None:
-            walls.append(make_concept(len(walls), (int(ids[a]), int(ids[b])), 1.0, fo.centroid))
+            walls.append(make_concept(len(walls), (int(ids[a]), int(ids[b])), 1.0, Location.classic(fo.centroid)))
     rooms = []
     for group in sorted(nx.connected_components(corners), key=min):
         if len(group) >= 2:
             index = sorted(group)
             planes = [int(ids[i]) for i in index]
-            rooms.append(make_concept(len(rooms), planes, 1.0, boundary_centroid(centroids[index], lengths[index])))
+            rooms.append(make_concept(len(rooms), planes, 1.0, Location.classic(centroids[index].mean(0))))
     return ConceptGraph(tuple(rooms), tuple(walls))

@@ -2,11 +2,9 @@
 
 ``detect(scene)`` is the one-shot batch form (no temporal stabilization); ``ConceptDetector.update``
 is the online form: call it each time the plane layer changes and it returns what was added, updated
-and removed, with ids that stay stable.
-
-Until learned centroids exist (Met-GNN), concepts carry the classic geometric centroid — the mean of
-the plane midpoints weighted by length for a room, the middle of the overlap for a wall — with the classic fixed
-covariance ``CLASSIC_COVARIANCE``·I.
+and removed, with ids that stay stable. Both locate every room and wall with the Met-GNNs (centroid
+and variance, ``concepts.location``); a concept's covariance is ``α·σ²/max(q, ε)`` with q its
+(tracked) confidence.
 """
 
 from __future__ import annotations
@@ -15,17 +13,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.pairs import confident_classes
-from f3dsg.errors import InvalidInputError
 from f3dsg.concepts.rooms import room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
-from f3dsg.geometry import boundary_centroid
+from f3dsg.errors import InvalidInputError
 from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
-CLASSIC_COVARIANCE = 1e-3
-"""Variance (m²) per axis of the classic centroid (the fixed covariance of S-Graphs-style factors)."""
 MIN_PLANES = 3
 """Fewer planes than this give an empty graph (DESIGN.md §3: 0, 1 and 2 planes are valid, and empty)."""
 
@@ -37,9 +33,9 @@ class DetectionSettings:
     k: int = DEFAULT_K
     passes: int = 10
     """Monte-Carlo dropout passes of Sem-GAT (one batched forward)."""
-    tau_e: float = 0.7
+    tau_e: float = 0.6
     """Least edge confidence for a same-room or same-wall pair to count."""
-    resolution: float = 2.0
+    resolution: float = 2.5
     """Resolution of greedy modularity (above 1: smaller rooms)."""
     seed: int = 0
 
@@ -54,10 +50,10 @@ class DetectionSettings:
 
 @dataclass(frozen=True)
 class Observation:
-    """What one detection step found: rooms and walls as ``(plane ids, confidence, centroid)``."""
+    """What one detection step found: rooms and walls as ``(plane ids, confidence, Location)``."""
 
-    rooms: list[tuple[frozenset[int], float, np.ndarray]]
-    walls: list[tuple[frozenset[int], float, np.ndarray]]
+    rooms: list[tuple[frozenset[int], float, Location]]
+    walls: list[tuple[frozenset[int], float, Location]]
 
 
 def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings()) -> Observation:
@@ -78,28 +74,43 @@ def concepts_from_probabilities(scene: Scene, pair_index, probabilities, setting
     rooms = []
     for members, q in room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution):
         index = sorted(members)
-        rooms.append((frozenset(int(ids[i]) for i in index), q, boundary_centroid(centroids[index], lengths[index])))
+        rooms.append((frozenset(int(ids[i]) for i in index), q, Location.classic(centroids[index].mean(0))))
     walls = [
-        (frozenset(int(ids[i]) for i in members), q, centroid)
+        (frozenset(int(ids[i]) for i in members), q, Location.classic(centroid))
         for members, q, centroid in validated_walls(*classes.of_class(SAME_WALL), centroids, normals, lengths)
     ]
     return Observation(rooms, walls)
 
 
-def make_concept(concept_id: int, planes, confidence: float, centroid) -> Concept:
-    """A concept with the classic covariance and its confidence clipped to [0, 1]."""
-    cov = ((CLASSIC_COVARIANCE, 0.0), (0.0, CLASSIC_COVARIANCE))
-    return Concept(concept_id, tuple(sorted(planes)), (float(centroid[0]), float(centroid[1])), cov,
-                   float(min(max(confidence, 0.0), 1.0)))
+def located(found: Observation, scene: Scene, locator: Locator, seed: int = 0) -> Observation:
+    """The same rooms and walls with Met-GNN locations (one batched MC forward per concept type)."""
+    arrays = scene.arrays()
+    row_of = {int(i): r for r, i in enumerate(arrays["ids"])}
+    planes = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
+    out = []
+    for kind, concepts in (("room", found.rooms), ("wall", found.walls)):
+        rows = [np.array([row_of[p] for p in sorted(members)]) for members, _, _ in concepts]
+        locations = locator.locate(kind, rows, *planes, seed=seed)
+        out.append([(members, q, where) for (members, q, _), where in zip(concepts, locations)])
+    return Observation(*out)
 
 
-def detect(scene: Scene, model=None, settings: DetectionSettings = DetectionSettings()) -> ConceptGraph:
-    """Rooms and walls of one plane set (batch, no temporal stabilization)."""
+def make_concept(concept_id: int, planes, confidence: float, location: Location) -> Concept:
+    """A concept at ``location``, its confidence clipped to [0, 1] and its covariance following from both."""
+    confidence = float(min(max(confidence, 0.0), 1.0))
+    cov = location.covariance(confidence)
+    return Concept(concept_id, tuple(sorted(planes)), (float(location.centroid[0]), float(location.centroid[1])),
+                   ((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))), confidence)
+
+
+def detect(scene: Scene, model=None, settings: DetectionSettings = DetectionSettings(),
+           locator: Locator | None = None) -> ConceptGraph:
+    """Rooms and walls of one plane set (batch, no temporal stabilization), located by the Met-GNNs."""
     if model is None:
         from f3dsg.models.loading import load_sem_gat
 
         model = load_sem_gat()
-    found = observe(model, scene, settings)
+    found = located(observe(model, scene, settings), scene, locator or Locator(passes=settings.passes), settings.seed)
     return ConceptGraph(
         tuple(make_concept(k, *room) for k, room in enumerate(found.rooms)),
         tuple(make_concept(k, *wall) for k, wall in enumerate(found.walls)),
@@ -122,12 +133,15 @@ class ConceptDetector:
     model: object = None
     settings: DetectionSettings = field(default_factory=DetectionSettings)
     tracking: TrackerSettings = field(default_factory=TrackerSettings)
+    locator: Locator | None = None
 
     def __post_init__(self) -> None:
         if self.model is None:
             from f3dsg.models.loading import load_sem_gat
 
             self.model = load_sem_gat()
+        if self.locator is None:
+            self.locator = Locator(passes=self.settings.passes)
         self.room_tracks = CommunityTracker(self.tracking)
         self.wall_tracks = CommunityTracker(self.tracking)
         self.graph = ConceptGraph()
@@ -136,7 +150,8 @@ class ConceptDetector:
     def update(self, planes: Scene | list[Plane]) -> ConceptDiff:
         """Detect on the current plane set, track, and return what changed since the last update."""
         scene = planes if isinstance(planes, Scene) else Scene(tuple(planes))
-        found = observe(self.model, scene, replace(self.settings, seed=self.settings.seed + self.steps))
+        seed = self.settings.seed + self.steps
+        found = located(observe(self.model, scene, replace(self.settings, seed=seed)), scene, self.locator, seed)
         self.steps += 1
         self.room_tracks.update(found.rooms)
         self.wall_tracks.update(found.walls)

@@ -84,31 +84,34 @@ def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30) -> 
 
 
 def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_png: str | None = None) -> dict[str, Any]:
-    """Median ms per stage of the online detector (one thread) against the number of planes."""
+    """Median ms per stage of the online detector (one thread) against the number of planes: proximity
+    graph, Sem-GAT's MC passes, rooms and walls, their Met-GNN centroids (MC passes), tracking."""
     import torch
 
     from f3dsg.concepts import DetectionSettings
-    from f3dsg.concepts.detector import concepts_from_probabilities
+    from f3dsg.concepts.detector import concepts_from_probabilities, located
+    from f3dsg.concepts.location import Locator
     from f3dsg.concepts.tracker import CommunityTracker
     from f3dsg.graph import build_proximity_graph
     from f3dsg.models.loading import load_sem_gat
 
     torch.set_num_threads(1)
-    model = load_sem_gat()
+    model, locator = load_sem_gat(), Locator()
     settings = DetectionSettings()
     rows = []
     for size in tqdm(sizes, desc="detect", unit="size"):
         scene = scene_with_planes(size)
-        stages: dict[str, list[float]] = {"graph": [], "sem-gat": [], "rooms + walls": [], "tracking": []}
+        stages: dict[str, list[float]] = {"graph": [], "sem-gat": [], "rooms + walls": [], "met-gnn": [], "tracking": []}
         for r in range(repeat):
             graph, t_graph = _timed(lambda: build_proximity_graph(scene, k=settings.k))
             probabilities, t_model = _timed(lambda: model.monte_carlo_probabilities(graph, passes=settings.passes, seed=r))
             found, t_concepts = _timed(lambda: concepts_from_probabilities(scene, graph.pair_index, probabilities, settings))
+            found, t_located = _timed(lambda: located(found, scene, locator, seed=r))
             rooms, walls = CommunityTracker(), CommunityTracker()
             rooms.update(found.rooms)  # a second step matches against live tracks, as online
             walls.update(found.walls)
             _, t_track = _timed(lambda: (rooms.update(found.rooms), walls.update(found.walls)))
-            for name, t in zip(stages, (t_graph, t_model, t_concepts, t_track)):
+            for name, t in zip(stages, (t_graph, t_model, t_concepts, t_located, t_track)):
                 stages[name].append(t * 1e3)
         median = {k: statistics.median(v) for k, v in stages.items()}
         totals = [sum(v[i] for v in stages.values()) for i in range(repeat)]
@@ -138,3 +141,53 @@ def _plot_stage_times(rows, stages, path) -> None:
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:
+    """Median µs of one factor linearisation (error and every Jacobian, through GTSAM's ``linearize``).
+
+    An eight-plane room of the ``eight-plane`` environment: learned (Met-GNN) and classic room factors, and
+    a learned wall factor; also the centroid model alone (error and Jacobians without GTSAM's call overhead).
+    """
+    import gtsam
+    import numpy as np
+
+    from f3dsg.factors import CentroidFunction, PlaneExtents, centroid_factor, plane_key, plane_variable, project_extents
+    from f3dsg.floorplan import derive_scene, generate_floorplan
+    from f3dsg.models.loading import load_met_gnn
+
+    scene = derive_scene(generate_floorplan("eight-plane", seed=0))
+    room = next((r for r in scene.ground_truth.rooms if len(r.planes) == planes), None) or scene.ground_truth.rooms[0]
+    wall = scene.ground_truth.walls[0]
+    learned_room, learned_wall = CentroidFunction(load_met_gnn("room")), CentroidFunction(load_met_gnn("wall"))
+
+    def factor_and_values(plane_ids, function):
+        members = [scene.plane(p) for p in plane_ids]
+        values = gtsam.Values()
+        values.insert(gtsam.symbol("r", 0), np.zeros(2))
+        for p in members:
+            values.insert(plane_key(p.id), plane_variable(p))
+        factor = centroid_factor(gtsam.symbol("r", 0), [plane_key(p.id) for p in members], PlaneExtents.of(members),
+                                 function, np.eye(2))
+        return factor, values, members
+
+    def median_us(fn) -> float:
+        fn()
+        samples = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            fn()
+            samples.append(time.perf_counter() - start)
+        return 1e6 * statistics.median(samples)
+
+    rows = {}
+    for name, ids, function in (("learned room", room.planes, learned_room), ("classic room", room.planes, CentroidFunction()),
+                                ("learned wall", wall.planes, learned_wall)):
+        factor, values, members = factor_and_values(ids, function)
+        estimates = [values.atOrientedPlane3(plane_key(p.id)) for p in members]
+        extents = PlaneExtents.of(members)
+        model_only = median_us(lambda: function(*project_extents(estimates, extents)[:2], extents.lengths))
+        rows[name] = {"planes": len(ids), "linearize_us": median_us(lambda: factor.linearize(values)), "model_us": model_only}
+    text = "\n".join(f"{name} ({r['planes']} planes): linearize {r['linearize_us']:.0f} µs median "
+                     f"(projection + centroid model and Jacobians alone {r['model_us']:.0f} µs)" for name, r in rows.items())
+    return {"factors": rows, "repeat": repeat, "text": text}

@@ -120,3 +120,28 @@ def format_metrics(metrics: dict) -> str:
     for size, c in sorted(metrics["rooms"].by_size.items()):
         lines.append(f"  rooms of {size:2d} planes: precision {c.precision:.3f} recall {c.recall:.3f} IoU {c.iou:.3f}")
     return "\n".join(lines)
+
+
+def centroid_errors(scene, graph, min_iou: float = 0.8) -> dict[str, dict[str, float]]:
+    """RMSE (m) of the centroids of detected rooms and walls against their matched ground-truth centroids,
+    beside the RMSE of the mean of each detected concept's plane centroids (the classic centroid).
+
+    Only matches whose plane sets agree (IoU ≥ ``min_iou``) count: half a corridor has its own centroid,
+    far from the whole corridor's, and would measure the detector rather than the centroid model."""
+    from f3dsg.concepts.tracker import iou
+    from f3dsg.errors import InvalidInputError
+
+    if scene.ground_truth is None:
+        raise InvalidInputError("the scene has no ground truth to evaluate against")
+    graph.check_planes(scene)
+    position = {p.id: np.array(p.centroid[:2]) for p in scene.planes}
+    out = {}
+    for name, found, truth in (("rooms", graph.rooms, scene.ground_truth.rooms), ("walls", graph.walls, scene.ground_truth.walls)):
+        pairs = [(i, j) for i, j in match_entities([frozenset(c.planes) for c in found], [frozenset(t.planes) for t in truth])
+                 if iou(frozenset(found[i].planes), frozenset(truth[j].planes)) >= min_iou]
+        detected = np.array([found[i].centroid for i, _ in pairs]).reshape(-1, 2)
+        classic = np.array([np.mean([position[p] for p in found[i].planes], axis=0) for i, _ in pairs]).reshape(-1, 2)
+        target = np.array([truth[j].centroid for _, j in pairs]).reshape(-1, 2)
+        rmse = lambda e: float(np.sqrt(np.mean(np.sum(e**2, axis=1)))) if len(e) else float("nan")  # noqa: E731
+        out[name] = {"matched": len(pairs), "rmse": rmse(detected - target), "mean_of_planes_rmse": rmse(classic - target)}
+    return out

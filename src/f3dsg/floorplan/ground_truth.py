@@ -211,3 +211,28 @@ def door_graph(plan: Floorplan, scene: Scene) -> nx.Graph:
             for j in range(i + 1, len(touched)):
                 graph.add_edge(touched[i], touched[j])
     return graph
+
+
+LARGE_ROOM_AREA = 25.0
+"""Area (m²) from which a non-rectangular room counts as large."""
+RIGHT_ANGLE_TOLERANCE = math.radians(3.0)
+
+
+def room_shape(polygon) -> str:
+    """Kind of a ground-truth room polygon, the row it is reported under.
+
+    ``triangular`` (3 corners), ``rectangular`` (4 right-angled corners), ``l-shaped`` (6), ``eight-plane``
+    (8, U and T rooms), ``large non-rectangular`` (any other non-rectangular room of at least
+    ``LARGE_ROOM_AREA``), else ``other``.
+    """
+    ring = straight_ring(np.asarray(polygon, dtype=float))
+    corners = len(ring)
+    if corners == 4:
+        edges = np.roll(ring, -1, axis=0) - ring
+        cos = np.abs(np.sum(edges * np.roll(edges, -1, axis=0), 1)) / np.prod(np.linalg.norm([edges, np.roll(edges, -1, axis=0)], axis=2), 0)
+        if np.all(cos < math.sin(RIGHT_ANGLE_TOLERANCE)):
+            return "rectangular"
+    named = {3: "triangular", 6: "l-shaped", 8: "eight-plane"}
+    if corners in named:
+        return named[corners]
+    return "large non-rectangular" if Polygon(ring).area >= LARGE_ROOM_AREA else "other"

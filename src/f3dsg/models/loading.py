@@ -7,10 +7,19 @@ from pathlib import Path
 import torch
 
 from f3dsg.errors import InvalidInputError
+from f3dsg.models.met_gnn import MetGNN
 from f3dsg.models.sem_gat import SemGAT
+from f3dsg.scene import CONCEPT_KINDS
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 SEM_GAT_WEIGHTS = WEIGHTS_DIR / "sem_gat.pt"
+
+
+def met_gnn_weights(kind: str) -> Path:
+    """Where the shipped Met-GNN of a concept type lives."""
+    if kind not in CONCEPT_KINDS:
+        raise InvalidInputError(f"unknown concept kind {kind!r} (expected one of {', '.join(CONCEPT_KINDS)})")
+    return WEIGHTS_DIR / f"met_gnn_{kind}.pt"
 
 
 def load_checkpoint(path: str | Path) -> dict:
@@ -26,13 +35,26 @@ def load_checkpoint(path: str | Path) -> dict:
     return checkpoint
 
 
+def _built(model_class, checkpoint: dict, path: str | Path):
+    """The model that ``checkpoint`` describes, with its weights, in eval mode."""
+    try:
+        model = model_class(**checkpoint["config"])
+        model.load_state_dict(checkpoint["state_dict"])
+    except (TypeError, RuntimeError) as err:
+        raise InvalidInputError(f"{path}: weights do not fit {model_class.__name__} ({str(err).splitlines()[0]})") from None
+    return model.eval()
+
+
 def load_sem_gat(path: str | Path | None = None) -> SemGAT:
     """The shipped Sem-GAT (or the one at ``path``), in eval mode."""
     path = SEM_GAT_WEIGHTS if path is None else path
+    return _built(SemGAT, load_checkpoint(path), path)
+
+
+def load_met_gnn(kind: str, path: str | Path | None = None) -> MetGNN:
+    """The shipped Met-GNN of ``kind`` (``room`` or ``wall``), or the one at ``path``, in eval mode."""
+    path = met_gnn_weights(kind) if path is None else path
     checkpoint = load_checkpoint(path)
-    try:
-        model = SemGAT(**checkpoint["config"])
-        model.load_state_dict(checkpoint["state_dict"])
-    except (TypeError, RuntimeError) as err:
-        raise InvalidInputError(f"{path}: weights do not fit Sem-GAT ({str(err).splitlines()[0]})") from None
-    return model.eval()
+    if checkpoint.get("kind") != kind:
+        raise InvalidInputError(f"{path}: holds a Met-GNN for {checkpoint.get('kind')!r}, not for {kind!r}")
+    return _built(MetGNN, checkpoint, path)

@@ -1,4 +1,4 @@
-"""Training entry points: ``f3dsg train sem-gat`` reproduces the shipped Sem-GAT weights from a seed."""
+"""Sem-GAT training: `f3dsg train sem-gat` reproduces the shipped Sem-GAT weights from a seed."""
 
 from __future__ import annotations
 

@@ -1,0 +1,37 @@
+"""Concept (and factor) covariances: the Met-GNN's variance scaled by the semantic confidence, ``Σ = α·σ² / max(q, ε)``.
+
+A confident concept with a certain centroid pulls hard; a doubtful one (low tracked confidence q) or an
+uncertain one (large σ²) is down-weighted, never switched off entirely (ε bounds the weakening).
+
+* ``ALPHA = 1``: the Met-GNN's σ² is already calibrated on the validation split (68 % of centroid errors
+  within 1σ), so at q = 1 the factor's covariance is the expected squared error of its centroid; a SLAM
+  evaluation may tune α (the paper's choice, 1e-4, was tuned on its own uncalibrated variances).
+* ``EPSILON = 0.05``: a concept at q → 0 is weakened at most 20×.
+* ``MIN_VARIANCE`` keeps the information matrix finite when the MC passes agree exactly.
+* The semantic-only ablation sets σ² = 1; the classic factor uses ``CLASSIC_VARIANCE``·I whatever q.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from f3dsg.errors import InvalidInputError
+
+ALPHA = 1.0
+EPSILON = 0.05
+MIN_VARIANCE = 1e-6
+"""Least variance (m²) per axis, 1 mm standard deviation."""
+CLASSIC_VARIANCE = 1e-3
+"""Variance (m²) per axis of the classic factor (the fixed covariance of S-Graphs-style factors)."""
+
+
+def factor_covariance(variance, confidence: float, alpha: float = ALPHA, epsilon: float = EPSILON) -> np.ndarray:
+    """``diag(α·max(σ², MIN_VARIANCE) / max(q, ε))`` for a per-axis variance ``σ² (2,)`` and a confidence q."""
+    variance = np.asarray(variance, dtype=float).reshape(-1)
+    if variance.shape != (2,) or not np.all(np.isfinite(variance)) or np.any(variance < 0):
+        raise InvalidInputError(f"the variance must be 2 finite non-negative values, got {variance.tolist()}")
+    if not 0.0 <= confidence <= 1.0:
+        raise InvalidInputError(f"the confidence q must lie in [0, 1], got {confidence}")
+    if not (alpha > 0 and epsilon > 0):
+        raise InvalidInputError(f"alpha and epsilon must be positive, got alpha={alpha}, epsilon={epsilon}")
+    return np.diag(alpha * np.maximum(variance, MIN_VARIANCE) / max(confidence, epsilon))

@@ -1,0 +1,55 @@
+"""Where a concept is: its centroid and the variance of that centroid, learned (Met-GNN) or classic.
+
+``Locator`` runs the room and wall Met-GNNs over every community of a step in one batched
+Monte-Carlo forward per concept type. The classic location is geometric — the mean of the plane
+centroids for a room, the middle of the overlap for a wall — with the fixed ``CLASSIC_VARIANCE`` of
+S-Graphs-style factors; it is what a detection step carries before it is located, and what the
+geometric baseline reports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
+
+
+@dataclass(frozen=True)
+class Location:
+    """Centroid ``(2,)`` (m), per-axis variance ``(2,)`` (m²), and whether the covariance follows the confidence."""
+
+    centroid: np.ndarray
+    variance: np.ndarray
+    learned: bool
+
+    @classmethod
+    def classic(cls, centroid: np.ndarray) -> "Location":
+        """A geometric centroid ``(2,)`` with the fixed classic variance."""
+        return cls(np.asarray(centroid, dtype=float), np.full(2, CLASSIC_VARIANCE), False)
+
+    def covariance(self, confidence: float) -> np.ndarray:
+        """``α·σ²/max(q, ε)`` for a learned location, the fixed ``CLASSIC_VARIANCE``·I for a classic one."""
+        return factor_covariance(self.variance, confidence) if self.learned else np.diag(self.variance)
+
+
+class Locator:
+    """The room and wall Met-GNNs (the shipped ones by default), with M Monte-Carlo passes."""
+
+    def __init__(self, room_model=None, wall_model=None, passes: int = 10) -> None:
+        from f3dsg.models.loading import load_met_gnn
+
+        self.models = {"room": room_model or load_met_gnn("room"), "wall": wall_model or load_met_gnn("wall")}
+        self.passes = passes
+
+    def locate(self, kind: str, communities: list[np.ndarray], centroids: np.ndarray, normals: np.ndarray,
+               lengths: np.ndarray, seed: int = 0) -> list[Location]:
+        """Locations of ``communities`` (row indices into the plane arrays ``(N, 2)``, ``(N, 2)``, ``(N,)``)."""
+        if not communities:
+            return []
+        rows = np.concatenate(communities)
+        batch = np.repeat(np.arange(len(communities)), [len(c) for c in communities])
+        mean, variance = self.models[kind].predict(centroids[rows], normals[rows], lengths[rows], batch,
+                                                   len(communities), self.passes, seed)
+        return [Location(m, v, True) for m, v in zip(mean.numpy(), variance.numpy())]

@@ -1,0 +1,147 @@
+"""The Met-GNN training report: centroid RMSE against the mean-of-planes centroid, and calibration of σ.
+
+Errors are 2-D distances to the DESIGN §5 centroid; RMSE is over the communities of a group (a source,
+i.e. a reference environment or R2V, or a room shape). Calibration is per axis: the share of
+``|ρ_x − c_x| ≤ kσ_x`` (and y), 68.3 % and 95.4 % for k = 1, 2 if σ is right.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from f3dsg.datasets import CommunitySet
+
+MC_PASSES = 10
+
+
+def centroid_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict[str, np.ndarray]:
+    """Per community: error vectors ``(B, 2)`` of the learned centroid, the mean of planes and the
+    length-weighted mean of planes, and the learned σ² ``(B, 2)``."""
+    mean, variance = model.predict(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets), passes)
+
+    def weighted_mean(weights: np.ndarray) -> np.ndarray:
+        total = np.bincount(sets.batch, weights, len(sets))[:, None]
+        return np.stack([np.bincount(sets.batch, weights * sets.centroids[:, k], len(sets)) for k in range(2)], 1) / total
+
+    return {"learned": mean.numpy() - sets.targets, "classic": weighted_mean(np.ones(len(sets.batch))) - sets.targets,
+            "weighted": weighted_mean(sets.lengths) - sets.targets, "variance": variance.numpy()}
+
+
+def _summary(errors: dict[str, np.ndarray], index: np.ndarray) -> dict[str, float]:
+    learned, classic = errors["learned"][index], errors["classic"][index]
+    z = np.abs(learned) / np.sqrt(np.maximum(errors["variance"][index], 1e-12))
+    rmse = float(np.sqrt((learned**2).sum(1).mean()))
+    classic_rmse = float(np.sqrt((classic**2).sum(1).mean()))
+    return {
+        "count": int(len(index)), "rmse": rmse, "classic_rmse": classic_rmse,
+        "weighted_rmse": float(np.sqrt((errors["weighted"][index] ** 2).sum(1).mean())),
+        "ratio": rmse / classic_rmse if classic_rmse > 0 else math.nan,
+        "within_1sigma": float(np.mean(z <= 1.0)), "within_2sigma": float(np.mean(z <= 2.0)),
+        "median_sigma": float(np.median(np.sqrt(errors["variance"][index]))),
+    }
+
+
+def centroid_metrics(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict[str, Any]:
+    """Summary for all communities, by source and by shape, plus the raw errors for the plots."""
+    errors = centroid_errors(model, sets, passes)
+    groups: dict[str, dict[str, list[int]]] = {"source": {}, "shape": {}}
+    for i, (source, shape) in enumerate(zip(sets.sources, sets.shapes)):
+        groups["source"].setdefault(source, []).append(i)
+        groups["shape"].setdefault(shape, []).append(i)
+    return {
+        "all": _summary(errors, np.arange(len(sets))),
+        **{by: {name: _summary(errors, np.array(idx)) for name, idx in sorted(found.items())} for by, found in groups.items()},
+        "errors": errors,
+    }
+
+
+def _table(rows: dict[str, dict[str, float]]) -> list[str]:
+    lines = ["| group | count | learned RMSE (m) | mean-of-planes RMSE (m) | ratio | length-weighted RMSE (m) | "
+             "within 1σ | within 2σ | median σ (m) |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        lines.append(f"| {name} | {r['count']} | {r['rmse']:.3f} | {r['classic_rmse']:.3f} | {r['ratio']:.2f} | "
+                     f"{r['weighted_rmse']:.3f} | "
+                     f"{r['within_1sigma']:.2f} | {r['within_2sigma']:.2f} | {r['median_sigma']:.3f} |")
+    return lines
+
+
+def _plot_curves(histories: dict[str, dict[str, Any]], path: Path) -> None:
+    fig = Figure(figsize=(11, 4))
+    for ax, (kind, history) in zip(fig.subplots(1, len(histories)), histories.items()):
+        epochs = np.arange(1, len(history["train_rmse"]) + 1)
+        ax.plot(epochs, history["train_rmse"], label="train (with faults, turned)")
+        ax.plot(epochs, history["val_rmse"], label="validation")
+        ax.axvline(history["best_epoch"] + 1, color="0.5", linestyle=":", label="selected")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("centroid RMSE (m)")
+        ax.set_title(f"Met-GNN {kind}")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def _plot_by_shape(results: dict[str, dict[str, Any]], path: Path) -> None:
+    fig = Figure(figsize=(11, 4.5))
+    ax_rmse, ax_cal = fig.subplots(1, 2)
+    shapes = results["room"]["shape"]
+    x = np.arange(len(shapes))
+    ax_rmse.bar(x - 0.2, [r["classic_rmse"] for r in shapes.values()], 0.4, label="mean of planes")
+    ax_rmse.bar(x + 0.2, [r["rmse"] for r in shapes.values()], 0.4, label="Met-GNN")
+    ax_rmse.set_xticks(x, list(shapes), rotation=20, ha="right")
+    ax_rmse.set_ylabel("room centroid RMSE (m)")
+    ax_rmse.legend()
+    k = np.linspace(0, 3, 61)
+    gaussian = [math.erf(v / math.sqrt(2)) for v in k]
+    ax_cal.plot(k, gaussian, color="0.4", linestyle="--", label="calibrated (normal)")
+    for kind, result in results.items():
+        e = result["errors"]
+        z = (np.abs(e["learned"]) / np.sqrt(np.maximum(e["variance"], 1e-12))).ravel()
+        ax_cal.plot(k, [np.mean(z <= v) for v in k], label=f"{kind}s")
+    ax_cal.set_xlabel("k (errors within kσ, per axis)")
+    ax_cal.set_ylabel("share of test errors")
+    ax_cal.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def _without_errors(result: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in result.items() if k != "errors"}
+
+
+def write_met_gnn_report(results: dict[str, dict[str, Any]], faulted: dict[str, Any], histories: dict[str, dict[str, Any]],
+                         settings: dict[str, Any], command: str, folder: str | Path) -> Path:
+    """REPORT.md, metrics.json, curves.png and by_shape.png in ``folder``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    _plot_curves(histories, folder / "curves.png")
+    _plot_by_shape(results, folder / "by_shape.png")
+    metrics = {kind: _without_errors(r) for kind, r in results.items()} | {"room_with_faults": _without_errors(faulted)}
+    (folder / "metrics.json").write_text(json.dumps({"metrics": metrics, "histories": histories, "settings": settings}, indent=1))
+    lines = [
+        "# Met-GNN training report", "",
+        f"Reproduce: `{command}`. Test communities: the ground-truth rooms and walls of the test split (fresh",
+        "synthetic seeds under each environment's corruption profile, and the R2V test split), as the front end",
+        "sees them. Learned: MC mean of the Met-GNN; mean of planes: the classic factor's centroid (ratio =",
+        "learned / mean of planes); length-weighted: plane midpoints weighted by length. σ is the calibrated",
+        "MC standard deviation (scale fitted on the validation split); coverage is per axis.", "",
+    ]
+    for kind, history in histories.items():
+        lines.append(f"- {kind}: {history['train_sets']} training / {history['val_sets']} validation {kind}s, best epoch "
+                     f"{history['best_epoch'] + 1}, validation RMSE {history['best_val_rmse']:.3f} m, variance scale "
+                     f"{history['variance_scale']:.2f}, {history['total_seconds']:.0f} s")
+    for kind, result in results.items():
+        lines += ["", f"## {kind.capitalize()}s by source", ""] + _table({"all": result["all"], **result["source"]})
+        if kind == "room":
+            lines += ["", "## Rooms by shape", ""] + _table(result["shape"])
+    lines += ["", "## Rooms with one detection fault each (a plane missing or a stray plane added)", ""]
+    lines += _table({"all": faulted["all"], **faulted["source"]})
+    lines += ["", "![curves](curves.png)", "", "![by shape](by_shape.png)", ""]
+    path = folder / "REPORT.md"
+    path.write_text("\n".join(lines))
+    return path

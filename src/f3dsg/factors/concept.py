@@ -1,0 +1,103 @@
+"""Concept factors as GTSAM ``CustomFactor``s: a room (N-ary) or wall (binary) tied to its planes.
+
+Residual ``κ = ρ' − f(π_1, …, π_N)``: the concept's centroid variable ρ' (``Point2``) against the centroid
+that its plane variables π_k (``OrientedPlane3``) imply, f being the Met-GNN (learned factor) or the
+mean of the plane centroids (classic factor). Jacobians are exact: ``∂κ/∂ρ' = I`` and
+``∂κ/∂π_k = −(∂f/∂p_k · ∂p_k/∂π_k + ∂f/∂n_k · ∂n_k/∂π_k)`` in π_k's local coordinates.
+
+Modes (``FACTOR_MODES``): ``learned`` (Met-GNN, ``Σ = α·σ²/max(q, ε)``), ``semantic-only`` (Met-GNN,
+σ² = 1: the paper's Ours-SF) and ``classic`` (mean of planes, ``CLASSIC_VARIANCE``·I: Ours-CF).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import gtsam
+import numpy as np
+
+from f3dsg.errors import InvalidInputError
+from f3dsg.factors.centroids import CentroidFunction
+from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
+from f3dsg.factors.planes import PlaneExtents, project_extents
+from f3dsg.scene import Concept, ConceptGraph, Scene
+
+FACTOR_MODES = ("learned", "semantic-only", "classic")
+IDENTITY = np.eye(2)
+"""∂κ/∂ρ'."""
+
+
+def _key(letter: str, index: int, what: str) -> int:
+    if not 0 <= index < 2**53:
+        raise InvalidInputError(f"{what} id {index} cannot name a GTSAM variable (ids must lie in [0, 2**53))")
+    return gtsam.symbol(letter, index)
+
+
+def plane_key(plane_id: int) -> int:
+    return _key("p", plane_id, "plane")
+
+
+def room_key(room_id: int) -> int:
+    return _key("r", room_id, "room")
+
+
+def wall_key(wall_id: int) -> int:
+    return _key("w", wall_id, "wall")
+
+
+def centroid_factor(centroid: int, planes: Sequence[int], extents: PlaneExtents, function: CentroidFunction,
+                    covariance: np.ndarray) -> gtsam.CustomFactor:
+    """``κ = ρ' − f(planes)`` on the ``Point2`` key ``centroid`` and the ``OrientedPlane3`` keys ``planes``."""
+    planes = [int(k) for k in planes]
+    if not planes:
+        raise InvalidInputError("a concept factor needs at least one plane; got an empty plane set")
+    if len(planes) != len(extents):
+        raise InvalidInputError(f"{len(planes)} plane keys but {len(extents)} plane extents")
+    if len(set(planes)) != len(planes) or centroid in planes:
+        raise InvalidInputError("a concept factor's keys must be distinct")
+    lengths = extents.lengths
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
+        estimates = [values.atOrientedPlane3(k) for k in planes]
+        centroids, normals, d_centroids, d_normals = project_extents(estimates, extents)
+        rho, d_rho_d_centroids, d_rho_d_normals = function(centroids, normals, lengths, jacobians is not None)
+        if jacobians is not None:
+            jacobians[0] = IDENTITY
+            per_plane = -(d_rho_d_centroids @ d_centroids + d_rho_d_normals @ d_normals)
+            for k in range(len(planes)):
+                jacobians[k + 1] = per_plane[k]
+        return values.atPoint2(centroid) - rho
+
+    noise = gtsam.noiseModel.Gaussian.Covariance(np.asarray(covariance, dtype=float))
+    return gtsam.CustomFactor(noise, [centroid, *planes], error)
+
+
+def concept_factors(graph: ConceptGraph, scene: Scene, mode: str = "learned", room_model=None,
+                    wall_model=None) -> list[gtsam.CustomFactor]:
+    """One factor per room and wall of ``graph`` on the planes of ``scene`` (keys ``room_key``, ``wall_key``,
+    ``plane_key``). ``learned`` uses each concept's covariance as the detector set it."""
+    if mode not in FACTOR_MODES:
+        raise InvalidInputError(f"unknown factor mode {mode!r} (expected one of {', '.join(FACTOR_MODES)})")
+    graph.check_planes(scene)
+    if mode == "classic":
+        room_function = wall_function = CentroidFunction()
+    else:
+        from f3dsg.models.loading import load_met_gnn
+
+        room_function = CentroidFunction(room_model or load_met_gnn("room"))
+        wall_function = CentroidFunction(wall_model or load_met_gnn("wall"))
+
+    def covariance(concept: Concept) -> np.ndarray:
+        if mode == "learned":
+            return np.array(concept.covariance)
+        if mode == "semantic-only":
+            return factor_covariance(np.ones(2), concept.confidence)
+        return CLASSIC_VARIANCE * np.eye(2)
+
+    factors = []
+    for concepts, key, function in ((graph.rooms, room_key, room_function), (graph.walls, wall_key, wall_function)):
+        for concept in concepts:
+            extents = PlaneExtents.of([scene.plane(p) for p in concept.planes])
+            factors.append(centroid_factor(key(concept.id), [plane_key(p) for p in concept.planes], extents,
+                                           function, covariance(concept)))
+    return factors

@@ -1,0 +1,91 @@
+"""Met-GNN: the centroid of a room or a wall from its planes, with a Monte-Carlo dropout variance.
+
+A star graph per concept, read out at the concept: a per-plane MLP ``f_n`` on
+``[(p_j − m) / S, n_j, ℓ_j / S]``, mean pooling over the planes, and an MLP ``f_e`` to a 2-D offset, so
+``ρ = m + S · f_e(mean_j f_n(·))`` where ``m`` is the mean of the plane centroids and ``S`` the length
+scale ``POSITION_SCALE``. Working relative to ``m`` makes the model translation invariant; rotations are
+learned from randomly turned training sets. Activations are SiLU so that ``ρ`` is smooth in the planes
+(the factors differentiate it). Dropout sits on the input of every hidden linear layer — not on the raw
+geometry, where dropping the x coordinate of every plane in a pass is not a thinned network but a
+different question — and stays on for M Monte-Carlo passes run as one batched forward. ``variance_scale``
+(fitted on the validation split) calibrates the MC variance into the expected squared error.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch_geometric.nn import global_mean_pool
+
+from f3dsg.models.mc_dropout import MCDropout, MonteCarlo
+
+POSITION_SCALE = 5.0
+"""Length scale S (m) of positions and plane lengths in the features and of the predicted offset."""
+PLANE_FEATURES = ("ux", "uy", "nx", "ny", "length", "start_x", "start_y", "end_x", "end_y", "offset")
+"""Per plane, with ``u = (p − m) / S``: ``u``, the normal, ``ℓ / S``, the segment's ends ``u ∓ ℓ/(2S) · t``
+(``t = (−n_y, n_x)``) and the line's signed offset ``n · u`` — all functions of (centroid, normal,
+length) that make corners and the room's extent one linear layer away."""
+
+
+def plane_features(centroids: torch.Tensor, normals: torch.Tensor, lengths: torch.Tensor, batch: torch.Tensor,
+                   sets: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Features ``(N, 10)`` of planes ``(N, 2)``, ``(N, 2)``, ``(N,)`` grouped by ``batch``, and each set's mean centroid ``(B, 2)``."""
+    reference = global_mean_pool(centroids, batch, sets)
+    u = (centroids - reference[batch]) / POSITION_SCALE
+    half = 0.5 * lengths[:, None] / POSITION_SCALE * torch.stack([-normals[:, 1], normals[:, 0]], 1)
+    offset = (normals * u).sum(1, keepdim=True)
+    return torch.cat([u, normals, lengths[:, None] / POSITION_SCALE, u - half, u + half, offset], 1), reference
+
+
+class MetGNN(nn.Module):
+    """Offset of a concept's centroid from the mean of its planes.
+
+    Input: plane features ``x (N, 10)`` (``plane_features``) and ``batch (N,)`` naming each plane's set.
+    Output: offsets ``(B, 2)`` in units of ``POSITION_SCALE``.
+    """
+
+    def __init__(self, plane_hidden: tuple[int, ...] = (64, 64), head_hidden: tuple[int, ...] = (128,),
+                 dropout: float = 0.1) -> None:
+        super().__init__()
+        self.config = {"plane_hidden": list(plane_hidden), "head_hidden": list(head_hidden), "dropout": dropout}
+        self.monte_carlo = MonteCarlo()
+        self.f_n = self._mlp([len(PLANE_FEATURES), *plane_hidden], dropout, first_dropout=False, last_activation=True)
+        self.f_e = self._mlp([plane_hidden[-1], *head_hidden, 2], dropout, first_dropout=True, last_activation=False)
+        self.register_buffer("variance_scale", torch.tensor(1.0, dtype=torch.float64))
+
+    def _mlp(self, sizes: list[int], dropout: float, first_dropout: bool, last_activation: bool) -> nn.Sequential:
+        layers: list[nn.Module] = []
+        for k in range(len(sizes) - 1):
+            if k > 0 or first_dropout:
+                layers.append(MCDropout(dropout, self.monte_carlo))
+            layers.append(nn.Linear(sizes[k], sizes[k + 1]))
+            if k < len(sizes) - 2 or last_activation:
+                layers.append(nn.SiLU())
+        return nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor, batch: torch.Tensor, sets: int) -> torch.Tensor:
+        return self.f_e(global_mean_pool(self.f_n(x), batch, sets))
+
+    def linear_layers(self) -> tuple[list[nn.Linear], list[nn.Linear]]:
+        """The linear layers of ``f_n`` and of ``f_e`` in order (every hidden one is followed by SiLU)."""
+        return ([m for m in self.f_n if isinstance(m, nn.Linear)], [m for m in self.f_e if isinstance(m, nn.Linear)])
+
+    @torch.no_grad()
+    def predict(self, centroids, normals, lengths, batch, sets: int, passes: int = 10, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean centroid ``ρ (B, 2)`` (m) and calibrated per-axis variance ``σ² (B, 2)`` (m²) over M passes.
+
+        One batched forward over M copies of every set; pass ``m`` uses the dropout masks seeded ``seed + m``.
+        """
+        if passes < 2:
+            raise ValueError(f"a Monte-Carlo variance needs at least 2 passes, got {passes}")
+        centroids, normals, lengths = (torch.as_tensor(a, dtype=torch.float32) for a in (centroids, normals, lengths))
+        batch = torch.as_tensor(batch, dtype=torch.long)
+        x, reference = plane_features(centroids, normals, lengths, batch, sets)
+        copies = torch.arange(passes).repeat_interleave(len(batch)) * sets
+        self.monte_carlo.start(passes, seed)
+        try:
+            offsets = self(x.repeat(passes, 1), batch.repeat(passes) + copies, passes * sets)
+        finally:
+            self.monte_carlo.stop()
+        samples = reference.double() + POSITION_SCALE * offsets.view(passes, sets, 2).double()
+        return samples.mean(0), self.variance_scale * samples.var(0, unbiased=True)

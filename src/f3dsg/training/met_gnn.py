@@ -1,0 +1,170 @@
+"""Met-GNN training: one model per concept type (room, wall) on ground-truth communities.
+
+Communities come from synthetic plans of every reference environment and from the R2V training split,
+as the front end sees them (noise, occlusion, splits, dropout). Training rooms also get the faults that
+detection makes: with probability ``fault_rate`` a room loses one plane or gains a stray neighbour.
+Targets are the DESIGN §5 centroids: the area centroid of a room's cell, the middle of a wall's
+overlap. Each batch turns every community by a random angle about its mean plane centroid.
+``variance_scale`` is then fitted on the validation split so that 68 % of the per-axis errors fall
+within 1σ. ``f3dsg train met-gnn`` reproduces the shipped weights from a seed.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from f3dsg.datasets import CommunitySet, LabelledScene, r2v_scenes, synthetic_scenes
+from f3dsg.errors import InvalidInputError
+from f3dsg.floorplan.r2v import find_r2v_root
+from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
+
+ONE_SIGMA_SHARE = math.erf(1.0 / math.sqrt(2.0))
+"""Share of a normal variable's values within one standard deviation (0.683)."""
+
+
+@dataclass(frozen=True)
+class MetGNNTraining:
+    """Everything that determines the shipped Met-GNN weights (both concept types)."""
+
+    seed: int = 0
+    synthetic_train_per_environment: int = 60
+    synthetic_val_per_environment: int = 12
+    r2v_train: int | None = None
+    """R2V training plans to use (None: the whole training split)."""
+    r2v_val: int | None = None
+    fault_rate: float = 0.3
+    epochs: int = 300
+    patience: int = 60
+    batch_size: int = 256
+    learning_rate: float = 3e-3
+    weight_decay: float = 1e-5
+    threads: int = 1
+    """The models are small: one thread is as fast, and does not fight a second process for the cores."""
+    models: dict[str, dict[str, Any]] = field(
+        default_factory=lambda: {"room": {}, "wall": {"plane_hidden": (128, 128), "head_hidden": (128,)}}
+    )
+    """Keyword arguments of ``MetGNN`` per concept type (its defaults where empty): a wall has two planes,
+    so a wider per-plane MLP costs its factor little."""
+
+
+def met_gnn_scenes(settings: MetGNNTraining, progress: bool = True) -> tuple[list[LabelledScene], list[LabelledScene]]:
+    """Training and validation scenes: synthetic plans of every environment and R2V plans."""
+    if settings.r2v_train != 0 or settings.r2v_val != 0:
+        find_r2v_root()  # fail now, not after generating the synthetic plans
+    train = synthetic_scenes("train", settings.synthetic_train_per_environment, progress=progress)
+    train += r2v_scenes("train", limit=settings.r2v_train, progress=progress)
+    val = synthetic_scenes("val", settings.synthetic_val_per_environment, progress=progress)
+    val += r2v_scenes("val", limit=settings.r2v_val, progress=progress)
+    return train, val
+
+
+def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:
+    """Planes relative to each community's mean centroid, and target offsets, as tensors."""
+    batch = torch.as_tensor(sets.batch)
+    centroids = torch.as_tensor(sets.centroids, dtype=torch.float32)
+    _, reference = plane_features(centroids, torch.zeros_like(centroids), torch.zeros(len(batch)), batch, len(sets))
+    return {
+        "relative": centroids - reference[batch],
+        "normals": torch.as_tensor(sets.normals, dtype=torch.float32),
+        "lengths": torch.as_tensor(sets.lengths, dtype=torch.float32),
+        "batch": batch,
+        "offsets": torch.as_tensor(sets.targets, dtype=torch.float32) - reference,
+        "starts": torch.as_tensor(np.concatenate([[0], np.cumsum(np.bincount(sets.batch, minlength=len(sets)))])),
+    }
+
+
+def _batch(data: dict[str, torch.Tensor], chosen: torch.Tensor, generator: torch.Generator | None):
+    """Features, batch vector and target offsets (units of S) of the ``chosen`` communities, each turned
+    by a random angle about its mean centroid (no turn when ``generator`` is None)."""
+    starts = data["starts"]
+    counts = starts[chosen + 1] - starts[chosen]
+    batch = torch.repeat_interleave(torch.arange(len(chosen)), counts)
+    rows = starts[chosen][batch] + torch.arange(len(batch)) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
+    relative, normals, offsets = data["relative"][rows], data["normals"][rows], data["offsets"][chosen]
+    if generator is not None:
+        angle = (torch.rand(len(chosen), generator=generator) * 2 - 1) * math.pi
+        cos, sin = torch.cos(angle), torch.sin(angle)
+        rotation = torch.stack([torch.stack([cos, -sin], 1), torch.stack([sin, cos], 1)], 1)
+        relative = torch.einsum("bij,bj->bi", rotation[batch], relative)
+        normals = torch.einsum("bij,bj->bi", rotation[batch], normals)
+        offsets = torch.einsum("bij,bj->bi", rotation, offsets)
+    x, reference = plane_features(relative, normals, data["lengths"][rows], batch, len(chosen))
+    return x, batch, (offsets - reference) / POSITION_SCALE
+
+
+def _rmse(model: MetGNN, data: dict[str, torch.Tensor], sets: int) -> float:
+    model.eval()
+    with torch.no_grad():
+        x, batch, target = _batch(data, torch.arange(sets), None)
+        error = (model(x, batch, sets) - target) * POSITION_SCALE
+    return float(error.pow(2).sum(1).mean().sqrt())
+
+
+def train_met_gnn(kind: str, train: CommunitySet, val: CommunitySet, settings: MetGNNTraining = MetGNNTraining(),
+                  progress: bool = True) -> tuple[MetGNN, dict[str, Any]]:
+    """Train the Met-GNN of one concept type, early-stopped on the validation RMSE, then calibrate σ."""
+    if not len(train) or not len(val):
+        raise InvalidInputError(f"nothing to train the {kind} Met-GNN on: {len(train)} training and {len(val)} validation {kind}s")
+    torch.manual_seed(settings.seed)
+    torch.set_num_threads(settings.threads)
+    start = time.perf_counter()
+    model = MetGNN(**settings.models.get(kind, {}))
+    train_data, val_data = _tensors(train), _tensors(val)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=settings.epochs)
+    generator = torch.Generator().manual_seed(settings.seed)
+    history: dict[str, Any] = {"train_rmse": [], "val_rmse": []}
+    best_state, best_rmse, best_epoch, stale = None, math.inf, -1, 0
+    epochs = tqdm(range(settings.epochs), desc=f"Met-GNN {kind}", unit="epoch", disable=not progress)
+    for epoch in epochs:
+        model.train()
+        total = 0.0
+        for chosen in torch.randperm(len(train), generator=generator).split(settings.batch_size):
+            x, batch, target = _batch(train_data, chosen, generator)
+            loss = (model(x, batch, len(chosen)) - target).pow(2).sum(1).mean()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            total += loss.item() * len(chosen)
+        scheduler.step()
+        val_rmse = _rmse(model, val_data, len(val))
+        history["train_rmse"].append(math.sqrt(total / len(train)) * POSITION_SCALE)
+        history["val_rmse"].append(val_rmse)
+        epochs.set_postfix(train=f"{history['train_rmse'][-1]:.3f} m", val=f"{val_rmse:.3f} m")
+        if val_rmse < best_rmse:
+            best_state, best_rmse, best_epoch, stale = copy.deepcopy(model.state_dict()), val_rmse, epoch, 0
+        else:
+            stale += 1
+            if stale >= settings.patience:
+                break
+    model.load_state_dict(best_state)
+    model.variance_scale.fill_(calibrated_variance_scale(model, val))
+    history.update(best_epoch=best_epoch, best_val_rmse=best_rmse, variance_scale=float(model.variance_scale),
+                   total_seconds=time.perf_counter() - start, train_sets=len(train), val_sets=len(val))
+    return model.eval(), history
+
+
+def calibrated_variance_scale(model: MetGNN, sets: CommunitySet, passes: int = 10) -> float:
+    """The factor on the MC variance that puts 68.3 % of the per-axis errors of ``sets`` within 1σ."""
+    model.variance_scale.fill_(1.0)
+    mean, variance = model.eval().predict(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets), passes)
+    ratio = ((mean.numpy() - sets.targets) ** 2 / np.maximum(variance.numpy(), 1e-12)).ravel()
+    return float(np.quantile(ratio, ONE_SIGMA_SHARE))
+
+
+def save_met_gnn(model: MetGNN, kind: str, settings: MetGNNTraining, history: dict[str, Any], path: str | Path) -> Path:
+    """Weights with the model configuration, the concept type and the settings that produced them."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"config": model.config, "kind": kind, "state_dict": model.state_dict(), "training": asdict(settings),
+                "history": history}, path)
+    return path

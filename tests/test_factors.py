@@ -1,0 +1,192 @@
+"""Concept factors in GTSAM: exact Jacobians, a real optimisation, covariances and bad input."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+from gtsam.utils.numerical_derivative import numericalDerivative11
+
+from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
+from f3dsg.concepts.location import Location
+from f3dsg.errors import InvalidInputError
+from f3dsg.factors import (
+    CentroidFunction, PlaneExtents, centroid_factor, concept_factors, plane_key, plane_variable, project_extents, room_key,
+)
+from f3dsg.floorplan import derive_scene, generate_floorplan
+from f3dsg.floorplan.ground_truth import room_shape
+from f3dsg.models.loading import load_met_gnn
+from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
+
+ROOM = room_key(0)
+
+
+@pytest.fixture(scope="module")
+def functions():
+    return {"room": CentroidFunction(load_met_gnn("room")), "wall": CentroidFunction(load_met_gnn("wall")),
+            "classic": CentroidFunction()}
+
+
+def _random_room(rng, count):
+    """Planes around an irregular room, their (perturbed) estimates, and their observed extents."""
+    angles = np.sort(rng.uniform(0, 2 * np.pi, count))
+    normals = -np.stack([np.cos(angles), np.sin(angles), rng.normal(0, 0.02, count)], 1)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    centroids = np.concatenate([np.stack([4 * np.cos(angles), 3 * np.sin(angles)], 1) + rng.normal(0, 0.3, (count, 2)),
+                                np.full((count, 1), 1.2)], 1)
+    extents = PlaneExtents(centroids + rng.normal(0, 0.1, (count, 3)), rng.uniform(0.5, 5, count))
+    estimates = [gtsam.OrientedPlane3(gtsam.Unit3(n), -float(n @ c) + rng.normal(0, 0.05)) for n, c in zip(normals, centroids)]
+    return estimates, extents
+
+
+def _values(room, planes):
+    values = gtsam.Values()
+    values.insert(ROOM, np.asarray(room, dtype=float))
+    for k, plane in enumerate(planes):
+        values.insert(plane_key(k), plane)
+    return values
+
+
+def _max_relative_jacobian_error(factor, values, planes):
+    """Analytic Jacobians (from ``linearize`` with a unit noise model) against central differences."""
+    jacobian, _ = factor.linearize(values).jacobian()
+    worst = np.linalg.norm(jacobian[:, :2] - numericalDerivative11(
+        lambda r: factor.unwhitenedError(_values(r, planes)), values.atPoint2(ROOM), 1e-5)) / np.sqrt(2)
+    for k, plane in enumerate(planes):
+        def error(p, k=k):
+            moved = gtsam.Values(values)
+            moved.update(plane_key(k), p)
+            return factor.unwhitenedError(moved)
+        numeric = numericalDerivative11(error, plane, 1e-5)
+        analytic = jacobian[:, 2 + 3 * k: 5 + 3 * k]
+        worst = max(worst, np.linalg.norm(analytic - numeric) / np.linalg.norm(numeric))
+    return worst
+
+
+@pytest.mark.parametrize("count", [3, 4, 5, 6, 7, 8])
+@pytest.mark.parametrize("which", ["room", "classic"])
+def test_room_factor_jacobians_match_numerical_derivatives(functions, count, which):
+    rng = np.random.default_rng(count)
+    planes, extents = _random_room(rng, count)
+    keys = [plane_key(k) for k in range(count)]
+    factor = centroid_factor(ROOM, keys, extents, functions[which], np.eye(2))
+    assert _max_relative_jacobian_error(factor, _values([0.4, -0.3], planes), planes) <= 1e-6
+
+
+def test_wall_factor_jacobians_match_numerical_derivatives(functions):
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        angle = rng.uniform(0, 2 * np.pi)
+        n = np.array([np.cos(angle), np.sin(angle), 0.0])
+        t = np.array([-n[1], n[0], 0.0])
+        base = np.array([*rng.uniform(-5, 5, 2), 1.0])
+        thickness = rng.uniform(0.08, 0.3)
+        extents = PlaneExtents(np.stack([base + rng.uniform(-1, 1) * t, base - thickness * n + rng.uniform(-1, 1) * t]),
+                               rng.uniform(1, 6, 2))
+        planes = [gtsam.OrientedPlane3(gtsam.Unit3(v), -float(v @ c) + rng.normal(0, 0.02))
+                  for v, c in zip([-n + rng.normal(0, 0.02, 3), n + rng.normal(0, 0.02, 3)], extents.centroids)]
+        factor = centroid_factor(ROOM, [plane_key(0), plane_key(1)], extents, functions["wall"], np.eye(2))
+        assert _max_relative_jacobian_error(factor, _values(base[:2], planes), planes) <= 1e-6
+
+
+def test_projected_centroids_lie_on_the_current_plane_estimate():
+    rng = np.random.default_rng(0)
+    planes, extents = _random_room(rng, 5)
+    centroids, normals, _, _ = project_extents(planes, extents)
+    for plane, observed, c, n in zip(planes, extents.centroids, centroids, normals):
+        unit, d = plane.planeCoefficients()[:3], plane.planeCoefficients()[3]
+        projected = observed - (unit @ observed + d) * unit
+        assert abs(unit @ projected + d) < 1e-12
+        np.testing.assert_allclose(c, projected[:2])
+        np.testing.assert_allclose(n, unit[:2])
+
+
+def _l_shaped_room():
+    scene = derive_scene(generate_floorplan("l-shaped", seed=5))
+    room = next(r for r in scene.ground_truth.rooms if room_shape(r.polygon) == "l-shaped")
+    return scene, room
+
+
+@pytest.mark.parametrize("which", ["room", "classic"])
+def test_optimising_noisy_planes_with_one_room_factor_finds_the_centroid(functions, which):
+    scene, room = _l_shaped_room()
+    planes = [scene.plane(p) for p in room.planes]
+    rng = np.random.default_rng(1)
+    plane_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.02, 0.02, 0.05]))
+    graph, initial = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    keyframe = gtsam.symbol("x", 0)  # one keyframe at the origin sees every plane
+    graph.add(gtsam.PriorFactorPose3(keyframe, gtsam.Pose3(), gtsam.noiseModel.Isotropic.Sigma(6, 1e-4)))
+    initial.insert(keyframe, gtsam.Pose3())
+    for k, plane in enumerate(planes):
+        noisy = plane_variable(plane).retract(rng.normal(0, [0.02, 0.02, 0.05]))
+        graph.add(gtsam.OrientedPlane3Factor(noisy.planeCoefficients(), plane_noise, keyframe, plane_key(k)))
+        initial.insert(plane_key(k), noisy)
+    graph.add(centroid_factor(ROOM, [plane_key(k) for k in range(len(planes))], PlaneExtents.of(planes),
+                              functions[which], 1e-3 * np.eye(2)))
+    initial.insert(ROOM, np.array(room.centroid) + [2.0, -1.5])
+    result = gtsam.LevenbergMarquardtOptimizer(graph, initial, gtsam.LevenbergMarquardtParams()).optimize()
+    error = np.linalg.norm(result.atPoint2(ROOM) - room.centroid)
+    mean_of_planes = np.mean([p.centroid[:2] for p in planes], axis=0)
+    assert np.linalg.norm(mean_of_planes - room.centroid) > 0.3  # an L's mean of planes is not its centroid
+    if which == "room":
+        assert error < 0.15
+    else:  # the classic factor lands on the mean of the (noisy) planes
+        assert np.linalg.norm(result.atPoint2(ROOM) - mean_of_planes) < 0.1 and error > 0.3
+    assert graph.error(result) < graph.error(initial)
+
+
+def test_covariance_grows_as_confidence_falls():
+    variance = np.array([0.01, 0.04])
+    covariances = [factor_covariance(variance, q) for q in (1.0, 0.8, 0.5, 0.2, 0.05, 0.01)]
+    traces = [np.trace(c) for c in covariances]
+    assert all(a < b for a, b in zip(traces, traces[1:-1]))
+    assert traces[-1] == traces[-2]  # below ε the weakening stops
+    np.testing.assert_allclose(covariances[0], np.diag(variance))
+    assert np.all(np.diag(factor_covariance(np.zeros(2), 1.0)) > 0)
+    learned = Location(np.zeros(2), variance, True)
+    assert np.trace(learned.covariance(0.3)) > np.trace(learned.covariance(0.9))
+    classic = Location.classic(np.zeros(2))
+    np.testing.assert_allclose(classic.covariance(0.3), CLASSIC_VARIANCE * np.eye(2))
+    for bad in ([np.nan, 1.0], [-1.0, 1.0], [1.0]):
+        with pytest.raises(InvalidInputError, match="variance"):
+            factor_covariance(bad, 0.5)
+    with pytest.raises(InvalidInputError, match="confidence"):
+        factor_covariance(variance, 1.5)
+
+
+def test_factor_refuses_bad_plane_sets(functions):
+    with pytest.raises(InvalidInputError, match="at least one plane; got an empty plane set"):
+        centroid_factor(ROOM, [], PlaneExtents.of([]), functions["room"], np.eye(2))
+    extents = PlaneExtents(np.zeros((2, 3)), np.ones(2))
+    with pytest.raises(InvalidInputError, match="3 plane keys but 2 plane extents"):
+        centroid_factor(ROOM, [plane_key(k) for k in range(3)], extents, functions["room"], np.eye(2))
+    with pytest.raises(InvalidInputError, match="distinct"):
+        centroid_factor(ROOM, [plane_key(1), plane_key(1)], extents, functions["room"], np.eye(2))
+    with pytest.raises(InvalidInputError, match="plane id -4 cannot name a GTSAM variable"):
+        plane_key(-4)
+
+
+def test_concept_factors_for_a_graph_in_every_mode():
+    square = [((0, 2), (-1, 0)), ((4, 2), (1, 0)), ((2, 0), (0, -1)), ((2, 4), (0, 1))]
+    planes = tuple(Plane(k, (x, y, 1.0), (-nx, -ny, 0.0), 4.0) for k, ((x, y), (nx, ny)) in enumerate(square))
+    planes += (Plane(4, (-0.2, 2, 1.0), (-1, 0, 0.0), 4.0),)
+    scene = Scene(planes)
+    room = Concept(0, (0, 1, 2, 3), (2.0, 2.0), ((0.01, 0.0), (0.0, 0.02)), 0.9)
+    wall = Concept(0, (0, 4), (-0.1, 2.0), ((0.01, 0.0), (0.0, 0.01)), 0.6)
+    graph = ConceptGraph((room,), (wall,))
+    for mode in ("learned", "semantic-only", "classic"):
+        factors = concept_factors(graph, scene, mode)
+        assert len(factors) == 2 and [f.size() for f in factors] == [5, 3]
+    values = gtsam.Values()
+    values.insert(room_key(0), np.array([2.0, 2.0]))
+    values.insert(gtsam.symbol("w", 0), np.array([-0.1, 2.0]))
+    for p in planes:
+        values.insert(plane_key(p.id), plane_variable(p))
+    classic_room = concept_factors(graph, scene, "classic")[0]
+    assert classic_room.error(values) == pytest.approx(0.0, abs=1e-12)  # the square's centre is the mean of its planes
+    semantic = concept_factors(graph, scene, "semantic-only")[0].noiseModel().covariance()
+    np.testing.assert_allclose(semantic, np.eye(2) / 0.9)
+    with pytest.raises(InvalidInputError, match="unknown factor mode 'fancy'"):
+        concept_factors(graph, scene, "fancy")
+    with pytest.raises(InvalidInputError, match="unknown plane"):
+        concept_factors(ConceptGraph((Concept(1, (0, 9), (0, 0), ((1, 0), (0, 1)), 1.0),)), scene)

@@ -1,0 +1,141 @@
+"""Met-GNN: invariances, the batched Monte-Carlo forward, calibration, training data and a tiny training run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from f3dsg.datasets import LabelledScene, community_set, synthetic_scenes
+from f3dsg.errors import InvalidInputError
+from f3dsg.floorplan.ground_truth import room_shape
+from f3dsg.models.loading import load_met_gnn
+from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
+from f3dsg.training.met_gnn import MetGNNTraining, calibrated_variance_scale, train_met_gnn
+
+
+def _room(seed=0, count=6):
+    rng = np.random.default_rng(seed)
+    angles = np.sort(rng.uniform(0, 2 * np.pi, count))
+    centroids = np.stack([3 * np.cos(angles), 2 * np.sin(angles)], 1) + rng.normal(0, 0.2, (count, 2))
+    normals = -np.stack([np.cos(angles), np.sin(angles)], 1)
+    return centroids, normals, rng.uniform(1, 4, count)
+
+
+@pytest.fixture(scope="module")
+def small_sets():
+    scenes = synthetic_scenes("train", 2, ["l-shaped", "rect"], progress=False)
+    return scenes, community_set(scenes, "room")
+
+
+def test_prediction_moves_with_a_translation_and_ignores_plane_order():
+    torch.manual_seed(0)
+    model = MetGNN().eval()
+    c, n, length = _room()
+    batch = np.zeros(len(c), dtype=int)
+    mean, variance = model.predict(c, n, length, batch, 1, passes=5, seed=3)
+    moved, moved_variance = model.predict(c + [40.0, -25.0], n, length, batch, 1, passes=5, seed=3)
+    order = np.random.default_rng(1).permutation(len(c))
+    shuffled, _ = model.predict(c[order], n[order], length[order], batch, 1, passes=5, seed=3)
+    np.testing.assert_allclose(moved.numpy(), mean.numpy() + [40.0, -25.0], atol=1e-4)
+    np.testing.assert_allclose(moved_variance.numpy(), variance.numpy(), rtol=1e-3, atol=1e-9)
+    np.testing.assert_allclose(shuffled.numpy(), mean.numpy(), atol=1e-5)
+
+
+def test_batched_monte_carlo_equals_separate_seeded_passes():
+    torch.manual_seed(0)
+    model = MetGNN().eval()
+    rooms = [_room(s, k) for s, k in ((0, 4), (1, 7), (2, 3))]
+    c, n, length = (np.concatenate([r[i] for r in rooms]) for i in range(3))
+    batch = np.repeat(np.arange(3), [4, 7, 3])
+    mean, variance = model.predict(c, n, length, batch, 3, passes=6, seed=11)
+    x, reference = plane_features(torch.tensor(c, dtype=torch.float32), torch.tensor(n, dtype=torch.float32),
+                                  torch.tensor(length, dtype=torch.float32), torch.tensor(batch), 3)
+    samples = []
+    for m in range(6):
+        model.monte_carlo.start(1, 11 + m)
+        with torch.no_grad():
+            samples.append(reference.double() + POSITION_SCALE * model(x, torch.tensor(batch), 3).double())
+        model.monte_carlo.stop()
+    samples = torch.stack(samples)
+    np.testing.assert_allclose(mean.numpy(), samples.mean(0).numpy(), atol=1e-5)
+    np.testing.assert_allclose(variance.numpy(), samples.var(0).numpy(), rtol=1e-4, atol=1e-10)
+    assert (variance > 0).all()
+
+
+def test_a_variance_needs_two_passes():
+    c, n, length = _room()
+    with pytest.raises(ValueError, match="at least 2 passes"):
+        MetGNN().predict(c, n, length, np.zeros(len(c), dtype=int), 1, passes=1)
+
+
+def test_room_shapes():
+    assert room_shape([(0, 0), (4, 0), (0, 3)]) == "triangular"
+    assert room_shape([(0, 0), (4, 0), (4, 3), (0, 3)]) == "rectangular"
+    assert room_shape([(0, 0), (4, 0), (5, 3), (0, 3)]) == "other"
+    assert room_shape([(0, 0), (4, 0), (4, 2), (2, 2), (2, 4), (0, 4)]) == "l-shaped"
+    assert room_shape([(0, 0), (6, 0), (6, 4), (4, 4), (4, 2), (2, 2), (2, 4), (0, 4)]) == "eight-plane"
+    big = [(0, 0), (8, 0), (8, 2), (6, 2), (6, 4), (8, 4), (8, 8), (0, 8), (1, 5)]
+    assert room_shape(big) == "large non-rectangular"
+
+
+def test_community_sets_follow_the_ground_truth_and_add_faults(small_sets):
+    scenes, rooms = small_sets
+    gt = [r for s in scenes for r in s.scene.ground_truth.rooms if len(r.planes) >= 2]
+    assert len(rooms) == len(gt)
+    sizes = np.bincount(rooms.batch)
+    assert sizes.tolist() == [len(r.planes) for r in gt]
+    np.testing.assert_allclose(rooms.targets, [r.centroid for r in gt])
+    faulted = community_set(scenes, "room", fault_rate=1.0, seed=4)
+    changed = np.bincount(faulted.batch) - sizes
+    assert set(changed.tolist()) <= {-1, 1} and (changed == -1).any() and (changed == 1).any()
+    walls = community_set(scenes, "wall")
+    assert len(walls) == sum(len(s.scene.ground_truth.walls) for s in scenes)
+    assert set(np.bincount(walls.batch).tolist()) == {2} and set(walls.shapes) == {"wall"}
+    with pytest.raises(InvalidInputError, match="unknown concept kind 'door'"):
+        community_set(scenes, "door")
+
+
+def test_a_tiny_model_learns_l_shaped_centroids_better_than_the_mean_of_planes(small_sets):
+    scenes, _ = small_sets
+    l_rooms = [s for s in scenes if s.source == "l-shaped"]
+    val = [LabelledScene(s.source, s.scene) for s in synthetic_scenes("val", 1, ["l-shaped"], progress=False)]
+    train_sets = community_set(l_rooms * 4, "room")
+    val_sets = community_set(val, "room")
+    settings = MetGNNTraining(epochs=40, patience=40, batch_size=32, models={"room": {"plane_hidden": (32, 32), "head_hidden": (32,)}})
+    model, history = train_met_gnn("room", train_sets, val_sets, settings, progress=False)
+    members = np.split(np.arange(len(val_sets.batch)), np.cumsum(np.bincount(val_sets.batch))[:-1])
+    classic = np.array([val_sets.centroids[m].mean(0) for m in members])
+    classic_rmse = math.sqrt(np.mean(np.sum((classic - val_sets.targets) ** 2, 1)))
+    assert history["best_val_rmse"] < 0.8 * classic_rmse
+    assert history["val_rmse"][-1] < history["val_rmse"][0]
+    assert model.variance_scale.item() > 0
+
+
+def test_calibration_puts_68_percent_within_one_sigma(small_sets):
+    _, rooms = small_sets
+    torch.manual_seed(0)
+    model = MetGNN(plane_hidden=(16, 16), head_hidden=(16,)).eval()
+    model.variance_scale.fill_(calibrated_variance_scale(model, rooms))
+    mean, variance = model.predict(rooms.centroids, rooms.normals, rooms.lengths, rooms.batch, len(rooms))
+    z = np.abs(mean.numpy() - rooms.targets) / np.sqrt(variance.numpy())
+    assert abs(np.mean(z <= 1.0) - 0.683) < 0.02
+
+
+def test_shipped_models_load_and_refuse_the_wrong_kind(tmp_path):
+    room, wall = load_met_gnn("room"), load_met_gnn("wall")
+    assert not room.training and room.variance_scale.item() > 0 and wall.variance_scale.item() > 0
+    with pytest.raises(InvalidInputError, match="unknown concept kind"):
+        load_met_gnn("floor")
+    from f3dsg.models.loading import SEM_GAT_WEIGHTS, met_gnn_weights
+
+    with pytest.raises(InvalidInputError, match="not for 'room'"):
+        load_met_gnn("room", met_gnn_weights("wall"))
+    with pytest.raises(InvalidInputError, match="not for 'room'"):
+        load_met_gnn("room", SEM_GAT_WEIGHTS)
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(b"not a checkpoint")
+    with pytest.raises(InvalidInputError, match="not a weights file"):
+        load_met_gnn("room", broken)
