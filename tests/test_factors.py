@@ -89,11 +89,33 @@ def test_wall_factor_jacobians_match_numerical_derivatives(functions):
         assert _max_relative_jacobian_error(factor, _values(base[:2], planes), planes) <= 1e-6
 
 
+@pytest.mark.parametrize("kind", ["room", "wall"])
+def test_the_factor_centroid_is_the_met_gnn_without_dropout(functions, kind):
+    import torch
+
+    from f3dsg.models.met_gnn import POSITION_SCALE, plane_features
+
+    model = load_met_gnn(kind)
+    rng = np.random.default_rng(3)
+    for count in (2, 3, 8):
+        c, n, length = rng.normal(0, 3, (count, 2)), rng.normal(size=(count, 2)), rng.uniform(0.5, 6, count)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        batch = torch.zeros(count, dtype=torch.long)
+        x, reference = plane_features(*(torch.tensor(a, dtype=torch.float32) for a in (c, n, length)), batch, 1)
+        with torch.no_grad():
+            expected = (reference + POSITION_SCALE * model(x, batch, 1))[0].numpy()
+        rho, d_centroids, d_normals = functions[kind](c, n, length)
+        np.testing.assert_allclose(rho, expected, atol=1e-5)
+        alone, none_c, none_n = functions[kind](c, n, length, jacobians=False)
+        np.testing.assert_array_equal(alone, rho)
+        assert none_c is None and none_n is None and d_centroids.shape == d_normals.shape == (count, 2, 2)
+
+
 def test_projected_centroids_lie_on_the_current_plane_estimate():
     rng = np.random.default_rng(0)
     planes, extents = _random_room(rng, 5)
-    centroids, normals, _, _ = project_extents(planes, extents)
-    for plane, observed, c, n in zip(planes, extents.centroids, centroids, normals):
+    projection = project_extents(planes, extents)
+    for plane, observed, c, n in zip(planes, extents.centroids, projection.centroids, projection.normals):
         unit, d = plane.planeCoefficients()[:3], plane.planeCoefficients()[3]
         projected = observed - (unit @ observed + d) * unit
         assert abs(unit @ projected + d) < 1e-12

@@ -186,7 +186,11 @@ def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:
         factor, values, members = factor_and_values(ids, function)
         estimates = [values.atOrientedPlane3(plane_key(p.id)) for p in members]
         extents = PlaneExtents.of(members)
-        model_only = median_us(lambda: function(*project_extents(estimates, extents)[:2], extents.lengths))
+        def model_only_call():
+            projection = project_extents(estimates, extents)
+            return projection.pullback(*function(projection.centroids, projection.normals, extents.lengths)[1:])
+
+        model_only = median_us(model_only_call)
         rows[name] = {"planes": len(ids), "linearize_us": median_us(lambda: factor.linearize(values)), "model_us": model_only}
     text = "\n".join(f"{name} ({r['planes']} planes): linearize {r['linearize_us']:.0f} µs median "
                      f"(projection + centroid model and Jacobians alone {r['model_us']:.0f} µs)" for name, r in rows.items())

@@ -3,20 +3,19 @@
 ``ρ = m + S·g(x)``: m is the mean of the plane centroids, g the Met-GNN without dropout (the usual
 deterministic stand-in for the MC mean, differentiable and repeatable) on the plane features x, and
 S its length scale. With no network, g = 0 and ρ is the mean of the plane centroids: the classic
-factor's centroid (the paper's Ours-CF). The network runs in float64 NumPy with a hand-written
-reverse pass: a torch forward and autograd would cost milliseconds per linearisation, this costs tens
-of microseconds. The features are those of ``models.met_gnn.plane_features`` (a test keeps the two equal).
+factor's centroid (the paper's Ours-CF). The learned function is one compiled kernel (numba, float64):
+the features, the forward pass, a reverse pass for the two outputs and the chain rule back to every
+plane's centroid and normal. NumPy costs about 70 µs for this on 8 planes (some 90 calls on tiny
+arrays), torch with autograd milliseconds, the kernel about 20 µs. Its features are those of
+``models.met_gnn.plane_features`` and its layers those of the Met-GNN (tests keep them equal).
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-from scipy.special import expit
 
 from f3dsg.models.met_gnn import PLANE_FEATURES, POSITION_SCALE, MetGNN
-
-ROTATE_LEFT = np.array([[0.0, -1.0], [1.0, 0.0]])
-"""The tangent t = (−n_y, n_x) of a normal n, as a matrix."""
 
 
 class CentroidFunction:
@@ -28,65 +27,87 @@ class CentroidFunction:
             if model.f_n[0].in_features != len(PLANE_FEATURES):
                 raise ValueError(f"Met-GNN takes {model.f_n[0].in_features} features, the factor computes {len(PLANE_FEATURES)}")
             plane, head = model.linear_layers()
-            self.plane_layers = [(m.weight.detach().double().numpy().T.copy(), m.bias.detach().double().numpy()) for m in plane]
-            self.head_layers = [(m.weight.detach().double().numpy().T.copy(), m.bias.detach().double().numpy()) for m in head]
+            as_array = lambda t: np.ascontiguousarray(t.detach().double().numpy())  # noqa: E731
+            self.layers = (tuple(as_array(m.weight.T) for m in plane), tuple(as_array(m.bias) for m in plane),
+                           tuple(as_array(m.weight.T) for m in head), tuple(as_array(m.bias) for m in head))
 
     def __call__(self, centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, jacobians: bool = True):
         """Centroid ``(2,)`` and its Jacobians ``(N, 2, 2)`` with respect to each plane's centroid and normal
         (None without ``jacobians``: an optimiser's trial steps need the error only)."""
+        if self.learned:
+            rho, d_centroids, d_normals = _learned_centroid(
+                np.ascontiguousarray(centroids, dtype=float), np.ascontiguousarray(normals, dtype=float),
+                np.ascontiguousarray(lengths, dtype=float), *self.layers, jacobians)
+            return (rho, d_centroids, d_normals) if jacobians else (rho, None, None)
         count = len(centroids)
         mean = centroids.sum(0) / count
         if not jacobians:
-            return (self._network(self._features(centroids - mean, normals, lengths))[0] * POSITION_SCALE + mean
-                    if self.learned else mean), None, None
-        if not self.learned:
-            return mean, np.broadcast_to(np.eye(2) / count, (count, 2, 2)), np.zeros((count, 2, 2))
-        x = self._features(centroids - mean, normals, lengths)
-        u, half_length = x[:, 0:2], (0.5 / POSITION_SCALE) * lengths
-        offset, d_x = self._network(x, jacobians=True)
-        # chain rule through the features, in PLANE_FEATURES order
-        d_u = d_x[:, :, 0:2] + d_x[:, :, 5:7] + d_x[:, :, 7:9] + d_x[:, :, 9:10] * normals[:, None, :]
-        d_ends = (d_x[:, :, 7:9] - d_x[:, :, 5:7]) @ ROTATE_LEFT
-        d_n = d_x[:, :, 2:4] + half_length[:, None, None] * d_ends + d_x[:, :, 9:10] * u[:, None, :]
-        d_centroids = d_u - (d_u.sum(0) - np.eye(2)) / count  # ∂m/∂p_k = I/N, and u = (p − m)/S
-        return mean + POSITION_SCALE * offset, d_centroids, POSITION_SCALE * d_n
-
-    @staticmethod
-    def _features(relative: np.ndarray, normals: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-        """``models.met_gnn.plane_features`` of planes given relative to their mean centroid."""
-        u = relative / POSITION_SCALE
-        half = ((0.5 / POSITION_SCALE) * lengths)[:, None] * (normals @ ROTATE_LEFT.T)
-        x = np.empty((len(u), len(PLANE_FEATURES)))
-        x[:, 0:2], x[:, 2:4], x[:, 4] = u, normals, lengths / POSITION_SCALE
-        x[:, 5:7], x[:, 7:9], x[:, 9] = u - half, u + half, (normals * u).sum(1)
-        return x
-
-    def _network(self, x: np.ndarray, jacobians: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        """g(x) ``(2,)`` and, with ``jacobians``, ``∂g/∂x_j (N, 2, F)`` from a reverse pass for the two outputs."""
-        count = len(x)
-        slopes, h = [], x
-        for weight, bias in self.plane_layers:
-            h, slope = _silu(h @ weight + bias)
-            slopes.append(slope)
-        head_slopes, g = [], h.sum(0) / count
-        for weight, bias in self.head_layers[:-1]:
-            g, slope = _silu(g @ weight + bias)
-            head_slopes.append(slope)
-        weight, bias = self.head_layers[-1]
-        out = g @ weight + bias
-        if not jacobians:
-            return out, None
-        grad = weight.T
-        for (weight, _), slope in zip(reversed(self.head_layers[:-1]), reversed(head_slopes)):
-            grad = (grad * slope) @ weight.T
-        grad = grad[None] / count  # the mean pools every plane alike; broadcasting spreads it over the planes
-        for (weight, _), slope in zip(reversed(self.plane_layers), reversed(slopes)):
-            grad = ((grad * slope[:, None, :]).reshape(2 * count, -1) @ weight.T).reshape(count, 2, -1)
-        return out, grad
+            return mean, None, None
+        return mean, np.broadcast_to(np.eye(2) / count, (count, 2, 2)), np.zeros((count, 2, 2))
 
 
-def _silu(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+@numba.njit(cache=True)
+def _silu(a):
     """SiLU ``h = a·s(a)`` and its slope ``s + h·(1 − s)``, s the logistic function."""
-    s = expit(a)
+    s = 1.0 / (1.0 + np.exp(-a))
     h = a * s
     return h, s + h - h * s
+
+
+@numba.njit(cache=True)
+def _learned_centroid(centroids, normals, lengths, plane_weights, plane_biases, head_weights, head_biases, jacobians):
+    count = centroids.shape[0]
+    scale = POSITION_SCALE
+    mean = np.zeros(2)
+    for j in range(count):
+        mean += centroids[j]
+    mean /= count
+    # features in PLANE_FEATURES order: u, n, ℓ/S, the segment's ends u ∓ ℓ/(2S)·t with t = (−n_y, n_x), n·u
+    u = (centroids - mean) / scale
+    half = 0.5 * lengths / scale
+    x = np.empty((count, 10))
+    for j in range(count):
+        nx, ny = normals[j, 0], normals[j, 1]
+        x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4] = u[j, 0], u[j, 1], nx, ny, lengths[j] / scale
+        x[j, 5], x[j, 6] = u[j, 0] + half[j] * ny, u[j, 1] - half[j] * nx
+        x[j, 7], x[j, 8] = u[j, 0] - half[j] * ny, u[j, 1] + half[j] * nx
+        x[j, 9] = nx * u[j, 0] + ny * u[j, 1]
+    plane_slopes = []
+    h = x
+    for k in range(len(plane_weights)):
+        h, slope = _silu(h @ plane_weights[k] + plane_biases[k])
+        plane_slopes.append(slope)
+    pooled = h.sum(axis=0) / count
+    head_slopes = []
+    last = len(head_weights) - 1
+    for k in range(last):
+        pooled, slope = _silu(pooled @ head_weights[k] + head_biases[k])
+        head_slopes.append(slope)
+    rho = mean + scale * (pooled @ head_weights[last] + head_biases[last])
+    d_centroids = np.zeros((count, 2, 2))
+    d_normals = np.zeros((count, 2, 2))
+    if not jacobians:
+        return rho, d_centroids, d_normals
+    # reverse pass for the two outputs, down to the pooled features, then through each plane
+    grad = np.ascontiguousarray(head_weights[last].T)
+    for k in range(last - 1, -1, -1):
+        grad = (grad * head_slopes[k]) @ head_weights[k].T
+    grad /= count
+    total_d_u = np.zeros((2, 2))
+    for j in range(count):
+        d_x = grad
+        for k in range(len(plane_weights) - 1, -1, -1):
+            d_x = (d_x * plane_slopes[k][j]) @ plane_weights[k].T
+        # chain rule from the features to u_j and n_j (∂u_j/∂p_k = (δ_jk − 1/N)·I/S, applied below)
+        for r in range(2):
+            d_start_x, d_start_y, d_end_x, d_end_y = d_x[r, 5], d_x[r, 6], d_x[r, 7], d_x[r, 8]
+            d_centroids[j, r, 0] = d_x[r, 0] + d_start_x + d_end_x + d_x[r, 9] * normals[j, 0]
+            d_centroids[j, r, 1] = d_x[r, 1] + d_start_y + d_end_y + d_x[r, 9] * normals[j, 1]
+            d_normals[j, r, 0] = scale * (d_x[r, 2] + half[j] * (d_end_y - d_start_y) + d_x[r, 9] * u[j, 0])
+            d_normals[j, r, 1] = scale * (d_x[r, 3] - half[j] * (d_end_x - d_start_x) + d_x[r, 9] * u[j, 1])
+        total_d_u += d_centroids[j]
+    for j in range(count):
+        d_centroids[j] -= total_d_u / count
+        d_centroids[j, 0, 0] += 1.0 / count
+        d_centroids[j, 1, 1] += 1.0 / count
+    return rho, d_centroids, d_normals

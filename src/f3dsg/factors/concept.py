@@ -59,11 +59,11 @@ def centroid_factor(centroid: int, planes: Sequence[int], extents: PlaneExtents,
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
         estimates = [values.atOrientedPlane3(k) for k in planes]
-        centroids, normals, d_centroids, d_normals = project_extents(estimates, extents)
-        rho, d_rho_d_centroids, d_rho_d_normals = function(centroids, normals, lengths, jacobians is not None)
+        projection = project_extents(estimates, extents)
+        rho, d_centroids, d_normals = function(projection.centroids, projection.normals, lengths, jacobians is not None)
         if jacobians is not None:
             jacobians[0] = IDENTITY
-            per_plane = -(d_rho_d_centroids @ d_centroids + d_rho_d_normals @ d_normals)
+            per_plane = -projection.pullback(d_centroids, d_normals)
             for k in range(len(planes)):
                 jacobians[k + 1] = per_plane[k]
         return values.atPoint2(centroid) - rho

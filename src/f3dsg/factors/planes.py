@@ -40,19 +40,40 @@ class PlaneExtents:
         return len(self.lengths)
 
 
-def project_extents(planes: Sequence[gtsam.OrientedPlane3], extents: PlaneExtents):
-    """Plane centroids ``(N, 2)`` and normals ``(N, 2)`` in the map's xy, as the current plane estimates
-    place them, with their Jacobians ``(N, 2, 3)`` in each plane's local coordinates."""
+@dataclass(frozen=True)
+class Projection:
+    """Observed extents on the current plane estimates: centroids ``(N, 2)`` and normals ``(N, 2)`` in the
+    map's xy, with what the chain rule back to each plane's local coordinates needs."""
+
+    centroids: np.ndarray
+    normals: np.ndarray
+    offsets: np.ndarray
+    """n·c + d of each observed centroid c."""
+    basis: np.ndarray
+    """xy rows of each normal's ``Unit3`` basis, ``(N, 2, 2)``."""
+    centroids_on_basis: np.ndarray
+    """cᵀB of each observed centroid, ``(N, 2)``."""
+
+    def pullback(self, d_centroids: np.ndarray, d_normals: np.ndarray) -> np.ndarray:
+        """Jacobians ``(N, 2, 3)`` in each plane's local coordinates (B, then d) of a function whose
+        Jacobians with respect to the projected centroids and normals are ``(N, 2, 2)`` each.
+
+        With ``p = c − (n·c + d) n``: ``∂p/∂n = −((n·c + d) I + n cᵀ)``, ``∂p/∂d = −n``, ``∂n/∂v = B``.
+        """
+        along_normal = d_centroids @ self.normals[:, :, None]
+        out = np.empty((len(self.offsets), 2, 3))
+        out[:, :, :2] = (d_normals - self.offsets[:, None, None] * d_centroids) @ self.basis
+        out[:, :, :2] -= along_normal * self.centroids_on_basis[:, None, :]
+        out[:, :, 2] = -along_normal[:, :, 0]
+        return out
+
+
+def project_extents(planes: Sequence[gtsam.OrientedPlane3], extents: PlaneExtents) -> Projection:
+    """Where the current plane estimates put the observed centroids: ``p = c − (n·c + d) n``."""
     coefficients = np.array([p.planeCoefficients() for p in planes])
     n, d = coefficients[:, :3], coefficients[:, 3]
     basis = np.array([p.normal().basis() for p in planes])
     c = extents.centroids
-    offset = (n * c).sum(1) + d
-    projected = c[:, :2] - offset[:, None] * n[:, :2]
-    # ∂p/∂n = −(offset·I + n cᵀ) and ∂p/∂d = −n, of which only the xy rows are needed
-    d_centroid = np.empty((len(n), 2, 3))
-    d_centroid[:, :, :2] = -(offset[:, None, None] * basis[:, :2] + n[:, :2, None] * (c[:, None, :] @ basis))
-    d_centroid[:, :, 2] = -n[:, :2]
-    d_normal = np.zeros((len(n), 2, 3))
-    d_normal[:, :, :2] = basis[:, :2]
-    return projected, n[:, :2], d_centroid, d_normal
+    offsets = (n * c).sum(1) + d
+    return Projection(c[:, :2] - offsets[:, None] * n[:, :2], n[:, :2], offsets, basis[:, :2],
+                      (c[:, None, :] @ basis)[:, 0])
