@@ -50,7 +50,7 @@ def _planes(*rows):
         (((0.0, -0.2), (0, -1), 3.0), True),   # the other face of a 0.2 m wall
         (((0.0, -0.2), (0, 1), 3.0), False),   # parallel, not antiparallel
         (((0.0, 2.0), (0, -1), 3.0), False),   # facing each other across a 2 m room
-        (((0.0, -0.01), (0, -1), 3.0), False),  # 1 cm apart: one surface seen twice
+        (((0.0, 0.2), (0, -1), 3.0), False),   # 0.2 m in front, facing away: across free space
         (((0.0, -1.5), (0, -1), 3.0), False),  # too thick for a wall
         (((2.9, -0.2), (0, -1), 3.0), False),  # overlap 0.1 m < 0.3 m
     ],
@@ -63,6 +63,17 @@ def test_wall_geometry(b, ok):
         assert fo.centroid == pytest.approx([0.0, -0.1])
         swapped = wall_geometry(c[::-1].copy(), n[::-1].copy(), length[::-1].copy(), 0, 1)
         assert swapped.centroid == pytest.approx(fo.centroid)  # the order of the two faces does not matter
+
+
+def test_wall_gap_is_measured_where_the_faces_overlap():
+    # a 6 m face and a 1 m face 0.1 m behind its far end, the short one's normal off by 5 deg: extended to the
+    # long face's centroid 2.5 m away, the tilted line puts that centroid 0.12 m in front of it; at the shared
+    # part the gap is the wall's 0.1 m
+    tilt = np.radians(5.0)
+    c, normals, length = _planes(((0.0, 0.0), (0, 1), 6.0), ((-2.5, -0.1), (np.sin(tilt), -np.cos(tilt)), 1.0))
+    fo = wall_geometry(c, normals, length, 0, 1)
+    assert fo is not None and fo.gap == pytest.approx(0.1, abs=0.005)
+    assert wall_geometry(c[::-1].copy(), normals[::-1].copy(), length[::-1].copy(), 0, 1) is not None
 
 
 def test_detection_settings_are_checked():

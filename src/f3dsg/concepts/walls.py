@@ -1,8 +1,23 @@
 """Walls: confident same-wall pairs that pass a geometric check.
 
 Two planes are the two faces of one wall when their normals are antiparallel (within
-``MAX_ANTIPARALLEL_DEG``), each lies behind the other (the normals face away from each other), the gap
-between them is a plausible wall thickness, and they overlap along the wall by ``MIN_OVERLAP``.
+``MAX_ANTIPARALLEL_DEG``), they overlap along the wall by ``MIN_OVERLAP``, and the gap between them,
+measured at the middle of the shared part (one behind the other along its normal), lies in
+``THICKNESS_RANGE``.
+
+The gap is measured where the two faces overlap, not at the planes' centroids: a front end's normals
+are off by a few degrees, and at a centroid metres away along the wall that tilt alone moves the gap by
+tens of centimetres (putting a thin wall's other face in front, a thick wall's beyond 0.5 m). On the
+validation split (``scene_sets("val", 6)``: 6 plans per environment + the 112 R2V plans, Sem-GAT's MC
+probabilities at the ``DetectionSettings`` defaults) the gap at the overlap raised the wall plane-IoU
+over all sets from 0.920 to 0.965, and letting the gap go down to −0.1 m (position noise of 3–5 cm on
+each face can turn a 0.1 m wall into a small negative gap) to 0.977 (``mixed`` 0.854 → 0.978,
+``dense-office`` 0.902 → 0.987, R2V 0.931 → 0.954; no set worse). Chosen as the smallest magnitude at
+the plateau: −0.05 m gave 0.977 (``mixed`` 0.974), −0.15 to −0.3 m the same as −0.1 m. Left as they were,
+since they did not help there: a wider angle (30°: no change), a larger upper bound (0.6, 0.7 m: no
+change) and a detector-only overlap threshold below ``MIN_OVERLAP`` (0.28 m: +0.003 overall, trading
+missed walls for false ones, ``non-manhattan`` −0.005; 0.2 m: −0.002), which also keeps the check
+exact on clean planes.
 """
 
 from __future__ import annotations
@@ -15,8 +30,11 @@ from f3dsg.floorplan.ground_truth import MIN_OVERLAP
 from f3dsg.geometry import MAX_WALL_THICKNESS, FacingOverlap, facing_overlap
 
 MAX_ANTIPARALLEL_DEG = 20.0
-THICKNESS_RANGE = (0.02, MAX_WALL_THICKNESS)
-"""Accepted gap between the two faces (m): thinner is one surface seen twice, thicker is not one wall."""
+MIN_GAP = -0.1
+"""Least gap (m) between the two faces at their overlap: a thin wall's faces under position noise can come out
+slightly in front of each other; two planes facing each other more than this apart are across free space."""
+THICKNESS_RANGE = (MIN_GAP, MAX_WALL_THICKNESS)
+"""Accepted gap between the two faces at the middle of their overlap (m); thicker is not one wall."""
 
 
 def wall_geometry(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: int, j: int) -> FacingOverlap | None:
@@ -25,12 +43,21 @@ def wall_geometry(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarra
         return None
     fo = facing_overlap(centroids[i], normals[i], lengths[i], centroids[j], normals[j], lengths[j])
     back = facing_overlap(centroids[j], normals[j], lengths[j], centroids[i], normals[i], lengths[i])
-    lo, hi = THICKNESS_RANGE
-    if not (lo <= fo.gap <= hi and lo <= back.gap <= hi):
-        return None
     if min(fo.overlap, back.overlap) < MIN_OVERLAP:
         return None
-    return FacingOverlap(fo.overlap, fo.gap, 0.5 * (fo.centroid + back.centroid))
+    gap = _gap_at_overlap(fo, centroids[i], normals[i], centroids[j], normals[j])
+    back_gap = _gap_at_overlap(back, centroids[j], normals[j], centroids[i], normals[i])
+    lo, hi = THICKNESS_RANGE
+    if not (lo <= gap <= hi and lo <= back_gap <= hi):
+        return None
+    return FacingOverlap(fo.overlap, gap, 0.5 * (fo.centroid + back.centroid))
+
+
+def _gap_at_overlap(fo: FacingOverlap, centroid_a, normal_a, centroid_b, normal_b) -> float:
+    """How far b lies behind a along a's normal (m), at the middle of their shared part ``fo`` (in a's frame);
+    the normals must be antiparallel enough that ``normal_a · normal_b`` is far from 0."""
+    on_a = fo.centroid - normal_a * float((fo.centroid - centroid_a) @ normal_a)
+    return float((on_a - centroid_b) @ normal_b) / float(normal_a @ normal_b)
 
 
 def validated_walls(pairs: np.ndarray, confidence: np.ndarray, centroids: np.ndarray, normals: np.ndarray,
