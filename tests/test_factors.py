@@ -186,6 +186,9 @@ def test_factor_refuses_bad_plane_sets(functions):
         centroid_factor(ROOM, [plane_key(1), plane_key(1)], extents, functions["room"], np.eye(2))
     with pytest.raises(InvalidInputError, match="plane id -4 cannot name a GTSAM variable"):
         plane_key(-4)
+    for covariance in (np.zeros((2, 2)), [[1.0, 2.0], [2.0, 1.0]], [[np.nan, 0.0], [0.0, 1.0]], np.eye(3)):
+        with pytest.raises(InvalidInputError, match="positive definite 2x2"):
+            centroid_factor(ROOM, [plane_key(0), plane_key(1)], extents, functions["room"], covariance)
 
 
 def test_concept_factors_for_a_graph_in_every_mode():

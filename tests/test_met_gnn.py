@@ -67,7 +67,7 @@ def test_batched_monte_carlo_equals_separate_seeded_passes():
 
 def test_a_variance_needs_two_passes():
     c, n, length = _room()
-    with pytest.raises(ValueError, match="at least 2 passes"):
+    with pytest.raises(InvalidInputError, match="at least 2 passes"):
         MetGNN().predict(c, n, length, np.zeros(len(c), dtype=int), 1, passes=1)
 
 

@@ -32,7 +32,7 @@ class DetectionSettings:
 
     k: int = DEFAULT_K
     passes: int = 10
-    """Monte-Carlo dropout passes of Sem-GAT (one batched forward)."""
+    """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each)."""
     tau_e: float = 0.6
     """Least edge confidence for a same-room or same-wall pair to count."""
     resolution: float = 2.5
@@ -40,8 +40,9 @@ class DetectionSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.k < 1 or self.passes < 1:
-            raise InvalidInputError(f"k and passes must be at least 1, got k={self.k}, passes={self.passes}")
+        if self.k < 1 or self.passes < 2:
+            raise InvalidInputError(f"k must be at least 1 and passes at least 2 (a Monte-Carlo variance), "
+                                    f"got k={self.k}, passes={self.passes}")
         if not 0.0 <= self.tau_e <= 1.0:
             raise InvalidInputError(f"tau_e must lie in [0, 1], got {self.tau_e}")
         if not self.resolution > 0:

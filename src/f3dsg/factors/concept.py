@@ -55,6 +55,10 @@ def centroid_factor(centroid: int, planes: Sequence[int], extents: PlaneExtents,
         raise InvalidInputError(f"{len(planes)} plane keys but {len(extents)} plane extents")
     if len(set(planes)) != len(planes) or centroid in planes:
         raise InvalidInputError("a concept factor's keys must be distinct")
+    covariance = np.asarray(covariance, dtype=float)
+    if covariance.shape != (2, 2) or not np.all(np.isfinite(covariance)) or not np.allclose(covariance, covariance.T) \
+            or np.linalg.eigvalsh(covariance).min() <= 0:
+        raise InvalidInputError(f"a concept factor's covariance must be a positive definite 2x2 matrix, got {covariance.tolist()}")
     lengths = extents.lengths
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
@@ -68,8 +72,7 @@ def centroid_factor(centroid: int, planes: Sequence[int], extents: PlaneExtents,
                 jacobians[k + 1] = per_plane[k]
         return values.atPoint2(centroid) - rho
 
-    noise = gtsam.noiseModel.Gaussian.Covariance(np.asarray(covariance, dtype=float))
-    return gtsam.CustomFactor(noise, [centroid, *planes], error)
+    return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(covariance), [centroid, *planes], error)
 
 
 def concept_factors(graph: ConceptGraph, scene: Scene, mode: str = "learned", room_model=None,

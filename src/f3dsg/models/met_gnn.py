@@ -17,6 +17,7 @@ import torch
 from torch import nn
 from torch_geometric.nn import global_mean_pool
 
+from f3dsg.errors import InvalidInputError
 from f3dsg.models.mc_dropout import MCDropout, MonteCarlo
 
 POSITION_SCALE = 5.0
@@ -77,7 +78,7 @@ class MetGNN(nn.Module):
         One batched forward over M copies of every set; pass ``m`` uses the dropout masks seeded ``seed + m``.
         """
         if passes < 2:
-            raise ValueError(f"a Monte-Carlo variance needs at least 2 passes, got {passes}")
+            raise InvalidInputError(f"a Monte-Carlo variance needs at least 2 passes, got {passes}")
         centroids, normals, lengths = (torch.as_tensor(a, dtype=torch.float32) for a in (centroids, normals, lengths))
         batch = torch.as_tensor(batch, dtype=torch.long)
         x, reference = plane_features(centroids, normals, lengths, batch, sets)

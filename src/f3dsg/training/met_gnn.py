@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch_geometric.nn import global_mean_pool
 from tqdm import tqdm
 
 from f3dsg.datasets import CommunitySet, LabelledScene, r2v_scenes, synthetic_scenes
@@ -71,7 +72,7 @@ def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:
     """Planes relative to each community's mean centroid, and target offsets, as tensors."""
     batch = torch.as_tensor(sets.batch)
     centroids = torch.as_tensor(sets.centroids, dtype=torch.float32)
-    _, reference = plane_features(centroids, torch.zeros_like(centroids), torch.zeros(len(batch)), batch, len(sets))
+    reference = global_mean_pool(centroids, batch, len(sets))
     return {
         "relative": centroids - reference[batch],
         "normals": torch.as_tensor(sets.normals, dtype=torch.float32),
@@ -88,7 +89,8 @@ def _batch(data: dict[str, torch.Tensor], chosen: torch.Tensor, generator: torch
     starts = data["starts"]
     counts = starts[chosen + 1] - starts[chosen]
     batch = torch.repeat_interleave(torch.arange(len(chosen)), counts)
-    rows = starts[chosen][batch] + torch.arange(len(batch)) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
+    first_row = torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)  # of each plane's set, in the batch
+    rows = starts[chosen][batch] + torch.arange(len(batch)) - first_row
     relative, normals, offsets = data["relative"][rows], data["normals"][rows], data["offsets"][chosen]
     if generator is not None:
         angle = (torch.rand(len(chosen), generator=generator) * 2 - 1) * math.pi
