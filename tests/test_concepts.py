@@ -10,7 +10,7 @@ from f3dsg.concepts.pairs import confident_classes
 from f3dsg.concepts.rooms import room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import wall_geometry
-from f3dsg.graph import NONE, SAME_ROOM, SAME_WALL
+from f3dsg.graph import NONE, SAME_ROOM
 
 
 def test_confidence_is_the_mc_mean_of_the_winning_class_and_tau_e_rejects():

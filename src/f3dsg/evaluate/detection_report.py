@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import statistics
 from pathlib import Path
-from typing import Any
 
 from matplotlib.figure import Figure
 from tqdm import tqdm
