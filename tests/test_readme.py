@@ -13,3 +13,21 @@ def test_ci_runs_the_readme_test_command():
     assert commands == [f"{SETUP} && .venv/bin/python -m pytest -n 2"]
     assert commands[0] in readme
     assert f"{SETUP} && .venv/bin/f3dsg demo" in readme
+
+
+def test_the_readme_factor_graph_example_runs(tmp_path):
+    import subprocess
+    import sys
+
+    from f3dsg.corruption import corrupt
+    from f3dsg.floorplan import derive_scene, generate_floorplan
+    from f3dsg.scene import write_scene
+
+    readme = (ROOT / "README.md").read_text()
+    example = readme.split("## Factors for GTSAM", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    scene = corrupt(derive_scene(generate_floorplan("rect", seed=2)), "frontend", seed=2)
+    write_scene(scene, tmp_path / "f3dsg-demo" / "scene.json")
+    check = "\nassert graph.size() == len(concepts.rooms) + len(concepts.walls) > 10\nprint(graph.error(values))\n"
+    result = subprocess.run([sys.executable, "-c", example + check], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert float(result.stdout.strip().splitlines()[-1]) >= 0.0

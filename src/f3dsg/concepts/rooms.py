@@ -1,14 +1,97 @@
-"""Rooms: greedy modularity communities of the confident same-room pairs."""
+"""Rooms from Sem-GAT's pair probabilities.
+
+Default (``linkage_rooms``): average-linkage agglomeration over the proximity graph. Every plane starts
+as its own cluster; the two clusters whose proximity-graph pairs between them have the highest mean
+P(same-room) are merged, again and again, while that mean is at least ``LINKAGE_THRESHOLD``. Unlike
+modularity over the confident pairs, this needs no resolution (which at 2.5 splits even a perfectly
+labelled room: greedy modularity on the ground-truth same-room pairs of the proximity graph scores
+0.928 room IoU on validation, connected components 0.988) and it weighs the evidence against a
+merge: the many `none` pairs seen through an opening pull the mean down, where modularity sees only
+the few confident same-room pairs across it; and two arms of an L that do not see each other still
+join through the planes both arms see.
+
+Chosen on the validation split (6 plans per environment + 112 R2V plans, Sem-GAT's MC probabilities
+cached once per scene), scored by room plane-IoU pooled over all scenes: greedy modularity of the
+confident pairs (τ_e 0.6, resolution 2.5, ``room_communities``) 0.815; the same with other edge
+weights (q_e², P(same) − P(none), clipped log-odds), Louvain, label propagation or connected
+components 0.72–0.828, each with some environment 0.02–0.2 worse; merging modularity communities
+by this linkage afterwards 0.833–0.862; average linkage from single planes at a threshold of 0.3 /
+0.35 / 0.4 / 0.45 / 0.5: 0.876 / 0.877 / 0.877 / 0.869 / 0.858. 0.35 is the best that makes no
+environment worse (per set, modularity → linkage: rect 0.843 → 0.922, l-shaped 0.923 → 0.963,
+eight-plane 0.838 → 0.844, triangular 0.813 → 0.924, large-nonrect 0.774 → 0.905, non-manhattan
+0.887 → 0.930, dense-office 0.802 → 0.907, mixed 0.748 → 0.849, R2V 0.815 → 0.849).
+"""
 
 from __future__ import annotations
+
+import heapq
 
 import networkx as nx
 import numpy as np
 
+LINKAGE_THRESHOLD = 0.35
+"""Least mean P(same-room) over the proximity-graph pairs between two clusters for them to merge
+(chosen on validation, see above)."""
+
+
+def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float = LINKAGE_THRESHOLD) -> list[tuple[frozenset[int], float]]:
+    """Average-linkage clusters of at least two nodes over the proximity-graph ``pairs (P, 2)`` with their
+    MC-mean P(same-room) ``same_room (P,)``: merge the two clusters of highest mean P(same-room) over the
+    pairs between them while it is at least ``threshold`` (ties: the lowest node ids first). Each room's
+    confidence is the mean P(same-room) over the pairs inside it."""
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    same_room = np.asarray(same_room, dtype=float).reshape(-1)
+    links: dict[int, dict[int, list[float]]] = {}  # cluster → neighbour cluster → [sum of P, pairs]
+    inner: dict[int, list[float]] = {}
+    members: dict[int, set[int]] = {}
+    for (i, j), p in zip(pairs.tolist(), same_room.tolist()):
+        for a in (i, j):
+            members.setdefault(a, {a})
+            links.setdefault(a, {})
+            inner.setdefault(a, [0.0, 0])
+        if i == j:
+            continue
+        link = links[i].setdefault(j, [0.0, 0])
+        link[0] += p
+        link[1] += 1
+        links[j][i] = link
+    # clusters are named by their least node; a heap entry is stale once either cluster has changed
+    version = {a: 0 for a in members}
+    heap = [(-s / n, a, b, 0, 0) for a in links for b, (s, n) in links[a].items() if a < b]
+    heapq.heapify(heap)
+    while heap:
+        negative, a, b, va, vb = heapq.heappop(heap)
+        if -negative < threshold:
+            break
+        if version.get(a) != va or version.get(b) != vb:
+            continue
+        # merge b into a (a < b)
+        s, n = links[a].pop(b)
+        del links[b][a]
+        inner[a][0] += inner[b][0] + s
+        inner[a][1] += inner[b][1] + n
+        members[a] |= members.pop(b)
+        for c, (sc, nc) in links.pop(b).items():
+            del links[c][b]
+            link = links[a].setdefault(c, [0.0, 0])
+            link[0] += sc
+            link[1] += nc
+            links[c][a] = link
+        del version[b], inner[b]
+        version[a] += 1
+        for c, (sc, nc) in links[a].items():
+            lo, hi = min(a, c), max(a, c)
+            heapq.heappush(heap, (-sc / nc, lo, hi, version[lo], version[hi]))
+    out = [(frozenset(m), inner[a][0] / inner[a][1] if inner[a][1] else 0.0)
+           for a, m in members.items() if len(m) >= 2]
+    out.sort(key=lambda c: min(c[0]))
+    return out
+
 
 def room_communities(pairs: np.ndarray, confidence: np.ndarray, resolution: float = 1.0) -> list[tuple[frozenset[int], float]]:
-    """Communities of at least two nodes over same-room pairs weighted by confidence, each with its
-    confidence: the mean confidence of the same-room pairs inside it."""
+    """Greedy modularity communities of at least two nodes over same-room pairs weighted by confidence,
+    each with its confidence: the mean confidence of the same-room pairs inside it (the former default,
+    ``DetectionSettings(rooms="modularity")``)."""
     if len(pairs) == 0:
         return []
     graph = nx.Graph()
