@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from f3dsg.concepts.pairs import confident_classes
-from f3dsg.concepts.rooms import room_communities
+from f3dsg.concepts.rooms import linkage_rooms, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import wall_geometry
 from f3dsg.graph import NONE, SAME_ROOM
@@ -35,6 +35,23 @@ def test_rooms_are_communities_of_two_or_more():
     assert [sorted(r) for r, _ in rooms] == [[0, 1, 2, 3], [4, 5, 6, 7]]
     assert rooms[0][1] == pytest.approx(0.9)
     assert room_communities(np.zeros((0, 2), dtype=int), np.zeros(0)) == []
+
+
+def test_linkage_rooms_weigh_the_none_pairs_across_an_opening():
+    # two rooms of 4 planes seen into each other through an opening: one confident same-room pair
+    # across (0.7) among 4 cross pairs of the proximity graph, the other three near 0; an L-shaped
+    # room 8-9-10 whose arms 8 and 10 do not see each other (0.1) but both see 9
+    square = [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)]
+    pairs = square + [(a + 4, b + 4) for a, b in square] + [(3, 4), (2, 4), (3, 5), (2, 5)] + [(8, 9), (9, 10), (8, 10)]
+    p = [0.9] * 12 + [0.7, 0.05, 0.05, 0.05] + [0.8, 0.8, 0.1]
+    rooms = linkage_rooms(np.array(pairs), np.array(p), threshold=0.375)
+    assert [sorted(r) for r, _ in rooms] == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10]]
+    assert rooms[0][1] == pytest.approx(0.9)
+    assert rooms[2][1] == pytest.approx((0.8 + 0.8 + 0.1) / 3)
+    # the cross pairs alone, mean 0.2125 across: merged only at a threshold below that
+    assert len(linkage_rooms(np.array(pairs), np.array(p), threshold=0.2)) == 2
+    assert linkage_rooms(np.zeros((0, 2), dtype=int), np.zeros(0)) == []
+    assert linkage_rooms(np.array([(0, 1)]), np.array([0.3])) == []  # below the threshold: no room of 2
 
 
 def _planes(*rows):

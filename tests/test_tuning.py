@@ -5,11 +5,11 @@ from __future__ import annotations
 import pytest
 
 from conftest import run_cli
-from f3dsg.concepts import TrackerSettings
+from f3dsg.concepts import DetectionSettings, TrackerSettings
 from f3dsg.datasets import synthetic_scenes
 from f3dsg.evaluate.detection import EntityMetrics
 from f3dsg.evaluate.replay import UNSTABILIZED, replay
-from f3dsg.evaluate.tuning import RESOLUTION, TAU_E, replay_observations, track_replay, tune_detection, tune_tracker
+from f3dsg.evaluate.tuning import LINKAGE, RESOLUTION, TAU_E, replay_observations, track_replay, tune_detection, tune_tracker
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,10 @@ def scene():
 def test_detection_grid_scores_every_setting_and_keeps_the_best(model, scene):
     result = tune_detection(model, [scene], progress=False)
     grid = result["grid"]
-    assert {(r["tau_e"], r["resolution"]) for r in grid} == {(t, s) for t in TAU_E for s in RESOLUTION}
+    assert result["knob"] == "linkage"
+    assert {(r["tau_e"], r["linkage"]) for r in grid} == {(t, s) for t in TAU_E for s in LINKAGE}
+    modularity = tune_detection(model, [scene], DetectionSettings(rooms="modularity"), progress=False)
+    assert {(r["tau_e"], r["resolution"]) for r in modularity["grid"]} == {(t, s) for t in TAU_E for s in RESOLUTION}
     for row in grid:
         assert 0.0 <= row["rooms_iou"] <= 1.0 and 0.0 <= row["walls_iou"] <= 1.0
         assert row["score"] == pytest.approx(0.5 * (row["rooms_iou"] + row["walls_iou"]))

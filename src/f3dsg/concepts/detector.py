@@ -15,13 +15,14 @@ import numpy as np
 
 from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.pairs import confident_classes
-from f3dsg.concepts.rooms import room_communities
+from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, linkage_rooms, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
 from f3dsg.errors import InvalidInputError
 from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
+ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 3
 """Fewer planes than this give an empty graph (DESIGN.md §3: 0, 1 and 2 planes are valid, and empty)."""
 
@@ -33,10 +34,16 @@ class DetectionSettings:
     k: int = DEFAULT_K
     passes: int = 10
     """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each)."""
-    tau_e: float = 0.6
+    tau_e: float = 0.55
     """Least edge confidence for a same-room or same-wall pair to count."""
     resolution: float = 2.5
-    """Resolution of greedy modularity (above 1: smaller rooms)."""
+    """Resolution of greedy modularity (above 1: smaller rooms); only for ``rooms="modularity"``."""
+    rooms: str = "linkage"
+    """How pairs become rooms: ``"linkage"`` (average linkage of P(same-room) over the proximity graph,
+    ``concepts.rooms.linkage_rooms``; chosen on validation: room IoU 0.815 → 0.880) or ``"modularity"``
+    (greedy modularity of the pairs confident at ``tau_e``, ``room_communities``)."""
+    linkage: float = LINKAGE_THRESHOLD
+    """Least mean P(same-room) between two clusters for them to merge (``rooms="linkage"``)."""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -47,6 +54,10 @@ class DetectionSettings:
             raise InvalidInputError(f"tau_e must lie in [0, 1], got {self.tau_e}")
         if not self.resolution > 0:
             raise InvalidInputError(f"resolution must be positive, got {self.resolution}")
+        if self.rooms not in ROOM_METHODS:
+            raise InvalidInputError(f"rooms must be one of {', '.join(ROOM_METHODS)}, got {self.rooms!r}")
+        if not 0.0 < self.linkage <= 1.0:
+            raise InvalidInputError(f"linkage must lie in (0, 1], got {self.linkage}")
 
 
 @dataclass(frozen=True)
@@ -72,8 +83,13 @@ def concepts_from_probabilities(scene: Scene, pair_index, probabilities, setting
     arrays = scene.arrays()
     ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
     normals, lengths = arrays["normals"], arrays["lengths"]
+    if settings.rooms == "linkage":
+        same_room = probabilities.mean(dim=0)[:, SAME_ROOM].numpy() if probabilities.shape[1] else np.zeros(0)
+        found = linkage_rooms(classes.pairs, same_room, settings.linkage)
+    else:
+        found = room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution)
     rooms = []
-    for members, q in room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution):
+    for members, q in found:
         index = sorted(members)
         rooms.append((frozenset(int(ids[i]) for i in index), q, Location.classic(centroids[index].mean(0))))
     walls = [

@@ -14,12 +14,13 @@ Chosen on the validation split (6 plans per environment + 112 R2V plans, Sem-GAT
 cached once per scene), scored by room plane-IoU pooled over all scenes: greedy modularity of the
 confident pairs (τ_e 0.6, resolution 2.5, ``room_communities``) 0.815; the same with other edge
 weights (q_e², P(same) − P(none), clipped log-odds), Louvain, label propagation or connected
-components 0.72–0.828, each with some environment 0.02–0.2 worse; merging modularity communities
-by this linkage afterwards 0.833–0.862; average linkage from single planes at a threshold of 0.3 /
-0.35 / 0.4 / 0.45 / 0.5: 0.876 / 0.877 / 0.877 / 0.869 / 0.858. 0.35 is the best that makes no
-environment worse (per set, modularity → linkage: rect 0.843 → 0.922, l-shaped 0.923 → 0.963,
-eight-plane 0.838 → 0.844, triangular 0.813 → 0.924, large-nonrect 0.774 → 0.905, non-manhattan
-0.887 → 0.930, dense-office 0.802 → 0.907, mixed 0.748 → 0.849, R2V 0.815 → 0.849).
+components 0.718–0.828, each with some environment 0.02–0.21 worse; merging modularity communities
+(resolution 2.5–10) by this linkage afterwards 0.822–0.866; average linkage from single planes at a threshold of 0.3 /
+0.325 / 0.35 / 0.375 / 0.4 / 0.45 / 0.5: 0.876 / 0.876 / 0.877 / 0.880 / 0.877 / 0.869 / 0.858 (flat
+over 0.3–0.4). 0.375 is the best, and no environment gets worse by more than 0.001 (per set,
+modularity → linkage: rect 0.843 → 0.922, l-shaped 0.923 → 0.963, eight-plane 0.838 → 0.838,
+triangular 0.813 → 0.924, large-nonrect 0.774 → 0.905, non-manhattan 0.887 → 0.930, dense-office
+0.802 → 0.921, mixed 0.748 → 0.842, R2V 0.815 → 0.857).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import heapq
 import networkx as nx
 import numpy as np
 
-LINKAGE_THRESHOLD = 0.35
+LINKAGE_THRESHOLD = 0.375
 """Least mean P(same-room) over the proximity-graph pairs between two clusters for them to merge
 (chosen on validation, see above)."""
 

@@ -25,26 +25,31 @@ from f3dsg.scene import Scene
 
 TAU_E = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
 RESOLUTION = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
+LINKAGE = (0.3, 0.325, 0.35, 0.375, 0.4, 0.45, 0.5)
+ROOM_KNOBS = {"linkage": ("linkage", LINKAGE), "modularity": ("resolution", RESOLUTION)}
+"""The setting that shapes rooms for each way of finding them, and its grid."""
 
 
 def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(), progress: bool = True) -> dict:
-    """Grid over ``tau_e`` × ``resolution``; returns every setting's room / wall IoU and the best one."""
+    """Grid over ``tau_e`` × the room knob of ``base.rooms`` (the linkage threshold, or the modularity
+    resolution); returns every setting's room / wall IoU and the best one."""
     cached = []
     for scene in tqdm(scenes, desc="validation MC passes", unit="scene", disable=not progress):
         graph = build_proximity_graph(scene, k=base.k)
         cached.append((scene, graph.pair_index, model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed)))
+    knob, values = ROOM_KNOBS[base.rooms]
     rows = []
-    for tau_e, resolution in itertools.product(TAU_E, RESOLUTION):
-        settings = replace(base, tau_e=tau_e, resolution=resolution)
+    for tau_e, value in itertools.product(TAU_E, values):
+        settings = replace(base, tau_e=tau_e, **{knob: value})
         rooms, walls = EntityMetrics(), EntityMetrics()
         for scene, pair_index, probabilities in cached:
             found = concepts_from_probabilities(scene, pair_index, probabilities, settings)
             entity_metrics([r[0] for r in found.rooms], [r.planes for r in scene.ground_truth.rooms], rooms)
             entity_metrics([w[0] for w in found.walls], [w.planes for w in scene.ground_truth.walls], walls)
-        rows.append({"tau_e": tau_e, "resolution": resolution, "rooms_iou": rooms.total.iou, "walls_iou": walls.total.iou,
+        rows.append({"tau_e": tau_e, knob: value, "rooms_iou": rooms.total.iou, "walls_iou": walls.total.iou,
                      "score": 0.5 * (rooms.total.iou + walls.total.iou)})
     best = max(rows, key=lambda r: r["score"])
-    return {"grid": rows, "best": best}
+    return {"grid": rows, "best": best, "knob": knob}
 
 
 TAU_J = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
