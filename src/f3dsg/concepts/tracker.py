@@ -24,12 +24,13 @@ class TrackerSettings:
     """Least IoU between a community and a track to match."""
     confirm_hits: int = 2
     """Hits before a tentative track can become a node (from 2 on, a community seen once never does)."""
-    max_misses: int = 2
+    max_misses: int = 3
     """Misses in a row after which a track is retired."""
-    beta: float = 0.75
+    beta: float = 0.25
     """Weight of the past in the confidence EMA."""
-    tau_sn: float = 0.3
-    """Least EMA confidence for a confirmed track to be a node."""
+    tau_sn: float = 0.0
+    """Least EMA confidence for a confirmed track to be a node (tuned to 0: on validation replays no gate on
+    the confidence raised the IoU; the EMA still sets the concept's covariance)."""
 
 
 @dataclass
