@@ -20,7 +20,7 @@ from f3dsg.datasets import CommunitySet
 MC_PASSES = 10
 
 
-def centroid_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict[str, np.ndarray]:
+def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict[str, np.ndarray]:
     """Per community: error vectors ``(B, 2)`` of the learned centroid, the mean of planes and the
     length-weighted mean of planes, and the learned σ² ``(B, 2)``."""
     mean, variance = model.predict(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets), passes)
@@ -49,7 +49,7 @@ def _summary(errors: dict[str, np.ndarray], index: np.ndarray) -> dict[str, floa
 
 def centroid_metrics(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict[str, Any]:
     """Summary for all communities, by source and by shape, plus the raw errors for the plots."""
-    errors = centroid_errors(model, sets, passes)
+    errors = _community_errors(model, sets, passes)
     groups: dict[str, dict[str, list[int]]] = {"source": {}, "shape": {}}
     for i, (source, shape) in enumerate(zip(sets.sources, sets.shapes)):
         groups["source"].setdefault(source, []).append(i)

@@ -62,6 +62,16 @@ def exploration_order(scene: Scene, seed: int = 0, per_step: tuple[int, int] = (
     return steps
 
 
+def revealed_steps(model, scene: Scene, seed: int = 0, settings: DetectionSettings = DetectionSettings()):
+    """Each step of the replay: the ids of the planes known so far, and one detection over them
+    (MC passes seeded ``settings.seed + step``)."""
+    planes = {p.id: p for p in scene.planes}
+    known: list[int] = []
+    for step, revealed in enumerate(exploration_order(scene, seed)):
+        known += revealed
+        yield frozenset(known), observe(model, Scene(tuple(planes[i] for i in known)), replace(settings, seed=settings.seed + step))
+
+
 @dataclass(frozen=True)
 class ReplayResult:
     steps: int
@@ -77,23 +87,18 @@ def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = Det
     """Feed the scene in exploration order to a stabilized and an unstabilized tracker (one detection per step)."""
     stabilized = (CommunityTracker(tracking), CommunityTracker(tracking))
     raw = CommunityTracker(UNSTABILIZED)
-    planes = {p.id: p for p in scene.planes}
-    known: list[int] = []
     snapshots_s, snapshots_r = [], []
     known_twice: dict[int, int] = {}
     appeared: dict[int, int] = {}
-    for step, revealed in enumerate(exploration_order(scene, seed)):
-        known += revealed
-        found = observe(model, Scene(tuple(planes[i] for i in known)), replace(settings, seed=settings.seed + step))
+    for step, (known, found) in enumerate(revealed_steps(model, scene, seed, settings)):
         stabilized[0].update(found.rooms)
         stabilized[1].update(found.walls)
         raw.update(found.rooms)
         nodes = stabilized[0].nodes()
         snapshots_s.append({t.id: set(t.members) for t in nodes})
         snapshots_r.append({t.id: set(t.members) for t in raw.nodes()})
-        known_set = set(known)
         for room in scene.ground_truth.rooms:
-            seen = frozenset(room.planes) & known_set
+            seen = frozenset(room.planes) & known
             if len(seen) >= 2:
                 known_twice.setdefault(room.id, step)
                 if room.id not in appeared and any(iou(seen, t.members) >= APPEAR_IOU for t in nodes):

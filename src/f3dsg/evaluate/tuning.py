@@ -16,12 +16,11 @@ from dataclasses import asdict, replace
 import numpy as np
 from tqdm import tqdm
 
-from f3dsg.concepts.detector import DetectionSettings, concepts_from_probabilities, observe
+from f3dsg.concepts.detector import DetectionSettings, concepts_from_probabilities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.evaluate.detection import EntityMetrics, community_variance, entity_metrics
-from f3dsg.evaluate.replay import UNSTABILIZED, exploration_order
+from f3dsg.evaluate.replay import UNSTABILIZED, revealed_steps
 from f3dsg.graph import build_proximity_graph
-from f3dsg.scene import Scene
 
 TAU_E = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
 RESOLUTION = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
@@ -74,14 +73,7 @@ def replay_observations(model, scene, seed: int = 0, settings: DetectionSettings
 
     Sem-GAT runs here only; any tracker setting can then be replayed on these observations.
     """
-    planes = {p.id: p for p in scene.planes}
-    known: list[int] = []
-    steps = []
-    for step, revealed in enumerate(exploration_order(scene, seed)):
-        known += revealed
-        found = observe(model, Scene(tuple(planes[i] for i in known)), replace(settings, seed=settings.seed + step))
-        steps.append((found, *_truth_at(scene, set(known))))
-    return steps
+    return [(found, *_truth_at(scene, known)) for known, found in revealed_steps(model, scene, seed, settings)]
 
 
 def track_replay(steps: list[tuple], tracking: TrackerSettings, rooms: EntityMetrics, walls: EntityMetrics,
