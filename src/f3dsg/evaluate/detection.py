@@ -99,13 +99,17 @@ def community_variance(snapshots: Sequence[Mapping[int, Iterable[int]]]) -> floa
     return float(np.mean(changes))
 
 
-def evaluate_graph(scene, graph, rooms: EntityMetrics | None = None, walls: EntityMetrics | None = None) -> dict:
-    """Room and wall metrics of a concept graph against the scene's ground truth (accumulating when given)."""
+def _check_against_ground_truth(scene, graph) -> None:
     from f3dsg.errors import InvalidInputError
 
     if scene.ground_truth is None:
         raise InvalidInputError("the scene has no ground truth to evaluate against")
     graph.check_planes(scene)
+
+
+def evaluate_graph(scene, graph, rooms: EntityMetrics | None = None, walls: EntityMetrics | None = None) -> dict:
+    """Room and wall metrics of a concept graph against the scene's ground truth (accumulating when given)."""
+    _check_against_ground_truth(scene, graph)
     rooms = entity_metrics([r.planes for r in graph.rooms], [r.planes for r in scene.ground_truth.rooms], rooms)
     walls = entity_metrics([w.planes for w in graph.walls], [w.planes for w in scene.ground_truth.walls], walls)
     return {"rooms": rooms, "walls": walls}
@@ -129,11 +133,8 @@ def centroid_errors(scene, graph, min_iou: float = 0.8) -> dict[str, dict[str, f
     Only matches whose plane sets agree (IoU ≥ ``min_iou``) count: half a corridor has its own centroid,
     far from the whole corridor's, and would measure the detector rather than the centroid model."""
     from f3dsg.concepts.tracker import iou
-    from f3dsg.errors import InvalidInputError
 
-    if scene.ground_truth is None:
-        raise InvalidInputError("the scene has no ground truth to evaluate against")
-    graph.check_planes(scene)
+    _check_against_ground_truth(scene, graph)
     position = {p.id: np.array(p.centroid[:2]) for p in scene.planes}
     out = {}
     for name, found, truth in (("rooms", graph.rooms, scene.ground_truth.rooms), ("walls", graph.walls, scene.ground_truth.walls)):
