@@ -161,37 +161,27 @@ def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:
     wall = scene.ground_truth.walls[0]
     learned_room, learned_wall = CentroidFunction(load_met_gnn("room")), CentroidFunction(load_met_gnn("wall"))
 
-    def factor_and_values(plane_ids, function):
-        members = [scene.plane(p) for p in plane_ids]
-        values = gtsam.Values()
-        values.insert(gtsam.symbol("r", 0), np.zeros(2))
-        for p in members:
-            values.insert(plane_key(p.id), plane_variable(p))
-        factor = centroid_factor(gtsam.symbol("r", 0), [plane_key(p.id) for p in members], PlaneExtents.of(members),
-                                 function, np.eye(2))
-        return factor, values, members
-
     def median_us(fn) -> float:
-        fn()
-        samples = []
-        for _ in range(repeat):
-            start = time.perf_counter()
-            fn()
-            samples.append(time.perf_counter() - start)
-        return 1e6 * statistics.median(samples)
+        fn()  # warm up (numba loads its compiled kernel on the first call)
+        return 1e6 * statistics.median(_timed(fn)[1] for _ in range(repeat))
 
     rows = {}
     for name, ids, function in (("learned room", room.planes, learned_room), ("classic room", room.planes, CentroidFunction()),
                                 ("learned wall", wall.planes, learned_wall)):
-        factor, values, members = factor_and_values(ids, function)
-        estimates = [values.atOrientedPlane3(plane_key(p.id)) for p in members]
-        extents = PlaneExtents.of(members)
-        def model_only_call():
+        members = [scene.plane(p) for p in ids]
+        estimates, extents = [plane_variable(p) for p in members], PlaneExtents.of(members)
+        values = gtsam.Values()
+        values.insert(gtsam.symbol("r", 0), np.zeros(2))
+        for p, estimate in zip(members, estimates):
+            values.insert(plane_key(p.id), estimate)
+        factor = centroid_factor(gtsam.symbol("r", 0), [plane_key(p.id) for p in members], extents, function, np.eye(2))
+
+        def model_only():
             projection = project_extents(estimates, extents)
             return projection.pullback(*function(projection.centroids, projection.normals, extents.lengths)[1:])
 
-        model_only = median_us(model_only_call)
-        rows[name] = {"planes": len(ids), "linearize_us": median_us(lambda: factor.linearize(values)), "model_us": model_only}
+        rows[name] = {"planes": len(ids), "linearize_us": median_us(lambda: factor.linearize(values)),
+                      "model_us": median_us(model_only)}
     text = "\n".join(f"{name} ({r['planes']} planes): linearize {r['linearize_us']:.0f} µs median "
                      f"(projection + centroid model and Jacobians alone {r['model_us']:.0f} µs)" for name, r in rows.items())
     return {"factors": rows, "repeat": repeat, "text": text}
