@@ -77,7 +77,6 @@ def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:
         "relative": centroids - reference[batch],
         "normals": torch.as_tensor(sets.normals, dtype=torch.float32),
         "lengths": torch.as_tensor(sets.lengths, dtype=torch.float32),
-        "batch": batch,
         "offsets": torch.as_tensor(sets.targets, dtype=torch.float32) - reference,
         "starts": torch.as_tensor(np.concatenate([[0], np.cumsum(np.bincount(sets.batch, minlength=len(sets)))])),
     }
