@@ -84,8 +84,7 @@ def concepts_from_probabilities(scene: Scene, pair_index, probabilities, setting
     ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
     normals, lengths = arrays["normals"], arrays["lengths"]
     if settings.rooms == "linkage":
-        same_room = probabilities.mean(dim=0)[:, SAME_ROOM].numpy() if probabilities.shape[1] else np.zeros(0)
-        found = linkage_rooms(classes.pairs, same_room, settings.linkage)
+        found = linkage_rooms(classes.pairs, classes.mean[:, SAME_ROOM], settings.linkage)
     else:
         found = room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution)
     rooms = []
