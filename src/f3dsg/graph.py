@@ -98,14 +98,11 @@ def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def planes_crossed(p: np.ndarray, q: np.ndarray, ends: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """For each line ``p[k] → q[k]``, how many plane segments (``ends (N, 2, 2)``) other than ``src[k]`` and
-    ``dst[k]`` it crosses. Candidates come from a bounding-box query of a shapely STRtree; the exact test
-    is vectorised numpy (proper crossings only: both segments strictly separate each other's ends)."""
+    ``dst[k]`` it crosses. Candidates come from a bounding-box query of a shapely STRtree of the segments;
+    the exact test is vectorised numpy (proper crossings only: both segments strictly separate each
+    other's ends)."""
     a, b = ends[:, 0], ends[:, 1]
-    boxes = shapely.box(np.minimum(p[:, 0], q[:, 0]), np.minimum(p[:, 1], q[:, 1]),
-                        np.maximum(p[:, 0], q[:, 0]), np.maximum(p[:, 1], q[:, 1]))
-    planes = shapely.box(np.minimum(a[:, 0], b[:, 0]), np.minimum(a[:, 1], b[:, 1]),
-                         np.maximum(a[:, 0], b[:, 0]), np.maximum(a[:, 1], b[:, 1]))
-    line, plane = shapely.STRtree(planes).query(boxes)
+    line, plane = shapely.STRtree(shapely.linestrings(ends)).query(shapely.linestrings(np.stack([p, q], axis=1)))
     other = (plane != src[line]) & (plane != dst[line])
     line, plane = line[other], plane[other]
     pe, qe, ap, bp = p[line], q[line], a[plane], b[plane]
