@@ -45,33 +45,35 @@ class FacingOverlap:
     between the two faces.
     """
 
-    overlap: float
-    gap: float
+    overlap: float | np.ndarray
+    gap: float | np.ndarray
     centroid: np.ndarray
 
 
 def facing_overlap(
     centroid_a: np.ndarray,
     normal_a: np.ndarray,
-    length_a: float,
+    length_a,
     centroid_b: np.ndarray,
     normal_b: np.ndarray,
-    length_b: float,
+    length_b,
 ) -> FacingOverlap:
-    """Overlap of plane b projected onto plane a, in a's frame."""
-    ca = np.asarray(centroid_a, dtype=float)[:2]
-    na = np.asarray(normal_a, dtype=float)[:2]
+    """Overlap of plane b projected onto plane a, in a's frame.
+
+    One pair (centroids and normals ``(2,)``, scalar lengths: float fields) or K pairs row by row
+    (``(K, 2)`` and ``(K,)``: fields ``(K,)`` and centroids ``(K, 2)``).
+    """
+    ca, na = np.asarray(centroid_a, dtype=float)[..., :2], np.asarray(normal_a, dtype=float)[..., :2]
+    cb, nb = np.asarray(centroid_b, dtype=float)[..., :2], np.asarray(normal_b, dtype=float)[..., :2]
     ta = tangent(na)
-    ends_b = segment_endpoints(centroid_b, normal_b, length_b)
-    along_b = (ends_b - ca) @ ta
-    lo = max(-0.5 * length_a, float(along_b.min()))
-    hi = min(0.5 * length_a, float(along_b.max()))
-    overlap = max(0.0, hi - lo)
-    gap = -float((np.asarray(centroid_b, dtype=float)[:2] - ca) @ na)
-    on_a = ca + ta * (0.5 * (lo + hi))
-    cb = np.asarray(centroid_b, dtype=float)[:2]
-    nb = np.asarray(normal_b, dtype=float)[:2]
-    on_b = on_a - nb * float((on_a - cb) @ nb)
+    along_b = np.einsum("...ij,...j->...i", segment_endpoints(cb, nb, length_b) - ca[..., None, :], ta)
+    half_a = 0.5 * np.asarray(length_a, dtype=float)
+    lo = np.maximum(-half_a, along_b.min(axis=-1))
+    hi = np.minimum(half_a, along_b.max(axis=-1))
+    overlap = np.maximum(0.0, hi - lo)
+    gap = -np.einsum("...i,...i->...", cb - ca, na)
+    on_a = ca + ta * (0.5 * (lo + hi))[..., None]
+    on_b = on_a - nb * np.einsum("...i,...i->...", on_a - cb, nb)[..., None]
     return FacingOverlap(overlap=overlap, gap=gap, centroid=0.5 * (on_a + on_b))
 
 

@@ -37,35 +37,40 @@ THICKNESS_RANGE = (MIN_GAP, MAX_WALL_THICKNESS)
 """Accepted gap between the two faces at the middle of their overlap (m); thicker is not one wall."""
 
 
+def wall_overlaps(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: np.ndarray,
+                  j: np.ndarray) -> tuple[np.ndarray, FacingOverlap]:
+    """Which pairs ``(i[k], j[k])`` can be the two faces of one wall ``(K,)``, and how they overlap (a's
+    overlap, the gap behind a, and the middle of the shared part halfway between the faces)."""
+    ci, ni, li, cj, nj, lj = centroids[i], normals[i], lengths[i], centroids[j], normals[j], lengths[j]
+    fo, back = facing_overlap(ci, ni, li, cj, nj, lj), facing_overlap(cj, nj, lj, ci, ni, li)
+    facing = np.einsum("ij,ij->i", ni, nj)
+    lo, hi = THICKNESS_RANGE
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gap, back_gap = _gap_at_overlap(fo, ci, ni, cj, nj, facing), _gap_at_overlap(back, cj, nj, ci, ni, facing)
+        ok = ((facing <= -math.cos(math.radians(MAX_ANTIPARALLEL_DEG)))
+              & (np.minimum(fo.overlap, back.overlap) >= MIN_OVERLAP)
+              & (lo <= gap) & (gap <= hi) & (lo <= back_gap) & (back_gap <= hi))
+    return ok, FacingOverlap(fo.overlap, gap, 0.5 * (fo.centroid + back.centroid))
+
+
 def wall_geometry(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: int, j: int) -> FacingOverlap | None:
     """The overlap of planes ``i`` and ``j`` if they can be the two faces of one wall, else None."""
-    if normals[i] @ normals[j] > -math.cos(math.radians(MAX_ANTIPARALLEL_DEG)):
-        return None
-    fo = facing_overlap(centroids[i], normals[i], lengths[i], centroids[j], normals[j], lengths[j])
-    back = facing_overlap(centroids[j], normals[j], lengths[j], centroids[i], normals[i], lengths[i])
-    if min(fo.overlap, back.overlap) < MIN_OVERLAP:
-        return None
-    gap = _gap_at_overlap(fo, centroids[i], normals[i], centroids[j], normals[j])
-    back_gap = _gap_at_overlap(back, centroids[j], normals[j], centroids[i], normals[i])
-    lo, hi = THICKNESS_RANGE
-    if not (lo <= gap <= hi and lo <= back_gap <= hi):
-        return None
-    return FacingOverlap(fo.overlap, gap, 0.5 * (fo.centroid + back.centroid))
+    ok, fo = wall_overlaps(centroids, normals, lengths, np.array([i]), np.array([j]))
+    return FacingOverlap(float(fo.overlap[0]), float(fo.gap[0]), fo.centroid[0]) if ok[0] else None
 
 
-def _gap_at_overlap(fo: FacingOverlap, centroid_a, normal_a, centroid_b, normal_b) -> float:
-    """How far b lies behind a along a's normal (m), at the middle of their shared part ``fo`` (in a's frame);
-    the normals must be antiparallel enough that ``normal_a · normal_b`` is far from 0."""
-    on_a = fo.centroid - normal_a * float((fo.centroid - centroid_a) @ normal_a)
-    return float((on_a - centroid_b) @ normal_b) / float(normal_a @ normal_b)
+def _gap_at_overlap(fo: FacingOverlap, centroid_a, normal_a, centroid_b, normal_b, facing) -> np.ndarray:
+    """How far b lies behind a along a's normal (m), at the middle of their shared part ``fo`` (in a's frame),
+    per row; ``facing = normal_a · normal_b`` must be far from 0 where the result is used."""
+    along_a = np.einsum("ij,ij->i", fo.centroid - centroid_a, normal_a)
+    on_a = fo.centroid - normal_a * along_a[:, None]
+    return np.einsum("ij,ij->i", on_a - centroid_b, normal_b) / facing
 
 
 def validated_walls(pairs: np.ndarray, confidence: np.ndarray, centroids: np.ndarray, normals: np.ndarray,
                     lengths: np.ndarray) -> list[tuple[frozenset[int], float, np.ndarray]]:
     """``(planes, confidence, centroid)`` of each same-wall pair that passes the geometric check."""
-    out = []
-    for (i, j), q in zip(pairs.tolist(), confidence.tolist()):
-        fo = wall_geometry(centroids, normals, lengths, i, j)
-        if fo is not None:
-            out.append((frozenset((i, j)), float(q), fo.centroid))
-    return out
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    ok, fo = wall_overlaps(centroids, normals, lengths, pairs[:, 0], pairs[:, 1])
+    return [(frozenset((int(i), int(j))), float(q), c)
+            for (i, j), q, c in zip(pairs[ok], np.asarray(confidence)[ok], fo.centroid[ok])]
