@@ -10,6 +10,7 @@ from f3dsg.corruption import corrupt
 from f3dsg.floorplan import derive_scene
 from f3dsg.graph import build_proximity_graph, pair_labels
 from f3dsg.models import SemGAT
+from f3dsg.models.mc_dropout import MCLinear, MonteCarlo
 from f3dsg.scene import Plane, Scene
 
 
@@ -52,6 +53,23 @@ def test_batched_monte_carlo_equals_separate_seeded_passes():
     assert torch.allclose(batched, separate, atol=1e-6)
     assert not torch.allclose(batched[0], batched[1])  # dropout really is on
     assert model.training  # the training flag is restored
+
+
+def test_mc_linear_masks_weight_columns_exactly_like_inputs():
+    # pass m of a thinned network: the same input units dropped for every row, scaled by 1 / (1 - p)
+    torch.manual_seed(0)
+    monte_carlo = MonteCarlo()
+    layer = MCLinear(6, 4, 0.5, monte_carlo)
+    x = torch.randn(3 * 5, 6)  # 3 copies of 5 rows
+    monte_carlo.start(3, seed=11)
+    masks = monte_carlo.scaled_masks(6, 0.5, x.dtype)
+    monte_carlo.start(3, seed=11)
+    out = layer(x)
+    monte_carlo.stop()
+    expected = torch.nn.functional.linear(x.view(3, 5, 6) * masks[:, None, :], layer.weight, layer.bias).view(15, 4)
+    assert set(masks.unique().tolist()) == {0.0, 2.0}
+    assert torch.allclose(out, expected, atol=1e-6)
+    assert torch.equal(layer.eval()(x), torch.nn.functional.linear(x, layer.weight, layer.bias))  # off outside MC
 
 
 def test_tiny_model_learns_a_toy_plan():

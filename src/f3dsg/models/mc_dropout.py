@@ -16,7 +16,7 @@ from torch import nn
 
 
 class MonteCarlo:
-    """Shared switch of a model's ``MCDropout`` layers: off, or M copies with their generators."""
+    """Shared switch of a model's dropout layers: off, or M copies with their generators."""
 
     def __init__(self) -> None:
         self.generators: list[torch.Generator] | None = None
@@ -27,9 +27,14 @@ class MonteCarlo:
     def stop(self) -> None:
         self.generators = None
 
+    def scaled_masks(self, units: int, p: float, dtype: torch.dtype) -> torch.Tensor:
+        """One kept-unit mask per copy, ``(M, units)``, scaled by ``1 / (1 − p)``."""
+        keep = torch.stack([torch.rand(units, generator=g, dtype=dtype) >= p for g in self.generators])
+        return keep.to(dtype) / (1.0 - p)
+
 
 class MCDropout(nn.Module):
-    """Dropout on the input of a linear layer: ordinary in training, one seeded mask per pass under Monte Carlo."""
+    """Dropout on the input of a layer we do not own: ordinary in training, one seeded mask per pass under Monte Carlo."""
 
     def __init__(self, p: float, monte_carlo: MonteCarlo) -> None:
         super().__init__()
@@ -37,12 +42,30 @@ class MCDropout(nn.Module):
         self.monte_carlo = monte_carlo
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        generators = self.monte_carlo.generators
-        if self.p == 0.0 or (generators is None and not self.training):
+        if self.p == 0.0 or (self.monte_carlo.generators is None and not self.training):
             return x
-        if generators is None:
+        if self.monte_carlo.generators is None:
             return nn.functional.dropout(x, self.p, training=True)
-        copies = len(generators)
-        keep = torch.stack([torch.rand(x.shape[1:], generator=g, dtype=x.dtype) >= self.p for g in generators])
-        thinned = x.view(copies, -1, *x.shape[1:]) * (keep.unsqueeze(1) / (1.0 - self.p))
-        return thinned.view_as(x)
+        masks = self.monte_carlo.scaled_masks(x.shape[1], self.p, x.dtype)
+        return (x.view(len(masks), -1, x.shape[1]) * masks.unsqueeze(1)).view_as(x)
+
+
+class MCLinear(nn.Linear):
+    """A linear layer with dropout on its input.
+
+    Under Monte Carlo, pass m's mask scales the columns of the weight instead of the input rows, so
+    the M copies are one batched matrix product ``(M, rows, in) @ (M, in, out)`` and the activations,
+    much larger than the weights, are never masked.
+    """
+
+    def __init__(self, in_features: int, out_features: int, p: float, monte_carlo: MonteCarlo) -> None:
+        super().__init__(in_features, out_features)
+        self.p = p
+        self.monte_carlo = monte_carlo
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.monte_carlo.generators is None:
+            return super().forward(nn.functional.dropout(x, self.p, training=self.training))
+        masks = self.monte_carlo.scaled_masks(self.in_features, self.p, x.dtype)
+        weights = self.weight.t().unsqueeze(0) * masks.unsqueeze(2)
+        return torch.baddbmm(self.bias, x.view(len(masks), -1, self.in_features), weights).view(-1, self.out_features)

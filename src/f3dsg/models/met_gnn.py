@@ -18,7 +18,7 @@ from torch import nn
 from torch_geometric.nn import global_mean_pool
 
 from f3dsg.errors import InvalidInputError
-from f3dsg.models.mc_dropout import MCDropout, MonteCarlo
+from f3dsg.models.mc_dropout import MCLinear, MonteCarlo
 
 POSITION_SCALE = 5.0
 """Length scale S (m) of positions and plane lengths in the features and of the predicted offset."""
@@ -58,8 +58,9 @@ class MetGNN(nn.Module):
         layers: list[nn.Module] = []
         for k in range(len(sizes) - 1):
             if k > 0 or first_dropout:
-                layers.append(MCDropout(dropout, self.monte_carlo))
-            layers.append(nn.Linear(sizes[k], sizes[k + 1]))
+                layers.append(MCLinear(sizes[k], sizes[k + 1], dropout, self.monte_carlo))
+            else:
+                layers.append(nn.Linear(sizes[k], sizes[k + 1]))
             if k < len(sizes) - 2 or last_activation:
                 layers.append(nn.SiLU())
         return nn.Sequential(*layers)
