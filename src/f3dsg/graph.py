@@ -63,8 +63,14 @@ def knn_pairs(centroids: np.ndarray, k: int = DEFAULT_K) -> np.ndarray:
     src = np.repeat(np.arange(n), k + 1)
     dst = neighbours.reshape(-1)
     keep = src != dst
-    pairs = np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1)
-    return np.unique(pairs, axis=0)
+    return unique_pairs(np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1), n)
+
+
+def unique_pairs(pairs: np.ndarray, n: int) -> np.ndarray:
+    """The distinct rows of index pairs ``(P, 2)`` over ``n`` nodes in lexicographic order (``np.unique(…,
+    axis=0)`` through one integer code per pair, which sorts far faster)."""
+    codes = np.unique(pairs[:, 0].astype(np.int64) * n + pairs[:, 1])
+    return np.stack([codes // n, codes % n], axis=1)
 
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -92,22 +98,29 @@ def near_pairs(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, 
 
 
 def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """z of (a − o) × (b − o) for rows of 2-D points: which side of line o→a the point b lies on."""
-    return (a[:, 0] - o[:, 0]) * (b[:, 1] - o[:, 1]) - (a[:, 1] - o[:, 1]) * (b[:, 0] - o[:, 0])
+    """z of (a − o) × (b − o) for 2-D points (last axis): which side of line o→a the point b lies on."""
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (b[..., 0] - o[..., 0])
 
 
 def planes_crossed(p: np.ndarray, q: np.ndarray, ends: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """For each line ``p[k] → q[k]``, how many plane segments (``ends (N, 2, 2)``) other than ``src[k]`` and
-    ``dst[k]`` it crosses. Candidates come from a bounding-box query of a shapely STRtree of the segments;
-    the exact test is vectorised numpy (proper crossings only: both segments strictly separate each
-    other's ends)."""
-    a, b = ends[:, 0], ends[:, 1]
-    line, plane = shapely.STRtree(shapely.linestrings(ends)).query(shapely.linestrings(np.stack([p, q], axis=1)))
-    other = (plane != src[line]) & (plane != dst[line])
-    line, plane = line[other], plane[other]
-    pe, qe, ap, bp = p[line], q[line], a[plane], b[plane]
+    """For each pair k and each of its L lines ``p[k, l] → q[k, l]`` (``(P, L, 2)``), how many plane
+    segments (``ends (N, 2, 2)``) other than ``src[k]`` and ``dst[k]`` it crosses, ``(P, L)``.
+
+    Candidates are the segments whose bounding box meets the pair's box around all its lines, from one
+    shapely STRtree query (a box is queried as its diagonal, which has the same envelope: one small
+    geometry per pair instead of one per line); the exact test is vectorised numpy (proper crossings
+    only: both segments strictly separate each other's ends)."""
+    corners = np.concatenate([p, q], axis=1)
+    diagonals = np.stack([corners.min(axis=1), corners.max(axis=1)], axis=1)
+    pair, plane = shapely.STRtree(shapely.linestrings(ends)).query(shapely.linestrings(diagonals))
+    other = (plane != src[pair]) & (plane != dst[pair])
+    pair, plane = pair[other], plane[other]
+    pe, qe = p[pair], q[pair]
+    ap, bp = ends[plane, 0][:, None], ends[plane, 1][:, None]
     crossing = (_cross(pe, qe, ap) * _cross(pe, qe, bp) < 0) & (_cross(ap, bp, pe) * _cross(ap, bp, qe) < 0)
-    return np.bincount(line[crossing], minlength=len(p))
+    lines = p.shape[1]
+    cells = (pair[:, None] * lines + np.arange(lines)).ravel()
+    return np.bincount(cells, weights=crossing.ravel(), minlength=p.shape[0] * lines).reshape(p.shape[:2]).astype(np.int64)
 
 
 def sight_points(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -120,14 +133,16 @@ def sight_points(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray
             + SIGHT_OFFSET * normals[:, None, :])
 
 
-def clearest_sight(points: np.ndarray, ends: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """For each pair, the fewest planes crossed by any of the 3 × 3 lines between their sight points."""
-    a = np.repeat(np.arange(3), 3)
-    b = np.tile(np.arange(3), 3)
-    p = points[i][:, a].reshape(-1, 2)
-    q = points[j][:, b].reshape(-1, 2)
-    counts = planes_crossed(p, q, ends, np.repeat(i, 9), np.repeat(j, 9))
-    return counts.reshape(len(i), 9).min(axis=1)
+def pair_crossings(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: np.ndarray,
+                   j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``planes_between`` and ``clearest_sight`` counts ``(P,)`` of pairs ``(i, j)``: planes crossed by the
+    centroid-to-centroid line, and the fewest crossed by any of the 3 × 3 lines between their sight points."""
+    points = sight_points(centroids, normals, lengths)
+    a, b = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
+    p = np.concatenate([centroids[i][:, None], points[i][:, a]], axis=1)
+    q = np.concatenate([centroids[j][:, None], points[j][:, b]], axis=1)
+    crossed = planes_crossed(p, q, segment_endpoints(centroids, normals, lengths), i, j)
+    return crossed[:, 0], crossed[:, 1:].min(axis=1)
 
 
 def edge_features(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -184,15 +199,12 @@ def build_proximity_graph(scene: Scene, k: int = DEFAULT_K) -> PlaneGraph:
     """
     arrays = scene.arrays()
     centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
-    pairs = np.unique(np.concatenate([knn_pairs(centroids, k), near_pairs(centroids, normals, lengths, NEAR)]), axis=0)
+    pairs = unique_pairs(np.concatenate([knn_pairs(centroids, k), near_pairs(centroids, normals, lengths, NEAR)]), len(lengths))
     src = np.concatenate([pairs[:, 0], pairs[:, 1]])
     dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
     if len(src):
-        i, j = pairs[:, 0], pairs[:, 1]
-        ends = segment_endpoints(centroids, normals, lengths)
-        between = planes_crossed(centroids[i], centroids[j], ends, i, j)
-        sight = clearest_sight(sight_points(centroids, normals, lengths), ends, i, j)
-        symmetric = np.minimum(np.stack([between, sight], axis=1), MAX_PLANES_BETWEEN) / MAX_PLANES_BETWEEN
+        symmetric = np.minimum(np.stack(pair_crossings(centroids, normals, lengths, pairs[:, 0], pairs[:, 1]), axis=1),
+                               MAX_PLANES_BETWEEN) / MAX_PLANES_BETWEEN
         features = np.column_stack([edge_features(centroids, normals, lengths, src, dst), np.tile(symmetric, (2, 1))])
     else:
         features = np.zeros((0, len(EDGE_FEATURES)))
