@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import platform
+
 import numpy as np
+import pytest
 import torch
 
 from conftest import centreline_plan
@@ -91,3 +94,10 @@ def test_tiny_model_learns_a_toy_plan():
     with torch.no_grad():
         accuracy = (_forward(model.eval(), test).argmax(1) == test.y).float().mean().item()
     assert accuracy > 0.9
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="mallopt is glibc's")
+def test_freed_memory_is_kept_under_glibc():
+    from f3dsg.memory import keep_freed_memory
+
+    assert keep_freed_memory() is True

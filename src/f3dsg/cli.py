@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from f3dsg.errors import InvalidInputError
+from f3dsg.memory import keep_freed_memory
 
 REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn"}
 QUICK_FOLDER = Path("f3dsg-train-quick")
@@ -353,6 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    keep_freed_memory()
     try:
         return args.run(args)
     except InvalidInputError as err:

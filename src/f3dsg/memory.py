@@ -1,0 +1,32 @@
+"""Keeping freed memory in the process, for fast repeated Monte-Carlo forwards on a CPU.
+
+glibc serves every allocation above 128 kB–32 MB by a fresh ``mmap`` and unmaps it when freed, so each
+batched MC forward (M copies of every edge: tensors of several MB) page-faults all its temporaries
+back in, and at 1,000 planes that costs a third of the forward. Raising the mmap and trim thresholds
+keeps freed blocks in the heap for the next forward, as PyTorch's CPU tuning guide gets by preloading
+jemalloc or tcmalloc. The CLI does this at start; a library user who runs many detections in one
+process can call ``keep_freed_memory()`` once.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+
+M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD = -1, -2, -3
+"""``mallopt`` parameters (glibc ``malloc.h``)."""
+MMAP_THRESHOLD = 32 << 20
+"""glibc's largest mmap threshold (64-bit): blocks up to 32 MB come from the heap and are reused."""
+TRIM_THRESHOLD = 1 << 30
+TOP_PAD = 512 << 20
+
+
+def keep_freed_memory() -> bool:
+    """Tell glibc to keep and reuse freed blocks; False (and nothing changed) where libc is not glibc."""
+    name = ctypes.util.find_library("c")
+    try:
+        mallopt = ctypes.CDLL(name).mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    return all(mallopt(option, value) == 1 for option, value in
+               ((M_MMAP_THRESHOLD, MMAP_THRESHOLD), (M_TRIM_THRESHOLD, TRIM_THRESHOLD), (M_TOP_PAD, TOP_PAD)))
