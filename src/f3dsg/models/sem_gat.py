@@ -1,10 +1,12 @@
 """Sem-GAT: classifies each plane pair of the proximity graph as none, same-room or same-wall.
 
 Encode-process-decode. Each hop updates nodes with an edge-aware GATv2 attention whose heads are
-max-pooled, ``v' = g_v([v, max_heads GAT(v, e)])``, and edges with ``e' = g_e([v_i, e_ij, v_j])``. The
-decoder reads a pair through symmetric functions of its two ends and two directions,
-``g_d([v_i + v_j, v_i ⊙ v_j, e_ij + e_ji, e_ij ⊙ e_ji])``, so renumbering the planes cannot change a
-prediction. Every linear layer sees an ``MCDropout`` input, which stays on for Monte-Carlo passes.
+concatenated, ``v' = g_v([v, GAT(v, e)])``, and edges with ``e' = g_e([v_i, e_ij, v_j])``. The
+attention is narrow (8 heads of 4 channels): it runs on every directed edge of M stacked copies, so
+its width sets most of the Monte-Carlo forward's cost. The decoder reads a pair through symmetric
+functions of its two ends and two directions, ``g_d([v_i + v_j, v_i ⊙ v_j, e_ij + e_ji, e_ij ⊙ e_ji])``,
+so renumbering the planes cannot change a prediction. Every linear layer has dropout on its input
+(``MCLinear``; ``MCDropout`` in front of the attention), which stays on for Monte-Carlo passes.
 """
 
 from __future__ import annotations
@@ -14,15 +16,15 @@ from torch import nn
 from torch_geometric.nn import GATv2Conv
 
 from f3dsg.graph import EDGE_FEATURES
-from f3dsg.models.mc_dropout import MCDropout, MonteCarlo
+from f3dsg.models.mc_dropout import MCDropout, MCLinear, MonteCarlo
 
 
 def _mlp(sizes: list[int], dropout: float, monte_carlo: MonteCarlo, last_activation: bool = True) -> nn.Sequential:
     layers: list[nn.Module] = []
     for k in range(len(sizes) - 1):
-        layers += [MCDropout(dropout, monte_carlo), nn.Linear(sizes[k], sizes[k + 1])]
+        layers.append(MCLinear(sizes[k], sizes[k + 1], dropout, monte_carlo))
         if k < len(sizes) - 2 or last_activation:
-            layers.append(nn.ReLU())
+            layers.append(nn.ReLU(inplace=True))
     return nn.Sequential(*layers)
 
 
@@ -31,19 +33,17 @@ class Hop(nn.Module):
 
     def __init__(self, hv: int, he: int, heads: int, head_channels: int, dropout: float, monte_carlo: MonteCarlo) -> None:
         super().__init__()
-        self.heads, self.head_channels = heads, head_channels
         self.drop_nodes = MCDropout(dropout, monte_carlo)
         self.drop_edges = MCDropout(dropout, monte_carlo)
         self.attention = GATv2Conv(hv, head_channels, heads=heads, edge_dim=he, add_self_loops=False)
-        self.g_v = _mlp([hv + head_channels, hv, hv], dropout, monte_carlo)
+        self.g_v = _mlp([hv + heads * head_channels, hv, hv], dropout, monte_carlo)
         self.g_e = _mlp([2 * hv + he, he, he], dropout, monte_carlo)
 
     def forward(self, v: torch.Tensor, e: torch.Tensor, edge_index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         messages = self.attention(self.drop_nodes(v), edge_index, self.drop_edges(e))
-        pooled = messages.view(-1, self.heads, self.head_channels).max(dim=1).values
         src, dst = edge_index
-        new_v = self.g_v(torch.cat([v, pooled], dim=1))
-        new_e = self.g_e(torch.cat([v[src], e, v[dst]], dim=1))
+        new_v = self.g_v(torch.cat([v, messages], dim=1))
+        new_e = self.g_e(torch.cat([v.index_select(0, src), e, v.index_select(0, dst)], dim=1))
         return new_v, new_e
 
 
@@ -61,7 +61,7 @@ class SemGAT(nn.Module):
         hidden_nodes: int = 32,
         hidden_edges: int = 48,
         heads: int = 8,
-        head_channels: int = 16,
+        head_channels: int = 4,
         hops: int = 2,
         decoder: tuple[int, ...] = (64, 64),
         dropout: float = 0.1,
@@ -83,8 +83,9 @@ class SemGAT(nn.Module):
         for hop in self.hops:
             v, e = hop(v, e, edge_index)
         forward, backward = pair_edges
-        i, j = edge_index[0, forward], edge_index[1, forward]
-        vi, vj, eij, eji = v[i], v[j], e[forward], e[backward]
+        # index_select: a row gather several times faster than advanced indexing on a CPU
+        vi, vj = v.index_select(0, edge_index[0, forward]), v.index_select(0, edge_index[1, forward])
+        eij, eji = e.index_select(0, forward), e.index_select(0, backward)
         return self.decode(torch.cat([vi + vj, vi * vj, eij + eji, eij * eji], dim=1))
 
     def monte_carlo_probabilities(self, graph, passes: int = 10, seed: int = 0) -> torch.Tensor:
@@ -104,4 +105,5 @@ class SemGAT(nn.Module):
         finally:
             self.monte_carlo.stop()
             self.train(was_training)
-        return logits.view(passes, p, 3).softmax(dim=-1)
+        # softmax over a trailing axis of 3 is ~10x slower on a CPU than over a long middle one
+        return logits.view(passes, p, 3).transpose(1, 2).softmax(dim=1).transpose(1, 2).contiguous()

@@ -36,7 +36,10 @@ class SemGATTraining:
     r2v_val: int | None = None
     k: int = DEFAULT_K
     epochs: int = 30
-    patience: int = 6
+    patience: int = 30
+    """Epochs without a better validation score before stopping. As long as the schedule: the validation
+    score is noisy and the gains come late, as the cosine learning rate falls (a patience of 6 stopped the
+    8 × 4-head model at epoch 11 with 0.939, the full schedule of the former model reached 0.953)."""
     batch_size: int = 1
     learning_rate: float = 3e-3
     weight_decay: float = 1e-5
