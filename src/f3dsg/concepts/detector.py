@@ -34,7 +34,7 @@ class DetectionSettings:
     k: int = DEFAULT_K
     passes: int = 10
     """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each)."""
-    tau_e: float = 0.55
+    tau_e: float = 0.5
     """Least edge confidence for a same-room or same-wall pair to count."""
     resolution: float = 2.5
     """Resolution of greedy modularity (above 1: smaller rooms); only for ``rooms="modularity"``."""

@@ -17,10 +17,16 @@ weights (q_e², P(same) − P(none), clipped log-odds), Louvain, label propagati
 components 0.718–0.828, each with some environment 0.02–0.21 worse; merging modularity communities
 (resolution 2.5–10) by this linkage afterwards 0.822–0.866; average linkage from single planes at a threshold of 0.3 /
 0.325 / 0.35 / 0.375 / 0.4 / 0.45 / 0.5: 0.876 / 0.876 / 0.877 / 0.880 / 0.877 / 0.869 / 0.858 (flat
-over 0.3–0.4). 0.375 is the best, and no environment gets worse by more than 0.001 (per set,
+over 0.3–0.4). 0.375 was the best, and no environment got worse by more than 0.001 (per set,
 modularity → linkage: rect 0.843 → 0.922, l-shaped 0.923 → 0.963, eight-plane 0.838 → 0.838,
 triangular 0.813 → 0.924, large-nonrect 0.774 → 0.905, non-manhattan 0.887 → 0.930, dense-office
 0.802 → 0.921, mixed 0.748 → 0.842, R2V 0.815 → 0.857).
+
+Re-tuned (``f3dsg tune``) for the narrow Sem-GAT (8 × 4 heads), whose probabilities are a little less
+sure: 0.35 / 0.375 / 0.4 / 0.425 / 0.45 / 0.475 / 0.5 give 0.871 / 0.880 / 0.883 / 0.884 / 0.885 /
+0.884 / 0.882, so 0.45. The surface is flat from 0.375 on and the sets trade against each other along
+it (0.375 → 0.45: R2V 0.838 → 0.850, dense-office 0.935 → 0.956, eight-plane 0.902 → 0.875, mixed
+0.857 → 0.847).
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import heapq
 import networkx as nx
 import numpy as np
 
-LINKAGE_THRESHOLD = 0.375
+LINKAGE_THRESHOLD = 0.45
 """Least mean P(same-room) over the proximity-graph pairs between two clusters for them to merge
 (chosen on validation, see above)."""
 
