@@ -24,7 +24,7 @@ from f3dsg.graph import build_proximity_graph
 
 TAU_E = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
 RESOLUTION = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
-LINKAGE = (0.3, 0.325, 0.35, 0.375, 0.4, 0.45, 0.5)
+LINKAGE = (0.2, 0.25, 0.3, 0.325, 0.35, 0.375, 0.4, 0.45, 0.5)
 ROOM_KNOBS = {"linkage": ("linkage", LINKAGE), "modularity": ("resolution", RESOLUTION)}
 """The setting that shapes rooms for each way of finding them, and its grid."""
 

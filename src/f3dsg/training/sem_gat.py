@@ -40,6 +40,12 @@ class SemGATTraining:
     """Epochs without a better validation score before stopping. As long as the schedule: the validation
     score is noisy and the gains come late, as the cosine learning rate falls (a patience of 6 stopped the
     8 × 4-head model at epoch 11 with 0.939, the full schedule of the former model reached 0.953)."""
+    class_weight_power: float = 0.5
+    """Class weights are the inverse class frequencies to this power: rare classes count more without
+    drowning ``none``. At 0.5 the validation recall exceeds the precision (same-room 0.954 / 0.900,
+    same-wall 0.999 / 0.964); 0.25 balances them and lifts the validation F1 (0.957 against 0.954) and
+    the calibration (test ECE 0.02–0.04 against 0.04–0.05), but its lower P(same-room) costs the rooms
+    built from it: validation room IoU 0.875 at its best linkage threshold (0.3) against 0.885."""
     batch_size: int = 1
     learning_rate: float = 3e-3
     weight_decay: float = 1e-5
@@ -58,10 +64,10 @@ def labelled_graphs(scenes: list[LabelledScene], k: int = DEFAULT_K) -> list:
     return graphs
 
 
-def class_weights(graphs) -> torch.Tensor:
-    """Inverse-frequency weights, square-rooted: rare classes count more without drowning ``none``."""
+def class_weights(graphs, power: float) -> torch.Tensor:
+    """Inverse-frequency weights raised to ``power`` (0: none, 1: balanced), normalised to mean 1."""
     counts = torch.bincount(torch.cat([g.y for g in graphs]), minlength=3).double().clamp(min=1)
-    weights = (counts.sum() / (3 * counts)).sqrt()
+    weights = (counts.sum() / (3 * counts)) ** power
     return (weights / weights.mean()).float()
 
 
@@ -104,7 +110,7 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
         raise InvalidInputError(f"nothing to train on: {len(train_graphs)} training and {len(val_graphs)} validation graphs")
     data_seconds = time.perf_counter() - start
 
-    weights = class_weights(train_graphs)
+    weights = class_weights(train_graphs, settings.class_weight_power)
     model = SemGAT(edge_in=train_graphs[0].edge_attr.shape[1], **settings.model)
     optimiser = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=settings.epochs)
