@@ -8,7 +8,8 @@ import pytest
 from conftest import centreline_plan
 from f3dsg.corruption import corrupt
 from f3dsg.floorplan import derive_scene
-from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph, knn_pairs, graph_recall, pair_labels
+from f3dsg.graph import (SAME_ROOM, SAME_WALL, build_proximity_graph, graph_recall, knn_pairs, pair_crossings, pair_labels,
+                         unique_pairs)
 from f3dsg.scene import Scene
 
 
@@ -57,3 +58,28 @@ def test_labels_and_recall(office_scene):
     assert recall["same-wall"] == pytest.approx(1.0)
     small = graph_recall(build_proximity_graph(office_scene, k=2), office_scene)
     assert small["same-room"] < 1.0
+
+
+@pytest.mark.parametrize(
+    "wall, between, sight",
+    [
+        (((2.0, 0.0), 6.0), 1, 1),   # a long plane between the two: every line crosses it
+        (((2.0, 1.75), 2.5), 0, 0),  # it covers y 0.5..3: the centroid line passes below, and so do some sight lines
+        (((2.0, 1.5), 3.0), 0, 0),   # it ends exactly on the centroid line (y = 0): touching is no crossing
+        (((6.0, 0.0), 6.0), 0, 0),   # behind B: nothing in between
+    ],
+)
+def test_planes_between_and_clearest_sight(wall, between, sight):
+    # A at x = 0 facing +x and B at x = 4 facing -x, both 2.5 m long (sight points at y = 0, ±1); a third plane
+    # parallel to them at x = 2 or 6
+    (wx, wy), length = wall
+    centroids = np.array([[0.0, 0.0], [4.0, 0.0], [wx, wy]])
+    normals = np.array([[1.0, 0.0], [-1.0, 0.0], [1.0, 0.0]])
+    lengths = np.array([2.5, 2.5, length])
+    got = pair_crossings(centroids, normals, lengths, np.array([0]), np.array([1]))
+    assert (int(got[0][0]), int(got[1][0])) == (between, sight)
+
+
+def test_unique_pairs_match_numpy():
+    pairs = np.random.default_rng(3).integers(0, 40, size=(500, 2))
+    assert np.array_equal(unique_pairs(pairs, 40), np.unique(pairs, axis=0))
