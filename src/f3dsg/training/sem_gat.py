@@ -45,7 +45,8 @@ class SemGATTraining:
     drowning ``none``. At 0.5 the validation recall exceeds the precision (same-room 0.954 / 0.900,
     same-wall 0.999 / 0.964); 0.25 balances them and lifts the validation F1 (0.957 against 0.954) and
     the calibration (test ECE 0.02–0.04 against 0.04–0.05), but its lower P(same-room) costs the rooms
-    built from it: validation room IoU 0.875 at its best linkage threshold (0.3) against 0.885."""
+    built from it: validation room IoU 0.875 at its best linkage threshold (0.3) against 0.885; 0.75
+    lowers both (validation F1 0.948, room IoU 0.878 at its best thresholds)."""
     batch_size: int = 1
     learning_rate: float = 3e-3
     weight_decay: float = 1e-5
