@@ -40,8 +40,8 @@ class DetectionSettings:
     """Resolution of greedy modularity (above 1: smaller rooms); only for ``rooms="modularity"``."""
     rooms: str = "linkage"
     """How pairs become rooms: ``"linkage"`` (average linkage of P(same-room) over the proximity graph,
-    ``concepts.rooms.linkage_rooms``; chosen on validation: room IoU 0.815 → 0.880) or ``"modularity"``
-    (greedy modularity of the pairs confident at ``tau_e``, ``room_communities``)."""
+    ``concepts.rooms.linkage_rooms``; chosen on validation: room IoU 0.815 → 0.880 with the former
+    Sem-GAT) or ``"modularity"`` (greedy modularity of the pairs confident at ``tau_e``, ``room_communities``)."""
     linkage: float = LINKAGE_THRESHOLD
     """Least mean P(same-room) between two clusters for them to merge (``rooms="linkage"``)."""
     seed: int = 0
