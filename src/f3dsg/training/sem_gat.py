@@ -1,4 +1,5 @@
-"""Sem-GAT training: `f3dsg train sem-gat` reproduces the shipped Sem-GAT weights from a seed."""
+"""Sem-GAT training: `f3dsg train sem-gat` trains the shipped Sem-GAT from a seed (the README says how
+close a rerun comes to the shipped weights)."""
 
 from __future__ import annotations
 
