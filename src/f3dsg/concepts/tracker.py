@@ -20,17 +20,17 @@ class TrackerSettings:
     """The defaults were chosen by ``f3dsg tune --what tracker --per-environment 3 --r2v 20`` on validation replays
     (``evaluate.tuning.tune_tracker``): best room + wall plane-IoU over the replay steps, ties to the least community variance."""
 
-    tau_j: float = 0.2
+    tau_j: float = 0.1
     """Least IoU between a community and a track to match."""
     confirm_hits: int = 2
     """Hits before a tentative track can become a node (from 2 on, a community seen once never does)."""
     max_misses: int = 1
     """Misses in a row after which a track is retired."""
-    beta: float = 0.5
+    beta: float = 0.25
     """Weight of the past in the confidence EMA."""
-    tau_sn: float = 0.3
+    tau_sn: float = 0.0
     """Least EMA confidence for a confirmed track to be a node (no gate raised the IoU on validation replays;
-    0.3 ties with none there and lowers the community variance)."""
+    0.1–0.5 tie with none there)."""
 
 
 @dataclass
