@@ -29,8 +29,8 @@ class MonteCarlo:
 
     def scaled_masks(self, units: int, p: float, dtype: torch.dtype) -> torch.Tensor:
         """One kept-unit mask per copy, ``(M, units)``, scaled by ``1 / (1 − p)``."""
-        keep = torch.stack([torch.rand(units, generator=g, dtype=dtype) >= p for g in self.generators])
-        return keep.to(dtype) / (1.0 - p)
+        uniform = torch.stack([torch.rand(units, generator=g, dtype=dtype) for g in self.generators])
+        return (uniform >= p).to(dtype) / (1.0 - p)
 
 
 class MCDropout(nn.Module):
