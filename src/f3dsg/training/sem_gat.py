@@ -48,7 +48,8 @@ class SemGATTraining:
     same-wall 0.999 / 0.964); 0.25 balances them and lifts the validation F1 (0.957 against 0.954) and
     the calibration (test ECE 0.02–0.04 against 0.04–0.05), but its lower P(same-room) costs the rooms
     built from it: validation room IoU 0.875 at its best linkage threshold (0.3) against 0.885; 0.75
-    lowers both (validation F1 0.948, room IoU 0.878 at its best thresholds)."""
+    lowers both (validation F1 0.948, room IoU 0.878 at its best thresholds). All three on the 30-epoch
+    schedule."""
     batch_size: int = 1
     learning_rate: float = 3e-3
     weight_decay: float = 1e-5
