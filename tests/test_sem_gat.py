@@ -1,8 +1,10 @@
-"""Sem-GAT: permutation invariance, batched Monte Carlo, and a tiny model that learns a toy plan."""
+"""Sem-GAT: permutation invariance, batched Monte Carlo, a tiny model that learns a toy plan, and the
+shipped weights matching the default training recipe."""
 
 from __future__ import annotations
 
 import platform
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -13,8 +15,10 @@ from f3dsg.corruption import corrupt
 from f3dsg.floorplan import derive_scene
 from f3dsg.graph import build_proximity_graph, pair_labels
 from f3dsg.models import SemGAT
+from f3dsg.models.loading import SEM_GAT_WEIGHTS, load_checkpoint
 from f3dsg.models.mc_dropout import MCLinear, MonteCarlo
 from f3dsg.scene import Plane, Scene
+from f3dsg.training.sem_gat import SemGATTraining
 
 
 def _toy_scene(seed=0):
@@ -101,3 +105,11 @@ def test_freed_memory_is_kept_under_glibc():
     from f3dsg.memory import keep_freed_memory
 
     assert keep_freed_memory() is True
+
+
+def test_shipped_weights_come_from_the_default_training_recipe():
+    """`f3dsg train sem-gat` trains with ``SemGATTraining()``: the shipped file must record exactly those
+    settings and the default architecture, or the command no longer reproduces it."""
+    checkpoint = load_checkpoint(SEM_GAT_WEIGHTS)
+    assert checkpoint["training"] == asdict(SemGATTraining())
+    assert checkpoint["config"] == SemGAT().config
