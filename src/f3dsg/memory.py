@@ -2,9 +2,9 @@
 
 glibc serves large allocations (above a threshold that starts at 128 kB) by a fresh ``mmap`` and unmaps
 them when freed, so each batched MC forward (M copies of every edge: tensors of several MB) page-faults
-all its temporaries back in, and at 1,000 planes that costs a third of the forward. Raising the mmap and trim thresholds
-keeps freed blocks in the heap for the next forward, as PyTorch's CPU tuning guide gets by preloading
-jemalloc or tcmalloc. The CLI does this at start; a library user who runs many detections in one
+all its temporaries back in, and at 1,000 planes that costs a third of the forward. Raising the mmap
+and trim thresholds keeps freed blocks in the heap for the next forward, as PyTorch's CPU tuning guide
+gets by preloading jemalloc or tcmalloc. The CLI does this at start; a library user who runs many detections in one
 process can call ``keep_freed_memory()`` once.
 """
 
