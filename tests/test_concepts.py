@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from f3dsg.concepts.pairs import confident_classes
 from f3dsg.concepts.rooms import linkage_rooms, room_communities
@@ -52,6 +54,34 @@ def test_linkage_rooms_weigh_the_none_pairs_across_an_opening():
     assert len(linkage_rooms(np.array(pairs), np.array(p), threshold=0.2)) == 2
     assert linkage_rooms(np.zeros((0, 2), dtype=int), np.zeros(0)) == []
     assert linkage_rooms(np.array([(0, 1)]), np.array([0.3])) == []  # below the threshold: no room of 2
+
+
+def _naive_average_linkage(pairs, p, threshold):
+    """Average linkage by brute force: every step rescans all cluster pairs (the reference for the heap)."""
+    clusters = {a: {a} for pair in pairs for a in pair}
+    while True:
+        links: dict[tuple[int, int], list[float]] = {}
+        name = {a: min(c) for c in clusters.values() for a in c}
+        for (i, j), q in zip(pairs, p):
+            a, b = sorted((name[i], name[j]))
+            if a != b:
+                links.setdefault((a, b), []).append(q)
+        candidates = [(sum(v) / len(v), -a, -b) for (a, b), v in links.items() if sum(v) / len(v) >= threshold]
+        if not candidates:
+            return sorted(sorted(c) for c in clusters.values() if len(c) >= 2)
+        _, a, b = max(candidates)
+        clusters[-a] |= clusters.pop(-b)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 11), st.integers(0, 11), st.integers(0, 8)), max_size=40),
+       st.sampled_from([0.25, 0.375, 0.5, 0.625]))
+def test_linkage_rooms_equal_brute_force_average_linkage(rows, threshold):
+    # probabilities in eighths: sums are exact, so ties break the same way in both
+    unique = {tuple(sorted((i, j))): q / 8 for i, j, q in rows if i != j}
+    pairs, p = list(unique), list(unique.values())
+    found = linkage_rooms(np.array(pairs, dtype=int).reshape(-1, 2), np.array(p), threshold=threshold)
+    assert sorted(sorted(r) for r, _ in found) == _naive_average_linkage(pairs, p, threshold)
 
 
 def _planes(*rows):

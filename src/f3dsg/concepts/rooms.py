@@ -35,6 +35,8 @@ import heapq
 
 import networkx as nx
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 LINKAGE_THRESHOLD = 0.375
 """Least mean P(same-room) over the proximity-graph pairs between two clusters for them to merge
@@ -45,9 +47,19 @@ def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float = L
     """Average-linkage clusters of at least two nodes over the proximity-graph ``pairs (P, 2)`` with their
     MC-mean P(same-room) ``same_room (P,)``: merge the two clusters of highest mean P(same-room) over the
     pairs between them while it is at least ``threshold`` (ties: the lowest node ids first). Each room's
-    confidence is the mean P(same-room) over the pairs inside it."""
+    confidence is the mean P(same-room) over the pairs inside it.
+
+    Two clusters can only merge if some pair between them reaches ``threshold`` (a mean is at most its
+    largest term), so clusters never grow beyond the connected components of those pairs: the pairs
+    between components, most of a building's, are dropped before the heap sees them."""
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     same_room = np.asarray(same_room, dtype=float).reshape(-1)
+    if len(pairs):
+        strong = same_room >= threshold
+        n = int(pairs.max()) + 1
+        _, component = connected_components(coo_matrix((np.ones(strong.sum()), tuple(pairs[strong].T)), shape=(n, n)), directed=False)
+        inside = component[pairs[:, 0]] == component[pairs[:, 1]]
+        pairs, same_room = pairs[inside], same_room[inside]
     links: dict[int, dict[int, list[float]]] = {}  # cluster → neighbour cluster → [sum of P, pairs]
     inner: dict[int, list[float]] = {}
     members: dict[int, set[int]] = {}
