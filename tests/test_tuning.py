@@ -9,7 +9,7 @@ from f3dsg.concepts import DetectionSettings, TrackerSettings
 from f3dsg.datasets import synthetic_scenes
 from f3dsg.evaluate.detection import EntityMetrics
 from f3dsg.evaluate.replay import UNSTABILIZED, replay
-from f3dsg.evaluate.tuning import LINKAGE, RESOLUTION, TAU_E, replay_observations, track_replay, tune_detection, tune_tracker
+from f3dsg.evaluate.tuning import K, LINKAGE, RESOLUTION, TAU_E, TIE, replay_observations, track_replay, tune_detection, tune_tracker
 
 
 @pytest.fixture(scope="module")
@@ -31,13 +31,17 @@ def test_detection_grid_scores_every_setting_and_keeps_the_best(model, scene):
     result = tune_detection(model, [scene], progress=False)
     grid = result["grid"]
     assert result["knob"] == "linkage"
-    assert {(r["tau_e"], r["linkage"]) for r in grid} == {(t, s) for t in TAU_E for s in LINKAGE}
-    modularity = tune_detection(model, [scene], DetectionSettings(rooms="modularity"), progress=False)
-    assert {(r["tau_e"], r["resolution"]) for r in modularity["grid"]} == {(t, s) for t in TAU_E for s in RESOLUTION}
+    assert {(r["k"], r["tau_e"], r["linkage"]) for r in grid} == {(k, t, s) for k in K for t in TAU_E for s in LINKAGE}
+    modularity = tune_detection(model, [scene], DetectionSettings(rooms="modularity"), ks=(15,), progress=False)
+    assert {(r["k"], r["tau_e"], r["resolution"]) for r in modularity["grid"]} == {(15, t, s) for t in TAU_E for s in RESOLUTION}
     for row in grid:
         assert 0.0 <= row["rooms_iou"] <= 1.0 and 0.0 <= row["walls_iou"] <= 1.0
         assert row["score"] == pytest.approx(0.5 * (row["rooms_iou"] + row["walls_iou"]))
-    assert result["best"]["score"] == max(r["score"] for r in grid)
+    # the best is the smallest k that ties the top score, at its own best setting
+    top = max(r["score"] for r in grid)
+    best = result["best"]
+    assert best["score"] >= top - TIE and all(r["score"] < top - TIE for r in grid if r["k"] < best["k"])
+    assert best["score"] == max(r["score"] for r in grid if r["k"] == best["k"])
     # the grid is not flat on a corrupted plan: the threshold matters
     assert max(r["score"] for r in grid) > min(r["score"] for r in grid)
 

@@ -167,7 +167,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     result = tune_detection(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
     knob = result["knob"]
     for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
-        print(f"tau_e {row['tau_e']:.2f}  {knob} {row[knob]:.3f}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
+        print(f"k {row['k']}  tau_e {row['tau_e']:.2f}  {knob} {row[knob]:.3f}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
     print(f"best: {result['best']}")
     return 0
 
@@ -318,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("tune", help="choose the detection thresholds on the validation split")
     p.add_argument("--what", choices=["detection", "tracker"], default="detection",
-                   help="detection: tau_e x the linkage threshold (default); tracker: the tracker settings, on online replays")
+                   help="detection: k x tau_e x the linkage threshold (default); tracker: the tracker settings, on online replays")
     p.add_argument("--per-environment", type=_positive_int, default=6, help="validation plans per environment (default: 6)")
     p.add_argument("--r2v", type=int, default=None, help="R2V validation plans (default: all)")
     p.add_argument("--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)")

@@ -1,6 +1,6 @@
 """Choosing the detection thresholds on the validation split (never on test scenes).
 
-Sem-GAT's MC probabilities are computed once per scene; each setting of the grid then re-runs only
+Sem-GAT's MC probabilities are computed once per scene and graph order k; each setting of the grid then re-runs only
 the cheap steps (confidence threshold, communities, wall checks) and is scored by the mean of the room
 and wall plane-IoU over all validation scenes.
 
@@ -22,32 +22,42 @@ from f3dsg.evaluate.detection import EntityMetrics, community_variance, entity_m
 from f3dsg.evaluate.replay import UNSTABILIZED, revealed_steps
 from f3dsg.graph import build_proximity_graph
 
+K = (15, 20, 25, 30)
+"""Graph orders tried: more neighbours give the linkage more pairs between the parts of a big room, and
+each costs time (Sem-GAT's work grows with the edges)."""
 TAU_E = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
 RESOLUTION = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
-LINKAGE = (0.2, 0.25, 0.3, 0.325, 0.35, 0.375, 0.4, 0.45, 0.5)
+LINKAGE = (0.2, 0.25, 0.3, 0.325, 0.35, 0.375, 0.4, 0.425, 0.45, 0.5)
 ROOM_KNOBS = {"linkage": ("linkage", LINKAGE), "modularity": ("resolution", RESOLUTION)}
 """The setting that shapes rooms for each way of finding them, and its grid."""
+TIE = 0.002
+"""Settings whose score is within this of the best count as tied: for detection the smallest k (the
+fastest) wins, for the tracker the lowest community variance."""
 
 
-def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(), progress: bool = True) -> dict:
-    """Grid over ``tau_e`` × the room knob of ``base.rooms`` (the linkage threshold, or the modularity
-    resolution); returns every setting's room / wall IoU and the best one."""
-    cached = []
-    for scene in tqdm(scenes, desc="validation MC passes", unit="scene", disable=not progress):
-        graph = build_proximity_graph(scene, k=base.k)
-        cached.append((scene, graph.pair_index, model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed)))
+def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(), ks: tuple[int, ...] = K,
+                   tie: float = TIE, progress: bool = True) -> dict:
+    """Grid over the graph order ``k`` × ``tau_e`` × the room knob of ``base.rooms`` (the linkage threshold,
+    or the modularity resolution); returns every setting's room / wall IoU and the best one: the smallest
+    ``k`` among the settings within ``tie`` of the best score, then its best score."""
     knob, values = ROOM_KNOBS[base.rooms]
     rows = []
-    for tau_e, value in itertools.product(TAU_E, values):
-        settings = replace(base, tau_e=tau_e, **{knob: value})
-        rooms, walls = EntityMetrics(), EntityMetrics()
-        for scene, pair_index, probabilities in cached:
-            found = concepts_from_probabilities(scene, pair_index, probabilities, settings)
-            entity_metrics([r[0] for r in found.rooms], [r.planes for r in scene.ground_truth.rooms], rooms)
-            entity_metrics([w[0] for w in found.walls], [w.planes for w in scene.ground_truth.walls], walls)
-        rows.append({"tau_e": tau_e, knob: value, "rooms_iou": rooms.total.iou, "walls_iou": walls.total.iou,
-                     "score": 0.5 * (rooms.total.iou + walls.total.iou)})
-    best = max(rows, key=lambda r: r["score"])
+    for k in ks:
+        cached = []
+        for scene in tqdm(scenes, desc=f"validation MC passes, k = {k}", unit="scene", disable=not progress):
+            graph = build_proximity_graph(scene, k=k)
+            cached.append((scene, graph.pair_index, model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed)))
+        for tau_e, value in itertools.product(TAU_E, values):
+            settings = replace(base, k=k, tau_e=tau_e, **{knob: value})
+            rooms, walls = EntityMetrics(), EntityMetrics()
+            for scene, pair_index, probabilities in cached:
+                found = concepts_from_probabilities(scene, pair_index, probabilities, settings)
+                entity_metrics([r[0] for r in found.rooms], [r.planes for r in scene.ground_truth.rooms], rooms)
+                entity_metrics([w[0] for w in found.walls], [w.planes for w in scene.ground_truth.walls], walls)
+            rows.append({"k": k, "tau_e": tau_e, knob: value, "rooms_iou": rooms.total.iou, "walls_iou": walls.total.iou,
+                         "score": 0.5 * (rooms.total.iou + walls.total.iou)})
+    top = max(r["score"] for r in rows)
+    best = min((r for r in rows if r["score"] >= top - tie), key=lambda r: (r["k"], -r["score"]))
     return {"grid": rows, "best": best, "knob": knob}
 
 
@@ -57,8 +67,6 @@ CONFIRM_HITS = (2, 3)
 MAX_MISSES = (0, 1, 2, 3)
 BETA = (0.0, 0.25, 0.5, 0.75)
 TAU_SN = (0.0, 0.1, 0.3, 0.5)
-TIE = 0.002
-"""Settings whose score is within this of the best count as tied; the lowest community variance wins."""
 
 
 def _truth_at(scene, known: set[int]) -> tuple[list[frozenset], list[frozenset]]:
