@@ -4,7 +4,9 @@ glibc serves large allocations (above a threshold that starts at 128 kB) by a fr
 them when freed, so each batched MC forward (M copies of every edge: tensors of several MB) page-faults
 all its temporaries back in, and at 1,000 planes that costs a third of the forward. Raising the mmap
 and trim thresholds keeps freed blocks in the heap for the next forward, as PyTorch's CPU tuning guide
-gets by preloading jemalloc or tcmalloc. The CLI does this at start; a library user who runs many detections in one
+gets by preloading jemalloc or tcmalloc. The threshold cannot exceed 32 MB, and on the detection graph
+(k = 25) a 1,000-plane forward holds temporaries of 40–130 MB, so mmap is switched off altogether
+(``M_MMAP_MAX`` 0): 55 k page faults per forward → 0, 734 → 652 ms. The CLI does this at start; a library user who runs many detections in one
 process can call ``keep_freed_memory()`` once.
 """
 
@@ -13,7 +15,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 
-M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD = -1, -2, -3
+M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD, M_MMAP_MAX = -1, -2, -3, -4
 """``mallopt`` parameters (glibc ``malloc.h``)."""
 MMAP_THRESHOLD = 32 << 20
 """glibc's largest mmap threshold (64-bit): blocks up to 32 MB come from the heap and are reused."""
@@ -29,4 +31,4 @@ def keep_freed_memory() -> bool:
     except (OSError, AttributeError, TypeError):
         return False
     return all(mallopt(option, value) == 1 for option, value in
-               ((M_MMAP_THRESHOLD, MMAP_THRESHOLD), (M_TRIM_THRESHOLD, TRIM_THRESHOLD), (M_TOP_PAD, TOP_PAD)))
+               ((M_MMAP_THRESHOLD, MMAP_THRESHOLD), (M_MMAP_MAX, 0), (M_TRIM_THRESHOLD, TRIM_THRESHOLD), (M_TOP_PAD, TOP_PAD)))
