@@ -19,19 +19,23 @@ from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, linkage_rooms, room_communit
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
 from f3dsg.errors import InvalidInputError
-from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph
+from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 3
 """Fewer planes than this give an empty graph (DESIGN.md §3: 0, 1 and 2 planes are valid, and empty)."""
+DETECTION_K = 25
+"""Neighbours per plane of the detection graph, more than the training graph's ``DEFAULT_K`` (15): the
+extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.884 at
+k = 15, 0.893 at 20, 0.902 at 25 and 30; ``f3dsg tune``), at about twice the time of k = 15."""
 
 
 @dataclass(frozen=True)
 class DetectionSettings:
     """Knobs of one detection step; the defaults were chosen on the validation split (``evaluate.tuning``)."""
 
-    k: int = DEFAULT_K
+    k: int = DETECTION_K
     passes: int = 10
     """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each)."""
     tau_e: float = 0.5

@@ -22,11 +22,12 @@ modularity → linkage: rect 0.843 → 0.922, l-shaped 0.923 → 0.963, eight-pl
 triangular 0.813 → 0.924, large-nonrect 0.774 → 0.905, non-manhattan 0.887 → 0.930, dense-office
 0.802 → 0.921, mixed 0.748 → 0.842, R2V 0.815 → 0.857).
 
-Re-tuned (``f3dsg tune``) for each shipped Sem-GAT. The narrow one (8 × 4 heads, 40 epochs): 0.3 / 0.325
-/ 0.35 / 0.375 / 0.4 / 0.45 / 0.5 give 0.863 / 0.868 / 0.878 / 0.884 / 0.883 / 0.878 / 0.870, so 0.375
-(the same model trained for 30 epochs peaked at 0.45 with 0.885, and a rerun of that at 0.45 with
-0.876: the peak moves by a step or two from one training run to the next, the surface stays flat
-around it).
+Re-tuned (``f3dsg tune``) for each shipped Sem-GAT. The narrow one (8 × 4 heads, 40 epochs) on the
+k = 15 graph: 0.3 / 0.325 / 0.35 / 0.375 / 0.4 / 0.45 / 0.5 give 0.863 / 0.868 / 0.878 / 0.884 / 0.883
+/ 0.878 / 0.870 (the same model trained for 30 epochs peaked at 0.45 with 0.885, and a rerun of that
+at 0.45 with 0.876: the peak moves by a step or two from one training run to the next, the surface
+stays flat around it). On the detection graph of k = 25 neighbours: 0.375 / 0.4 / 0.425 / 0.45 / 0.5
+give 0.893 / 0.902 / 0.901 / 0.900 / 0.886, so 0.4.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-LINKAGE_THRESHOLD = 0.375
+LINKAGE_THRESHOLD = 0.4
 """Least mean P(same-room) over the proximity-graph pairs between two clusters for them to merge
 (chosen on validation, see above)."""
 

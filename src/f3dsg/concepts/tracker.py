@@ -24,7 +24,7 @@ class TrackerSettings:
     """Least IoU between a community and a track to match."""
     confirm_hits: int = 2
     """Hits before a tentative track can become a node (from 2 on, a community seen once never does)."""
-    max_misses: int = 1
+    max_misses: int = 2
     """Misses in a row after which a track is retired."""
     beta: float = 0.25
     """Weight of the past in the confidence EMA."""
