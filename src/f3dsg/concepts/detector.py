@@ -28,7 +28,7 @@ MIN_PLANES = 3
 DETECTION_K = 25
 """Neighbours per plane of the detection graph, more than the training graph's ``DEFAULT_K`` (15): the
 extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.884 at
-k = 15, 0.893 at 20, 0.902 at 25 and 30; ``f3dsg tune``), at about twice the time of k = 15."""
+k = 15, 0.893 at 20, 0.902 at 25 and 30; ``f3dsg tune``), at 1.6 times the detection time of k = 15."""
 
 
 @dataclass(frozen=True)
