@@ -71,6 +71,16 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     metrics = json.loads(result.stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     assert "by_planes" in metrics["rooms"]
+    # the fast setting: a smaller graph gives a different graph, still a good one
+    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "fast.json"), "--k", "15", "--linkage", "0.375")
+    assert result.returncode == 0, result.stderr
+    assert json.loads((tmp_path / "fast.json").read_text()) != graph
+    metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "fast.json"), "--json").stdout)
+    assert 0.8 < metrics["rooms"]["iou"] <= 1.0
+    for bad, message in ((["--k", "0"], "must be at least 1"), (["--linkage", "1.5"], "linkage must lie in (0, 1]"),
+                         (["--linkage", "nan"], "linkage must lie in (0, 1]")):
+        result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "bad.json"), *bad)
+        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
 
 
 def test_detected_concepts_carry_learned_centroids_and_covariances(model):

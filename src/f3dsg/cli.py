@@ -120,7 +120,8 @@ def cmd_detect(args: argparse.Namespace) -> int:
     from f3dsg.scene import read_scene, write_graph
 
     scene = read_scene(args.scene)
-    graph = detect(scene, load_sem_gat(args.weights), DetectionSettings(seed=args.seed))
+    settings = DetectionSettings(seed=args.seed, **{name: getattr(args, name) for name in ("k", "linkage") if getattr(args, name) is not None})
+    graph = detect(scene, load_sem_gat(args.weights), settings)
     write_graph(graph, args.output)
     print(f"wrote {args.output}: {len(graph.rooms)} rooms, {len(graph.walls)} walls over {len(scene.planes)} planes")
     if args.png:
@@ -308,6 +309,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", default=None, help="also draw the detected graph here")
     p.add_argument("--weights", default=None, help="Sem-GAT weights (default: the shipped ones)")
     p.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo dropout passes")
+    p.add_argument("--k", type=_positive_int, default=None,
+                   help="neighbours per plane of the proximity graph (default: 25; 15 is 1.6x faster, with fewer rooms right)")
+    p.add_argument("--linkage", type=float, default=None,
+                   help="least mean P(same-room) for two clusters to merge (default: 0.4; 0.375 suits k = 15)")
     p.set_defaults(run=cmd_detect)
 
     p = sub.add_parser("evaluate", help="plane-level precision / recall / IoU of a concept graph against the scene's ground truth")
