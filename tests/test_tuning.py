@@ -79,6 +79,14 @@ def test_tracker_grid_best_is_the_least_variance_among_the_top_admissible(model,
     assert best["variance"] == min(r["variance"] for r in admissible if r["score"] >= top - 0.002)
 
 
+def test_detection_tune_command_plots_the_grid(tmp_path):
+    png = tmp_path / "grid.png"
+    result = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "rect", "--png", str(png))
+    assert result.returncode == 0, result.stderr
+    assert "best: {'k'" in result.stdout and f"wrote {png}" in result.stdout
+    assert png.stat().st_size > 20_000
+
+
 def test_tune_command_on_a_tiny_validation_set():
     result = run_cli("tune", "--what", "tracker", "--per-environment", "1", "--r2v", "0", "--sets", "rect")
     assert result.returncode == 0, result.stderr

@@ -145,7 +145,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_tune(args: argparse.Namespace) -> int:
     from f3dsg.datasets import scene_sets
-    from f3dsg.evaluate.tuning import tune_detection, tune_tracker
+    from f3dsg.evaluate.tuning import plot_detection_grid, tune_detection, tune_tracker
     from f3dsg.models.loading import load_sem_gat
 
     sets = scene_sets("val", args.per_environment, args.r2v)
@@ -170,6 +170,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
         print(f"k {row['k']}  tau_e {row['tau_e']:.2f}  {knob} {row[knob]:.3f}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
     print(f"best: {result['best']}")
+    if args.png:
+        plot_detection_grid(result, args.png)
+        print(f"wrote {args.png}")
     return 0
 
 
@@ -327,6 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--per-environment", type=_positive_int, default=6, help="validation plans per environment (default: 6)")
     p.add_argument("--r2v", type=int, default=None, help="R2V validation plans (default: all)")
     p.add_argument("--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)")
+    p.add_argument("--png", default=None, help="detection: also plot room IoU against the linkage threshold for each k here")
     p.set_defaults(run=cmd_tune)
 
     p = sub.add_parser("report", help="detection accuracy on the test sets, against the baseline, with the online replay")

@@ -61,6 +61,28 @@ def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(),
     return {"grid": rows, "best": best, "knob": knob}
 
 
+def plot_detection_grid(result: dict, path) -> None:
+    """Validation room IoU against the room knob, one line per graph order k (each point at its best
+    ``tau_e``), the chosen setting ringed: how much each k buys and how flat the choice is."""
+    from matplotlib.figure import Figure
+
+    knob, best = result["knob"], result["best"]
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
+    for k in sorted({r["k"] for r in result["grid"]}):
+        values = sorted({r[knob] for r in result["grid"] if r["k"] == k})
+        rooms = [max(r["rooms_iou"] for r in result["grid"] if r["k"] == k and r[knob] == v) for v in values]
+        ax.plot(values, rooms, marker="o", label=f"k = {k}")
+    ax.plot([best[knob]], [best["rooms_iou"]], marker="o", markersize=14, fillstyle="none", color="black",
+            linestyle="none", label=f"chosen: k = {best['k']}, {knob} {best[knob]:g}")
+    ax.set_xlabel(f"{knob} threshold" if knob == "linkage" else knob)
+    ax.set_ylabel("validation room plane-IoU")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 TAU_J = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 CONFIRM_HITS = (2, 3)
 """Not 1: new tracks are tentative by design (a community seen once never becomes a node), whatever it costs in IoU."""
