@@ -56,9 +56,14 @@ def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(),
                 entity_metrics([w[0] for w in found.walls], [w.planes for w in scene.ground_truth.walls], walls)
             rows.append({"k": k, "tau_e": tau_e, knob: value, "rooms_iou": rooms.total.iou, "walls_iou": walls.total.iou,
                          "score": 0.5 * (rooms.total.iou + walls.total.iou)})
-    top = max(r["score"] for r in rows)
-    best = min((r for r in rows if r["score"] >= top - tie), key=lambda r: (r["k"], -r["score"]))
+    best = _tied_best(rows, tie, key=lambda r: (r["k"], -r["score"]))
     return {"grid": rows, "best": best, "knob": knob}
+
+
+def _tied_best(rows: list[dict], tie: float, key) -> dict:
+    """The row that ``key`` ranks first among those whose score is within ``tie`` of the best."""
+    top = max(r["score"] for r in rows)
+    return min((r for r in rows if r["score"] >= top - tie), key=key)
 
 
 def plot_detection_grid(result: dict, path) -> None:
@@ -165,7 +170,6 @@ def tune_tracker(model, scenes, settings: DetectionSettings = DetectionSettings(
     admissible = [r for r in rows if r["admissible"]]
     best = None
     if admissible:
-        top = max(r["score"] for r in admissible)
-        best = min((r for r in admissible if r["score"] >= top - tie), key=lambda r: (r["variance"], -r["score"]))
+        best = _tied_best(admissible, tie, key=lambda r: (r["variance"], -r["score"]))
     return {"grid": rows, "best": best, "unstabilized": unstabilized, "replays": len(replays),
             "steps": sum(len(s) for s in replays)}
