@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import numpy as np
 import pytest
+import torch
 
 from conftest import run_cli
 from f3dsg.concepts import ConceptDetector, detect
@@ -77,10 +79,27 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     assert json.loads((tmp_path / "fast.json").read_text()) != graph
     metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "fast.json"), "--json").stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
+    # bfloat16 Sem-GAT: the same rooms and walls
+    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "bf16.json"), "--bf16")
+    assert result.returncode == 0, result.stderr
+    half = json.loads((tmp_path / "bf16.json").read_text())
+    for kind in ("rooms", "walls"):
+        assert sorted(c["planes"] for c in half[kind]) == sorted(c["planes"] for c in graph[kind])
     for bad, message in ((["--k", "0"], "must be at least 1"), (["--linkage", "1.5"], "linkage must lie in (0, 1]"),
                          (["--linkage", "nan"], "linkage must lie in (0, 1]")):
         result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "bad.json"), *bad)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
+
+
+def test_bf16_warns_where_the_cpu_has_no_bfloat16_units(monkeypatch, capsys):
+    import f3dsg.models.loading as loading
+    from f3dsg.cli import _sem_gat
+
+    monkeypatch.setattr(loading, "native_bfloat16", lambda: False)
+    assert _sem_gat(argparse.Namespace(bf16=True, weights=None)).dtype == torch.bfloat16
+    assert "no bfloat16 units" in capsys.readouterr().err
+    assert _sem_gat(argparse.Namespace(bf16=False, weights=None)).dtype == torch.float32
+    assert capsys.readouterr().err == ""
 
 
 def test_detected_concepts_carry_learned_centroids_and_covariances(model):

@@ -12,10 +12,11 @@ import torch
 
 from conftest import centreline_plan
 from f3dsg.corruption import corrupt
+from f3dsg.evaluate.benchmark import benchmark_sem_gat
 from f3dsg.floorplan import derive_scene
 from f3dsg.graph import build_proximity_graph, pair_labels
 from f3dsg.models import SemGAT
-from f3dsg.models.loading import SEM_GAT_WEIGHTS, load_checkpoint
+from f3dsg.models.loading import SEM_GAT_WEIGHTS, load_checkpoint, load_sem_gat
 from f3dsg.models.mc_dropout import MCLinear, MonteCarlo
 from f3dsg.scene import Plane, Scene
 from f3dsg.training.sem_gat import SemGATTraining
@@ -77,6 +78,24 @@ def test_mc_linear_masks_weight_columns_exactly_like_inputs():
     assert set(masks.unique().tolist()) == {0.0, 2.0}
     assert torch.allclose(out, expected, atol=1e-6)
     assert torch.equal(layer.eval()(x), torch.nn.functional.linear(x, layer.weight, layer.bias))  # off outside MC
+
+
+def test_bfloat16_drops_the_same_units_and_agrees_with_float32():
+    monte_carlo = MonteCarlo()
+    monte_carlo.start(4, seed=3)
+    full = monte_carlo.scaled_masks(48, 0.1, torch.float32)
+    monte_carlo.start(4, seed=3)
+    half = monte_carlo.scaled_masks(48, 0.1, torch.bfloat16)
+    assert half.dtype == torch.bfloat16 and torch.equal(half.float() == 0, full == 0)
+    g = build_proximity_graph(_toy_scene())
+    p32 = load_sem_gat().monte_carlo_probabilities(g, passes=10, seed=5)
+    p16 = load_sem_gat(bfloat16=True).monte_carlo_probabilities(g, passes=10, seed=5)
+    assert p16.dtype == torch.float32 and p16.shape == p32.shape
+    mean32, mean16 = p32.mean(0), p16.mean(0)
+    assert (mean32 - mean16).abs().max() < 0.05
+    assert (mean32.argmax(1) == mean16.argmax(1)).float().mean() > 0.99
+    timed = benchmark_sem_gat(sizes=(30,), repeat=1, model=load_sem_gat(bfloat16=True))
+    assert timed["dtype"] == "bfloat16" and "Sem-GAT (bfloat16)" in timed["text"] and timed["rows"][0]["batched_ms"] > 0
 
 
 def test_tiny_model_learns_a_toy_plan():

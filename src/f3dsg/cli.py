@@ -12,6 +12,7 @@ from f3dsg.memory import keep_freed_memory
 
 REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn"}
 QUICK_FOLDER = Path("f3dsg-train-quick")
+BF16_HELP = "run Sem-GAT in bfloat16: faster on CPUs with bfloat16 units (AVX512-BF16, AMX), the same rooms and walls on validation"
 
 
 def _load_floorplan(path: Path):
@@ -105,23 +106,31 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     if args.target == "floorplan":
         result = benchmark_floorplan(rooms=args.rooms, repeat=args.repeat)
     elif args.target == "sem-gat":
-        result = benchmark_sem_gat(repeat=args.repeat)
+        result = benchmark_sem_gat(repeat=args.repeat, model=_sem_gat(args))
     elif args.target == "factor":
         result = benchmark_factor(repeat=200 * args.repeat)
     else:
-        result = benchmark_detect(repeat=args.repeat, out_png=args.png)
+        result = benchmark_detect(repeat=args.repeat, out_png=args.png, model=_sem_gat(args))
     print(json.dumps(result, indent=1) if args.json else result["text"])
     return 0
 
 
+def _sem_gat(args: argparse.Namespace):
+    """The Sem-GAT that ``--weights`` and ``--bf16`` ask for, with a warning where bfloat16 is emulated."""
+    from f3dsg.models.loading import load_sem_gat, native_bfloat16
+
+    if args.bf16 and not native_bfloat16():
+        print("f3dsg: warning: this CPU has no bfloat16 units (AVX512-BF16 or AMX); --bf16 is emulated and slower", file=sys.stderr)
+    return load_sem_gat(getattr(args, "weights", None), bfloat16=args.bf16)
+
+
 def cmd_detect(args: argparse.Namespace) -> int:
     from f3dsg.concepts import DetectionSettings, detect
-    from f3dsg.models.loading import load_sem_gat
     from f3dsg.scene import read_scene, write_graph
 
     scene = read_scene(args.scene)
     settings = DetectionSettings(seed=args.seed, **{name: getattr(args, name) for name in ("k", "linkage") if getattr(args, name) is not None})
-    graph = detect(scene, load_sem_gat(args.weights), settings)
+    graph = detect(scene, _sem_gat(args), settings)
     write_graph(graph, args.output)
     print(f"wrote {args.output}: {len(graph.rooms)} rooms, {len(graph.walls)} walls over {len(scene.planes)} planes")
     if args.png:
@@ -316,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="neighbours per plane of the proximity graph (default: 25; 15 is 1.6x faster, with fewer rooms right)")
     p.add_argument("--linkage", type=float, default=None,
                    help="least mean P(same-room) for two clusters to merge (default: 0.4; 0.375 suits k = 15)")
+    p.add_argument("--bf16", action="store_true", help=BF16_HELP)
     p.set_defaults(run=cmd_detect)
 
     p = sub.add_parser("evaluate", help="plane-level precision / recall / IoU of a concept graph against the scene's ground truth")
@@ -356,6 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", default=None, help="detect: also plot the time per stage against graph order here")
     p.add_argument("--rooms", type=_positive_int, default=200, help="floorplan: rooms in the plan (default: 200)")
     p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5; factor: 200× that)")
+    p.add_argument("--bf16", action="store_true", help="sem-gat, detect: " + BF16_HELP)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(run=cmd_benchmark)
     return parser

@@ -16,6 +16,10 @@ def _timed(fn: Callable[[], Any]) -> tuple[Any, float]:
     return out, time.perf_counter() - start
 
 
+def _dtype_name(model) -> str:
+    return str(model.dtype).removeprefix("torch.")
+
+
 def benchmark_floorplan(rooms: int = 200, repeat: int = 5, environment: str = "dense-office") -> dict[str, Any]:
     """Median seconds to generate a plan of ``rooms`` rooms and to derive its planes and ground truth."""
     from f3dsg.corruption import corrupt
@@ -56,15 +60,17 @@ def scene_with_planes(planes: int, seed: int = 0):
     return corrupt(derive_scene(generate_floorplan("dense-office", seed=seed, config=config)), "frontend", seed=seed)
 
 
-def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30) -> dict[str, Any]:
-    """Median ms of Sem-GAT's batched Monte-Carlo forward on one CPU thread, against a loop of passes."""
+def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30, model=None) -> dict[str, Any]:
+    """Median ms of Sem-GAT's batched Monte-Carlo forward on one CPU thread, against a loop of passes
+    (``model``: the shipped one by default; pass a bfloat16 one to time that)."""
     import torch
 
     from f3dsg.graph import build_proximity_graph
     from f3dsg.models.loading import load_sem_gat
 
     torch.set_num_threads(1)
-    model = load_sem_gat()
+    model = load_sem_gat() if model is None else model
+    dtype = _dtype_name(model)
     rows = []
     for size in tqdm(sizes, desc="Sem-GAT", unit="size"):
         scene = scene_with_planes(size)
@@ -77,15 +83,17 @@ def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30) -> 
         rows.append({"planes": len(scene.planes), "pairs": int(graph.pair_edges.shape[1]), "batched_ms": b,
                      "loop_ms": lo, "speed_up": lo / b})
     text = "\n".join(
-        f"Sem-GAT, M = {passes}, {r['planes']} planes ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms, "
+        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms, "
         f"loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)" for r in rows
     )
-    return {"passes": passes, "rows": rows, "text": text}
+    return {"passes": passes, "dtype": dtype, "rows": rows, "text": text}
 
 
-def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_png: str | None = None) -> dict[str, Any]:
+def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_png: str | None = None,
+                     model=None) -> dict[str, Any]:
     """Median ms per stage of the online detector (one thread) against the number of planes: proximity
-    graph, Sem-GAT's MC passes, rooms and walls, their Met-GNN centroids (MC passes), tracking."""
+    graph, Sem-GAT's MC passes (``model``, the shipped one by default), rooms and walls, their Met-GNN
+    centroids (MC passes), tracking."""
     import torch
 
     from f3dsg.concepts import DetectionSettings
@@ -96,7 +104,7 @@ def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_
     from f3dsg.models.loading import load_sem_gat
 
     torch.set_num_threads(1)
-    model, locator = load_sem_gat(), Locator()
+    model, locator = load_sem_gat() if model is None else model, Locator()
     settings = DetectionSettings()
     rows = []
     for size in tqdm(sizes, desc="detect", unit="size"):
@@ -116,16 +124,17 @@ def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_
         median = {k: statistics.median(v) for k, v in stages.items()}
         totals = [sum(v[i] for v in stages.values()) for i in range(repeat)]
         rows.append({"planes": len(scene.planes), **median, "total": statistics.median(totals)})
+    dtype = _dtype_name(model)
     if out_png:
-        _plot_stage_times(rows, list(stages), out_png)
+        _plot_stage_times(rows, list(stages), out_png, title=f"detect, Sem-GAT in {dtype}")
     text = "\n".join(
-        f"detect, {r['planes']:4d} planes, 1 thread: total {r['total']:.1f} ms (" +
+        f"detect (Sem-GAT {dtype}), {r['planes']:4d} planes, 1 thread: total {r['total']:.1f} ms (" +
         ", ".join(f"{k} {r[k]:.1f}" for k in stages) + ")" for r in rows
     )
-    return {"rows": rows, "text": text}
+    return {"dtype": dtype, "rows": rows, "text": text}
 
 
-def _plot_stage_times(rows, stages, path) -> None:
+def _plot_stage_times(rows, stages, path, title: str) -> None:
     from matplotlib.figure import Figure
 
     planes = [r["planes"] for r in rows]
@@ -138,6 +147,7 @@ def _plot_stage_times(rows, stages, path) -> None:
     ax.set_xlabel("planes (graph order)")
     ax.set_ylabel("median time (ms), one CPU thread")
     ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(title)
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -45,10 +45,17 @@ def _built(model_class, checkpoint: dict, path: str | Path):
     return model.eval()
 
 
-def load_sem_gat(path: str | Path | None = None) -> SemGAT:
-    """The shipped Sem-GAT (or the one at ``path``), in eval mode."""
+def load_sem_gat(path: str | Path | None = None, bfloat16: bool = False) -> SemGAT:
+    """The shipped Sem-GAT (or the one at ``path``), in eval mode; in bfloat16 if asked, which is faster
+    where the CPU has bfloat16 units (``native_bfloat16``) and finds the same rooms and walls."""
     path = SEM_GAT_WEIGHTS if path is None else path
-    return _built(SemGAT, load_checkpoint(path), path)
+    model = _built(SemGAT, load_checkpoint(path), path)
+    return model.bfloat16() if bfloat16 else model
+
+
+def native_bfloat16() -> bool:
+    """Whether this CPU multiplies bfloat16 matrices natively (AVX512-BF16 or AMX); elsewhere it is emulated, and slower."""
+    return torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported()
 
 
 def load_met_gnn(kind: str, path: str | Path | None = None) -> MetGNN:

@@ -28,9 +28,10 @@ class MonteCarlo:
         self.generators = None
 
     def scaled_masks(self, units: int, p: float, dtype: torch.dtype) -> torch.Tensor:
-        """One kept-unit mask per copy, ``(M, units)``, scaled by ``1 / (1 − p)``."""
-        uniform = torch.stack([torch.rand(units, generator=g, dtype=dtype) for g in self.generators])
-        return (uniform >= p).to(dtype) / (1.0 - p)
+        """One kept-unit mask per copy, ``(M, units)``, scaled by ``1 / (1 − p)``, in ``dtype``. The draws are
+        float32 whatever ``dtype``, so a bfloat16 model drops the same units as its float32 original."""
+        uniform = torch.stack([torch.rand(units, generator=g) for g in self.generators])
+        return ((uniform >= p) / (1.0 - p)).to(dtype)
 
 
 class MCDropout(nn.Module):

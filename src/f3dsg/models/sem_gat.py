@@ -88,8 +88,14 @@ class SemGAT(nn.Module):
         eij, eji = e.index_select(0, forward), e.index_select(0, backward)
         return self.decode(torch.cat([vi + vj, vi * vj, eij + eji, eij * eji], dim=1))
 
+    @property
+    def dtype(self) -> torch.dtype:
+        """The parameters' dtype, in which the forward runs."""
+        return self.decode[0].weight.dtype
+
     def monte_carlo_probabilities(self, graph, passes: int = 10, seed: int = 0) -> torch.Tensor:
-        """Class probabilities ``(passes, P, 3)`` from ``passes`` dropout samples in one batched forward."""
+        """Class probabilities ``(passes, P, 3)``, float32, from ``passes`` dropout samples in one batched
+        forward, computed in the model's dtype (``model.bfloat16()`` is faster on CPUs with bfloat16 units)."""
         n, e, p = graph.num_nodes, graph.edge_index.shape[1], graph.pair_edges.shape[1]
         if p == 0:
             return torch.zeros((passes, 0, 3))
@@ -101,7 +107,8 @@ class SemGAT(nn.Module):
         self.monte_carlo.start(passes, seed)
         try:
             with torch.no_grad():
-                logits = self(graph.x.repeat(passes, 1), edge_index, graph.edge_attr.repeat(passes, 1), pair_edges)
+                logits = self(graph.x.to(self.dtype).repeat(passes, 1), edge_index,
+                              graph.edge_attr.to(self.dtype).repeat(passes, 1), pair_edges).float()
         finally:
             self.monte_carlo.stop()
             self.train(was_training)
