@@ -102,6 +102,18 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
     assert result.returncode == 2 and "invalid choice" in result.stderr
     result = run_cli("benchmark", "floorplan", "--repeat", "0")
     assert result.returncode == 2 and "must be at least 1" in result.stderr
+    # refused while the arguments are read, before any work: seeds, counts, picture suffixes
+    for args, message in (
+        (["import-floorplan", "x.geojson", "-o", "s.json", "--seed", "-1"], "seed must be an integer in [0, 4294967295]"),
+        (["detect", "s.json", "-o", "g.json", "--seed", str(2**64)], "seed must be an integer in [0, 4294967295]"),
+        (["tune", "--r2v", "-1"], "must be at least 0"),
+        (["plot", "s.json", "-o", str(tmp_path / "out.xyz")], "needs an image suffix: "),
+        (["plot", "s.json", "-o", str(tmp_path / "out")], "needs an image suffix: "),
+        (["detect", "s.json", "-o", "g.json", "--png", "g.bmp"], "needs an image suffix: "),
+    ):
+        result = run_cli(*args)
+        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr, args
+    assert not (tmp_path / "out.xyz").exists()
 
 
 @pytest.mark.parametrize("environment", ["rect", "l-shaped", "eight-plane", "triangular", "large-nonrect",

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from f3dsg.concepts.pairs import confident_classes
 from f3dsg.concepts.rooms import linkage_rooms, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
-from f3dsg.concepts.walls import wall_geometry
+from f3dsg.concepts.walls import wall_overlaps
 from f3dsg.graph import NONE, SAME_ROOM
 
 
@@ -84,6 +84,12 @@ def test_linkage_rooms_equal_brute_force_average_linkage(rows, threshold):
     assert sorted(sorted(r) for r, _ in found) == _naive_average_linkage(pairs, p, threshold)
 
 
+def _wall(c, n, length):
+    """How planes 0 and 1 overlap if they can be the two faces of one wall, else None."""
+    ok, fo = wall_overlaps(c, n, length, np.array([0]), np.array([1]))
+    return type(fo)(fo.overlap[0], fo.gap[0], fo.centroid[0]) if ok[0] else None
+
+
 def _planes(*rows):
     c = np.array([r[0] for r in rows], dtype=float)
     n = np.array([r[1] for r in rows], dtype=float)
@@ -102,13 +108,13 @@ def _planes(*rows):
         (((2.9, -0.2), (0, -1), 3.0), False),  # overlap 0.1 m < 0.3 m
     ],
 )
-def test_wall_geometry(b, ok):
+def test_wall_check(b, ok):
     c, n, length = _planes(((0.0, 0.0), (0, 1), 3.0), b)
-    fo = wall_geometry(c, n, length, 0, 1)
+    fo = _wall(c, n, length)
     assert (fo is not None) == ok
     if ok:
         assert fo.centroid == pytest.approx([0.0, -0.1])
-        swapped = wall_geometry(c[::-1].copy(), n[::-1].copy(), length[::-1].copy(), 0, 1)
+        swapped = _wall(c[::-1].copy(), n[::-1].copy(), length[::-1].copy())
         assert swapped.centroid == pytest.approx(fo.centroid)  # the order of the two faces does not matter
 
 
@@ -118,9 +124,9 @@ def test_wall_gap_is_measured_where_the_faces_overlap():
     # part the gap is the wall's 0.1 m
     tilt = np.radians(5.0)
     c, normals, length = _planes(((0.0, 0.0), (0, 1), 6.0), ((-2.5, -0.1), (np.sin(tilt), -np.cos(tilt)), 1.0))
-    fo = wall_geometry(c, normals, length, 0, 1)
+    fo = _wall(c, normals, length)
     assert fo is not None and fo.gap == pytest.approx(0.1, abs=0.005)
-    assert wall_geometry(c[::-1].copy(), normals[::-1].copy(), length[::-1].copy(), 0, 1) is not None
+    assert _wall(c[::-1].copy(), normals[::-1].copy(), length[::-1].copy()) is not None
 
 
 def test_detection_settings_are_checked():

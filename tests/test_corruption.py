@@ -82,5 +82,9 @@ def test_profiles_validate():
         CorruptionProfile(dropout=1.5)
     with pytest.raises(InvalidInputError, match="split_gap"):
         CorruptionProfile(split_gap=(0.5, 0.1))
+    square = derive_scene(centreline_plan([((0, 0), (4, 0)), ((4, 0), (4, 4)), ((4, 4), (0, 4)), ((0, 4), (0, 0))]))
+    for seed in (-1, 1.5, True, 2**32):
+        with pytest.raises(InvalidInputError, match="seed must be an integer"):
+            corrupt(square, "frontend", seed=seed)
     with pytest.raises(InvalidInputError, match="unknown corruption profile 'wild'"):
         corrupt(derive_scene(centreline_plan([((0, 0), (4, 0)), ((4, 0), (4, 4)), ((4, 4), (0, 4)), ((0, 4), (0, 0))])), "wild")

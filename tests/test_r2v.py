@@ -510,3 +510,11 @@ def test_every_plan_of_the_full_set_imports_or_is_rejected_with_a_reason(capsys)
     with capsys.disabled():
         print(f"\nR2V full set: {json.dumps(summary)}")
         print(f"R2V full set: {elapsed:.1f} s, {1000 * elapsed / len(ids):.1f} ms per plan")
+
+
+@pytest.mark.parametrize("limit", [-1, 1.5, True])
+def test_a_bad_number_of_r2v_plans_is_refused_before_importing(limit):
+    from f3dsg.datasets import r2v_scenes
+
+    with pytest.raises(InvalidInputError, match="number of R2V plans"):
+        r2v_scenes("val", limit=limit)

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import InvalidInputError, checked_seed
 from f3dsg.memory import keep_freed_memory
 
 REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn"}
@@ -195,7 +195,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     sets = scene_sets("test", args.per_environment, args.r2v)
     results = detection_metrics(model, sets, settings)
     replays = replay_metrics(model, sets, per_set=args.replays, settings=settings)
-    command = f"f3dsg report detection --per-environment {args.per_environment}" + (f" --r2v {args.r2v}" if args.r2v else "")
+    command = (f"f3dsg report detection --per-environment {args.per_environment} --replays {args.replays}"
+               + (f" --r2v {args.r2v}" if args.r2v is not None else ""))
     path = write_detection_report(results, replays, settings, command, args.out)
     for name, m in results.items():
         print(f"  {name:14s} rooms IoU {m['rooms'].total.iou:.3f} (baseline {m['baseline_rooms'].total.iou:.3f})  "
@@ -211,11 +212,17 @@ def cmd_train(args: argparse.Namespace) -> int:
     return _train_sem_gat(args) if args.model == "sem-gat" else _train_met_gnn(args)
 
 
+def _train_command(args: argparse.Namespace) -> str:
+    """The command line that reproduces a training run, for its report."""
+    return f"f3dsg train {args.model}" + (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
+
+
 def _train_sem_gat(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from f3dsg.evaluate.sem_gat_report import evaluate_test_sets, write_report
-    from f3dsg.training.sem_gat import SemGATTraining, save_sem_gat, sem_gat_test_sets, train_sem_gat
+    from f3dsg.models.loading import save_checkpoint
+    from f3dsg.training.sem_gat import SemGATTraining, sem_gat_test_sets, train_sem_gat
 
     settings = SemGATTraining(seed=args.seed)
     if args.quick:
@@ -228,11 +235,10 @@ def _train_sem_gat(args: argparse.Namespace) -> int:
         args.output = SEM_GAT_WEIGHTS
     model, history = train_sem_gat(settings)
     print(f"best epoch {history['best_epoch'] + 1}: validation mean F1 {history['best_val_score']:.3f}")
-    print(f"wrote {save_sem_gat(model, settings, history, args.output)}")
+    print(f"wrote {save_checkpoint(model, args.output, asdict(settings), history)}")
     test_sets = sem_gat_test_sets(1 if args.quick else 10, settings.k, r2v_limit=0 if args.quick else None)
     results = evaluate_test_sets(model, test_sets)
-    command = "f3dsg train sem-gat" + (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
-    report = write_report(results, history, asdict(settings), command, args.report)
+    report = write_report(results, history, asdict(settings), _train_command(args), args.report)
     for name, m in results.items():
         print(f"  {name:14s} F1 same-room {m['same-room']['f1']:.3f}  same-wall {m['same-wall']['f1']:.3f}  ECE {m['ece']:.3f}")
     print(f"wrote {report}")
@@ -244,9 +250,9 @@ def _train_met_gnn(args: argparse.Namespace) -> int:
 
     from f3dsg.datasets import community_set, r2v_scenes, synthetic_scenes
     from f3dsg.evaluate.met_gnn_report import centroid_metrics, write_met_gnn_report
-    from f3dsg.models.loading import WEIGHTS_DIR
+    from f3dsg.models.loading import WEIGHTS_DIR, save_checkpoint
     from f3dsg.scene import CONCEPT_KINDS
-    from f3dsg.training.met_gnn import MetGNNTraining, met_gnn_scenes, save_met_gnn, train_met_gnn
+    from f3dsg.training.met_gnn import MetGNNTraining, met_gnn_scenes, train_met_gnn
 
     settings = MetGNNTraining(seed=args.seed)
     if args.quick:
@@ -260,11 +266,10 @@ def _train_met_gnn(args: argparse.Namespace) -> int:
         model, history = train_met_gnn(kind, community_set(train, kind, settings.fault_rate, settings.seed),
                                        community_set(val, kind), settings)
         print(f"{kind}: best epoch {history['best_epoch'] + 1}, validation RMSE {history['best_val_rmse']:.3f} m")
-        print(f"wrote {save_met_gnn(model, kind, settings, history, folder / f'met_gnn_{kind}.pt')}")
+        print(f"wrote {save_checkpoint(model, folder / f'met_gnn_{kind}.pt', asdict(settings), history, kind=kind)}")
         results[kind], histories[kind], models[kind] = centroid_metrics(model, community_set(test, kind)), history, model
     faulted = centroid_metrics(models["room"], community_set(test, "room", fault_rate=1.0, seed=settings.seed))
-    command = "f3dsg train met-gnn" + (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
-    report = write_met_gnn_report(results, faulted, histories, asdict(settings), command, args.report)
+    report = write_met_gnn_report(results, faulted, histories, asdict(settings), _train_command(args), args.report)
     for kind, result in results.items():
         for name, r in result["source"].items():
             print(f"  {kind} {name:14s} RMSE {r['rmse']:.3f} m (mean of planes {r['classic_rmse']:.3f} m)  "
@@ -273,14 +278,39 @@ def _train_met_gnn(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
+def _int_at_least(text: str, low: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    if value < low:
+        raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
     return value
+
+
+def _positive_int(text: str) -> int:
+    return _int_at_least(text, 1)
+
+
+def _count(text: str) -> int:
+    return _int_at_least(text, 0)
+
+
+def _seed(text: str) -> int:
+    try:
+        return checked_seed(int(text))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err) if isinstance(err, InvalidInputError) else f"not an integer: {text!r}") from None
+
+
+def _image_path(text: str) -> Path:
+    """A picture's path, refused at once unless matplotlib can write its suffix (not after the work is done)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if Path(text).suffix.lower().removeprefix(".") not in formats:
+        raise argparse.ArgumentTypeError(f"{text!r} needs an image suffix: {', '.join('.' + f for f in sorted(formats))}")
+    return Path(text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -291,13 +321,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="generate a reference environment, derive planes and ground truth, draw it")
     p.add_argument("--environment", default="mixed", help="reference environment (default: mixed)")
-    p.add_argument("--seed", type=int, default=None, help="fresh variant (default: the environment's own seed)")
+    p.add_argument("--seed", type=_seed, default=None, help="fresh variant (default: the environment's own seed)")
     p.add_argument("--out", default="f3dsg-demo", help="output folder (default: f3dsg-demo)")
     p.set_defaults(run=cmd_demo)
 
     p = sub.add_parser("generate", help="write a synthetic floor plan (GeoJSON)")
     p.add_argument("environment", metavar="ENV", help="reference environment name")
-    p.add_argument("--seed", type=int, default=None, help="fresh variant (default: the environment's own seed)")
+    p.add_argument("--seed", type=_seed, default=None, help="fresh variant (default: the environment's own seed)")
     p.add_argument("-o", "--output", required=True, help="output .geojson")
     p.set_defaults(run=cmd_generate)
 
@@ -305,22 +335,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("input", help="plan.geojson or an R2V plan.txt")
     p.add_argument("-o", "--output", required=True, help="output scene .json")
     p.add_argument("--corruption", default="none", choices=sorted(PROFILES), help="front-end corruption (default: none)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the corruption (default: 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the corruption (default: 0)")
     p.set_defaults(run=cmd_import_floorplan)
 
     p = sub.add_parser("plot", help="top-down picture of a scene and, optionally, a concept graph")
     p.add_argument("scene", help="scene .json")
     p.add_argument("graph", nargs="?", default=None, help="concept graph .json (optional)")
-    p.add_argument("-o", "--output", required=True, help="output .png")
+    p.add_argument("-o", "--output", required=True, type=_image_path, help="output .png")
     p.add_argument("--floorplan", default=None, help="draw this floor plan's walls and doors underneath")
     p.set_defaults(run=cmd_plot)
 
     p = sub.add_parser("detect", help="planes in, rooms and walls out (concept graph JSON)")
     p.add_argument("scene", help="scene .json")
     p.add_argument("-o", "--output", required=True, help="output concept graph .json")
-    p.add_argument("--png", default=None, help="also draw the detected graph here")
+    p.add_argument("--png", default=None, type=_image_path, help="also draw the detected graph here")
     p.add_argument("--weights", default=None, help="Sem-GAT weights (default: the shipped ones)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo dropout passes")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte-Carlo dropout passes")
     p.add_argument("--k", type=_positive_int, default=None,
                    help="neighbours per plane of the proximity graph (default: 25; 15 is 1.6x faster, with fewer rooms right)")
     p.add_argument("--linkage", type=float, default=None,
@@ -338,22 +368,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--what", choices=["detection", "tracker"], default="detection",
                    help="detection: k x tau_e x the linkage threshold (default); tracker: the tracker settings, on online replays")
     p.add_argument("--per-environment", type=_positive_int, default=6, help="validation plans per environment (default: 6)")
-    p.add_argument("--r2v", type=int, default=None, help="R2V validation plans (default: all)")
+    p.add_argument("--r2v", type=_count, default=None, help="R2V validation plans (default: all)")
     p.add_argument("--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)")
-    p.add_argument("--png", default=None, help="detection: also plot room IoU against the linkage threshold for each k here")
+    p.add_argument("--png", default=None, type=_image_path, help="detection: also plot room IoU against the linkage threshold for each k here")
     p.set_defaults(run=cmd_tune)
 
     p = sub.add_parser("report", help="detection accuracy on the test sets, against the baseline, with the online replay")
     p.add_argument("what", choices=["detection"], help="which report")
     p.add_argument("--per-environment", type=_positive_int, default=5, help="test plans per environment (default: 5)")
-    p.add_argument("--r2v", type=int, default=None, help="R2V test plans (default: the whole test split)")
+    p.add_argument("--r2v", type=_count, default=None, help="R2V test plans (default: the whole test split)")
     p.add_argument("--replays", type=_positive_int, default=2, help="replayed scenes per test set (default: 2)")
     p.add_argument("--out", default="reports/detection", help="report folder (default: reports/detection)")
     p.set_defaults(run=cmd_report)
 
     p = sub.add_parser("train", help="train a model and write its weights and training report")
     p.add_argument("model", choices=sorted(REPORT_FOLDERS), help="which model (met-gnn: the room and the wall model)")
-    p.add_argument("--seed", type=int, default=0, help="training seed (default: 0, the shipped weights)")
+    p.add_argument("--seed", type=_seed, default=0, help="training seed (default: 0, the shipped weights)")
     p.add_argument("--output", default=None,
                    help="weights file (sem-gat) or folder (met-gnn) (default: the package's shipped weights)")
     p.add_argument("--report", default=None, help="report folder (default: reports/sem_gat or reports/met_gnn)")
@@ -363,7 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, or a factor")
     p.add_argument("target", choices=["floorplan", "sem-gat", "detect", "factor"], help="what to time")
-    p.add_argument("--png", default=None, help="detect: also plot the time per stage against graph order here")
+    p.add_argument("--png", default=None, type=_image_path, help="detect: also plot the time per stage against graph order here")
     p.add_argument("--rooms", type=_positive_int, default=200, help="floorplan: rooms in the plan (default: 200)")
     p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5; factor: 200× that)")
     p.add_argument("--bf16", action="store_true", help="sem-gat, detect: " + BF16_HELP)

@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import InvalidInputError, checked_seed
 from f3dsg.floorplan.ground_truth import MIN_FACE_LENGTH, MIN_OVERLAP
 from f3dsg.geometry import facing_overlap, rotation_2d, tangent
 from f3dsg.scene import GroundTruth, GroundTruthRoom, GroundTruthWall, Plane, Scene
@@ -137,7 +137,7 @@ def corrupt(scene: Scene, profile: CorruptionProfile | str, seed: int | np.rando
         name, profile = profile, corruption_profile(profile)
     else:
         name = "custom"
-    rng = np.random.default_rng(seed)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(checked_seed(seed))
     pieces = [piece for plane in scene.planes for piece in _observe(plane, profile, rng)]
     order = rng.permutation(len(pieces)) if profile.shuffle_ids else np.arange(len(pieces))
     new_ids = {k: int(order[k]) for k in range(len(pieces))}

@@ -20,7 +20,7 @@ from f3dsg.corruption import PROFILES, CorruptionProfile, corrupt
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan import derive_scene
 from f3dsg.floorplan.ground_truth import room_shape
-from f3dsg.scene import CONCEPT_KINDS, Scene
+from f3dsg.scene import Scene, checked_kind
 
 SPLIT_SEEDS = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
 """First generator seed of each split; split ``s`` uses seeds ``SPLIT_SEEDS[s] + i``."""
@@ -67,6 +67,8 @@ def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> l
     """The imported R2V plans of ``split`` (rejected plans are counted in the import report, not here)."""
     from f3dsg.floorplan.r2v import import_r2v_dataset
 
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 0):
+        raise InvalidInputError(f"the number of R2V plans must be a non-negative integer or None, got {limit!r}")
     if limit == 0:
         return []
     report = import_r2v_dataset(split=split, progress=progress)
@@ -75,6 +77,25 @@ def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> l
         LabelledScene("r2v", _front_end_view(report.scenes[i], split, R2V_PROFILE, SPLIT_SEEDS[split] + k))
         for k, i in enumerate(ids)
     ]
+
+
+def train_and_val_scenes(train_per_environment: int, val_per_environment: int, r2v_train: int | None,
+                         r2v_val: int | None, train_extra: dict[str, int] | None = None,
+                         progress: bool = True) -> tuple[list[LabelledScene], list[LabelledScene]]:
+    """Training scenes (``train_per_environment`` plans of every environment, ``train_extra[name]`` more
+    of some, then R2V's training plans) and validation scenes (synthetic, then R2V); with R2V plans asked
+    for, a missing data set fails at once, not after the synthetic plans are made. ``None``: every R2V plan."""
+    from f3dsg.floorplan.r2v import find_r2v_root
+
+    if r2v_train != 0 or r2v_val != 0:
+        find_r2v_root()
+    train = synthetic_scenes("train", train_per_environment, progress=progress)
+    for name, extra in (train_extra or {}).items():
+        train += synthetic_scenes("train", extra, [name], progress, first=train_per_environment)
+    train += r2v_scenes("train", limit=r2v_train, progress=progress)
+    val = synthetic_scenes("val", val_per_environment, progress=progress)
+    val += r2v_scenes("val", limit=r2v_val, progress=progress)
+    return train, val
 
 
 def _front_end_view(scene: Scene, split: str, profile: str, seed: int) -> Scene:
@@ -114,8 +135,7 @@ class CommunitySet:
 
 def community_set(scenes: list[LabelledScene], kind: str, fault_rate: float = 0.0, seed: int = 0) -> CommunitySet:
     """The ground-truth rooms (≥ 2 planes) or walls of ``scenes`` as Met-GNN examples."""
-    if kind not in CONCEPT_KINDS:
-        raise InvalidInputError(f"unknown concept kind {kind!r} (expected one of {', '.join(CONCEPT_KINDS)})")
+    checked_kind(kind)
     rng = np.random.default_rng(seed)
     planes, targets, sources, shapes = [], [], [], []
     for item in scenes:

@@ -27,6 +27,13 @@ MAX_NORMAL_Z = 0.2
 """Planes are vertical: a normal with a larger z component is rejected."""
 
 
+def checked_kind(kind: str) -> str:
+    """``kind`` if it is one of ``CONCEPT_KINDS``, else an ``InvalidInputError`` that names them."""
+    if kind not in CONCEPT_KINDS:
+        raise InvalidInputError(f"unknown concept kind {kind!r} (expected one of {', '.join(CONCEPT_KINDS)})")
+    return kind
+
+
 def _vector(value: Any, size: int, what: str) -> tuple[float, ...]:
     try:
         out = tuple(float(v) for v in value)

@@ -13,11 +13,11 @@ import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
-from f3dsg.concepts.walls import THICKNESS_RANGE, wall_geometry
+from f3dsg.concepts.walls import THICKNESS_RANGE, validated_walls, wall_overlaps
 from f3dsg.concepts.detector import MIN_PLANES, make_concept
 from f3dsg.concepts.location import Location
 from f3dsg.geometry import segment_endpoints
-from f3dsg.graph import near_pairs
+from f3dsg.graph import near_pairs, unique_pairs
 from f3dsg.scene import ConceptGraph, Scene
 
 CORNER_TOLERANCE = 0.05
@@ -34,17 +34,15 @@ def geometric_concepts(scene: Scene) -> ConceptGraph:
     segments = segment_endpoints(centroids, normals, lengths)
     ends = np.concatenate([segments[:, 0], segments[:, 1]])
     owner = np.concatenate([np.arange(n), np.arange(n)])
-    close = cKDTree(ends).query_pairs(CORNER_TOLERANCE, output_type="ndarray")
+    close = owner[cKDTree(ends).query_pairs(CORNER_TOLERANCE, output_type="ndarray")].reshape(-1, 2)
+    touching = unique_pairs(np.sort(close[close[:, 0] != close[:, 1]], axis=1), n)
+    two_faces, _ = wall_overlaps(centroids, normals, lengths, touching[:, 0], touching[:, 1])
     corners = nx.Graph()
     corners.add_nodes_from(range(n))
-    walls = []
-    for a, b in {tuple(sorted((owner[p], owner[q]))) for p, q in close if owner[p] != owner[q]}:
-        if wall_geometry(centroids, normals, lengths, a, b) is None:
-            corners.add_edge(a, b)
-    for a, b in near_pairs(centroids, normals, lengths, THICKNESS_RANGE[1]):
-        fo = wall_geometry(centroids, normals, lengths, a, b)
-        if fo is not None:
-            walls.append(make_concept(len(walls), (int(ids[a]), int(ids[b])), 1.0, Location.classic(fo.centroid)))
+    corners.add_edges_from(touching[~two_faces].tolist())
+    facing = near_pairs(centroids, normals, lengths, THICKNESS_RANGE[1])
+    walls = [make_concept(k, [int(ids[i]) for i in members], 1.0, Location.classic(centroid))
+             for k, (members, _, centroid) in enumerate(validated_walls(facing, np.ones(len(facing)), centroids, normals, lengths))]
     rooms = []
     for group in sorted(nx.connected_components(corners), key=min):
         if len(group) >= 2:

@@ -123,6 +123,11 @@ def make_concept(concept_id: int, planes, confidence: float, location: Location)
                    ((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))), confidence)
 
 
+def tracked_concepts(tracker: CommunityTracker) -> tuple[Concept, ...]:
+    """A tracker's current nodes as concepts, with their track ids and tracked confidences."""
+    return tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in tracker.nodes())
+
+
 def detect(scene: Scene, model=None, settings: DetectionSettings = DetectionSettings(),
            locator: Locator | None = None) -> ConceptGraph:
     """Rooms and walls of one plane set (batch, no temporal stabilization), located by the Met-GNNs."""
@@ -176,10 +181,7 @@ class ConceptDetector:
         self.room_tracks.update(found.rooms)
         self.wall_tracks.update(found.walls)
         before = self.graph
-        self.graph = ConceptGraph(
-            tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in self.room_tracks.nodes()),
-            tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in self.wall_tracks.nodes()),
-        )
+        self.graph = ConceptGraph(tracked_concepts(self.room_tracks), tracked_concepts(self.wall_tracks))
         rooms = _changes(before.rooms, self.graph.rooms)
         walls = _changes(before.walls, self.graph.walls)
         return ConceptDiff(*(ConceptGraph(r, w) for r, w in zip(rooms, walls)))

@@ -25,7 +25,7 @@ class TrackerSettings:
     confirm_hits: int = 2
     """Hits before a tentative track can become a node (from 2 on, a community seen once never does)."""
     max_misses: int = 2
-    """Misses in a row after which a track is retired."""
+    """Misses in a row that a track survives; one more retires it (0: retired at its first miss)."""
     beta: float = 0.25
     """Weight of the past in the confidence EMA."""
     tau_sn: float = 0.0

@@ -53,12 +53,6 @@ def wall_overlaps(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarra
     return ok, FacingOverlap(fo.overlap, gap, 0.5 * (fo.centroid + back.centroid))
 
 
-def wall_geometry(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: int, j: int) -> FacingOverlap | None:
-    """The overlap of planes ``i`` and ``j`` if they can be the two faces of one wall, else None."""
-    ok, fo = wall_overlaps(centroids, normals, lengths, np.array([i]), np.array([j]))
-    return FacingOverlap(float(fo.overlap[0]), float(fo.gap[0]), fo.centroid[0]) if ok[0] else None
-
-
 def _gap_at_overlap(fo: FacingOverlap, centroid_a, normal_a, centroid_b, normal_b, facing) -> np.ndarray:
     """How far b lies behind a along a's normal (m), at the middle of their shared part ``fo`` (in a's frame),
     per row; ``facing = normal_a · normal_b`` must be far from 0 where the result is used."""

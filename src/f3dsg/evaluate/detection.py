@@ -126,6 +126,12 @@ def format_metrics(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def rmse(errors: np.ndarray) -> float:
+    """Root mean square of the lengths of 2-D errors ``(K, 2)``; nan for none."""
+    errors = np.asarray(errors).reshape(-1, 2)
+    return float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))) if len(errors) else float("nan")
+
+
 def centroid_errors(scene, graph, min_iou: float = 0.8) -> dict[str, dict[str, float]]:
     """RMSE (m) of the centroids of detected rooms and walls against their matched ground-truth centroids,
     beside the RMSE of the mean of each detected concept's plane centroids (the classic centroid).
@@ -143,6 +149,5 @@ def centroid_errors(scene, graph, min_iou: float = 0.8) -> dict[str, dict[str, f
         detected = np.array([found[i].centroid for i, _ in pairs]).reshape(-1, 2)
         classic = np.array([np.mean([position[p] for p in found[i].planes], axis=0) for i, _ in pairs]).reshape(-1, 2)
         target = np.array([truth[j].centroid for _, j in pairs]).reshape(-1, 2)
-        rmse = lambda e: float(np.sqrt(np.mean(np.sum(e**2, axis=1)))) if len(e) else float("nan")  # noqa: E731
         out[name] = {"matched": len(pairs), "rmse": rmse(detected - target), "mean_of_planes_rmse": rmse(classic - target)}
     return out

@@ -16,6 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from f3dsg.datasets import CommunitySet
+from f3dsg.evaluate.detection import rmse
 
 MC_PASSES = 10
 
@@ -36,12 +37,11 @@ def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dic
 def _summary(errors: dict[str, np.ndarray], index: np.ndarray) -> dict[str, float]:
     learned, classic = errors["learned"][index], errors["classic"][index]
     z = np.abs(learned) / np.sqrt(np.maximum(errors["variance"][index], 1e-12))
-    rmse = float(np.sqrt((learned**2).sum(1).mean()))
-    classic_rmse = float(np.sqrt((classic**2).sum(1).mean()))
+    learned_rmse, classic_rmse = rmse(learned), rmse(classic)
     return {
-        "count": int(len(index)), "rmse": rmse, "classic_rmse": classic_rmse,
-        "weighted_rmse": float(np.sqrt((errors["weighted"][index] ** 2).sum(1).mean())),
-        "ratio": rmse / classic_rmse if classic_rmse > 0 else math.nan,
+        "count": int(len(index)), "rmse": learned_rmse, "classic_rmse": classic_rmse,
+        "weighted_rmse": rmse(errors["weighted"][index]),
+        "ratio": learned_rmse / classic_rmse if classic_rmse > 0 else math.nan,
         "within_1sigma": float(np.mean(z <= 1.0)), "within_2sigma": float(np.mean(z <= 2.0)),
         "median_sigma": float(np.median(np.sqrt(errors["variance"][index]))),
     }

@@ -17,7 +17,7 @@ import networkx as nx
 import numpy as np
 
 from f3dsg.concepts import CommunityTracker, DetectionSettings, TrackerSettings, observe
-from f3dsg.concepts.detector import make_concept
+from f3dsg.concepts.detector import tracked_concepts
 from f3dsg.concepts.tracker import iou
 from f3dsg.evaluate.detection import community_variance
 from f3dsg.scene import ConceptGraph, Scene
@@ -104,8 +104,7 @@ def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = Det
                 if room.id not in appeared and any(iou(seen, t.members) >= APPEAR_IOU for t in nodes):
                     appeared[room.id] = step
     delays = [appeared[r] - known_twice[r] for r in known_twice if r in appeared]
-    rooms = tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in stabilized[0].nodes())
-    walls = tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in stabilized[1].nodes())
+    rooms, walls = tracked_concepts(stabilized[0]), tracked_concepts(stabilized[1])
     return ReplayResult(
         steps=len(snapshots_s),
         variance_stabilized=community_variance(snapshots_s),

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from f3dsg.errors import InvalidInputError
 from f3dsg.models.met_gnn import PLANE_FEATURES, POSITION_SCALE, MetGNN
 
 
@@ -25,7 +26,7 @@ class CentroidFunction:
         self.learned = model is not None
         if model is not None:
             if model.f_n[0].in_features != len(PLANE_FEATURES):
-                raise ValueError(f"Met-GNN takes {model.f_n[0].in_features} features, the factor computes {len(PLANE_FEATURES)}")
+                raise InvalidInputError(f"Met-GNN takes {model.f_n[0].in_features} features, the factor computes {len(PLANE_FEATURES)}")
             plane, head = model.linear_layers()
             as_array = lambda t: np.ascontiguousarray(t.detach().double().numpy())  # noqa: E731
             self.layers = (tuple(as_array(m.weight.T) for m in plane), tuple(as_array(m.bias) for m in plane),

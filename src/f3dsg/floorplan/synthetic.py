@@ -25,7 +25,7 @@ import shapely
 from shapely import affinity
 from shapely.geometry import LineString, Polygon
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import InvalidInputError, checked_seed
 from f3dsg.floorplan.ground_truth import MERGE_GAP, MIN_FACE_LENGTH, derive_scene, door_graph
 from f3dsg.geometry import MAX_WALL_THICKNESS
 from f3dsg.floorplan.model import DEFAULT_HEIGHT, Floorplan, Opening, Room, Wall, opening_region
@@ -780,10 +780,7 @@ def generate_floorplan(environment: str, seed: int | None = None, config: Genera
     """
     if not isinstance(environment, str) or environment not in ENVIRONMENTS:
         raise InvalidInputError(f"unknown environment {environment!r}; valid: {', '.join(ENVIRONMENTS)}")
-    if seed is None:
-        seed = zlib.crc32(environment.encode("utf-8"))
-    elif isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvalidInputError(f"seed must be a non-negative integer, got {seed!r}")
+    seed = zlib.crc32(environment.encode("utf-8")) if seed is None else checked_seed(seed)
     spec = ENVIRONMENTS[environment]
     config = spec.config if config is None else config
     if not isinstance(config, GeneratorConfig):

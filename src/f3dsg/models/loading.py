@@ -9,7 +9,7 @@ import torch
 from f3dsg.errors import InvalidInputError
 from f3dsg.models.met_gnn import MetGNN
 from f3dsg.models.sem_gat import SemGAT
-from f3dsg.scene import CONCEPT_KINDS
+from f3dsg.scene import checked_kind
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 SEM_GAT_WEIGHTS = WEIGHTS_DIR / "sem_gat.pt"
@@ -17,9 +17,18 @@ SEM_GAT_WEIGHTS = WEIGHTS_DIR / "sem_gat.pt"
 
 def met_gnn_weights(kind: str) -> Path:
     """Where the shipped Met-GNN of a concept type lives."""
-    if kind not in CONCEPT_KINDS:
-        raise InvalidInputError(f"unknown concept kind {kind!r} (expected one of {', '.join(CONCEPT_KINDS)})")
+    checked_kind(kind)
     return WEIGHTS_DIR / f"met_gnn_{kind}.pt"
+
+
+def save_checkpoint(model, path: str | Path, training: dict, history: dict, **extra) -> Path:
+    """A model's weights and configuration with the settings and history of the training that made them
+    (and ``extra`` entries, such as a Met-GNN's concept kind), as ``load_checkpoint`` reads them."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"config": model.config, "state_dict": model.state_dict(), "training": training, "history": history,
+                **extra}, path)
+    return path
 
 
 def load_checkpoint(path: str | Path) -> dict:

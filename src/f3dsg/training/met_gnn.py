@@ -14,8 +14,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -23,9 +22,8 @@ import torch
 from torch_geometric.nn import global_mean_pool
 from tqdm import tqdm
 
-from f3dsg.datasets import CommunitySet, LabelledScene, r2v_scenes, synthetic_scenes
+from f3dsg.datasets import CommunitySet, LabelledScene, train_and_val_scenes
 from f3dsg.errors import InvalidInputError
-from f3dsg.floorplan.r2v import find_r2v_root
 from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
 
 ONE_SIGMA_SHARE = math.erf(1.0 / math.sqrt(2.0))
@@ -59,13 +57,8 @@ class MetGNNTraining:
 
 def met_gnn_scenes(settings: MetGNNTraining, progress: bool = True) -> tuple[list[LabelledScene], list[LabelledScene]]:
     """Training and validation scenes: synthetic plans of every environment and R2V plans."""
-    if settings.r2v_train != 0 or settings.r2v_val != 0:
-        find_r2v_root()  # fail now, not after generating the synthetic plans
-    train = synthetic_scenes("train", settings.synthetic_train_per_environment, progress=progress)
-    train += r2v_scenes("train", limit=settings.r2v_train, progress=progress)
-    val = synthetic_scenes("val", settings.synthetic_val_per_environment, progress=progress)
-    val += r2v_scenes("val", limit=settings.r2v_val, progress=progress)
-    return train, val
+    return train_and_val_scenes(settings.synthetic_train_per_environment, settings.synthetic_val_per_environment,
+                                settings.r2v_train, settings.r2v_val, progress=progress)
 
 
 def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:
@@ -160,12 +153,3 @@ def calibrated_variance_scale(model: MetGNN, sets: CommunitySet, passes: int = 1
     mean, variance = model.eval().predict(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets), passes)
     ratio = ((mean.numpy() - sets.targets) ** 2 / np.maximum(variance.numpy(), 1e-12)).ravel()
     return float(np.quantile(ratio, ONE_SIGMA_SHARE))
-
-
-def save_met_gnn(model: MetGNN, kind: str, settings: MetGNNTraining, history: dict[str, Any], path: str | Path) -> Path:
-    """Weights with the model configuration, the concept type and the settings that produced them."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"config": model.config, "kind": kind, "state_dict": model.state_dict(), "training": asdict(settings),
-                "history": history}, path)
-    return path

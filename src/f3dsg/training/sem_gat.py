@@ -4,17 +4,15 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
 from torch_geometric.loader import DataLoader
 from tqdm import tqdm
 
-from f3dsg.datasets import LabelledScene, r2v_scenes, scene_sets, synthetic_scenes
+from f3dsg.datasets import LabelledScene, scene_sets, train_and_val_scenes
 from f3dsg.errors import InvalidInputError
-from f3dsg.floorplan.r2v import find_r2v_root
 from f3dsg.evaluate.classification import classification_metrics
 from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph, pair_labels
 from f3dsg.models.sem_gat import SemGAT
@@ -99,15 +97,10 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     """
     torch.manual_seed(settings.seed)
     torch.set_num_threads(settings.threads)
-    if settings.r2v_train != 0 or settings.r2v_val != 0:
-        find_r2v_root()  # fail now, not after generating the synthetic plans
     start = time.perf_counter()
-    train_scenes = synthetic_scenes("train", settings.synthetic_train_per_environment, progress=progress)
-    for name, extra in settings.synthetic_train_extra.items():
-        train_scenes += synthetic_scenes("train", extra, [name], progress, first=settings.synthetic_train_per_environment)
-    train_scenes += r2v_scenes("train", limit=settings.r2v_train, progress=progress)
-    val_scenes = synthetic_scenes("val", settings.synthetic_val_per_environment, progress=progress)
-    val_scenes += r2v_scenes("val", limit=settings.r2v_val, progress=progress)
+    train_scenes, val_scenes = train_and_val_scenes(
+        settings.synthetic_train_per_environment, settings.synthetic_val_per_environment, settings.r2v_train,
+        settings.r2v_val, settings.synthetic_train_extra, progress)
     train_graphs = [g for g in labelled_graphs(train_scenes, settings.k) if g.y.numel()]
     val_graphs = [g for g in labelled_graphs(val_scenes, settings.k) if g.y.numel()]
     if not train_graphs or not val_graphs:
@@ -159,15 +152,6 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
                               ((0, "none"), (SAME_ROOM, "same-room"), (SAME_WALL, "same-wall"))},
     )
     return model, history
-
-
-def save_sem_gat(model: SemGAT, settings: SemGATTraining, history: dict[str, Any], path: str | Path) -> Path:
-    """Weights with the model configuration and the settings that produced them."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"config": model.config, "state_dict": model.state_dict(), "training": asdict(settings),
-                "history": history}, path)
-    return path
 
 
 def sem_gat_test_sets(per_environment: int, k: int = DEFAULT_K, r2v_limit: int | None = None, progress: bool = True) -> dict[str, list]:
