@@ -352,9 +352,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", default=None, help="Sem-GAT weights (default: the shipped ones)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte-Carlo dropout passes")
     p.add_argument("--k", type=_positive_int, default=None,
-                   help="neighbours per plane of the proximity graph (default: 25; 15 is 1.6x faster, with fewer rooms right)")
+                   help="neighbours per plane of the proximity graph (default: 20; 15 is faster, with fewer rooms right)")
     p.add_argument("--linkage", type=float, default=None,
-                   help="least mean P(same-room) for two clusters to merge (default: 0.4; 0.375 suits k = 15)")
+                   help="least mean P(same-room) for two clusters to merge (default: 0.375; 0.325 suits k = 15)")
     p.add_argument("--bf16", action="store_true", help=BF16_HELP)
     p.set_defaults(run=cmd_detect)
 

@@ -25,10 +25,10 @@ from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 3
 """Fewer planes than this give an empty graph (DESIGN.md §3: 0, 1 and 2 planes are valid, and empty)."""
-DETECTION_K = 25
+DETECTION_K = 20
 """Neighbours per plane of the detection graph, more than the training graph's ``DEFAULT_K`` (15): the
-extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.884 at
-k = 15, 0.893 at 20, 0.902 at 25 and 30; ``f3dsg tune``), at 1.6 times the detection time of k = 15."""
+extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.898 at
+k = 15, 0.904 at 20, 0.906 at 25 and 30; ``f3dsg tune``: the smallest k within 0.002 of the best)."""
 
 
 @dataclass(frozen=True)

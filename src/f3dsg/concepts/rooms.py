@@ -27,7 +27,8 @@ k = 15 graph: 0.3 / 0.325 / 0.35 / 0.375 / 0.4 / 0.45 / 0.5 give 0.863 / 0.868 /
 / 0.878 / 0.870 (the same model trained for 30 epochs peaked at 0.45 with 0.885, and a rerun of that
 at 0.45 with 0.876: the peak moves by a step or two from one training run to the next, the surface
 stays flat around it). On the detection graph of k = 25 neighbours: 0.375 / 0.4 / 0.425 / 0.45 / 0.5
-give 0.893 / 0.902 / 0.901 / 0.900 / 0.886, so 0.4.
+give 0.893 / 0.902 / 0.901 / 0.900 / 0.886, so 0.4. The shipped Sem-GAT, which max-pools its messages
+over the neighbours, is best at k = 20 with 0.375 (0.904; k = 25 at 0.35–0.375: 0.906, within the tie).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-LINKAGE_THRESHOLD = 0.4
+LINKAGE_THRESHOLD = 0.375
 """Least mean P(same-room) over the proximity-graph pairs between two clusters for them to merge
 (chosen on validation, see above)."""
 
