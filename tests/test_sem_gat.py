@@ -98,6 +98,15 @@ def test_bfloat16_drops_the_same_units_and_agrees_with_float32():
     assert timed["dtype"] == "bfloat16" and "Sem-GAT (bfloat16)" in timed["text"] and timed["rows"][0]["batched_ms"] > 0
 
 
+def test_weights_from_before_the_pooling_setting_load_as_summed(tmp_path):
+    torch.manual_seed(0)
+    model = SemGAT(aggregation="add")
+    config = {k: v for k, v in model.config.items() if k != "aggregation"}
+    torch.save({"config": config, "state_dict": model.state_dict()}, tmp_path / "old.pt")
+    assert load_sem_gat(tmp_path / "old.pt").hops[0].attention.aggr == "add"
+    assert load_sem_gat().config["aggregation"] == "max"  # the shipped weights say so themselves
+
+
 def test_tiny_model_learns_a_toy_plan():
     torch.manual_seed(0)
     graphs = []

@@ -58,7 +58,10 @@ def load_sem_gat(path: str | Path | None = None, bfloat16: bool = False) -> SemG
     """The shipped Sem-GAT (or the one at ``path``), in eval mode; in bfloat16 if asked, which is faster
     where the CPU has bfloat16 units (``native_bfloat16``) and finds the same rooms and walls."""
     path = SEM_GAT_WEIGHTS if path is None else path
-    model = _built(SemGAT, load_checkpoint(path), path)
+    checkpoint = load_checkpoint(path)
+    # weights saved before the pooling became a setting were trained with the sum
+    checkpoint["config"] = {"aggregation": "add", **checkpoint["config"]}
+    model = _built(SemGAT, checkpoint, path)
     return model.bfloat16() if bfloat16 else model
 
 
