@@ -298,9 +298,13 @@ def _count(text: str) -> int:
 
 def _seed(text: str) -> int:
     try:
-        return checked_seed(int(text))
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err) if isinstance(err, InvalidInputError) else f"not an integer: {text!r}") from None
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    try:
+        return checked_seed(value)
+    except InvalidInputError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _image_path(text: str) -> Path:

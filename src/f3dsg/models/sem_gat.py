@@ -36,7 +36,7 @@ class Hop(nn.Module):
     ``max_j``; validation room IoU 0.906 against 0.902 for ``"add"``, GAT's usual sum) or any PyG ``aggr``."""
 
     def __init__(self, hv: int, he: int, heads: int, head_channels: int, dropout: float, monte_carlo: MonteCarlo,
-                 aggregation: str = "max") -> None:
+                 aggregation: str) -> None:
         super().__init__()
         self.drop_nodes = MCDropout(dropout, monte_carlo)
         self.drop_edges = MCDropout(dropout, monte_carlo)
