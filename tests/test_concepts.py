@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -9,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from f3dsg.concepts.pairs import confident_classes
-from f3dsg.concepts.rooms import linkage_rooms, room_communities
+from f3dsg.concepts.rooms import linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import wall_overlaps
 from f3dsg.graph import NONE, SAME_ROOM
@@ -26,6 +28,8 @@ def test_confidence_is_the_mc_mean_of_the_winning_class_and_tau_e_rejects():
     assert out.pairs.tolist() == [[0, 1], [1, 2], [2, 3]]
     assert out.confidence == pytest.approx([0.7, 0.4, 0.5])
     assert out.classes.tolist() == [SAME_ROOM, NONE, NONE]  # 0.4 < tau_e; the third is none anyway
+    # the spread is the standard deviation over the passes (of 2 here: half the difference)
+    assert out.spread[:, SAME_ROOM] == pytest.approx([0.1, 0.1, 0.05])
 
 
 def test_rooms_are_communities_of_two_or_more():
@@ -56,17 +60,51 @@ def test_linkage_rooms_weigh_the_none_pairs_across_an_opening():
     assert linkage_rooms(np.array([(0, 1)]), np.array([0.3])) == []  # below the threshold: no room of 2
 
 
-def _naive_average_linkage(pairs, p, threshold):
-    """Average linkage by brute force: every step rescans all cluster pairs (the reference for the heap)."""
+def test_linkage_weights_let_the_pairs_the_passes_agree_on_decide():
+    # two rooms of 4 planes (0.95 inside, so they form first) and two pairs between them, 0.1 and 0.9;
+    # unweighted the mean across is 0.5 and the rooms merge
+    square = [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)]
+    pairs = np.array(square + [(a + 4, b + 4) for a, b in square] + [(3, 4), (2, 5)])
+    p = np.array([0.95] * 12 + [0.1, 0.9])
+    spread = np.array([0.0] * 12 + [0.18, 0.18])
+    assert len(linkage_rooms(pairs, p, threshold=0.375)) == 1
+    weights = linkage_weights(spread, floor=0.02)
+    assert weights[:12] == pytest.approx(1.0) and weights[12] == pytest.approx(0.1)
+    # weighted, both cross pairs are disputed alike: the mean stays 0.5
+    assert len(linkage_rooms(pairs, p, threshold=0.375, weights=weights)) == 1
+    spread[13] = 0.0  # now the 0.9 is agreed on and the 0.1 disputed: (0.9 + 0.1 · 0.1) / 1.1 = 0.83
+    rooms = linkage_rooms(pairs, p, threshold=0.375, weights=linkage_weights(spread, floor=0.02))
+    assert [sorted(r) for r, _ in rooms] == [list(range(8))]
+    assert rooms[0][1] == pytest.approx((0.95 * 12 + 0.9 + 0.1 * 0.1) / 13.1)  # the weighted mean inside
+    spread[13], spread[12] = 0.18, 0.0  # the 0.1 agreed on, the 0.9 disputed: (0.1 + 0.09) / 1.1 = 0.17
+    assert len(linkage_rooms(pairs, p, threshold=0.375, weights=linkage_weights(spread, floor=0.02))) == 2
+    assert linkage_weights(np.array([0.0, 0.3]), floor=math.inf) == pytest.approx([1.0, 1.0])
+
+
+def test_linkage_rooms_refuse_bad_weights():
+    from f3dsg.errors import InvalidInputError
+
+    pairs, p = np.array([(0, 1), (1, 2)]), np.array([0.9, 0.8])
+    for weights in (np.ones(3), np.array([1.0, 0.0]), np.array([1.0, np.nan])):
+        with pytest.raises(InvalidInputError):
+            linkage_rooms(pairs, p, weights=weights)
+    with pytest.raises(InvalidInputError, match="one P"):
+        linkage_rooms(pairs, p[:1])
+
+
+def _naive_average_linkage(pairs, p, threshold, weights):
+    """Weighted average linkage by brute force: every step rescans all cluster pairs (the reference for the heap)."""
     clusters = {a: {a} for pair in pairs for a in pair}
     while True:
         links: dict[tuple[int, int], list[float]] = {}
         name = {a: min(c) for c in clusters.values() for a in c}
-        for (i, j), q in zip(pairs, p):
+        for (i, j), q, w in zip(pairs, p, weights):
             a, b = sorted((name[i], name[j]))
             if a != b:
-                links.setdefault((a, b), []).append(q)
-        candidates = [(sum(v) / len(v), -a, -b) for (a, b), v in links.items() if sum(v) / len(v) >= threshold]
+                link = links.setdefault((a, b), [0.0, 0.0])
+                link[0] += w * q
+                link[1] += w
+        candidates = [(s / n, -a, -b) for (a, b), (s, n) in links.items() if s / n >= threshold]
         if not candidates:
             return sorted(sorted(c) for c in clusters.values() if len(c) >= 2)
         _, a, b = max(candidates)
@@ -74,14 +112,16 @@ def _naive_average_linkage(pairs, p, threshold):
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 11), st.integers(0, 11), st.integers(0, 8)), max_size=40),
-       st.sampled_from([0.25, 0.375, 0.5, 0.625]))
-def test_linkage_rooms_equal_brute_force_average_linkage(rows, threshold):
-    # probabilities in eighths: sums are exact, so ties break the same way in both
-    unique = {tuple(sorted((i, j))): q / 8 for i, j, q in rows if i != j}
-    pairs, p = list(unique), list(unique.values())
-    found = linkage_rooms(np.array(pairs, dtype=int).reshape(-1, 2), np.array(p), threshold=threshold)
-    assert sorted(sorted(r) for r, _ in found) == _naive_average_linkage(pairs, p, threshold)
+@given(st.lists(st.tuples(st.integers(0, 11), st.integers(0, 11), st.integers(0, 8), st.sampled_from([1.0, 0.5, 0.25])),
+                max_size=40),
+       st.sampled_from([0.25, 0.375, 0.5, 0.625]), st.booleans())
+def test_linkage_rooms_equal_brute_force_average_linkage(rows, threshold, weighted):
+    # probabilities in eighths, weights in binary fractions: sums are exact, so ties break the same way in both
+    unique = {tuple(sorted((i, j))): (q / 8, w if weighted else 1.0) for i, j, q, w in rows if i != j}
+    pairs, p, weights = list(unique), [v[0] for v in unique.values()], [v[1] for v in unique.values()]
+    found = linkage_rooms(np.array(pairs, dtype=int).reshape(-1, 2), np.array(p), threshold=threshold,
+                          weights=np.array(weights) if weighted else None)
+    assert sorted(sorted(r) for r, _ in found) == _naive_average_linkage(pairs, p, threshold, weights)
 
 
 def _wall(c, n, length):
@@ -133,9 +173,11 @@ def test_detection_settings_are_checked():
     from f3dsg.concepts import DetectionSettings
     from f3dsg.errors import InvalidInputError
 
-    for bad in (dict(passes=0), dict(tau_e=1.5), dict(resolution=0.0), dict(k=0)):
+    for bad in (dict(passes=0), dict(tau_e=1.5), dict(resolution=0.0), dict(k=0), dict(spread_floor=0.0),
+                dict(spread_floor=-1.0), dict(spread_floor=float("nan"))):
         with pytest.raises(InvalidInputError):
             DetectionSettings(**bad)
+    assert DetectionSettings(spread_floor=math.inf).spread_floor == math.inf  # unweighted linkage
 
 
 def _step(tracker, *communities):

@@ -79,6 +79,12 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     assert json.loads((tmp_path / "fast.json").read_text()) != graph
     metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "fast.json"), "--json").stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
+    # the uncertainty-weighted linkage: also a good graph
+    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "weighted.json"), "--spread-floor", "0.02",
+                     "--linkage", "0.3")
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "weighted.json"), "--json").stdout)
+    assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     # bfloat16 Sem-GAT: the same rooms and walls
     result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "bf16.json"), "--bf16")
     assert result.returncode == 0, result.stderr
@@ -86,7 +92,8 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     for kind in ("rooms", "walls"):
         assert sorted(c["planes"] for c in half[kind]) == sorted(c["planes"] for c in graph[kind])
     for bad, message in ((["--k", "0"], "must be at least 1"), (["--linkage", "1.5"], "linkage must lie in (0, 1]"),
-                         (["--linkage", "nan"], "linkage must lie in (0, 1]")):
+                         (["--linkage", "nan"], "linkage must lie in (0, 1]"),
+                         (["--spread-floor", "0"], "spread_floor must be positive")):
         result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "bad.json"), *bad)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
 

@@ -129,7 +129,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
     from f3dsg.scene import read_scene, write_graph
 
     scene = read_scene(args.scene)
-    settings = DetectionSettings(seed=args.seed, **{name: getattr(args, name) for name in ("k", "linkage") if getattr(args, name) is not None})
+    settings = DetectionSettings(seed=args.seed, **{name: getattr(args, name) for name in ("k", "linkage", "spread_floor") if getattr(args, name) is not None})
     graph = detect(scene, _sem_gat(args), settings)
     write_graph(graph, args.output)
     print(f"wrote {args.output}: {len(graph.rooms)} rooms, {len(graph.walls)} walls over {len(scene.planes)} planes")
@@ -359,6 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="neighbours per plane of the proximity graph (default: 20; 15 is faster, with fewer rooms right)")
     p.add_argument("--linkage", type=float, default=None,
                    help="least mean P(same-room) for two clusters to merge (default: 0.375; 0.325 suits k = 15)")
+    p.add_argument("--spread-floor", type=float, default=None,
+                   help="weigh each pair in the linkage by 1 / (1 + s / this), s the spread of its P(same-room) over the "
+                        "MC passes (default: inf, all alike; 0.02 with --linkage 0.3 suits heavily corrupted planes)")
     p.add_argument("--bf16", action="store_true", help=BF16_HELP)
     p.set_defaults(run=cmd_detect)
 

@@ -9,13 +9,14 @@ and variance, ``concepts.location``); a concept's covariance is ``α·σ²/max(q
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.pairs import confident_classes
-from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, linkage_rooms, room_communities
+from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
 from f3dsg.errors import InvalidInputError
@@ -48,6 +49,11 @@ class DetectionSettings:
     Sem-GAT) or ``"modularity"`` (greedy modularity of the pairs confident at ``tau_e``, ``room_communities``)."""
     linkage: float = LINKAGE_THRESHOLD
     """Least mean P(same-room) between two clusters for them to merge (``rooms="linkage"``)."""
+    spread_floor: float = math.inf
+    """ε of the linkage's pair weights ``1 / (1 + σ/ε)``, σ the spread of the pair's P(same-room) over the
+    MC passes (``concepts.rooms.linkage_weights``); the default, ``math.inf``, weighs every pair alike. On
+    24 validation plans per environment, 0.02 with ``linkage=0.3`` lifts the synthetic rooms (mixed 0.857
+    → 0.875) but lowers R2V (0.883 → 0.875), and on the tuning split it ties, so it is not the default."""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -62,6 +68,8 @@ class DetectionSettings:
             raise InvalidInputError(f"rooms must be one of {', '.join(ROOM_METHODS)}, got {self.rooms!r}")
         if not 0.0 < self.linkage <= 1.0:
             raise InvalidInputError(f"linkage must lie in (0, 1], got {self.linkage}")
+        if not self.spread_floor > 0:
+            raise InvalidInputError(f"spread_floor must be positive (math.inf: unweighted), got {self.spread_floor}")
 
 
 @dataclass(frozen=True)
@@ -88,7 +96,8 @@ def concepts_from_probabilities(scene: Scene, pair_index, probabilities, setting
     ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
     normals, lengths = arrays["normals"], arrays["lengths"]
     if settings.rooms == "linkage":
-        found = linkage_rooms(classes.pairs, classes.mean[:, SAME_ROOM], settings.linkage)
+        found = linkage_rooms(classes.pairs, classes.mean[:, SAME_ROOM], settings.linkage,
+                              linkage_weights(classes.spread[:, SAME_ROOM], settings.spread_floor))
     else:
         found = room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution)
     rooms = []

@@ -19,13 +19,15 @@ from f3dsg.graph import NONE
 
 @dataclass(frozen=True)
 class PairClasses:
-    """Per unordered pair: node indices ``pairs (P, 2)``, class ``(P,)``, confidence ``(P,)`` and the
-    MC-mean probabilities of all classes ``(P, 3)``."""
+    """Per unordered pair: node indices ``pairs (P, 2)``, class ``(P,)``, confidence ``(P,)``, and the
+    MC mean and standard deviation (over the passes) of every class probability, ``mean`` and ``spread``
+    ``(P, 3)``."""
 
     pairs: np.ndarray
     classes: np.ndarray
     confidence: np.ndarray
     mean: np.ndarray
+    spread: np.ndarray
 
     def of_class(self, cls: int) -> tuple[np.ndarray, np.ndarray]:
         keep = self.classes == cls
@@ -35,7 +37,8 @@ class PairClasses:
 def confident_classes(probabilities: torch.Tensor, pair_index: torch.Tensor, tau_e: float) -> PairClasses:
     """Classes from MC probabilities ``(M, P, 3)``: argmax of the mean, ``none`` below ``tau_e``."""
     mean = probabilities.mean(dim=0).numpy().reshape(-1, 3)
+    spread = probabilities.std(dim=0, correction=0).numpy().reshape(-1, 3)
     classes = mean.argmax(axis=1) if len(mean) else np.zeros(0, dtype=np.int64)
     confidence = mean[np.arange(len(mean)), classes] if len(mean) else np.zeros(0)
     classes = np.where(confidence >= tau_e, classes, NONE)
-    return PairClasses(pair_index.numpy().T.reshape(-1, 2), classes, confidence, mean)
+    return PairClasses(pair_index.numpy().T.reshape(-1, 2), classes, confidence, mean, spread)

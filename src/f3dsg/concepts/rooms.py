@@ -29,6 +29,10 @@ at 0.45 with 0.876: the peak moves by a step or two from one training run to the
 stays flat around it). On the detection graph of k = 25 neighbours: 0.375 / 0.4 / 0.425 / 0.45 / 0.5
 give 0.893 / 0.902 / 0.901 / 0.900 / 0.886, so 0.4. The shipped Sem-GAT, which max-pools its messages
 over the neighbours, is best at k = 20 with 0.375 (0.904; k = 25 at 0.35–0.375: 0.906, within the tie).
+
+The means can weigh each pair by how much the MC passes agree on it (``linkage_weights``,
+``DetectionSettings.spread_floor``): better on heavily corrupted synthetic plans, worse on R2V, a tie
+on the tuning split (numbers in the README), so off by default.
 """
 
 from __future__ import annotations
@@ -40,41 +44,59 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from f3dsg.errors import InvalidInputError
+
 LINKAGE_THRESHOLD = 0.375
 """Least mean P(same-room) over the proximity-graph pairs between two clusters for them to merge
 (chosen on validation, see above)."""
 
 
-def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float = LINKAGE_THRESHOLD) -> list[tuple[frozenset[int], float]]:
+def linkage_weights(spread: np.ndarray, floor: float) -> np.ndarray:
+    """Weights ``(P,)`` of the pairs in the linkage's means from the spread σ of each pair's P(same-room) over
+    the MC passes: ``1 / (1 + σ/ε)``, proportional to ``1 / (σ + ε)``. A pair on which the passes agree
+    counts fully; one they dispute (σ of 0.2 against ε = 0.02: a weight of 0.09) hardly moves a merge, so
+    an opening or a reflex corner that the model is unsure about no longer decides one. ``ε = inf``: all 1."""
+    return 1.0 / (1.0 + np.asarray(spread, dtype=float) / floor)
+
+
+def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float = LINKAGE_THRESHOLD,
+                  weights: np.ndarray | None = None) -> list[tuple[frozenset[int], float]]:
     """Average-linkage clusters of at least two nodes over the proximity-graph ``pairs (P, 2)`` with their
     MC-mean P(same-room) ``same_room (P,)``: merge the two clusters of highest mean P(same-room) over the
-    pairs between them while it is at least ``threshold`` (ties: the lowest node ids first). Each room's
-    confidence is the mean P(same-room) over the pairs inside it.
+    pairs between them while it is at least ``threshold`` (ties: the lowest node ids first). The means
+    are weighted by ``weights (P,)`` (positive; default all 1). Each room's confidence is the weighted mean
+    P(same-room) over the pairs inside it.
 
     Two clusters can only merge if some pair between them reaches ``threshold`` (a mean is at most its
     largest term), so clusters never grow beyond the connected components of those pairs: the pairs
     between components, most of a building's, are dropped before the heap sees them."""
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     same_room = np.asarray(same_room, dtype=float).reshape(-1)
+    weights = np.ones(len(same_room)) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    if not len(pairs) == len(same_room) == len(weights):
+        raise InvalidInputError(f"linkage needs one P(same-room) and one weight per pair, got {len(pairs)} pairs, "
+                                f"{len(same_room)} probabilities and {len(weights)} weights")
+    if not np.all(np.isfinite(weights) & (weights > 0)):
+        raise InvalidInputError("linkage weights must be positive and finite")
     if len(pairs):
         strong = same_room >= threshold
         n = int(pairs.max()) + 1
         _, component = connected_components(coo_matrix((np.ones(strong.sum()), tuple(pairs[strong].T)), shape=(n, n)), directed=False)
         inside = component[pairs[:, 0]] == component[pairs[:, 1]]
-        pairs, same_room = pairs[inside], same_room[inside]
-    links: dict[int, dict[int, list[float]]] = {}  # cluster → neighbour cluster → [sum of P, pairs]
+        pairs, same_room, weights = pairs[inside], same_room[inside], weights[inside]
+    links: dict[int, dict[int, list[float]]] = {}  # cluster → neighbour cluster → [sum of w·P, sum of w]
     inner: dict[int, list[float]] = {}
     members: dict[int, set[int]] = {}
-    for (i, j), p in zip(pairs.tolist(), same_room.tolist()):
+    for (i, j), p, w in zip(pairs.tolist(), same_room.tolist(), weights.tolist()):
         for a in (i, j):
             members.setdefault(a, {a})
             links.setdefault(a, {})
-            inner.setdefault(a, [0.0, 0])
+            inner.setdefault(a, [0.0, 0.0])
         if i == j:
             continue
-        link = links[i].setdefault(j, [0.0, 0])
-        link[0] += p
-        link[1] += 1
+        link = links[i].setdefault(j, [0.0, 0.0])
+        link[0] += w * p
+        link[1] += w
         links[j][i] = link
     # clusters are named by their least node; a heap entry is stale once either cluster has changed
     version = {a: 0 for a in members}
@@ -94,7 +116,7 @@ def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float = L
         members[a] |= members.pop(b)
         for c, (sc, nc) in links.pop(b).items():
             del links[c][b]
-            link = links[a].setdefault(c, [0.0, 0])
+            link = links[a].setdefault(c, [0.0, 0.0])
             link[0] += sc
             link[1] += nc
             links[c][a] = link
