@@ -278,11 +278,15 @@ def _train_met_gnn(args: argparse.Namespace) -> int:
     return 0
 
 
-def _int_at_least(text: str, low: int) -> int:
+def _int(text: str) -> int:
     try:
-        value = int(text)
+        return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+def _int_at_least(text: str, low: int) -> int:
+    value = _int(text)
     if value < low:
         raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
     return value
@@ -297,10 +301,7 @@ def _count(text: str) -> int:
 
 
 def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    value = _int(text)
     try:
         return checked_seed(value)
     except InvalidInputError as err:
