@@ -19,6 +19,15 @@ def test_help_on_every_command(command):
     assert "usage: f3dsg " + command in result.stdout
 
 
+def test_detect_help_states_the_detection_defaults():
+    from f3dsg.concepts import DetectionSettings
+
+    defaults = DetectionSettings()
+    text = " ".join(run_cli("detect", "--help").stdout.split())
+    for default in (defaults.k, defaults.linkage, defaults.spread_floor):
+        assert f"(default: {default:g};" in text
+
+
 def test_import_and_plot_a_hand_built_plan(tmp_path, two_room_plan):
     write_floorplan(two_room_plan, tmp_path / "plan.geojson")
     result = run_cli("import-floorplan", str(tmp_path / "plan.geojson"), "-o", str(tmp_path / "scene.json"))

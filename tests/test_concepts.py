@@ -56,8 +56,8 @@ def test_linkage_rooms_weigh_the_none_pairs_across_an_opening():
     assert rooms[2][1] == pytest.approx((0.8 + 0.8 + 0.1) / 3)
     # the cross pairs alone, mean 0.2125 across: merged only at a threshold below that
     assert len(linkage_rooms(np.array(pairs), np.array(p), threshold=0.2)) == 2
-    assert linkage_rooms(np.zeros((0, 2), dtype=int), np.zeros(0)) == []
-    assert linkage_rooms(np.array([(0, 1)]), np.array([0.3])) == []  # below the threshold: no room of 2
+    assert linkage_rooms(np.zeros((0, 2), dtype=int), np.zeros(0), 0.375) == []
+    assert linkage_rooms(np.array([(0, 1)]), np.array([0.3]), 0.375) == []  # below the threshold: no room of 2
 
 
 def test_linkage_weights_let_the_pairs_the_passes_agree_on_decide():
@@ -87,9 +87,9 @@ def test_linkage_rooms_refuse_bad_weights():
     pairs, p = np.array([(0, 1), (1, 2)]), np.array([0.9, 0.8])
     for weights in (np.ones(3), np.array([1.0, 0.0]), np.array([1.0, np.nan])):
         with pytest.raises(InvalidInputError):
-            linkage_rooms(pairs, p, weights=weights)
+            linkage_rooms(pairs, p, 0.375, weights=weights)
     with pytest.raises(InvalidInputError, match="one P"):
-        linkage_rooms(pairs, p[:1])
+        linkage_rooms(pairs, p[:1], 0.375)
 
 
 def _naive_average_linkage(pairs, p, threshold, weights):

@@ -53,8 +53,10 @@ def test_online_ids_are_stable_and_nodes_need_two_sightings(model, office):
     assert len(second.added.rooms) > 5 and len(second.added.walls) > 5
     ids = {r.id for r in detector.graph.rooms}
     third = detector.update(office)
-    assert third.added.rooms == () and third.removed.rooms == ()
-    assert {r.id for r in detector.graph.rooms} == ids
+    # each step draws new MC passes, so a community may first reach its second sighting now (here a
+    # 2-plane room that the first step's passes merged into its neighbour), but no node goes or is renumbered
+    assert third.removed.rooms == () and third.removed.walls == ()
+    assert ids <= {r.id for r in detector.graph.rooms}
     for _ in range(4):
         last = detector.update([])
     assert detector.graph.rooms == ()

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import itertools
+import math
+
 import pytest
 
 from conftest import run_cli
 from f3dsg.concepts import DetectionSettings, TrackerSettings
+from f3dsg.concepts.detector import ROOM_SETTINGS, found_rooms
+from f3dsg.concepts.pairs import confident_classes
 from f3dsg.datasets import synthetic_scenes
 from f3dsg.evaluate.detection import EntityMetrics
 from f3dsg.evaluate.replay import UNSTABILIZED, replay
-from f3dsg.evaluate.tuning import K, LINKAGE, RESOLUTION, TAU_E, TIE, replay_observations, track_replay, tune_detection, tune_tracker
+from f3dsg.evaluate.tuning import K, LINKAGE, RESOLUTION, SPREAD_FLOOR, TAU_E, TIE, replay_observations, track_replay, tune_detection, tune_tracker
+from f3dsg.graph import build_proximity_graph
 
 
 @pytest.fixture(scope="module")
@@ -30,10 +36,11 @@ def scene():
 def test_detection_grid_scores_every_setting_and_keeps_the_best(model, scene):
     result = tune_detection(model, [scene], progress=False)
     grid = result["grid"]
-    assert result["knob"] == "linkage"
-    assert {(r["k"], r["tau_e"], r["linkage"]) for r in grid} == {(k, t, s) for k in K for t in TAU_E for s in LINKAGE}
+    assert result["knobs"] == ["linkage", "spread_floor"]
+    assert [(r["k"], r["tau_e"], r["linkage"], r["spread_floor"]) for r in grid] == list(itertools.product(K, TAU_E, LINKAGE, SPREAD_FLOOR))
     modularity = tune_detection(model, [scene], DetectionSettings(rooms="modularity"), ks=(15,), progress=False)
-    assert {(r["k"], r["tau_e"], r["resolution"]) for r in modularity["grid"]} == {(15, t, s) for t in TAU_E for s in RESOLUTION}
+    assert modularity["knobs"] == ["resolution"]
+    assert [(r["k"], r["tau_e"], r["resolution"]) for r in modularity["grid"]] == list(itertools.product((15,), TAU_E, RESOLUTION))
     for row in grid:
         assert 0.0 <= row["rooms_iou"] <= 1.0 and 0.0 <= row["walls_iou"] <= 1.0
         assert row["score"] == pytest.approx(0.5 * (row["rooms_iou"] + row["walls_iou"]))
@@ -44,6 +51,25 @@ def test_detection_grid_scores_every_setting_and_keeps_the_best(model, scene):
     assert best["score"] == max(r["score"] for r in grid if r["k"] == best["k"])
     # the grid is not flat on a corrupted plan: the threshold matters
     assert max(r["score"] for r in grid) > min(r["score"] for r in grid)
+
+
+def test_rooms_read_only_the_settings_the_grid_keys_them_by(model, scene):
+    # the grid finds rooms once per value of ROOM_SETTINGS[method]: any other setting must not change them
+    graph = build_proximity_graph(scene, k=20)
+    probabilities, arrays = model.monte_carlo_probabilities(graph), scene.arrays()
+    values = {"tau_e": (0.5, 0.85), "linkage": (0.2, 0.45), "spread_floor": (0.01, math.inf), "resolution": (1.0, 3.0)}
+
+    def rooms(settings):
+        found = found_rooms(arrays, confident_classes(probabilities, graph.pair_index, settings.tau_e), settings)
+        return [(members, q) for members, q, _ in found]
+
+    for method, read in ROOM_SETTINGS.items():
+        assert set(read) <= set(values)
+        for name in sorted(set(values) - set(read)):
+            first, second = (rooms(DetectionSettings(rooms=method, **{name: v})) for v in values[name])
+            assert first == second, (method, name)
+    # and the linkage threshold does matter on this corrupted plan
+    assert rooms(DetectionSettings(linkage=0.05)) != rooms(DetectionSettings(linkage=0.9))
 
 
 def test_cached_replay_reproduces_the_online_replay(model, scene):
@@ -64,9 +90,11 @@ def test_cached_replay_reproduces_the_online_replay(model, scene):
     assert again[0].total.as_dict() == rooms.total.as_dict() and again[1].total.as_dict() == walls.total.as_dict()
 
 
-def test_tracker_grid_best_is_the_least_variance_among_the_top_admissible(model, scene):
+def test_tracker_grid_best_is_the_least_variance_among_the_top_admissible(model):
+    # a plan where rooms come and go between steps (on the small rect plan nothing beats no stabilization)
+    office = synthetic_scenes("val", 1, environments=["dense-office"], progress=False)[0].scene
     grid = {"tau_j": (0.3, 0.6), "confirm_hits": (1, 2), "max_misses": (0, 2), "beta": (0.0, 0.5)}
-    result = tune_tracker(model, [scene], grid=grid, progress=False)
+    result = tune_tracker(model, [office], grid=grid, progress=False)
     rows = result["grid"]
     assert len(rows) == 16 and result["replays"] == 1 and result["steps"] > 5
     assert all(r["tau_sn"] == TrackerSettings().tau_sn for r in rows)  # fields not in the grid keep their default

@@ -175,9 +175,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(f"best: {result['best']}")
         return 0
     result = tune_detection(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
-    knob = result["knob"]
     for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
-        print(f"k {row['k']}  tau_e {row['tau_e']:.2f}  {knob} {row[knob]:.3f}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
+        knobs = "  ".join(f"{n} {row[n]:.3f}" for n in result["knobs"])
+        print(f"k {row['k']}  tau_e {row['tau_e']:.2f}  {knobs}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
     print(f"best: {result['best']}")
     if args.png:
         plot_detection_grid(result, args.png)
@@ -357,12 +357,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", default=None, help="Sem-GAT weights (default: the shipped ones)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte-Carlo dropout passes")
     p.add_argument("--k", type=_positive_int, default=None,
-                   help="neighbours per plane of the proximity graph (default: 20; 15 is faster, with fewer rooms right)")
+                   help="neighbours per plane of the proximity graph (default: 25; 15 is faster, with fewer rooms right)")
     p.add_argument("--linkage", type=float, default=None,
-                   help="least mean P(same-room) for two clusters to merge (default: 0.375; 0.325 suits k = 15)")
+                   help="least weighted mean P(same-room) for two clusters to merge (default: 0.2; 0.25 suits k = 15)")
     p.add_argument("--spread-floor", type=float, default=None,
                    help="weigh each pair in the linkage by 1 / (1 + s / this), s the spread of its P(same-room) over the "
-                        "MC passes (default: inf, all alike; 0.02 with --linkage 0.3 suits heavily corrupted planes)")
+                        "MC passes (default: 0.002; inf weighs all alike, best with --linkage 0.35)")
     p.add_argument("--bf16", action="store_true", help=BF16_HELP)
     p.set_defaults(run=cmd_detect)
 
@@ -374,8 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("tune", help="choose the detection thresholds on the validation split")
     p.add_argument("--what", choices=["detection", "tracker"], default="detection",
-                   help="detection: k x tau_e x the linkage threshold (default); tracker: the tracker settings, on online replays")
-    p.add_argument("--per-environment", type=_positive_int, default=6, help="validation plans per environment (default: 6)")
+                   help="detection: k x tau_e x the linkage threshold x its spread floor (default); tracker: the tracker settings, on online replays")
+    p.add_argument("--per-environment", type=_positive_int, default=24, help="validation plans per environment (default: 24)")
     p.add_argument("--r2v", type=_count, default=None, help="R2V validation plans (default: all)")
     p.add_argument("--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)")
     p.add_argument("--png", default=None, type=_image_path, help="detection: also plot room IoU against the linkage threshold for each k here")

@@ -9,14 +9,13 @@ and variance, ``concepts.location``); a concept's covariance is ``α·σ²/max(q
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from f3dsg.concepts.location import Location, Locator
-from f3dsg.concepts.pairs import confident_classes
-from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, linkage_rooms, linkage_weights, room_communities
+from f3dsg.concepts.pairs import PairClasses, confident_classes
+from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, SPREAD_FLOOR, linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
 from f3dsg.errors import InvalidInputError
@@ -26,10 +25,10 @@ from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 3
 """Fewer planes than this give an empty graph (DESIGN.md §3: 0, 1 and 2 planes are valid, and empty)."""
-DETECTION_K = 20
+DETECTION_K = 25
 """Neighbours per plane of the detection graph, more than the training graph's ``DEFAULT_K`` (15): the
-extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.898 at
-k = 15, 0.904 at 20, 0.906 at 25 and 30; ``f3dsg tune``: the smallest k within 0.002 of the best)."""
+extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.918 at
+k = 15, 0.924 at 20, 0.928 at 25, 0.930 at 30; ``f3dsg tune``: the smallest k within 0.002 of the best score)."""
 
 
 @dataclass(frozen=True)
@@ -48,12 +47,11 @@ class DetectionSettings:
     ``concepts.rooms.linkage_rooms``; chosen on validation: room IoU 0.815 → 0.880 with the former
     Sem-GAT) or ``"modularity"`` (greedy modularity of the pairs confident at ``tau_e``, ``room_communities``)."""
     linkage: float = LINKAGE_THRESHOLD
-    """Least mean P(same-room) between two clusters for them to merge (``rooms="linkage"``)."""
-    spread_floor: float = math.inf
+    """Least weighted mean P(same-room) between two clusters for them to merge (``rooms="linkage"``)."""
+    spread_floor: float = SPREAD_FLOOR
     """ε of the linkage's pair weights ``1 / (1 + σ/ε)``, σ the spread of the pair's P(same-room) over the
-    MC passes (``concepts.rooms.linkage_weights``); the default, ``math.inf``, weighs every pair alike. On
-    24 validation plans per environment, 0.02 with ``linkage=0.3`` lifts the synthetic rooms (mixed 0.857
-    → 0.875) but lowers R2V (0.883 → 0.875), and on the tuning split it ties, so it is not the default."""
+    MC passes (``concepts.rooms.linkage_weights``); ``math.inf`` weighs every pair alike (best at
+    ``linkage=0.35``: validation room IoU 0.919 against 0.928 weighted)."""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -91,24 +89,38 @@ def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings
 
 def concepts_from_probabilities(scene: Scene, pair_index, probabilities, settings: DetectionSettings) -> Observation:
     """Rooms and walls from Sem-GAT's MC probabilities ``(M, P, 3)`` over the graph's pairs."""
-    classes = confident_classes(probabilities, pair_index, settings.tau_e)
-    arrays = scene.arrays()
-    ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
-    normals, lengths = arrays["normals"], arrays["lengths"]
+    classes, arrays = confident_classes(probabilities, pair_index, settings.tau_e), scene.arrays()
+    return Observation(found_rooms(arrays, classes, settings), found_walls(arrays, classes))
+
+
+ROOM_SETTINGS = {"linkage": ("linkage", "spread_floor"), "modularity": ("tau_e", "resolution")}
+"""The settings that each way of finding rooms reads (walls read only ``tau_e``): a grid over the
+settings need find rooms only once per distinct value of these."""
+
+
+def found_rooms(arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[tuple[frozenset[int], float, Location]]:
+    """Rooms as ``(plane ids, confidence, Location)`` from the pair classes of the planes ``arrays`` (``Scene.arrays``)."""
     if settings.rooms == "linkage":
         found = linkage_rooms(classes.pairs, classes.mean[:, SAME_ROOM], settings.linkage,
                               linkage_weights(classes.spread[:, SAME_ROOM], settings.spread_floor))
     else:
         found = room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution)
+    ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
     rooms = []
     for members, q in found:
         index = sorted(members)
         rooms.append((frozenset(int(ids[i]) for i in index), q, Location.classic(centroids[index].mean(0))))
-    walls = [
+    return rooms
+
+
+def found_walls(arrays: dict, classes: PairClasses) -> list[tuple[frozenset[int], float, Location]]:
+    """Walls as ``(plane ids, confidence, Location)``: the confident same-wall pairs that pass the geometric check."""
+    ids = arrays["ids"]
+    return [
         (frozenset(int(ids[i]) for i in members), q, Location.classic(centroid))
-        for members, q, centroid in validated_walls(*classes.of_class(SAME_WALL), centroids, normals, lengths)
+        for members, q, centroid in validated_walls(*classes.of_class(SAME_WALL), arrays["centroids"][:, :2],
+                                                    arrays["normals"], arrays["lengths"])
     ]
-    return Observation(rooms, walls)
 
 
 def located(found: Observation, scene: Scene, locator: Locator, seed: int = 0) -> Observation:

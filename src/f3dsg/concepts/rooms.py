@@ -28,11 +28,14 @@ k = 15 graph: 0.3 / 0.325 / 0.35 / 0.375 / 0.4 / 0.45 / 0.5 give 0.863 / 0.868 /
 at 0.45 with 0.876: the peak moves by a step or two from one training run to the next, the surface
 stays flat around it). On the detection graph of k = 25 neighbours: 0.375 / 0.4 / 0.425 / 0.45 / 0.5
 give 0.893 / 0.902 / 0.901 / 0.900 / 0.886, so 0.4. The shipped Sem-GAT, which max-pools its messages
-over the neighbours, is best at k = 20 with 0.375 (0.904; k = 25 at 0.35–0.375: 0.906, within the tie).
+over the neighbours, was best unweighted at k = 20 with 0.375 (0.904; k = 25 at 0.35–0.375: 0.906, within the tie).
 
-The means can weigh each pair by how much the MC passes agree on it (``linkage_weights``,
-``DetectionSettings.spread_floor``): better on heavily corrupted synthetic plans, worse on R2V, a tie
-on the tuning split (numbers in the README), so off by default.
+Each pair's weight in the means falls with how much the MC passes disagree on it (``linkage_weights``),
+chosen on 24 validation plans per environment + 112 R2V plans (``f3dsg tune``): at k = 25 the
+weighted linkage at ε = 0.002 and a threshold of 0.2 scores 0.928 room IoU against 0.919 for the
+best unweighted one (0.35); ε from 0.001 to 0.01 and thresholds 0.175–0.225 lie within 0.005 of it.
+A disputed pair counts so little that the mean across two clusters is set by the pairs the passes
+agree on, most of them near 0 or 1, which is why the best threshold falls from 0.35 to 0.2.
 """
 
 from __future__ import annotations
@@ -46,9 +49,11 @@ from scipy.sparse.csgraph import connected_components
 
 from f3dsg.errors import InvalidInputError
 
-LINKAGE_THRESHOLD = 0.375
-"""Least mean P(same-room) over the proximity-graph pairs between two clusters for them to merge
-(chosen on validation, see above)."""
+LINKAGE_THRESHOLD = 0.2
+"""Least weighted mean P(same-room) over the proximity-graph pairs between two clusters for them to
+merge, with the pairs weighted at ``SPREAD_FLOOR`` (chosen on validation, see above)."""
+SPREAD_FLOOR = 0.002
+"""ε of ``linkage_weights``, chosen with ``LINKAGE_THRESHOLD`` on validation."""
 
 
 def linkage_weights(spread: np.ndarray, floor: float) -> np.ndarray:
@@ -59,12 +64,13 @@ def linkage_weights(spread: np.ndarray, floor: float) -> np.ndarray:
     return 1.0 / (1.0 + np.asarray(spread, dtype=float) / floor)
 
 
-def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float = LINKAGE_THRESHOLD,
+def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float,
                   weights: np.ndarray | None = None) -> list[tuple[frozenset[int], float]]:
     """Average-linkage clusters of at least two nodes over the proximity-graph ``pairs (P, 2)`` with their
     MC-mean P(same-room) ``same_room (P,)``: merge the two clusters of highest mean P(same-room) over the
-    pairs between them while it is at least ``threshold`` (ties: the lowest node ids first). The means
-    are weighted by ``weights (P,)`` (positive; default all 1). Each room's confidence is the weighted mean
+    pairs between them while it is at least ``threshold`` (ties: the lowest node ids first; the detector's
+    is ``LINKAGE_THRESHOLD``, for weights from ``linkage_weights`` at ``SPREAD_FLOOR``). The means are
+    weighted by ``weights (P,)`` (positive; default all 1). Each room's confidence is the weighted mean
     P(same-room) over the pairs inside it.
 
     Two clusters can only merge if some pair between them reaches ``threshold`` (a mean is at most its

@@ -2,7 +2,8 @@
 
 Sem-GAT's MC probabilities are computed once per scene and graph order k; each setting of the grid then re-runs only
 the cheap steps (confidence threshold, communities, wall checks) and is scored by the mean of the room
-and wall plane-IoU over all validation scenes.
+and wall plane-IoU over all validation scenes. Rooms are found once per distinct value of the settings
+they read (``ROOM_SETTINGS``) and walls once per ``tau_e``, so the linkage's grid costs a sum, not a product.
 
 The tracker settings are chosen the same way on online replays (``tune_tracker``): Sem-GAT runs once
 per replay step, and each tracker setting re-runs only the tracking over the cached observations.
@@ -11,12 +12,14 @@ per replay step, and each tracker setting re-runs only the tracking over the cac
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import asdict, replace
 
 import numpy as np
 from tqdm import tqdm
 
-from f3dsg.concepts.detector import DetectionSettings, concepts_from_probabilities
+from f3dsg.concepts.detector import ROOM_SETTINGS, DetectionSettings, found_rooms, found_walls
+from f3dsg.concepts.pairs import confident_classes
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.evaluate.detection import EntityMetrics, community_variance, entity_metrics
 from f3dsg.evaluate.replay import UNSTABILIZED, revealed_steps
@@ -27,9 +30,11 @@ K = (15, 20, 25, 30)
 each costs time (Sem-GAT's work grows with the edges)."""
 TAU_E = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
 RESOLUTION = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
-LINKAGE = (0.2, 0.25, 0.3, 0.325, 0.35, 0.375, 0.4, 0.425, 0.45, 0.5)
-ROOM_KNOBS = {"linkage": ("linkage", LINKAGE), "modularity": ("resolution", RESOLUTION)}
-"""The setting that shapes rooms for each way of finding them, and its grid."""
+LINKAGE = (0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25, 0.275, 0.3, 0.325, 0.35, 0.375, 0.4, 0.425, 0.45, 0.5)
+SPREAD_FLOOR = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, math.inf)
+"""ε of the linkage's pair weights; ``math.inf`` weighs every pair alike."""
+ROOM_KNOBS = {"linkage": {"linkage": LINKAGE, "spread_floor": SPREAD_FLOOR}, "modularity": {"resolution": RESOLUTION}}
+"""The settings that shape rooms for each way of finding them, and their grids; the first is the one plotted."""
 TIE = 0.002
 """Settings whose score is within this of the best count as tied: for detection the smallest k (the
 fastest) wins, for the tracker the lowest community variance."""
@@ -37,27 +42,45 @@ fastest) wins, for the tracker the lowest community variance."""
 
 def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(), ks: tuple[int, ...] = K,
                    tie: float = TIE, progress: bool = True) -> dict:
-    """Grid over the graph order ``k`` × ``tau_e`` × the room knob of ``base.rooms`` (the linkage threshold,
-    or the modularity resolution); returns every setting's room / wall IoU and the best one: the smallest
-    ``k`` among the settings within ``tie`` of the best score, then its best score."""
-    knob, values = ROOM_KNOBS[base.rooms]
+    """Grid over the graph order ``k`` × ``tau_e`` × the room knobs of ``base.rooms`` (the linkage threshold
+    and ε, or the modularity resolution); returns every setting's room / wall IoU and the best one: the
+    smallest ``k`` among the settings within ``tie`` of the best score, then its best score."""
+    knobs = ROOM_KNOBS[base.rooms]
     rows = []
     for k in ks:
         cached = []
         for scene in tqdm(scenes, desc=f"validation MC passes, k = {k}", unit="scene", disable=not progress):
             graph = build_proximity_graph(scene, k=k)
-            cached.append((scene, graph.pair_index, model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed)))
-        for tau_e, value in itertools.product(TAU_E, values):
-            settings = replace(base, k=k, tau_e=tau_e, **{knob: value})
-            rooms, walls = EntityMetrics(), EntityMetrics()
-            for scene, pair_index, probabilities in cached:
-                found = concepts_from_probabilities(scene, pair_index, probabilities, settings)
-                entity_metrics([r[0] for r in found.rooms], [r.planes for r in scene.ground_truth.rooms], rooms)
-                entity_metrics([w[0] for w in found.walls], [w.planes for w in scene.ground_truth.walls], walls)
-            rows.append({"k": k, "tau_e": tau_e, knob: value, "rooms_iou": rooms.total.iou, "walls_iou": walls.total.iou,
-                         "score": 0.5 * (rooms.total.iou + walls.total.iou)})
+            cached.append((scene, scene.arrays(), graph.pair_index,
+                           model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed)))
+        rooms_iou, walls_iou = {}, {}
+        grid = list(itertools.product(TAU_E, *knobs.values()))
+        for tau_e, *values in tqdm(grid, desc=f"settings, k = {k}", unit="setting", disable=not progress):
+            room_knobs = dict(zip(knobs, values))
+            settings = replace(base, k=k, tau_e=tau_e, **room_knobs)
+            rooms_key = tuple(getattr(settings, name) for name in ROOM_SETTINGS[settings.rooms])
+            if rooms_key not in rooms_iou:
+                rooms_iou[rooms_key] = _pooled_iou(cached, settings, "rooms")
+            if tau_e not in walls_iou:
+                walls_iou[tau_e] = _pooled_iou(cached, settings, "walls")
+            rooms, walls = rooms_iou[rooms_key], walls_iou[tau_e]
+            rows.append({"k": k, "tau_e": tau_e, **room_knobs, "rooms_iou": rooms, "walls_iou": walls,
+                         "score": 0.5 * (rooms + walls)})
     best = _tied_best(rows, tie, key=lambda r: (r["k"], -r["score"]))
-    return {"grid": rows, "best": best, "knob": knob}
+    return {"grid": rows, "best": best, "knobs": list(knobs)}
+
+
+def _pooled_iou(cached: list[tuple], settings: DetectionSettings, kind: str) -> float:
+    """Plane-IoU of the ``kind`` (rooms or walls) found at ``settings``, counts pooled over the cached scenes."""
+    counts = EntityMetrics()
+    for scene, arrays, pair_index, probabilities in cached:
+        classes = confident_classes(probabilities, pair_index, settings.tau_e)
+        if kind == "rooms":
+            found, truth = found_rooms(arrays, classes, settings), scene.ground_truth.rooms
+        else:
+            found, truth = found_walls(arrays, classes), scene.ground_truth.walls
+        entity_metrics([f[0] for f in found], [t.planes for t in truth], counts)
+    return counts.total.iou
 
 
 def _tied_best(rows: list[dict], tie: float, key) -> dict:
@@ -67,11 +90,12 @@ def _tied_best(rows: list[dict], tie: float, key) -> dict:
 
 
 def plot_detection_grid(result: dict, path) -> None:
-    """Validation room IoU against the room knob, one line per graph order k (each point at its best
-    ``tau_e``), the chosen setting ringed: how much each k buys and how flat the choice is."""
+    """Validation room IoU against the first room knob, one line per graph order k (each point at its best
+    ``tau_e`` and other knobs), the chosen setting ringed: how much each k buys and how flat the choice is."""
     from matplotlib.figure import Figure
 
-    knob, best = result["knob"], result["best"]
+    knobs, best = result["knobs"], result["best"]
+    knob = knobs[0]
     fig = Figure(figsize=(7, 4.5))
     ax = fig.subplots()
     for k in sorted({r["k"] for r in result["grid"]}):
@@ -79,7 +103,7 @@ def plot_detection_grid(result: dict, path) -> None:
         rooms = [max(r["rooms_iou"] for r in result["grid"] if r["k"] == k and r[knob] == v) for v in values]
         ax.plot(values, rooms, marker="o", label=f"k = {k}")
     ax.plot([best[knob]], [best["rooms_iou"]], marker="o", markersize=14, fillstyle="none", color="black",
-            linestyle="none", label=f"chosen: k = {best['k']}, {knob} {best[knob]:g}")
+            linestyle="none", label=f"chosen: k = {best['k']}, " + ", ".join(f"{n} {best[n]:g}" for n in knobs))
     ax.set_xlabel(f"{knob} threshold" if knob == "linkage" else knob)
     ax.set_ylabel("validation room plane-IoU")
     ax.grid(True, alpha=0.3)
