@@ -81,13 +81,13 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     assert json.loads((tmp_path / "fast.json").read_text()) != graph
     metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "fast.json"), "--json").stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
-    # the uncertainty-weighted linkage: also a good graph
-    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "weighted.json"), "--spread-floor", "0.02",
-                     "--linkage", "0.3")
+    # the unweighted linkage (every pair alike): also a good graph
+    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "unweighted.json"), "--spread-floor", "inf",
+                     "--linkage", "0.35")
     assert result.returncode == 0, result.stderr
-    metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "weighted.json"), "--json").stdout)
+    metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "unweighted.json"), "--json").stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
-    # bfloat16 Sem-GAT: the same rooms and walls
+    # bfloat16 Sem-GAT: the same rooms and walls on this plan
     result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "bf16.json"), "--bf16")
     assert result.returncode == 0, result.stderr
     half = json.loads((tmp_path / "bf16.json").read_text())

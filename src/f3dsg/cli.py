@@ -12,7 +12,7 @@ from f3dsg.memory import keep_freed_memory
 
 REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn"}
 QUICK_FOLDER = Path("f3dsg-train-quick")
-BF16_HELP = "run Sem-GAT in bfloat16: faster on CPUs with bfloat16 units (AVX512-BF16, AMX), the same rooms and walls on validation"
+BF16_HELP = "run Sem-GAT in bfloat16: faster on CPUs with bfloat16 units (AVX512-BF16, AMX), nearly the same rooms and walls"
 
 
 def _load_floorplan(path: Path):

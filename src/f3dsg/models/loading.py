@@ -56,7 +56,7 @@ def _built(model_class, checkpoint: dict, path: str | Path):
 
 def load_sem_gat(path: str | Path | None = None, bfloat16: bool = False) -> SemGAT:
     """The shipped Sem-GAT (or the one at ``path``), in eval mode; in bfloat16 if asked, which is faster
-    where the CPU has bfloat16 units (``native_bfloat16``) and finds the same rooms and walls."""
+    where the CPU has bfloat16 units (``native_bfloat16``) and finds nearly the same rooms and walls."""
     path = SEM_GAT_WEIGHTS if path is None else path
     checkpoint = load_checkpoint(path)
     # weights saved before the pooling became a setting were trained with the sum
