@@ -33,8 +33,9 @@ RESOLUTION = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
 LINKAGE = (0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25, 0.275, 0.3, 0.325, 0.35, 0.375, 0.4, 0.425, 0.45, 0.5)
 SPREAD_FLOOR = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, math.inf)
 """ε of the linkage's pair weights; ``math.inf`` weighs every pair alike."""
-ROOM_KNOBS = {"linkage": {"linkage": LINKAGE, "spread_floor": SPREAD_FLOOR}, "modularity": {"resolution": RESOLUTION}}
-"""The settings that shape rooms for each way of finding them, and their grids; the first is the one plotted."""
+ROOM_GRIDS = {"linkage": LINKAGE, "spread_floor": SPREAD_FLOOR, "resolution": RESOLUTION}
+"""The grid of each setting that shapes rooms; a method's knobs are the ones it reads (``ROOM_SETTINGS``)
+besides ``tau_e``, which is gridded for every method, and the first is the one plotted."""
 TIE = 0.002
 """Settings whose score is within this of the best count as tied: for detection the smallest k (the
 fastest) wins, for the tracker the lowest community variance."""
@@ -45,7 +46,7 @@ def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(),
     """Grid over the graph order ``k`` × ``tau_e`` × the room knobs of ``base.rooms`` (the linkage threshold
     and ε, or the modularity resolution); returns every setting's room / wall IoU and the best one: the
     smallest ``k`` among the settings within ``tie`` of the best score, then its best score."""
-    knobs = ROOM_KNOBS[base.rooms]
+    knobs = {name: ROOM_GRIDS[name] for name in ROOM_SETTINGS[base.rooms] if name != "tau_e"}
     rows = []
     for k in ks:
         cached = []
