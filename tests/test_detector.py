@@ -76,14 +76,15 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     assert "by_planes" in metrics["rooms"]
     # the fast setting: a smaller graph gives a different graph, still a good one
-    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "fast.json"), "--k", "15", "--linkage", "0.325")
+    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "fast.json"), "--k", "15", "--linkage", "0.35",
+                     "--spread-floor", "0.02")
     assert result.returncode == 0, result.stderr
     assert json.loads((tmp_path / "fast.json").read_text()) != graph
     metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "fast.json"), "--json").stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     # the unweighted linkage (every pair alike): also a good graph
     result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "unweighted.json"), "--spread-floor", "inf",
-                     "--linkage", "0.35")
+                     "--linkage", "0.4")
     assert result.returncode == 0, result.stderr
     metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "unweighted.json"), "--json").stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0

@@ -25,10 +25,10 @@ from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 3
 """Fewer planes than this give an empty graph (DESIGN.md §3: 0, 1 and 2 planes are valid, and empty)."""
-DETECTION_K = 25
+DETECTION_K = 20
 """Neighbours per plane of the detection graph, more than the training graph's ``DEFAULT_K`` (15): the
-extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.918 at
-k = 15, 0.924 at 20, 0.928 at 25, 0.930 at 30; ``f3dsg tune``: the smallest k within 0.002 of the best score)."""
+extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.930 at
+k = 15, 0.935 at 20, 0.937 at 25, 0.936 at 30; ``f3dsg tune``: the smallest k within 0.002 of the best score)."""
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,7 @@ class DetectionSettings:
     k: int = DETECTION_K
     passes: int = 10
     """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each)."""
-    tau_e: float = 0.5
+    tau_e: float = 0.55
     """Least edge confidence for a same-room or same-wall pair to count."""
     resolution: float = 2.5
     """Resolution of greedy modularity (above 1: smaller rooms); only for ``rooms="modularity"``."""
@@ -50,8 +50,7 @@ class DetectionSettings:
     """Least weighted mean P(same-room) between two clusters for them to merge (``rooms="linkage"``)."""
     spread_floor: float = SPREAD_FLOOR
     """ε of the linkage's pair weights ``1 / (1 + σ/ε)``, σ the spread of the pair's P(same-room) over the
-    MC passes (``concepts.rooms.linkage_weights``); ``math.inf`` weighs every pair alike (best at
-    ``linkage=0.35``: validation room IoU 0.919 against 0.928 weighted)."""
+    MC passes (``concepts.rooms.linkage_weights``); ``math.inf`` weighs every pair alike."""
     seed: int = 0
 
     def __post_init__(self) -> None:

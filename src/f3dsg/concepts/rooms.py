@@ -31,11 +31,12 @@ give 0.893 / 0.902 / 0.901 / 0.900 / 0.886, so 0.4. The shipped Sem-GAT, which m
 over the neighbours, was best unweighted at k = 20 with 0.375 (0.904; k = 25 at 0.35–0.375: 0.906, within the tie).
 
 Each pair's weight in the means falls with how much the MC passes disagree on it (``linkage_weights``),
-chosen on 24 validation plans per environment + 112 R2V plans (``f3dsg tune``): at k = 25 the
-weighted linkage at ε = 0.002 and a threshold of 0.2 scores 0.928 room IoU against 0.919 for the
-best unweighted one (0.35); ε from 0.001 to 0.01 and thresholds 0.175–0.225 lie within 0.005 of it.
-A disputed pair counts so little that the mean across two clusters is set by the pairs the passes
-agree on, most of them near 0 or 1, which is why the best threshold falls from 0.35 to 0.2.
+chosen on 24 validation plans per environment + 112 R2V plans (``f3dsg tune``). With the former
+32 / 48-wide Sem-GAT, at k = 25, ε = 0.002 and a threshold of 0.2 scored 0.928 room IoU against 0.919
+for the best unweighted linkage (0.35): a disputed pair counts so little that the mean across two
+clusters is set by the pairs the passes agree on, most of them near 0 or 1, so the best threshold fell.
+The shipped 64 / 96 Sem-GAT disputes fewer pairs and wants a softer weighting: at k = 20, ε = 0.05 and
+0.275 (0.935); at k = 15, ε = 0.02 and 0.35 (0.931) against 0.926 unweighted (0.4).
 """
 
 from __future__ import annotations
@@ -49,10 +50,10 @@ from scipy.sparse.csgraph import connected_components
 
 from f3dsg.errors import InvalidInputError
 
-LINKAGE_THRESHOLD = 0.2
+LINKAGE_THRESHOLD = 0.275
 """Least weighted mean P(same-room) over the proximity-graph pairs between two clusters for them to
 merge, with the pairs weighted at ``SPREAD_FLOOR`` (chosen on validation, see above)."""
-SPREAD_FLOOR = 0.002
+SPREAD_FLOOR = 0.05
 """ε of ``linkage_weights``, chosen with ``LINKAGE_THRESHOLD`` on validation."""
 
 

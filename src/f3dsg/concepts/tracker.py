@@ -20,17 +20,17 @@ class TrackerSettings:
     """The defaults were chosen by ``f3dsg tune --what tracker --per-environment 3 --r2v 20`` on validation replays
     (``evaluate.tuning.tune_tracker``): best room + wall plane-IoU over the replay steps, ties to the least community variance."""
 
-    tau_j: float = 0.4
+    tau_j: float = 0.2
     """Least IoU between a community and a track to match."""
     confirm_hits: int = 2
     """Hits before a tentative track can become a node (from 2 on, a community seen once never does)."""
     max_misses: int = 3
     """Misses in a row that a track survives; one more retires it (0: retired at its first miss)."""
-    beta: float = 0.75
+    beta: float = 0.5
     """Weight of the past in the confidence EMA."""
-    tau_sn: float = 0.5
+    tau_sn: float = 0.1
     """Least EMA confidence for a confirmed track to be a node (on validation replays no gate raises the IoU;
-    0.5 ties with none there and hides a track sooner while it is being missed, lowering the variance)."""
+    0.1 ties with none there and hides a track sooner while it is being missed, lowering the variance)."""
 
 
 @dataclass

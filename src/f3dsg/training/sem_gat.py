@@ -33,7 +33,7 @@ class SemGATTraining:
     """R2V training plans to use (None: the whole training split)."""
     r2v_val: int | None = None
     k: int = DEFAULT_K
-    epochs: int = 40
+    epochs: int = 36
     """Length of the cosine schedule: 40 epochs reached a validation F1 of 0.958 (best epoch 35), 30 epochs
     0.952–0.954 (best epoch 28 of 30, still rising)."""
     patience: int = 40
@@ -48,7 +48,7 @@ class SemGATTraining:
     built from it: validation room IoU 0.875 at its best linkage threshold (0.3) against 0.885; 0.75
     lowers both (validation F1 0.948, room IoU 0.878 at its best thresholds). All three on the 30-epoch
     schedule."""
-    batch_size: int = 1
+    batch_size: int = 2
     learning_rate: float = 3e-3
     weight_decay: float = 1e-5
     threads: int = 2
