@@ -34,10 +34,11 @@ class SemGATTraining:
     r2v_val: int | None = None
     k: int = DEFAULT_K
     epochs: int = 36
-    """Length of the cosine schedule: 40 epochs reached a validation F1 of 0.958 (best epoch 35), 30 epochs
-    0.952–0.954 (best epoch 28 of 30, still rising)."""
+    """Length of the cosine schedule, the most that fits the 64 / 96-wide model in 60 minutes on 2 cores
+    (49.5 min, validation F1 0.966 at epoch 35). The former 32 / 48 model reached 0.956 in 40 epochs and
+    0.952–0.954 in 30 (best epoch 28 of 30, still rising)."""
     patience: int = 40
-    """Epochs without a better validation score before stopping. As long as the schedule: the validation
+    """Epochs without a better validation score before stopping. At least the schedule: the validation
     score is noisy and the gains come late, as the cosine learning rate falls (a patience of 6 stopped the
     8 × 4-head model at epoch 11 with 0.939)."""
     class_weight_power: float = 0.5
@@ -49,6 +50,7 @@ class SemGATTraining:
     lowers both (validation F1 0.948, room IoU 0.878 at its best thresholds). All three on the 30-epoch
     schedule."""
     batch_size: int = 2
+    """Graphs per step: two take 1.3× less time per graph than one on 2 cores, which pays for the width."""
     learning_rate: float = 3e-3
     weight_decay: float = 1e-5
     threads: int = 2
