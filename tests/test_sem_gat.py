@@ -80,6 +80,28 @@ def test_mc_linear_masks_weight_columns_exactly_like_inputs():
     assert torch.equal(layer.eval()(x), torch.nn.functional.linear(x, layer.weight, layer.bias))  # off outside MC
 
 
+def test_gathered_edge_layer_equals_the_layer_on_the_built_edge_input():
+    # each pass multiplies node states once per node and gathers the products: the same as building [v_src, e, v_dst]
+    torch.manual_seed(0)
+    monte_carlo = MonteCarlo()
+    layer = MCLinear(2 * 3 + 4, 5, 0.5, monte_carlo)
+    copies, n, e = 3, 6, 8
+    nodes, edges = torch.randn(copies * n, 3), torch.randn(copies * e, 4)
+    offsets = (torch.arange(copies) * n).repeat_interleave(e)  # every edge reads nodes of its own copy
+    src, dst = torch.randint(0, n, (copies * e,)) + offsets, torch.randint(0, n, (copies * e,)) + offsets
+    built = torch.cat([nodes[src], edges, nodes[dst]], dim=1)
+    for dtype, atol in ((torch.float32, 1e-5), (torch.bfloat16, 0.0)):
+        layer.to(dtype)
+        monte_carlo.start(copies, seed=5)
+        expected = layer(built.to(dtype))
+        monte_carlo.start(copies, seed=5)
+        out = layer.gathered(nodes.to(dtype), edges.to(dtype), src, dst)
+        monte_carlo.stop()
+        assert out.shape == (copies * e, 5) and torch.allclose(out.float(), expected.float(), atol=atol)
+    layer.float().eval()
+    assert torch.equal(layer.gathered(nodes, edges, src, dst), layer(built))  # outside MC: the built input
+
+
 def test_bfloat16_drops_the_same_units_and_agrees_with_float32():
     monte_carlo = MonteCarlo()
     monte_carlo.start(4, seed=3)

@@ -70,3 +70,23 @@ class MCLinear(nn.Linear):
         masks = self.monte_carlo.scaled_masks(self.in_features, self.p, x.dtype)
         weights = self.weight.t().unsqueeze(0) * masks.unsqueeze(2)
         return torch.baddbmm(self.bias, x.view(len(masks), -1, self.in_features), weights).view(-1, self.out_features)
+
+    def gathered(self, nodes: torch.Tensor, edges: torch.Tensor, src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
+        """The layer on each edge's ``[nodes[src], edges, nodes[dst]]``, ``(E, out)``, from nodes ``(N, hv)`` and
+        edges ``(E, he)``. Under Monte Carlo a pass's mask is the same for every row, so the node columns
+        are multiplied once per node and the products gathered, which is exact and never builds the
+        ``(E, 2·hv + he)`` input: Sem-GAT's MC forward on 100 planes 1.2× faster in float32, 1,000 planes
+        1.07×. In training, dropout is per element, so the input is built; in bfloat16 too, where the two
+        extra element-wise adds cost more than the smaller product saves (5–10 % slower)."""
+        if self.monte_carlo.generators is None or edges.dtype == torch.bfloat16:
+            return self(torch.cat([nodes.index_select(0, src), edges, nodes.index_select(0, dst)], dim=1))
+        copies, width = len(self.monte_carlo.generators), nodes.shape[1]
+        masks = self.monte_carlo.scaled_masks(self.in_features, self.p, edges.dtype)
+        w_src, w_edge, w_dst = (self.weight.t().unsqueeze(0) * masks.unsqueeze(2)).split(
+            [width, self.in_features - 2 * width, width], dim=1)
+
+        def per_node(w: torch.Tensor) -> torch.Tensor:
+            return torch.bmm(nodes.view(copies, -1, width), w).view(-1, self.out_features)
+
+        out = torch.baddbmm(self.bias, edges.view(copies, -1, edges.shape[1]), w_edge).view(-1, self.out_features)
+        return out.add_(per_node(w_src).index_select(0, src)).add_(per_node(w_dst).index_select(0, dst))

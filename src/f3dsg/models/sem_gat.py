@@ -48,7 +48,7 @@ class Hop(nn.Module):
         messages = self.attention(self.drop_nodes(v), edge_index, self.drop_edges(e))
         src, dst = edge_index
         new_v = self.g_v(torch.cat([v, messages], dim=1))
-        new_e = self.g_e(torch.cat([v.index_select(0, src), e, v.index_select(0, dst)], dim=1))
+        new_e = self.g_e[1:](self.g_e[0].gathered(v, e, src, dst))
         return new_v, new_e
 
 
