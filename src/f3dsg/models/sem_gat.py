@@ -58,7 +58,7 @@ class SemGAT(nn.Module):
     Input: ``x (N, node_in)``, ``edge_attr (E, edge_in)``, ``edge_index (2, E)`` and ``pair_edges (2, P)``,
     the forward and backward edge of each unordered pair. Output: logits ``(P, 3)``. Node and edge states
     are 64 and 96 wide: at 32 / 48 the model underfit (validation F1 0.956 against 0.966, test same-room
-    F1 on large-nonrect 0.906 against 0.928), for 1.4–1.85× the time of a Monte-Carlo forward.
+    F1 on large-nonrect 0.906 against 0.928), for about 1.75× the time of a Monte-Carlo forward.
     """
 
     def __init__(
