@@ -76,8 +76,9 @@ class MCLinear(nn.Linear):
         edges ``(E, he)``. Under Monte Carlo a pass's mask is the same for every row, so the node columns
         are multiplied once per node and the products gathered, which is exact and never builds the
         ``(E, 2·hv + he)`` input: Sem-GAT's MC forward in float32 is 1.2–1.3× faster on 100 planes and
-        1.07–1.2× on 1,000. In training, dropout is per element, so the input is built; in bfloat16 too, where the two
-        extra element-wise adds cost more than the smaller product saves (5–10 % slower)."""
+        1.07–1.2× on 1,000. In training, dropout is per element, so the input is built; in bfloat16
+        too, where the two extra element-wise adds cost more than the smaller product saves (5–10 %
+        slower)."""
         if self.monte_carlo.generators is None or edges.dtype == torch.bfloat16:
             return self(torch.cat([nodes.index_select(0, src), edges, nodes.index_select(0, dst)], dim=1))
         copies, width = len(self.monte_carlo.generators), nodes.shape[1]
