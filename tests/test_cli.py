@@ -176,6 +176,12 @@ def test_quick_training_runs_and_leaves_the_shipped_weights_alone(tmp_path):
     report = (tmp_path / "f3dsg-train-quick" / "REPORT.md").read_text()
     assert "| rect |" in report and "Reproduce: `f3dsg train sem-gat --quick`" in report
     assert SEM_GAT_WEIGHTS.read_bytes() == before
+    # the benchmark times any weights file, e.g. this one against the shipped model
+    bench = run_cli("benchmark", "sem-gat", "--weights", "f3dsg-train-quick/sem_gat.pt", "--repeat", "1", "--json", cwd=tmp_path)
+    assert bench.returncode == 0, bench.stderr
+    assert [row["batched_ms"] > 0 for row in json.loads(bench.stdout)["rows"]] == [True, True]
+    missing = run_cli("benchmark", "sem-gat", "--weights", "nowhere.pt", cwd=tmp_path)
+    assert missing.returncode == 2 and "nowhere.pt" in missing.stderr and "Traceback" not in missing.stderr
 
 
 def test_rejected_r2v_plan_exits_2_with_its_reason(tmp_path):

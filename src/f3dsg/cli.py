@@ -404,6 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", default=None, type=_image_path, help="detect: also plot the time per stage against graph order here")
     p.add_argument("--rooms", type=_positive_int, default=200, help="floorplan: rooms in the plan (default: 200)")
     p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5; factor: 200× that)")
+    p.add_argument("--weights", default=None, help="sem-gat, detect: Sem-GAT weights to time (default: the shipped ones)")
     p.add_argument("--bf16", action="store_true", help="sem-gat, detect: " + BF16_HELP)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(run=cmd_benchmark)
