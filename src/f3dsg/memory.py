@@ -2,7 +2,7 @@
 
 glibc serves large allocations (above a threshold that starts at 128 kB and can rise to no more than
 32 MB) by a fresh ``mmap`` and unmaps them when freed, so each batched MC forward (M copies of every
-edge: temporaries of several MB, 40–130 MB on 1,000 planes at the detection graph's k = 25)
+edge: temporaries of several MB, 40–130 MB on 1,000 planes at k = 25 with the former 32 / 48 Sem-GAT)
 page-faults all of them back in; at 1,000 planes that costs a third of the forward. With mmap off
 (``M_MMAP_MAX`` 0) and high trim thresholds, freed blocks stay in the heap for the next forward, as
 PyTorch's CPU tuning guide gets by preloading jemalloc or tcmalloc: at k = 25, a 1,000-plane forward
