@@ -120,13 +120,31 @@ def test_bfloat16_drops_the_same_units_and_agrees_with_float32():
     assert timed["dtype"] == "bfloat16" and "Sem-GAT (bfloat16)" in timed["text"] and timed["rows"][0]["batched_ms"] > 0
 
 
-def test_weights_from_before_the_pooling_setting_load_as_summed(tmp_path):
+def test_weights_from_before_the_pooling_and_input_dropout_settings_load_as_trained(tmp_path):
     torch.manual_seed(0)
-    model = SemGAT(aggregation="add")
-    config = {k: v for k, v in model.config.items() if k != "aggregation"}
+    model = SemGAT(aggregation="add", input_dropout=0.2, dropout=0.2)
+    config = {k: v for k, v in model.config.items() if k not in ("aggregation", "input_dropout")}
     torch.save({"config": config, "state_dict": model.state_dict()}, tmp_path / "old.pt")
-    assert load_sem_gat(tmp_path / "old.pt").hops[0].attention.aggr == "add"
-    assert load_sem_gat().config["aggregation"] == "max"  # the shipped weights say so themselves
+    old = load_sem_gat(tmp_path / "old.pt")
+    assert old.hops[0].attention.aggr == "add"
+    assert old.encode_edges[0].p == old.encode_nodes[0].p == 0.2  # they dropped inputs at the hidden rate
+    shipped = load_sem_gat()
+    assert shipped.config["aggregation"] == "max" and shipped.config["input_dropout"] == 0.0  # said by the file itself
+
+
+def test_monte_carlo_keeps_the_raw_features_whole_and_samples_every_later_layer():
+    torch.manual_seed(0)
+    model = SemGAT()
+    g = build_proximity_graph(_toy_scene())
+    outputs = {}
+    for name in ("encode_edges", "encode_nodes", "decode"):
+        getattr(model, name).register_forward_hook(lambda module, args, out, name=name: outputs.__setitem__(name, out))
+    model.monte_carlo_probabilities(g, passes=3, seed=2)
+    for name, rows in (("encode_edges", g.num_edges), ("encode_nodes", g.num_nodes)):
+        copies = outputs[name].view(3, rows, -1)
+        assert torch.equal(copies[0], copies[1]) and torch.equal(copies[0], copies[2]), name
+    logits = outputs["decode"].view(3, g.pair_edges.shape[1], 3)
+    assert not torch.allclose(logits[0], logits[1])
 
 
 def test_tiny_model_learns_a_toy_plan():

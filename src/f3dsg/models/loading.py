@@ -59,8 +59,9 @@ def load_sem_gat(path: str | Path | None = None, bfloat16: bool = False) -> SemG
     where the CPU has bfloat16 units (``native_bfloat16``) and finds nearly the same rooms and walls."""
     path = SEM_GAT_WEIGHTS if path is None else path
     checkpoint = load_checkpoint(path)
-    # weights saved before the pooling became a setting were trained with the sum
-    checkpoint["config"] = {"aggregation": "add", **checkpoint["config"]}
+    # weights saved before the pooling and the input dropout became settings: the sum, inputs dropped
+    config = checkpoint["config"]
+    checkpoint["config"] = {"aggregation": "add", "input_dropout": config.get("dropout", 0.1), **config}
     model = _built(SemGAT, checkpoint, path)
     return model.bfloat16() if bfloat16 else model
 

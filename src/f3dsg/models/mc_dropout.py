@@ -65,7 +65,7 @@ class MCLinear(nn.Linear):
         self.monte_carlo = monte_carlo
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.monte_carlo.generators is None:
+        if self.monte_carlo.generators is None or self.p == 0.0:
             return super().forward(nn.functional.dropout(x, self.p, training=self.training))
         masks = self.monte_carlo.scaled_masks(self.in_features, self.p, x.dtype)
         weights = self.weight.t().unsqueeze(0) * masks.unsqueeze(2)

@@ -6,8 +6,13 @@ max-pooled over the neighbours (as in the paper) and whose heads are concatenate
 attention is narrow (8 heads of 4 channels): it runs on every directed edge of M stacked copies, so
 its width sets most of the Monte-Carlo forward's cost. The decoder reads a pair through symmetric
 functions of its two ends and two directions, ``g_d([v_i + v_j, v_i ⊙ v_j, e_ij + e_ji, e_ij ⊙ e_ji])``,
-so renumbering the planes cannot change a prediction. Every linear layer has dropout on its input
-(``MCLinear``; ``MCDropout`` in front of the attention), which stays on for Monte-Carlo passes.
+so renumbering the planes cannot change a prediction. Every linear layer after the encoders has dropout
+on its input (``MCLinear``; ``MCDropout`` in front of the attention), which stays on for Monte-Carlo
+passes; the encoders' weights are sampled through the masks on their outputs, which the first hop
+applies. Their inputs, the raw features, are kept whole (``input_dropout`` 0): a dropped
+``clearest_sight`` reads as two planes that see each other. Taking the input masks off the shipped
+model trained with them already raised validation same-room F1 (large-nonrect 0.931 → 0.933, mixed
+0.927 → 0.932) and cut its ECE from 0.037 to 0.014.
 """
 
 from __future__ import annotations
@@ -58,7 +63,8 @@ class SemGAT(nn.Module):
     Input: ``x (N, node_in)``, ``edge_attr (E, edge_in)``, ``edge_index (2, E)`` and ``pair_edges (2, P)``,
     the forward and backward edge of each unordered pair. Output: logits ``(P, 3)``. Node and edge states
     are 64 and 96 wide: at 32 / 48 the model underfit (validation F1 0.956 against 0.966, test same-room
-    F1 on large-nonrect 0.906 against 0.928), for about 1.75× the time of a Monte-Carlo forward.
+    F1 on large-nonrect 0.906 against 0.928, both with input dropout), for about 1.75× the time of a
+    Monte-Carlo forward. Without input dropout the 64 / 96 model scores 0.979 and 0.974.
     """
 
     def __init__(
@@ -73,16 +79,17 @@ class SemGAT(nn.Module):
         decoder: tuple[int, ...] = (64, 64),
         dropout: float = 0.1,
         aggregation: str = "max",
+        input_dropout: float = 0.0,
     ) -> None:
         super().__init__()
         self.config = dict(
             node_in=node_in, edge_in=edge_in, hidden_nodes=hidden_nodes, hidden_edges=hidden_edges,
             heads=heads, head_channels=head_channels, hops=hops, decoder=tuple(decoder), dropout=dropout,
-            aggregation=aggregation,
+            aggregation=aggregation, input_dropout=input_dropout,
         )
         self.monte_carlo = MonteCarlo()
-        self.encode_nodes = _mlp([node_in, hidden_nodes], dropout, self.monte_carlo)
-        self.encode_edges = _mlp([edge_in, hidden_edges], dropout, self.monte_carlo)
+        self.encode_nodes = _mlp([node_in, hidden_nodes], input_dropout, self.monte_carlo)
+        self.encode_edges = _mlp([edge_in, hidden_edges], input_dropout, self.monte_carlo)
         self.hops = nn.ModuleList(Hop(hidden_nodes, hidden_edges, heads, head_channels, dropout, self.monte_carlo, aggregation)
                                   for _ in range(hops))
         sizes = [2 * hidden_nodes + 2 * hidden_edges, *decoder, 3]

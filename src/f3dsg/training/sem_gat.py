@@ -34,9 +34,9 @@ class SemGATTraining:
     r2v_val: int | None = None
     k: int = DEFAULT_K
     epochs: int = 36
-    """Length of the cosine schedule, the most that fits the 64 / 96-wide model in 60 minutes on 2 cores
-    (49.5 min, validation F1 0.966 at epoch 35). The former 32 / 48 model reached 0.956 in 40 epochs and
-    0.952–0.954 in 30 (best epoch 28 of 30, still rising)."""
+    """Length of the cosine schedule, what fits the 64 / 96-wide model in 60 minutes on 2 cores (49.5 min
+    when the encoders still dropped inputs, 43.8 min now; validation F1 0.979 at epoch 32). The former
+    32 / 48 model reached 0.956 in 40 epochs and 0.952–0.954 in 30 (best epoch 28 of 30, still rising)."""
     patience: int = 40
     """Epochs without a better validation score before stopping. At least the schedule: the validation
     score is noisy and the gains come late, as the cosine learning rate falls (a patience of 6 stopped the
