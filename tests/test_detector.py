@@ -76,8 +76,7 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     assert "by_planes" in metrics["rooms"]
     # the fast setting: a smaller graph gives a different graph, still a good one
-    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "fast.json"), "--k", "15", "--linkage", "0.35",
-                     "--spread-floor", "0.02")
+    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "fast.json"), "--k", "15", "--linkage", "0.45")
     assert result.returncode == 0, result.stderr
     assert json.loads((tmp_path / "fast.json").read_text()) != graph
     metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "fast.json"), "--json").stdout)

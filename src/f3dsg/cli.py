@@ -357,12 +357,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", default=None, help="Sem-GAT weights (default: the shipped ones)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte-Carlo dropout passes")
     p.add_argument("--k", type=_positive_int, default=None,
-                   help="neighbours per plane of the proximity graph (default: 20; 15 is faster, with fewer rooms right)")
+                   help="neighbours per plane of the proximity graph (default: 25; 15 is faster, with fewer rooms right)")
     p.add_argument("--linkage", type=float, default=None,
-                   help="least weighted mean P(same-room) for two clusters to merge (default: 0.275; 0.35 suits k = 15)")
+                   help="least weighted mean P(same-room) for two clusters to merge (default: 0.4; 0.45 suits k = 15)")
     p.add_argument("--spread-floor", type=float, default=None,
                    help="weigh each pair in the linkage by 1 / (1 + s / this), s the spread of its P(same-room) over the "
-                        "MC passes (default: 0.05; 0.02 suits k = 15; inf weighs all alike)")
+                        "MC passes (default: 0.05; inf weighs all alike)")
     p.add_argument("--bf16", action="store_true", help=BF16_HELP)
     p.set_defaults(run=cmd_detect)
 

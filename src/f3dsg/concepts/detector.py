@@ -25,10 +25,10 @@ from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 3
 """Fewer planes than this give an empty graph (DESIGN.md §3: 0, 1 and 2 planes are valid, and empty)."""
-DETECTION_K = 20
+DETECTION_K = 25
 """Neighbours per plane of the detection graph, more than the training graph's ``DEFAULT_K`` (15): the
-extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.930 at
-k = 15, 0.935 at 20, 0.937 at 25, 0.936 at 30; ``f3dsg tune``: the smallest k within 0.002 of the best score)."""
+extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.943 at
+k = 15, 0.947 at 20, 0.950 at 25, 0.952 at 30; ``f3dsg tune``: the smallest k within 0.002 of the best score)."""
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,7 @@ class DetectionSettings:
     k: int = DETECTION_K
     passes: int = 10
     """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each)."""
-    tau_e: float = 0.55
+    tau_e: float = 0.5
     """Least edge confidence for a same-room or same-wall pair to count."""
     resolution: float = 2.5
     """Resolution of greedy modularity (above 1: smaller rooms); only for ``rooms="modularity"``."""

@@ -35,8 +35,11 @@ chosen on 24 validation plans per environment + 112 R2V plans (``f3dsg tune``). 
 32 / 48-wide Sem-GAT, at k = 25, ε = 0.002 and a threshold of 0.2 scored 0.928 room IoU against 0.919
 for the best unweighted linkage (0.35): a disputed pair counts so little that the mean across two
 clusters is set by the pairs the passes agree on, most of them near 0 or 1, so the best threshold fell.
-The shipped 64 / 96 Sem-GAT disputes fewer pairs and wants a softer weighting: at k = 20, ε = 0.05 and
-0.275 (0.935); at k = 15, ε = 0.02 and 0.35 (0.931) against 0.926 unweighted (0.4).
+The 64 / 96 Sem-GAT with input dropout disputed fewer pairs and wanted a softer weighting: at k = 20,
+ε = 0.05 and 0.275 (0.935); at k = 15, ε = 0.02 and 0.35 (0.931) against 0.926 unweighted (0.4). The
+shipped one, whose raw features are no longer dropped, is surer still and prefers a higher threshold
+at the same ε = 0.05: at k = 25, 0.4 (0.950); at k = 15, 0.45 (0.943, unweighted 0.942); at k = 20,
+0.45 (0.947); at k = 30, 0.35 (0.952).
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ from scipy.sparse.csgraph import connected_components
 
 from f3dsg.errors import InvalidInputError
 
-LINKAGE_THRESHOLD = 0.275
+LINKAGE_THRESHOLD = 0.4
 """Least weighted mean P(same-room) over the proximity-graph pairs between two clusters for them to
 merge, with the pairs weighted at ``SPREAD_FLOOR`` (chosen on validation, see above)."""
 SPREAD_FLOOR = 0.05
