@@ -132,7 +132,7 @@ def test_weights_from_before_the_pooling_and_input_dropout_settings_load_as_trai
     assert shipped.config["aggregation"] == "max" and shipped.config["input_dropout"] == 0.0  # said by the file itself
 
 
-def test_monte_carlo_keeps_the_raw_features_whole_and_samples_every_later_layer():
+def test_monte_carlo_keeps_the_raw_features_whole_and_still_varies_the_passes():
     torch.manual_seed(0)
     model = SemGAT()
     g = build_proximity_graph(_toy_scene())

@@ -10,8 +10,8 @@ so renumbering the planes cannot change a prediction. Every linear layer after t
 on its input (``MCLinear``; ``MCDropout`` in front of the attention), which stays on for Monte-Carlo
 passes; the encoders' weights are sampled through the masks on their outputs, which the first hop
 applies. Their inputs, the raw features, are kept whole (``input_dropout`` 0): a dropped
-``clearest_sight`` reads as two planes that see each other. Taking the input masks off the shipped
-model trained with them already raised validation same-room F1 (large-nonrect 0.931 → 0.933, mixed
+``clearest_sight`` reads as two planes that see each other. Taking the input masks off the former
+model, trained with them, already raised validation same-room F1 (large-nonrect 0.931 → 0.933, mixed
 0.927 → 0.932) and cut its ECE from 0.037 to 0.014.
 """
 
