@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
 
 import pytest
@@ -14,7 +15,8 @@ from f3dsg.concepts.pairs import confident_classes
 from f3dsg.datasets import synthetic_scenes
 from f3dsg.evaluate.detection import EntityMetrics
 from f3dsg.evaluate.replay import UNSTABILIZED, replay
-from f3dsg.evaluate.tuning import K, LINKAGE, RESOLUTION, SPREAD_FLOOR, TAU_E, TIE, replay_observations, track_replay, tune_detection, tune_tracker
+from f3dsg.evaluate.tuning import (BETA, CONFIRM_HITS, K, LINKAGE, MAX_MISSES, RESOLUTION, SPREAD_FLOOR, TAU_E, TAU_J, TAU_SN, TIE,
+                                   replay_observations, track_replay, tune_detection, tune_tracker)
 from f3dsg.graph import build_proximity_graph
 
 
@@ -107,17 +109,26 @@ def test_tracker_grid_best_is_the_least_variance_among_the_top_admissible(model)
     assert best["variance"] == min(r["variance"] for r in admissible if r["score"] >= top - 0.002)
 
 
-def test_detection_tune_command_plots_the_grid(tmp_path):
-    png = tmp_path / "grid.png"
-    result = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "rect", "--png", str(png))
+def test_detection_tune_command_plots_and_writes_the_grid(tmp_path):
+    png, grid = tmp_path / "grid.png", tmp_path / "grid.json"
+    result = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "rect", "--png", str(png), "--grid", str(grid))
     assert result.returncode == 0, result.stderr
     assert "best: {'k'" in result.stdout and f"wrote {png}" in result.stdout
     assert png.stat().st_size > 20_000
+    rows = json.loads(grid.read_text())  # strict JSON: the unweighted linkage's floor is the string "inf"
+    assert {r["k"] for r in rows} == set(K) and "inf" in {r["spread_floor"] for r in rows}
+    for k in K:  # the best setting of each k is printed, and it is the grid's
+        top = max(r["score"] for r in rows if r["k"] == k)
+        line = next(line for line in result.stdout.splitlines() if line.startswith(f"best at k {k} "))
+        assert any(r["k"] == k and r["score"] == top and f"rooms IoU {r['rooms_iou']:.3f}" in line for r in rows)
 
 
-def test_tune_command_on_a_tiny_validation_set():
-    result = run_cli("tune", "--what", "tracker", "--per-environment", "1", "--r2v", "0", "--sets", "rect")
+def test_tune_command_on_a_tiny_validation_set(tmp_path):
+    result = run_cli("tune", "--what", "tracker", "--per-environment", "1", "--r2v", "0", "--sets", "rect",
+                     "--grid", str(tmp_path / "tracker.json"))
     assert result.returncode == 0, result.stderr
     assert "1 replays" in result.stdout and "best: {'tau_j'" in result.stdout
+    rows = json.loads((tmp_path / "tracker.json").read_text())
+    assert len(rows) == len(TAU_J) * len(CONFIRM_HITS) * len(MAX_MISSES) * len(BETA) * len(TAU_SN) and {"tau_j", "variance", "admissible"} <= set(rows[0])
     bad = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "atlantis")
     assert bad.returncode == 2 and "unknown validation set(s) atlantis" in bad.stderr

@@ -173,16 +173,33 @@ def cmd_tune(args: argparse.Namespace) -> int:
             print("  ".join(f"{n} {row[n]}" for n in names) + f"  rooms IoU {row['rooms_iou']:.3f}  walls IoU "
                   f"{row['walls_iou']:.3f}  variance {row['variance']:.2f}" + ("" if row["admissible"] else "  (not admissible)"))
         print(f"best: {result['best']}")
+        _write_grid(result["grid"], args.grid)
         return 0
     result = tune_detection(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
-    for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
+
+    def line(row: dict) -> str:
         knobs = "  ".join(f"{n} {row[n]:.3f}" for n in result["knobs"])
-        print(f"k {row['k']}  tau_e {row['tau_e']:.2f}  {knobs}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
+        return f"k {row['k']}  tau_e {row['tau_e']:.2f}  {knobs}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}"
+
+    for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
+        print(line(row))
+    for k in sorted({row["k"] for row in result["grid"]}):
+        print("best at " + line(max((r for r in result["grid"] if r["k"] == k), key=lambda r: r["score"])))
     print(f"best: {result['best']}")
+    _write_grid(result["grid"], args.grid)
     if args.png:
         plot_detection_grid(result, args.png)
         print(f"wrote {args.png}")
     return 0
+
+
+def _write_grid(rows: list[dict], path: str | None) -> None:
+    """Every setting of a tuning grid with its scores, as JSON (an infinite spread floor as the string "inf")."""
+    if path is None:
+        return
+    finite = [{name: "inf" if value == float("inf") else value for name, value in row.items()} for row in rows]
+    Path(path).write_text(json.dumps(finite, indent=1))
+    print(f"wrote {path}")
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -379,6 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--r2v", type=_count, default=None, help="R2V validation plans (default: all)")
     p.add_argument("--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)")
     p.add_argument("--png", default=None, type=_image_path, help="detection: also plot room IoU against the linkage threshold for each k here")
+    p.add_argument("--grid", default=None, help="also write every setting of the grid with its scores here (.json)")
     p.set_defaults(run=cmd_tune)
 
     p = sub.add_parser("report", help="detection accuracy on the test sets, against the baseline, with the online replay")
