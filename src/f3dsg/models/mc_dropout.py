@@ -27,6 +27,11 @@ class MonteCarlo:
     def stop(self) -> None:
         self.generators = None
 
+    def samples(self, p: float) -> bool:
+        """Whether a layer with dropout ``p`` draws per-pass masks now (outside Monte Carlo, or at p = 0, it
+        is an ordinary layer)."""
+        return self.generators is not None and p > 0.0
+
     def scaled_masks(self, units: int, p: float, dtype: torch.dtype) -> torch.Tensor:
         """One kept-unit mask per copy, ``(M, units)``, scaled by ``1 / (1 − p)``, in ``dtype``. The draws are
         float32 whatever ``dtype``, so a bfloat16 model drops the same units as its float32 original."""
@@ -43,10 +48,8 @@ class MCDropout(nn.Module):
         self.monte_carlo = monte_carlo
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.p == 0.0 or (self.monte_carlo.generators is None and not self.training):
-            return x
-        if self.monte_carlo.generators is None:
-            return nn.functional.dropout(x, self.p, training=True)
+        if not self.monte_carlo.samples(self.p):
+            return nn.functional.dropout(x, self.p, training=self.training)
         masks = self.monte_carlo.scaled_masks(x.shape[1], self.p, x.dtype)
         return (x.view(len(masks), -1, x.shape[1]) * masks.unsqueeze(1)).view_as(x)
 
@@ -65,7 +68,7 @@ class MCLinear(nn.Linear):
         self.monte_carlo = monte_carlo
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.monte_carlo.generators is None or self.p == 0.0:
+        if not self.monte_carlo.samples(self.p):
             return super().forward(nn.functional.dropout(x, self.p, training=self.training))
         masks = self.monte_carlo.scaled_masks(self.in_features, self.p, x.dtype)
         weights = self.weight.t().unsqueeze(0) * masks.unsqueeze(2)
@@ -79,7 +82,7 @@ class MCLinear(nn.Linear):
         1.07–1.2× on 1,000. In training, dropout is per element, so the input is built; in bfloat16
         too, where the two extra element-wise adds cost more than the smaller product saves (5–10 %
         slower)."""
-        if self.monte_carlo.generators is None or edges.dtype == torch.bfloat16:
+        if not self.monte_carlo.samples(self.p) or edges.dtype == torch.bfloat16:
             return self(torch.cat([nodes.index_select(0, src), edges, nodes.index_select(0, dst)], dim=1))
         copies, width = len(self.monte_carlo.generators), nodes.shape[1]
         masks = self.monte_carlo.scaled_masks(self.in_features, self.p, edges.dtype)
