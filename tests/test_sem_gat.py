@@ -80,6 +80,25 @@ def test_mc_linear_masks_weight_columns_exactly_like_inputs():
     assert torch.equal(layer.eval()(x), torch.nn.functional.linear(x, layer.weight, layer.bias))  # off outside MC
 
 
+def test_replacing_a_library_linear_keeps_its_weight_and_the_random_stream():
+    # the attention's edge projection becomes an MCLinear: same parameter, no draw, so seeded training is unchanged
+    monte_carlo = MonteCarlo()
+    projection = SemGAT().hops[0].attention.lin_edge
+    inner = torch.nn.Linear(6, 4, bias=False)
+    state = torch.get_rng_state()
+    layer = MCLinear.replacing(inner, 0.5, monte_carlo)
+    assert torch.equal(torch.get_rng_state(), state)
+    assert isinstance(projection, MCLinear) and projection.bias is None
+    assert layer.weight is inner.weight and layer.bias is None
+    x = torch.randn(3 * 5, 6)
+    monte_carlo.start(3, seed=2)
+    masks = monte_carlo.scaled_masks(6, 0.5, x.dtype)
+    monte_carlo.start(3, seed=2)
+    out = layer(x)
+    monte_carlo.stop()
+    assert torch.allclose(out, (x.view(3, 5, 6) * masks[:, None, :] @ inner.weight.t()).view(15, 4), atol=1e-6)
+
+
 def test_gathered_edge_layer_equals_the_layer_on_the_built_edge_input():
     # each pass multiplies node states once per node and gathers the products: the same as building [v_src, e, v_dst]
     torch.manual_seed(0)

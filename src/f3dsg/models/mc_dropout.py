@@ -11,6 +11,8 @@ forward over M copies gives exactly the results of M separate single-copy forwar
 
 from __future__ import annotations
 
+from functools import partial
+
 import torch
 from torch import nn
 
@@ -62,22 +64,34 @@ class MCLinear(nn.Linear):
     much larger than the weights, are never masked.
     """
 
-    def __init__(self, in_features: int, out_features: int, p: float, monte_carlo: MonteCarlo) -> None:
-        super().__init__(in_features, out_features)
+    def __init__(self, in_features: int, out_features: int, p: float, monte_carlo: MonteCarlo, bias: bool = True,
+                 device: torch.device | str | None = None) -> None:
+        super().__init__(in_features, out_features, bias=bias, device=device)
         self.p = p
         self.monte_carlo = monte_carlo
+
+    @classmethod
+    def replacing(cls, linear: nn.Module, p: float, monte_carlo: MonteCarlo) -> "MCLinear":
+        """An ``MCLinear`` that owns ``linear``'s parameters (a layer inside a module we do not own, such as
+        PyG's), made without drawing random numbers, so seeded training is unchanged by the swap."""
+        layer = nn.utils.skip_init(cls, linear.weight.shape[1], linear.weight.shape[0], p, monte_carlo,
+                                   bias=linear.bias is not None)
+        layer.weight, layer.bias = linear.weight, linear.bias
+        return layer
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.monte_carlo.samples(self.p):
             return super().forward(nn.functional.dropout(x, self.p, training=self.training))
         masks = self.monte_carlo.scaled_masks(self.in_features, self.p, x.dtype)
         weights = self.weight.t().unsqueeze(0) * masks.unsqueeze(2)
-        return torch.baddbmm(self.bias, x.view(len(masks), -1, self.in_features), weights).view(-1, self.out_features)
+        x = x.view(len(masks), -1, self.in_features)
+        out = torch.bmm(x, weights) if self.bias is None else torch.baddbmm(self.bias, x, weights)
+        return out.view(-1, self.out_features)
 
     def gathered(self, nodes: torch.Tensor, edges: torch.Tensor, src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
         """The layer on each edge's ``[nodes[src], edges, nodes[dst]]``, ``(E, out)``, from nodes ``(N, hv)`` and
         edges ``(E, he)``. Under Monte Carlo a pass's mask is the same for every row, so the node columns
-        are multiplied once per node and the products gathered, which is exact and never builds the
+        are multiplied once per node (the bias added there too) and the products gathered, which is exact and never builds the
         ``(E, 2·hv + he)`` input: Sem-GAT's MC forward in float32 is 1.2–1.3× faster on 100 planes and
         1.07–1.2× on 1,000. In training, dropout is per element, so the input is built; in bfloat16
         too, where the two extra element-wise adds cost more than the smaller product saves (5–10 %
@@ -89,8 +103,9 @@ class MCLinear(nn.Linear):
         w_src, w_edge, w_dst = (self.weight.t().unsqueeze(0) * masks.unsqueeze(2)).split(
             [width, self.in_features - 2 * width, width], dim=1)
 
-        def per_node(w: torch.Tensor) -> torch.Tensor:
-            return torch.bmm(nodes.view(copies, -1, width), w).view(-1, self.out_features)
+        def per_node(w: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
+            products = torch.bmm if bias is None else partial(torch.baddbmm, bias)
+            return products(nodes.view(copies, -1, width), w).view(-1, self.out_features)
 
-        out = torch.baddbmm(self.bias, edges.view(copies, -1, edges.shape[1]), w_edge).view(-1, self.out_features)
-        return out.add_(per_node(w_src).index_select(0, src)).add_(per_node(w_dst).index_select(0, dst))
+        out = torch.bmm(edges.view(copies, -1, edges.shape[1]), w_edge).view(-1, self.out_features)
+        return out.add_(per_node(w_src, self.bias).index_select(0, src)).add_(per_node(w_dst).index_select(0, dst))

@@ -7,8 +7,8 @@ attention is narrow (8 heads of 4 channels): it runs on every directed edge of M
 its width sets most of the Monte-Carlo forward's cost. The decoder reads a pair through symmetric
 functions of its two ends and two directions, ``g_d([v_i + v_j, v_i ⊙ v_j, e_ij + e_ji, e_ij ⊙ e_ji])``,
 so renumbering the planes cannot change a prediction. Every linear layer after the encoders has dropout
-on its input (``MCLinear``; ``MCDropout`` in front of the attention), which stays on for Monte-Carlo
-passes; the encoders' weights are sampled through the masks on their outputs, which the first hop
+on its input (``MCLinear``, also as the attention's edge projection; ``MCDropout`` on the attention's
+node input), which stays on for Monte-Carlo passes; the encoders' weights are sampled through the masks on their outputs, which the first hop
 applies. Their inputs, the raw features, are kept whole (``input_dropout`` 0): a dropped
 ``clearest_sight`` reads as two planes that see each other. Taking the input masks off the former
 model, trained with them, already raised validation same-room F1 (large-nonrect 0.931 → 0.933, mixed
@@ -44,13 +44,15 @@ class Hop(nn.Module):
                  aggregation: str) -> None:
         super().__init__()
         self.drop_nodes = MCDropout(dropout, monte_carlo)
-        self.drop_edges = MCDropout(dropout, monte_carlo)
         self.attention = GATv2Conv(hv, head_channels, heads=heads, edge_dim=he, add_self_loops=False, aggr=aggregation)
+        # the edges' dropout goes into the attention's edge projection, their only reader there, so under Monte
+        # Carlo it masks that weight's columns instead of the (M·E, he) edge states
+        self.attention.lin_edge = MCLinear.replacing(self.attention.lin_edge, dropout, monte_carlo)
         self.g_v = _mlp([hv + heads * head_channels, hv, hv], dropout, monte_carlo)
         self.g_e = _mlp([2 * hv + he, he, he], dropout, monte_carlo)
 
     def forward(self, v: torch.Tensor, e: torch.Tensor, edge_index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        messages = self.attention(self.drop_nodes(v), edge_index, self.drop_edges(e))
+        messages = self.attention(self.drop_nodes(v), edge_index, e)
         src, dst = edge_index
         new_v = self.g_v(torch.cat([v, messages], dim=1))
         new_e = self.g_e[1:](self.g_e[0].gathered(v, e, src, dst))
