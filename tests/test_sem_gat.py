@@ -57,8 +57,10 @@ def test_batched_monte_carlo_equals_separate_seeded_passes():
     g = build_proximity_graph(_toy_scene())
     batched = model.monte_carlo_probabilities(g, passes=10, seed=7)
     separate = torch.cat([model.monte_carlo_probabilities(g, passes=1, seed=7 + m) for m in range(10)])
+    in_four_batches = model.monte_carlo_probabilities(g, passes=10, seed=7, batch_rows=3 * g.edge_index.shape[1])
     assert batched.shape == (10, g.pair_edges.shape[1], 3)
     assert torch.allclose(batched, separate, atol=1e-6)
+    assert torch.allclose(in_four_batches, batched, atol=1e-6)  # copies 3 + 3 + 2 + 2, seeded as in one batch
     assert not torch.allclose(batched[0], batched[1])  # dropout really is on
     assert model.training  # the training flag is restored
 

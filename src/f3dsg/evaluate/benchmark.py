@@ -67,6 +67,7 @@ def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30, mod
 
     from f3dsg.graph import build_proximity_graph
     from f3dsg.models.loading import load_sem_gat
+    from f3dsg.models.sem_gat import pass_batches
 
     torch.set_num_threads(1)
     model = load_sem_gat() if model is None else model
@@ -81,9 +82,10 @@ def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30, mod
             looped.append(_timed(lambda: [model.monte_carlo_probabilities(graph, passes=1, seed=r + m) for m in range(passes)])[1])
         b, lo = statistics.median(batched) * 1e3, statistics.median(looped) * 1e3
         rows.append({"planes": len(scene.planes), "pairs": int(graph.pair_edges.shape[1]), "batched_ms": b,
-                     "loop_ms": lo, "speed_up": lo / b})
+                     "forwards": len(pass_batches(passes, graph.edge_index.shape[1])), "loop_ms": lo, "speed_up": lo / b})
     text = "\n".join(
-        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms, "
+        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms "
+        f"({r['forwards']} forward{'s' if r['forwards'] > 1 else ''}), "
         f"loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)" for r in rows
     )
     return {"passes": passes, "dtype": dtype, "rows": rows, "text": text}

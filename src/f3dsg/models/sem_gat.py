@@ -17,6 +17,8 @@ model, trained with them, already raised validation same-room F1 (large-nonrect 
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 from torch_geometric.nn import GATv2Conv
@@ -57,6 +59,20 @@ class Hop(nn.Module):
         new_v = self.g_v(torch.cat([v, messages], dim=1))
         new_e = self.g_e[1:](self.g_e[0].gathered(v, e, src, dst))
         return new_v, new_e
+
+
+MC_BATCH_ROWS = 24_000
+"""Edge rows (copies × directed edges) per batched Monte-Carlo forward. One forward over all M copies is
+fastest while they are few, but on larger graphs its per-edge states outgrow the cache. One thread,
+M = 10, seconds in one batch against batches of at most 24,000 rows: float32 at k = 15, 500 planes
+0.28 → 0.23 and 1,000 planes 0.58 → 0.45; at k = 25, 1,000 planes 0.93 → 0.79 (bfloat16 0.61 → 0.45).
+Up to about 130 planes at k = 15 all ten passes stay one batch (100 planes: 50 ms either way)."""
+
+
+def pass_batches(passes: int, edges: int, batch_rows: int = MC_BATCH_ROWS) -> tuple[torch.Tensor, ...]:
+    """The pass numbers ``0 … passes − 1`` split into as few, as even batches as keep each within ``batch_rows``
+    edge rows (a batch holds at least one pass)."""
+    return torch.arange(passes).tensor_split(math.ceil(passes / max(1, batch_rows // max(1, edges))))
 
 
 class SemGAT(nn.Module):
@@ -112,24 +128,31 @@ class SemGAT(nn.Module):
         """The parameters' dtype, in which the forward runs."""
         return self.decode[0].weight.dtype
 
-    def monte_carlo_probabilities(self, graph, passes: int = 10, seed: int = 0) -> torch.Tensor:
-        """Class probabilities ``(passes, P, 3)``, float32, from ``passes`` dropout samples in one batched
-        forward, computed in the model's dtype (``model.bfloat16()`` is faster on CPUs with bfloat16 units)."""
-        n, e, p = graph.num_nodes, graph.edge_index.shape[1], graph.pair_edges.shape[1]
+    def monte_carlo_probabilities(self, graph, passes: int = 10, seed: int = 0, batch_rows: int = MC_BATCH_ROWS) -> torch.Tensor:
+        """Class probabilities ``(passes, P, 3)``, float32, from ``passes`` dropout samples run as batched
+        forwards of at most ``batch_rows`` edge rows (copies × directed edges; one forward where all passes
+        fit), computed in the model's dtype (``model.bfloat16()`` is faster on CPUs with bfloat16 units)."""
+        e, p = graph.edge_index.shape[1], graph.pair_edges.shape[1]
         if p == 0:
             return torch.zeros((passes, 0, 3))
-        copies = torch.arange(passes)
-        edge_index = (graph.edge_index[:, None, :] + (copies * n)[None, :, None]).reshape(2, -1)
-        pair_edges = (graph.pair_edges[:, None, :] + (copies * e)[None, :, None]).reshape(2, -1)
+        batches = pass_batches(passes, e, batch_rows)
         was_training = self.training
         self.eval()
-        self.monte_carlo.start(passes, seed)
         try:
             with torch.no_grad():
-                logits = self(graph.x.to(self.dtype).repeat(passes, 1), edge_index,
-                              graph.edge_attr.to(self.dtype).repeat(passes, 1), pair_edges).float()
+                logits = torch.cat([self._monte_carlo_logits(graph, len(b), seed + int(b[0])) for b in batches]).float()
         finally:
             self.monte_carlo.stop()
             self.train(was_training)
         # softmax over a trailing axis of 3 is ~10x slower on a CPU than over a long middle one
         return logits.view(passes, p, 3).transpose(1, 2).softmax(dim=1).transpose(1, 2).contiguous()
+
+    def _monte_carlo_logits(self, graph, copies: int, seed: int) -> torch.Tensor:
+        """Logits ``(copies · P, 3)`` of passes ``seed, seed + 1, …`` from one forward over stacked copies of the graph."""
+        n, e = graph.num_nodes, graph.edge_index.shape[1]
+        offsets = torch.arange(copies)
+        edge_index = (graph.edge_index[:, None, :] + (offsets * n)[None, :, None]).reshape(2, -1)
+        pair_edges = (graph.pair_edges[:, None, :] + (offsets * e)[None, :, None]).reshape(2, -1)
+        self.monte_carlo.start(copies, seed)
+        return self(graph.x.to(self.dtype).repeat(copies, 1), edge_index, graph.edge_attr.to(self.dtype).repeat(copies, 1),
+                    pair_edges)
