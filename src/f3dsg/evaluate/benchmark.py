@@ -61,8 +61,9 @@ def scene_with_planes(planes: int, seed: int = 0):
 
 
 def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30, model=None) -> dict[str, Any]:
-    """Median ms of Sem-GAT's batched Monte-Carlo forward on one CPU thread, against a loop of passes
-    (``model``: the shipped one by default; pass a bfloat16 one to time that)."""
+    """Median ms of Sem-GAT's batched Monte-Carlo forward on one CPU thread, as shipped (passes split
+    into batches of at most ``MC_BATCH_ROWS`` edge rows) and as one forward over all passes, against a
+    loop of single passes (``model``: the shipped one by default; pass a bfloat16 one to time that)."""
     import torch
 
     from f3dsg.graph import build_proximity_graph
@@ -76,17 +77,26 @@ def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30, mod
     for size in tqdm(sizes, desc="Sem-GAT", unit="size"):
         scene = scene_with_planes(size)
         graph = build_proximity_graph(scene)
-        batched, looped = [], []
+        edges = graph.edge_index.shape[1]
+        forwards = len(pass_batches(passes, edges))
+        times: dict[str, list[float]] = {"batched": [], "one_forward": [], "loop": []}
         for r in range(repeat):
-            batched.append(_timed(lambda: model.monte_carlo_probabilities(graph, passes=passes, seed=r))[1])
-            looped.append(_timed(lambda: [model.monte_carlo_probabilities(graph, passes=1, seed=r + m) for m in range(passes)])[1])
-        b, lo = statistics.median(batched) * 1e3, statistics.median(looped) * 1e3
-        rows.append({"planes": len(scene.planes), "pairs": int(graph.pair_edges.shape[1]), "batched_ms": b,
-                     "forwards": len(pass_batches(passes, graph.edge_index.shape[1])), "loop_ms": lo, "speed_up": lo / b})
+            times["batched"].append(_timed(lambda: model.monte_carlo_probabilities(graph, passes=passes, seed=r))[1])
+            if forwards > 1:
+                times["one_forward"].append(_timed(lambda: model.monte_carlo_probabilities(
+                    graph, passes=passes, seed=r, batch_rows=passes * edges))[1])
+            times["loop"].append(_timed(lambda: [model.monte_carlo_probabilities(graph, passes=1, seed=r + m)
+                                                 for m in range(passes)])[1])
+        median = {k: statistics.median(v) * 1e3 if v else None for k, v in times.items()}
+        one = median["one_forward"] or median["batched"]
+        rows.append({"planes": len(scene.planes), "pairs": int(graph.pair_edges.shape[1]), "forwards": forwards,
+                     "batched_ms": median["batched"], "one_forward_ms": one, "loop_ms": median["loop"],
+                     "speed_up": median["loop"] / median["batched"], "one_forward_speed_up": median["loop"] / one})
     text = "\n".join(
-        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms "
-        f"({r['forwards']} forward{'s' if r['forwards'] > 1 else ''}), "
-        f"loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)" for r in rows
+        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms"
+        + (f" in {r['forwards']} forwards (one forward of all passes {r['one_forward_ms']:.1f} ms, "
+           f"{r['one_forward_speed_up']:.1f}x the loop)" if r["forwards"] > 1 else " in one forward")
+        + f", loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)" for r in rows
     )
     return {"passes": passes, "dtype": dtype, "rows": rows, "text": text}
 
