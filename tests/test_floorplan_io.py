@@ -52,6 +52,15 @@ def test_nan_and_non_geojson(tmp_path):
         read_floorplan(_write(tmp_path, {"type": "Feature"}))
 
 
+def test_duplicate_keys_and_unreadable_numbers_are_named(tmp_path):
+    """Plans share the scene reader, so a repeated key is an error rather than the last value winning."""
+    feature = '{"type": "Feature", "properties": {"kind": "wall", "thickness": 0.1, "thickness": 9}, "geometry": null}'
+    with pytest.raises(InvalidInputError, match="the key 'thickness' twice"):
+        read_floorplan(_write(tmp_path, '{"type": "FeatureCollection", "features": [' + feature + "]}"))
+    with pytest.raises(InvalidInputError, match="an integer with 5000 digits"):
+        read_floorplan(_write(tmp_path, '{"type": "FeatureCollection", "features": [' + "1" * 5000 + "]}"))
+
+
 def test_polygon_walls_and_rooms_with_labels(tmp_path):
     from f3dsg.floorplan import derive_scene
 

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import run_cli
 from f3dsg.errors import InvalidInputError
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene, read_graph, read_scene, write_graph, write_scene
 
@@ -59,6 +62,11 @@ def test_graph_round_trip(tmp_path):
         ([_plane(id=True)], "plane id must be an integer"),
         ([{"id": 0, "centroid": [0, 0, 0]}], "has no 'normal'"),
         ([_plane(centroid=[0, 0])], "must have 3 values"),
+        ([_plane(centroid="105")], "plane 0 centroid must be a list of 3 numbers, got '105'"),
+        ([_plane(centroid=[True, 0, 0])], "plane 0 centroid must be a list of 3 numbers"),
+        ([_plane(centroid={"x": 0, "y": 0, "z": 0})], "plane 0 centroid must be a list of 3 numbers"),
+        ([_plane(length="3.8")], "plane 0 length must be a number, got '3.8'"),
+        ([_plane(height="2.5")], "plane 0 height must be a number"),
     ],
 )
 def test_bad_planes_are_named(planes, message):
@@ -102,13 +110,56 @@ def test_format_string_is_checked():
 
 @pytest.mark.parametrize(
     "text, message",
-    [("", "file is empty"), ("  \n", "file is empty"), ("{planes: 1", "not valid JSON"), ('{"a": NaN}', "NaN")],
+    [
+        ("", "file is empty"),
+        ("  \n", "file is empty"),
+        ("{planes: 1", "not valid JSON"),
+        ('{"a": NaN}', "NaN"),
+        ('{"a": ' + "7" * 5000 + "}", "an integer with 5000 digits"),
+        ('{"a": -' + "7" * 5000 + "}", "an integer with 5000 digits"),
+        ("[" * 200_000, "nested too deeply"),
+        ('{"format": "f3dsg.scene/1", "planes": [], "planes": []}', "the key 'planes' twice"),
+        ('{"format": "f3dsg.scene/1", "planes": [{"id": 0, "id": 1}]}', "the key 'id' twice"),
+    ],
 )
 def test_bad_files(tmp_path, text, message):
     path = tmp_path / "bad.json"
     path.write_text(text)
-    with pytest.raises(InvalidInputError, match=message):
+    with pytest.raises(InvalidInputError, match=f"^{re.escape(str(tmp_path))}.*{message}"):
         read_scene(path)
+
+
+def test_unreadable_paths_are_named(tmp_path, monkeypatch):
+    with pytest.raises(InvalidInputError, match="cannot read it \\(Is a directory\\)"):
+        read_scene(tmp_path)
+
+    def refuse(self, *args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr(Path, "read_text", refuse)
+    with pytest.raises(InvalidInputError, match="locked.json: cannot read it \\(Permission denied\\)"):
+        read_scene(tmp_path / "locked.json")
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "[" * 200_000,
+        '{"a": ' + "9" * 5000 + "}",
+        '{"format": "f3dsg.scene/1", "planes": [], "planes": []}',
+        json.dumps(_scene([_plane(centroid="105")])),
+        json.dumps(_scene([_plane(length="3.8")])),
+    ],
+    ids=["deep nesting", "big integer", "duplicate key", "string centroid", "string length"],
+)
+def test_junk_files_exit_2_from_the_cli(tmp_path, text):
+    path = tmp_path / "scene.json"
+    path.write_text(text)
+    result = run_cli("detect", str(path), "-o", str(tmp_path / "out.json"))
+    assert result.returncode == 2
+    assert result.stderr.startswith(f"f3dsg: error: {path}: ")
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "out.json").exists()
 
 
 def test_empty_and_tiny_scenes_are_valid():
@@ -139,6 +190,43 @@ def test_junk_never_crashes_the_parser(data):
         ConceptGraph.from_dict(data)
     except InvalidInputError:
         pass
+
+
+def _json_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+almost_numbers = (
+    st.integers(-5, 5) | st.floats(-10, 10) | st.booleans() | st.from_regex(r"[0-9]{1,3}(\.[0-9])?", fullmatch=True)
+)
+"""Values that ``float()`` takes, numbers or not: small enough that three of them make a plausible centroid."""
+centroids = st.one_of(json_values, almost_numbers, st.lists(almost_numbers, min_size=3, max_size=3))
+
+
+@settings(max_examples=300, deadline=None)
+@given(centroids, json_values | almost_numbers)
+def test_only_real_numbers_make_a_centroid_and_a_length(centroid, length):
+    """Strings, booleans and objects convert to floats or iterate, but are never accepted as coordinates."""
+    try:
+        Plane.from_dict(_plane(centroid=centroid, length=length), 0)
+    except InvalidInputError:
+        return
+    assert isinstance(centroid, list) and len(centroid) == 3 and all(_json_number(v) for v in centroid)
+    assert _json_number(length)
+
+
+def test_numpy_arrays_and_scalars_are_numbers():
+    """Library code builds planes from numpy values; numpy booleans and 2-D arrays are still rejected."""
+    centroid, normal = np.array([1.0, 2.0, 0.5], dtype=np.float32), np.array([0.0, 1.0, 0.0])
+    plane = Plane(np.int64(3), centroid, normal, np.float64(2.0), np.float32(2.5))
+    assert plane == Plane(3, (1.0, 2.0, 0.5), (0.0, 1.0, 0.0), 2.0, 2.5)
+    assert all(type(v) is float for v in (*plane.centroid, plane.length, plane.height))
+    with pytest.raises(InvalidInputError, match="plane 0 centroid must be a list of 3 numbers"):
+        Plane(0, np.array([True, False, True]), (0.0, 1.0, 0.0), 2.0)
+    with pytest.raises(InvalidInputError, match="plane 0 centroid must be a list of 3 numbers"):
+        Plane(0, np.zeros((3, 1)), (0.0, 1.0, 0.0), 2.0)
+    with pytest.raises(InvalidInputError, match="plane 0 length must be a number"):
+        Plane(0, (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), np.bool_(True))
 
 
 def test_plane_segment_follows_the_convention():

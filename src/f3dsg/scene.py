@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -34,13 +35,21 @@ def checked_kind(kind: str) -> str:
     return kind
 
 
+def _real(value: Any) -> bool:
+    """Only real numbers: ``float()`` would also take strings and booleans."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 def _vector(value: Any, size: int, what: str) -> tuple[float, ...]:
+    sequence = isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim == 1)
+    if not sequence or not all(_real(v) for v in value):
+        raise InvalidInputError(f"{what} must be a list of {size} numbers, got {value!r}")
+    if len(value) != size:
+        raise InvalidInputError(f"{what} must have {size} values, got {len(value)}")
     try:
         out = tuple(float(v) for v in value)
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidInputError(f"{what} must be a list of {size} numbers, got {value!r}") from None
-    if len(out) != size:
-        raise InvalidInputError(f"{what} must have {size} values, got {len(out)}")
+    except OverflowError:
+        raise InvalidInputError(f"{what} has an absurd value (> {MAX_COORDINATE:g} m)") from None
     if not all(math.isfinite(v) for v in out):
         raise InvalidInputError(f"{what} has a non-finite value: {list(out)}")
     if any(abs(v) > MAX_COORDINATE for v in out):
@@ -49,12 +58,12 @@ def _vector(value: Any, size: int, what: str) -> tuple[float, ...]:
 
 
 def _number(value: Any, what: str, positive: bool = False) -> float:
-    if isinstance(value, bool):
+    if not _real(value):
         raise InvalidInputError(f"{what} must be a number, got {value!r}")
     try:
         out = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidInputError(f"{what} must be a number, got {value!r}") from None
+    except OverflowError:
+        raise InvalidInputError(f"{what} is absurdly large") from None
     if not math.isfinite(out):
         raise InvalidInputError(f"{what} is not finite: {value!r}")
     if positive and out <= 0.0:
@@ -448,26 +457,49 @@ def _check_format(data: Any, expected: str) -> None:
 
 
 def read_json(path: str | Path) -> Any:
-    """Parse a JSON file; an empty or malformed file raises ``InvalidInputError`` naming the file."""
+    """Parse a JSON file; an unreadable, empty or malformed file raises ``InvalidInputError`` naming the file."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InvalidInputError(f"{path}: no such file") from None
+    except OSError as err:
+        raise InvalidInputError(f"{path}: cannot read it ({err.strerror or err})") from None
     except UnicodeDecodeError:
         raise InvalidInputError(f"{path}: not a UTF-8 text file") from None
     if not text.strip():
         raise InvalidInputError(f"{path}: file is empty")
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        return json.loads(text, parse_constant=_reject_constant, parse_int=_parse_int, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as err:
         raise InvalidInputError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
     except InvalidInputError as err:
         raise InvalidInputError(f"{path}: {err}") from None
+    except RecursionError:
+        raise InvalidInputError(f"{path}: JSON is nested too deeply to read") from None
 
 
 def _reject_constant(name: str) -> float:
     raise InvalidInputError(f"JSON contains {name}, which is not a number")
+
+
+def _parse_int(digits: str) -> int:
+    """``int``, but an integer past Python's digit limit is bad input, not a ``ValueError`` with advice for coders."""
+    try:
+        return int(digits)
+    except ValueError:
+        size = len(digits.lstrip("-"))
+        raise InvalidInputError(f"JSON contains an integer with {size} digits, too many to read") from None
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object as a dict; a repeated key is an error, since ``json`` would silently keep the last value."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise InvalidInputError(f"JSON object has the key {key!r} twice")
+        out[key] = value
+    return out
 
 
 def write_json(data: Any, path: str | Path) -> None:
