@@ -27,10 +27,10 @@ def functions():
             "classic": CentroidFunction()}
 
 
-def _random_room(rng, count):
+def _random_room(rng, count, tilt=0.02):
     """Planes around an irregular room, their (perturbed) estimates, and their observed extents."""
     angles = np.sort(rng.uniform(0, 2 * np.pi, count))
-    normals = -np.stack([np.cos(angles), np.sin(angles), rng.normal(0, 0.02, count)], 1)
+    normals = -np.stack([np.cos(angles), np.sin(angles), rng.normal(0, tilt, count)], 1)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     centroids = np.concatenate([np.stack([4 * np.cos(angles), 3 * np.sin(angles)], 1) + rng.normal(0, 0.3, (count, 2)),
                                 np.full((count, 1), 1.2)], 1)
@@ -71,6 +71,25 @@ def test_room_factor_jacobians_match_numerical_derivatives(functions, count, whi
     keys = [plane_key(k) for k in range(count)]
     factor = centroid_factor(ROOM, keys, extents, functions[which], np.eye(2))
     assert _max_relative_jacobian_error(factor, _values([0.4, -0.3], planes), planes) <= 1e-6
+
+
+def test_tilted_planes_keep_their_footprint_in_the_factor(functions):
+    """The Met-GNN reads a plane's horizontal unit normal, as the detector does (``Scene.arrays``): at the
+    plane variables of tilted planes the factor's centroid is f of the detector's arrays, and the Jacobians
+    of the renormalisation match central differences."""
+    rng = np.random.default_rng(4)
+    angles, tilts = np.sort(rng.uniform(0, 2 * np.pi, 6)), rng.uniform(-0.2, 0.2, 6)
+    planes = [Plane(k, (4 * np.cos(a), 3 * np.sin(a), 1.2), (-np.cos(a) * np.cos(t), -np.sin(a) * np.cos(t), np.sin(t)),
+                    rng.uniform(1, 4)) for k, (a, t) in enumerate(zip(angles, tilts))]
+    arrays = Scene(planes).arrays()
+    detected, _, _ = functions["room"](arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"], False)
+    keys = [plane_key(k) for k in range(len(planes))]
+    factor = centroid_factor(ROOM, keys, PlaneExtents.of(planes), functions["room"], np.eye(2))
+    np.testing.assert_allclose(factor.unwhitenedError(_values(detected, [plane_variable(p) for p in planes])), 0.0,
+                               atol=1e-12)
+    estimates, extents = _random_room(rng, 6, tilt=0.2)
+    factor = centroid_factor(ROOM, keys, extents, functions["room"], np.eye(2))
+    assert _max_relative_jacobian_error(factor, _values([0.4, -0.3], estimates), estimates) <= 1e-6
 
 
 def test_wall_factor_jacobians_match_numerical_derivatives(functions):
@@ -120,7 +139,17 @@ def test_projected_centroids_lie_on_the_current_plane_estimate():
         projected = observed - (unit @ observed + d) * unit
         assert abs(unit @ projected + d) < 1e-12
         np.testing.assert_allclose(c, projected[:2])
-        np.testing.assert_allclose(n, unit[:2])
+        np.testing.assert_allclose(n, unit[:2] / np.linalg.norm(unit[:2]))
+
+
+@pytest.mark.parametrize("scale", [1 - 9e-4, 1 + 9e-4])
+def test_a_plane_variable_passes_through_its_centroid(scale):
+    """Scenes accept normals within 1e-3 of unit length: 100 m out, d from the raw normal would miss by 9 cm."""
+    centroid = np.array([-60.0, 80.0, 1.3])
+    for unit in (np.array([0.6, -0.8, 0.0]), np.array([0.59, -0.79, 0.18]) / np.linalg.norm([0.59, -0.79, 0.18])):
+        coefficients = plane_variable(Plane(0, tuple(centroid), tuple(scale * unit), 2.0)).planeCoefficients()
+        np.testing.assert_allclose(coefficients[:3], unit)
+        assert abs(coefficients[:3] @ centroid + coefficients[3]) < 1e-6
 
 
 def _l_shaped_room():
@@ -196,12 +225,14 @@ def test_concept_factors_for_a_graph_in_every_mode():
     planes = tuple(Plane(k, (x, y, 1.0), (-nx, -ny, 0.0), 4.0) for k, ((x, y), (nx, ny)) in enumerate(square))
     planes += (Plane(4, (-0.2, 2, 1.0), (-1, 0, 0.0), 4.0),)
     scene = Scene(planes)
-    room = Concept(0, (0, 1, 2, 3), (2.0, 2.0), ((0.01, 0.0), (0.0, 0.02)), 0.9)
+    room = Concept(0, (0, 1, 2, 3), (2.0, 2.0), ((0.01, 0.004), (0.004, 0.02)), 0.9)
     wall = Concept(0, (0, 4), (-0.1, 2.0), ((0.01, 0.0), (0.0, 0.01)), 0.6)
     graph = ConceptGraph((room,), (wall,))
     for mode in ("learned", "semantic-only", "classic"):
         factors = concept_factors(graph, scene, mode)
         assert len(factors) == 2 and [f.size() for f in factors] == [5, 3]
+    learned = [f.noiseModel().covariance() for f in concept_factors(graph, scene, "learned")]
+    np.testing.assert_allclose(learned, [room.covariance, wall.covariance])
     values = gtsam.Values()
     values.insert(room_key(0), np.array([2.0, 2.0]))
     values.insert(gtsam.symbol("w", 0), np.array([-0.1, 2.0]))

@@ -43,7 +43,9 @@ def test_two_rooms_one_door(two_room_plan):
     wall = gt.walls[0]
     assert set(wall.planes) == {planes[(3.9, 2.0)].id, planes[(4.1, 2.0)].id}
     assert np.allclose(wall.centroid, (4.0, 2.0), atol=1e-3)
-    assert list(door_graph(two_room_plan, scene).edges) != []
+    doors = door_graph(two_room_plan, scene)
+    assert sorted(doors.nodes) == sorted(r.id for r in gt.rooms)
+    assert [set(edge) for edge in doors.edges] == [{r.id for r in gt.rooms}]  # the one door joins the two rooms
 
 
 def test_wide_opening_splits_the_faces():

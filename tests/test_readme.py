@@ -27,7 +27,11 @@ def test_the_readme_factor_graph_example_runs(tmp_path):
     example = readme.split("## Factors for GTSAM", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
     scene = corrupt(derive_scene(generate_floorplan("rect", seed=2)), "frontend", seed=2)
     write_scene(scene, tmp_path / "f3dsg-demo" / "scene.json")
-    check = "\nassert graph.size() == len(concepts.rooms) + len(concepts.walls) > 10\nprint(graph.error(values))\n"
+    check = ("\nassert graph.size() == len(concepts.rooms) + len(concepts.walls) > 10\n"
+             "print(graph.size(), graph.error(values))\n")
     result = subprocess.run([sys.executable, "-c", example + check], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert float(result.stdout.strip().splitlines()[-1]) >= 0.0
+    size, error = map(float, result.stdout.strip().splitlines()[-1].split())
+    # the example starts at the detector's centroids, which the learned factors reproduce up to the MC mean's
+    # difference from the dropout-free Met-GNN: well within each covariance, so error = ½Σχ² < size (E[χ²₂] = 2)
+    assert 0.0 < error < size

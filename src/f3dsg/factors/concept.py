@@ -20,7 +20,7 @@ from f3dsg.errors import InvalidInputError
 from f3dsg.factors.centroids import CentroidFunction
 from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
 from f3dsg.factors.planes import PlaneExtents, project_extents
-from f3dsg.scene import Concept, ConceptGraph, Scene
+from f3dsg.scene import MAX_ID, Concept, ConceptGraph, Scene
 
 FACTOR_MODES = ("learned", "semantic-only", "classic")
 IDENTITY = np.eye(2)
@@ -28,7 +28,7 @@ IDENTITY = np.eye(2)
 
 
 def _key(letter: str, index: int, what: str) -> int:
-    if not 0 <= index < 2**53:
+    if not 0 <= index < MAX_ID:
         raise InvalidInputError(f"{what} id {index} cannot name a GTSAM variable (ids must lie in [0, 2**53))")
     return gtsam.symbol(letter, index)
 
