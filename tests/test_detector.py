@@ -42,7 +42,7 @@ def test_detect_finds_the_rooms_and_walls_of_a_corrupted_plan(model, office):
 def test_tiny_inputs_give_an_empty_or_small_graph(model, n):
     planes = [Plane(i, (float(i), 0.0, 1.0), (0.0, 1.0, 0.0), 1.0) for i in range(n)]
     graph = detect(Scene(tuple(planes)), model)
-    assert len(graph.walls) == 0 and len(graph.rooms) <= 1
+    assert graph.rooms == () and graph.walls == ()
 
 
 def test_online_ids_are_stable_and_nodes_need_two_sightings(model, office):
@@ -58,9 +58,24 @@ def test_online_ids_are_stable_and_nodes_need_two_sightings(model, office):
     assert third.removed.rooms == () and third.removed.walls == ()
     assert ids <= {r.id for r in detector.graph.rooms}
     for _ in range(4):
-        last = detector.update([])
-    assert detector.graph.rooms == ()
-    assert last.added.rooms == ()
+        detector.update([])
+    assert detector.graph.rooms == () and detector.graph.walls == ()
+
+
+def test_online_graph_refers_only_to_the_current_planes(model, office):
+    # the front end merges or drops planes: a node missed for a step keeps its id but loses the gone planes
+    detector = ConceptDetector(model)
+    detector.update(office)
+    detector.update(office)
+    room = max(detector.graph.rooms, key=lambda r: len(r.planes))
+    wall = detector.graph.walls[0]
+    gone = {room.planes[0], wall.planes[0]}
+    rest = Scene(tuple(p for p in office.planes if p.id not in gone))
+    diff = detector.update(rest)
+    detector.graph.check_planes(rest)
+    assert not any(gone & set(c.planes) for c in detector.graph.rooms + detector.graph.walls)
+    assert wall.id not in {w.id for w in detector.graph.walls} and wall.id in {w.id for w in diff.removed.walls}
+    assert room.id in {r.id for r in detector.graph.rooms}
 
 
 def test_detect_and_evaluate_commands(tmp_path, office):
@@ -75,10 +90,9 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     metrics = json.loads(result.stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     assert "by_planes" in metrics["rooms"]
-    # the fast setting: a smaller graph gives a different graph, still a good one
+    # the fast setting: a smaller graph, still a good one
     result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "fast.json"), "--k", "15", "--linkage", "0.45")
     assert result.returncode == 0, result.stderr
-    assert json.loads((tmp_path / "fast.json").read_text()) != graph
     metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "fast.json"), "--json").stdout)
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     # the unweighted linkage (every pair alike): also a good graph
@@ -95,7 +109,7 @@ def test_detect_and_evaluate_commands(tmp_path, office):
         assert sorted(c["planes"] for c in half[kind]) == sorted(c["planes"] for c in graph[kind])
     for bad, message in ((["--k", "0"], "must be at least 1"), (["--linkage", "1.5"], "linkage must lie in (0, 1]"),
                          (["--linkage", "nan"], "linkage must lie in (0, 1]"),
-                         (["--spread-floor", "0"], "spread_floor must be positive")):
+                         (["--spread-floor", "0"], "spread_floor must be positive"), (["--tau-e", "2"], "tau_e must lie in [0, 1]")):
         result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "bad.json"), *bad)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
 

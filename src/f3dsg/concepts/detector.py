@@ -39,7 +39,8 @@ class DetectionSettings:
     passes: int = 10
     """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each)."""
     tau_e: float = 0.5
-    """Least edge confidence for a same-room or same-wall pair to count."""
+    """Least edge confidence for a same-wall pair to count (and a same-room pair, for ``rooms="modularity"``;
+    the default linkage weighs every pair by its spread instead)."""
     resolution: float = 2.5
     """Resolution of greedy modularity (above 1: smaller rooms); only for ``rooms="modularity"``."""
     rooms: str = "linkage"
@@ -67,6 +68,12 @@ class DetectionSettings:
             raise InvalidInputError(f"linkage must lie in (0, 1], got {self.linkage}")
         if not self.spread_floor > 0:
             raise InvalidInputError(f"spread_floor must be positive (math.inf: unweighted), got {self.spread_floor}")
+
+    def at_step(self, step: int) -> "DetectionSettings":
+        """The settings of step ``step`` of an online run, whose Monte-Carlo passes take seeds that no other
+        step uses (``seed + step · passes`` on): steps seeded ``seed + step`` would share M − 1 of their
+        dropout masks, and their detections would look steadier than independent ones."""
+        return replace(self, seed=self.seed + step * self.passes)
 
 
 @dataclass(frozen=True)
@@ -143,9 +150,16 @@ def make_concept(concept_id: int, planes, confidence: float, location: Location)
                    ((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))), confidence)
 
 
-def tracked_concepts(tracker: CommunityTracker) -> tuple[Concept, ...]:
-    """A tracker's current nodes as concepts, with their track ids and tracked confidences."""
-    return tuple(make_concept(t.id, t.members, t.confidence, t.payload) for t in tracker.nodes())
+def tracked_concepts(tracker: CommunityTracker, planes: frozenset[int]) -> tuple[Concept, ...]:
+    """A tracker's current nodes as concepts, with their track ids and tracked confidences. A node missed
+    this step keeps its last members; those that are no longer among ``planes`` (merged or removed by the
+    SLAM front end) are left out, and a node left with fewer than two planes is not a concept."""
+    out = []
+    for track in tracker.nodes():
+        members = track.members & planes
+        if len(members) >= 2:
+            out.append(make_concept(track.id, members, track.confidence, track.payload))
+    return tuple(out)
 
 
 def detect(scene: Scene, model=None, settings: DetectionSettings = DetectionSettings(),
@@ -195,13 +209,14 @@ class ConceptDetector:
     def update(self, planes: Scene | list[Plane]) -> ConceptDiff:
         """Detect on the current plane set, track, and return what changed since the last update."""
         scene = planes if isinstance(planes, Scene) else Scene(tuple(planes))
-        seed = self.settings.seed + self.steps
-        found = located(observe(self.model, scene, replace(self.settings, seed=seed)), scene, self.locator, seed)
+        settings = self.settings.at_step(self.steps)
+        found = located(observe(self.model, scene, settings), scene, self.locator, settings.seed)
         self.steps += 1
         self.room_tracks.update(found.rooms)
         self.wall_tracks.update(found.walls)
         before = self.graph
-        self.graph = ConceptGraph(tracked_concepts(self.room_tracks), tracked_concepts(self.wall_tracks))
+        planes = frozenset(p.id for p in scene.planes)
+        self.graph = ConceptGraph(tracked_concepts(self.room_tracks, planes), tracked_concepts(self.wall_tracks, planes))
         rooms = _changes(before.rooms, self.graph.rooms)
         walls = _changes(before.walls, self.graph.walls)
         return ConceptDiff(*(ConceptGraph(r, w) for r, w in zip(rooms, walls)))

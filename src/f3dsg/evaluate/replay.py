@@ -17,12 +17,12 @@ import networkx as nx
 import numpy as np
 
 from f3dsg.concepts import CommunityTracker, DetectionSettings, TrackerSettings, observe
-from f3dsg.concepts.detector import tracked_concepts
 from f3dsg.concepts.tracker import iou
 from f3dsg.evaluate.detection import community_variance
-from f3dsg.scene import ConceptGraph, Scene
+from f3dsg.scene import Scene
 
-UNSTABILIZED = TrackerSettings(tau_j=0.5, confirm_hits=1, max_misses=0, beta=0.0, tau_sn=0.0)
+UNSTABILIZED = replace(TrackerSettings(), confirm_hits=1, max_misses=0, beta=0.0, tau_sn=0.0)
+"""The default tracker's matching with no confirmation, no memory and no smoothing."""
 APPEAR_IOU = 0.5
 
 
@@ -64,12 +64,12 @@ def exploration_order(scene: Scene, seed: int = 0, per_step: tuple[int, int] = (
 
 def revealed_steps(model, scene: Scene, seed: int = 0, settings: DetectionSettings = DetectionSettings()):
     """Each step of the replay: the ids of the planes known so far, and one detection over them
-    (MC passes seeded ``settings.seed + step``)."""
+    (seeded as the online detector's step, ``DetectionSettings.at_step``)."""
     planes = {p.id: p for p in scene.planes}
     known: list[int] = []
     for step, revealed in enumerate(exploration_order(scene, seed)):
         known += revealed
-        yield frozenset(known), observe(model, Scene(tuple(planes[i] for i in known)), replace(settings, seed=settings.seed + step))
+        yield frozenset(known), observe(model, Scene(tuple(planes[i] for i in known)), settings.at_step(step))
 
 
 @dataclass(frozen=True)
@@ -79,22 +79,19 @@ class ReplayResult:
     variance_unstabilized: float
     steps_to_appear: list[int]
     rooms_never_appeared: int
-    final_graph: object
 
 
 def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = DetectionSettings(),
            tracking: TrackerSettings = TrackerSettings()) -> ReplayResult:
     """Feed the scene in exploration order to a stabilized and an unstabilized tracker (one detection per step)."""
-    stabilized = (CommunityTracker(tracking), CommunityTracker(tracking))
-    raw = CommunityTracker(UNSTABILIZED)
+    stabilized, raw = CommunityTracker(tracking), CommunityTracker(UNSTABILIZED)
     snapshots_s, snapshots_r = [], []
     known_twice: dict[int, int] = {}
     appeared: dict[int, int] = {}
     for step, (known, found) in enumerate(revealed_steps(model, scene, seed, settings)):
-        stabilized[0].update(found.rooms)
-        stabilized[1].update(found.walls)
+        stabilized.update(found.rooms)
         raw.update(found.rooms)
-        nodes = stabilized[0].nodes()
+        nodes = stabilized.nodes()
         snapshots_s.append({t.id: set(t.members) for t in nodes})
         snapshots_r.append({t.id: set(t.members) for t in raw.nodes()})
         for room in scene.ground_truth.rooms:
@@ -104,12 +101,10 @@ def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = Det
                 if room.id not in appeared and any(iou(seen, t.members) >= APPEAR_IOU for t in nodes):
                     appeared[room.id] = step
     delays = [appeared[r] - known_twice[r] for r in known_twice if r in appeared]
-    rooms, walls = tracked_concepts(stabilized[0]), tracked_concepts(stabilized[1])
     return ReplayResult(
         steps=len(snapshots_s),
         variance_stabilized=community_variance(snapshots_s),
         variance_unstabilized=community_variance(snapshots_r),
         steps_to_appear=delays,
         rooms_never_appeared=len(known_twice) - len(delays),
-        final_graph=ConceptGraph(rooms, walls),
     )
