@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from f3dsg.concepts.pairs import confident_classes
 from f3dsg.concepts.rooms import linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
+from f3dsg.errors import InvalidInputError
 from f3dsg.concepts.walls import wall_overlaps
 from f3dsg.graph import NONE, SAME_ROOM
 
@@ -82,8 +83,6 @@ def test_linkage_weights_let_the_pairs_the_passes_agree_on_decide():
 
 
 def test_linkage_rooms_refuse_bad_weights():
-    from f3dsg.errors import InvalidInputError
-
     pairs, p = np.array([(0, 1), (1, 2)]), np.array([0.9, 0.8])
     for weights in (np.ones(3), np.array([1.0, 0.0]), np.array([1.0, np.nan])):
         with pytest.raises(InvalidInputError):
@@ -218,3 +217,13 @@ def test_matching_is_one_to_one_and_low_confidence_is_not_a_node():
     assert tracker.tracks[0].members == frozenset({1, 2, 3})
     tracker.update([(frozenset({1, 2, 3}), 0.1, None)])  # q = 0.5·0.9 + 0.5·0.1 = 0.5, not above 0.5
     assert [t.id for t in tracker.nodes()] == []
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"tau_j": 0.0}, "tau_j must lie in"), ({"tau_j": math.nan}, "tau_j must lie in"), ({"confirm_hits": 0}, "confirm_hits"),
+    ({"max_misses": -1}, "max_misses"), ({"max_misses": 1.5}, "max_misses"), ({"beta": 1.0}, "beta must lie in"),
+    ({"tau_sn": -0.1}, "tau_sn must lie in"),
+])
+def test_tracker_settings_refuse_values_that_break_tracking(bad, message):
+    with pytest.raises(InvalidInputError, match=message):
+        TrackerSettings(**bad)

@@ -11,7 +11,7 @@ import torch
 from f3dsg.datasets import LabelledScene, community_set, synthetic_scenes
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan.ground_truth import room_shape
-from f3dsg.models.loading import load_met_gnn
+from f3dsg.models.loading import load_met_gnn, load_sem_gat
 from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
 from f3dsg.training.met_gnn import MetGNNTraining, calibrated_variance_scale, train_met_gnn
 
@@ -117,8 +117,11 @@ def test_a_tiny_model_learns_l_shaped_centroids_better_than_the_mean_of_planes(s
 def test_calibration_puts_68_percent_within_one_sigma(small_sets):
     _, rooms = small_sets
     torch.manual_seed(0)
-    model = MetGNN(plane_hidden=(16, 16), head_hidden=(16,)).eval()
-    model.variance_scale.fill_(calibrated_variance_scale(model, rooms))
+    model = MetGNN(plane_hidden=(16, 16), head_hidden=(16,)).train()
+    model.variance_scale.fill_(3.0)
+    scale = calibrated_variance_scale(model, rooms)
+    assert model.variance_scale.item() == 3.0 and model.training  # measuring leaves the model as it was
+    model.eval().variance_scale.fill_(scale)
     mean, variance = model.predict(rooms.centroids, rooms.normals, rooms.lengths, rooms.batch, len(rooms))
     z = np.abs(mean.numpy() - rooms.targets) / np.sqrt(variance.numpy())
     assert abs(np.mean(z <= 1.0) - 0.683) < 0.02
@@ -139,3 +142,9 @@ def test_shipped_models_load_and_refuse_the_wrong_kind(tmp_path):
     broken.write_bytes(b"not a checkpoint")
     with pytest.raises(InvalidInputError, match="not a weights file"):
         load_met_gnn("room", broken)
+    crafted = tmp_path / "crafted.pt"
+    shipped = torch.load(SEM_GAT_WEIGHTS, weights_only=True)
+    for config, message in (([1, 2], "no config"), ({**shipped["config"], "aggregation": "median"}, "do not fit SemGAT")):
+        torch.save({**shipped, "config": config}, crafted)
+        with pytest.raises(InvalidInputError, match=message):
+            load_sem_gat(crafted)

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from f3dsg.errors import InvalidInputError
+
 
 @dataclass(frozen=True)
 class TrackerSettings:
@@ -32,6 +34,20 @@ class TrackerSettings:
     """Least EMA confidence for a confirmed track to be a node (on validation replays no gate raises the IoU;
     0.5 ties with none there and, with β 0.75, hides a track of confidence below 0.67 at its first miss
     in a row and below 0.89 at its second, before it is retired, which lowers the variance)."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.tau_j <= 1.0:
+            raise InvalidInputError(f"tau_j must lie in (0, 1] (at 0 a community matches a track it shares no plane "
+                                    f"with), got {self.tau_j}")
+        for name in ("confirm_hits", "max_misses"):
+            value = getattr(self, name)
+            least = 1 if name == "confirm_hits" else 0
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise InvalidInputError(f"{name} must be an integer of at least {least}, got {value!r}")
+        if not 0.0 <= self.beta < 1.0:
+            raise InvalidInputError(f"beta must lie in [0, 1) (at 1 a confidence never moves), got {self.beta}")
+        if not 0.0 <= self.tau_sn < 1.0:
+            raise InvalidInputError(f"tau_sn must lie in [0, 1), got {self.tau_sn}")
 
 
 @dataclass

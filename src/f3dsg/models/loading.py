@@ -39,7 +39,7 @@ def load_checkpoint(path: str | Path) -> dict:
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types for a corrupt file
         raise InvalidInputError(f"{path}: not a weights file ({type(err).__name__})") from None
-    if not isinstance(checkpoint, dict) or "config" not in checkpoint or "state_dict" not in checkpoint:
+    if not isinstance(checkpoint, dict) or not isinstance(checkpoint.get("config"), dict) or "state_dict" not in checkpoint:
         raise InvalidInputError(f"{path}: not an f3dsg weights file (no config / state_dict)")
     return checkpoint
 
@@ -49,7 +49,7 @@ def _built(model_class, checkpoint: dict, path: str | Path):
     try:
         model = model_class(**checkpoint["config"])
         model.load_state_dict(checkpoint["state_dict"])
-    except (TypeError, RuntimeError) as err:
+    except (TypeError, ValueError, RuntimeError, AttributeError) as err:  # a config the class refuses, weights that differ
         raise InvalidInputError(f"{path}: weights do not fit {model_class.__name__} ({str(err).splitlines()[0]})") from None
     return model.eval()
 

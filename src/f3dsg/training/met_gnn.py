@@ -148,8 +148,14 @@ def train_met_gnn(kind: str, train: CommunitySet, val: CommunitySet, settings: M
 
 
 def calibrated_variance_scale(model: MetGNN, sets: CommunitySet, passes: int = 10) -> float:
-    """The factor on the MC variance that puts 68.3 % of the per-axis errors of ``sets`` within 1σ."""
+    """The factor on the MC variance that puts 68.3 % of the per-axis errors of ``sets`` within 1σ (the model's
+    own scale and training flag are left as they were)."""
+    scale, was_training = model.variance_scale.clone(), model.training
     model.variance_scale.fill_(1.0)
-    mean, variance = model.eval().predict(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets), passes)
+    try:
+        mean, variance = model.eval().predict(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets), passes)
+    finally:
+        model.variance_scale.copy_(scale)
+        model.train(was_training)
     ratio = ((mean.numpy() - sets.targets) ** 2 / np.maximum(variance.numpy(), 1e-12)).ravel()
     return float(np.quantile(ratio, ONE_SIGMA_SHARE))
