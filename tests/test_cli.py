@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import pytest
 
@@ -111,7 +113,8 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
     assert result.returncode == 2 and "invalid choice" in result.stderr
     result = run_cli("benchmark", "floorplan", "--repeat", "0")
     assert result.returncode == 2 and "must be at least 1" in result.stderr
-    # refused while the arguments are read, before any work: seeds, counts, picture suffixes
+    # refused while the arguments are read, before any work: seeds, counts, picture suffixes, output folders
+    (tmp_path / "a-file").write_text("")
     for args, message in (
         (["import-floorplan", "x.geojson", "-o", "s.json", "--seed", "-1"], "seed must be an integer in [0, 4294967295]"),
         (["detect", "s.json", "-o", "g.json", "--seed", str(2**64)], "seed must be an integer in [0, 4294967295]"),
@@ -119,10 +122,26 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
         (["plot", "s.json", "-o", str(tmp_path / "out.xyz")], "needs an image suffix: "),
         (["plot", "s.json", "-o", str(tmp_path / "out")], "needs an image suffix: "),
         (["detect", "s.json", "-o", "g.json", "--png", "g.bmp"], "needs an image suffix: "),
+        (["train", "sem-gat", "--output", str(tmp_path / "a-file" / "w.pt")], "cannot write"),
+        (["report", "detection", "--out", str(tmp_path / "a-file" / "report")], "cannot write"),
     ):
         result = run_cli(*args)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr, args
     assert not (tmp_path / "out.xyz").exists()
+
+
+def test_a_reader_that_stops_early_gets_no_error(tmp_path, two_room_plan):
+    # `f3dsg evaluate … | head -0`: the pipe closes before the metrics are printed
+    from f3dsg.floorplan import derive_scene
+    from f3dsg.scene import write_scene
+
+    write_scene(derive_scene(two_room_plan), tmp_path / "scene.json")
+    (tmp_path / "graph.json").write_text(json.dumps({"format": "f3dsg.graph/1", "rooms": [], "walls": []}))
+    process = subprocess.Popen([sys.executable, "-m", "f3dsg.cli", "evaluate", str(tmp_path / "scene.json"),
+                                str(tmp_path / "graph.json")], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    process.stdout.close()
+    stderr = process.communicate(timeout=120)[1].decode()
+    assert process.returncode == 1 and stderr == ""
 
 
 @pytest.mark.parametrize("environment", ["rect", "l-shaped", "eight-plane", "triangular", "large-nonrect",

@@ -14,7 +14,8 @@ from hypothesis import strategies as st
 
 from conftest import run_cli
 from f3dsg.errors import InvalidInputError
-from f3dsg.scene import Concept, ConceptGraph, Plane, Scene, read_graph, read_scene, write_graph, write_scene
+from f3dsg.scene import (Concept, ConceptGraph, Plane, Scene, json_ready, read_graph, read_scene, write_graph, write_json,
+                         write_scene)
 
 
 def _plane(pid=0, **kw):
@@ -254,3 +255,9 @@ def test_slightly_tilted_normals_work_downstream():
     assert all(abs(np.linalg.norm(p.normal) - 1.0) < 1e-9 for p in out.planes)
     assert np.linalg.norm(scene.arrays()["normals"], axis=1) == pytest.approx([1.0, 1.0])
     assert np.linalg.norm(np.diff(scene.planes[0].segment, axis=0)) == pytest.approx(3.0)
+
+
+def test_results_with_non_finite_values_are_written_as_strict_json(tmp_path):
+    # a ratio over nothing, an infinite setting: results, written as text that strict JSON can hold
+    write_json(json_ready({"ratio": math.nan, "floors": (math.inf, -math.inf, 0.05), "count": 3}), tmp_path / "r.json")
+    assert json.loads((tmp_path / "r.json").read_text()) == {"ratio": "nan", "floors": ["inf", "-inf", 0.05], "count": 3}

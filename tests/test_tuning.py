@@ -131,4 +131,21 @@ def test_tune_command_on_a_tiny_validation_set(tmp_path):
     rows = json.loads((tmp_path / "tracker.json").read_text())
     assert len(rows) == len(TAU_J) * len(CONFIRM_HITS) * len(MAX_MISSES) * len(BETA) * len(TAU_SN) and {"tau_j", "variance", "admissible"} <= set(rows[0])
     bad = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "atlantis")
-    assert bad.returncode == 2 and "unknown validation set(s) atlantis" in bad.stderr
+    assert bad.returncode == 2 and "unknown validation set(s) atlantis" in bad.stderr and "valid: rect," in bad.stderr
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    unwritable = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "rect", "--grid", str(blocked / "grid.json"))
+    # refused before any validation scene is made
+    assert unwritable.returncode == 2 and "cannot write" in unwritable.stderr and "validation" not in unwritable.stderr
+
+
+def test_scene_sets_name_a_bad_split_and_take_only_the_environments_asked_for():
+    from f3dsg.datasets import r2v_scenes, scene_sets
+    from f3dsg.errors import InvalidInputError
+
+    for make in (lambda: synthetic_scenes("tset", 1), lambda: r2v_scenes("tset", limit=1)):
+        with pytest.raises(InvalidInputError, match="unknown split 'tset'"):
+            make()
+    sets = scene_sets("val", 1, r2v_limit=0, progress=False, environments=["triangular"])
+    assert list(sets) == ["triangular"] and len(sets["triangular"]) == 1
+    assert sets["triangular"][0].meta["corruption"]["profile"] == "frontend"  # recorded by name, not "custom"

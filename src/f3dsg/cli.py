@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -54,6 +55,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(f"detected: {len(graph.rooms)} rooms, {len(graph.walls)} walls")
     print(format_metrics(evaluate_graph(observed, graph)))
     for name, e in centroid_errors(observed, graph).items():
+        if not e["matched"]:
+            print(f"{name[:-1]} centroids (Met-GNN): none matched with plane IoU ≥ 0.8")
+            continue
         print(f"{name[:-1]} centroids (Met-GNN, {e['matched']} matched with plane IoU ≥ 0.8): RMSE {e['rmse']:.3f} m; "
               f"mean of their planes {e['mean_of_planes_rmse']:.3f} m")
     write_floorplan(plan, out / "plan.geojson")
@@ -129,7 +133,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
     from f3dsg.scene import read_scene, write_graph
 
     scene = read_scene(args.scene)
-    settings = DetectionSettings(seed=args.seed, **{name: getattr(args, name) for name in ("k", "linkage", "spread_floor") if getattr(args, name) is not None})
+    settings = DetectionSettings(seed=args.seed, **{name: getattr(args, name) for name in ("k", "linkage", "spread_floor", "tau_e") if getattr(args, name) is not None})
     graph = detect(scene, _sem_gat(args), settings)
     write_graph(graph, args.output)
     print(f"wrote {args.output}: {len(graph.rooms)} rooms, {len(graph.walls)} walls over {len(scene.planes)} planes")
@@ -157,12 +161,15 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from f3dsg.evaluate.tuning import plot_detection_grid, tune_detection, tune_tracker
     from f3dsg.models.loading import load_sem_gat
 
-    sets = scene_sets("val", args.per_environment, args.r2v)
-    if args.sets:
-        unknown = sorted(set(args.sets) - set(sets))
-        if unknown:
-            raise InvalidInputError(f"unknown validation set(s) {', '.join(unknown)}; valid: {', '.join(sets)}")
-        sets = {name: scenes for name, scenes in sets.items() if name in args.sets}
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS
+
+    names = [*ENVIRONMENTS, "r2v"]
+    unknown = sorted(set(args.sets or ()) - set(names))
+    if unknown:
+        raise InvalidInputError(f"unknown validation set(s) {', '.join(unknown)}; valid: {', '.join(names)}")
+    chosen = args.sets or names
+    sets = scene_sets("val", args.per_environment, args.r2v if "r2v" in chosen else 0,
+                      environments=[name for name in ENVIRONMENTS if name in chosen])
     if args.what == "tracker":
         result = tune_tracker(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
         names = ("tau_j", "confirm_hits", "max_misses", "beta", "tau_sn")
@@ -195,10 +202,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 def _write_grid(rows: list[dict], path: str | None) -> None:
     """Every setting of a tuning grid with its scores, as JSON (an infinite spread floor as the string "inf")."""
+    from f3dsg.scene import json_ready, write_json
+
     if path is None:
         return
-    finite = [{name: "inf" if value == float("inf") else value for name, value in row.items()} for row in rows]
-    Path(path).write_text(json.dumps(finite, indent=1))
+    write_json(json_ready(rows), path)
     print(f"wrote {path}")
 
 
@@ -325,6 +333,22 @@ def _seed(text: str) -> int:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
+def _output_path(text: str) -> Path:
+    """A file to write, whose folder is made at once, so that a path that cannot be written is refused
+    before the work and not after it."""
+    path = Path(text)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise argparse.ArgumentTypeError(f"cannot write {text!r}: {err.strerror or err}") from None
+    return path
+
+
+def _output_folder(text: str) -> Path:
+    """A folder to write into, made at once (see ``_output_path``)."""
+    return _output_path(str(Path(text) / "_")).parent
+
+
 def _image_path(text: str) -> Path:
     """A picture's path, refused at once unless matplotlib can write its suffix (not after the work is done)."""
     from matplotlib.backend_bases import FigureCanvasBase
@@ -332,7 +356,7 @@ def _image_path(text: str) -> Path:
     formats = FigureCanvasBase.get_supported_filetypes()
     if Path(text).suffix.lower().removeprefix(".") not in formats:
         raise argparse.ArgumentTypeError(f"{text!r} needs an image suffix: {', '.join('.' + f for f in sorted(formats))}")
-    return Path(text)
+    return _output_path(text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -380,6 +404,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spread-floor", type=float, default=None,
                    help="weigh each pair in the linkage by 1 / (1 + s / this), s the spread of its P(same-room) over the "
                         "MC passes (default: 0.05; inf weighs all alike)")
+    p.add_argument("--tau-e", type=float, default=None,
+                   help="least edge confidence for a same-wall pair to count (default: 0.5; f3dsg tune chooses it)")
     p.add_argument("--bf16", action="store_true", help=BF16_HELP)
     p.set_defaults(run=cmd_detect)
 
@@ -396,7 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--r2v", type=_count, default=None, help="R2V validation plans (default: all)")
     p.add_argument("--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)")
     p.add_argument("--png", default=None, type=_image_path, help="detection: also plot room IoU against the linkage threshold for each k here")
-    p.add_argument("--grid", default=None, help="also write every setting of the grid with its scores here (.json)")
+    p.add_argument("--grid", default=None, type=_output_path, help="also write every setting of the grid with its scores here (.json)")
     p.set_defaults(run=cmd_tune)
 
     p = sub.add_parser("report", help="detection accuracy on the test sets, against the baseline, with the online replay")
@@ -404,15 +430,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--per-environment", type=_positive_int, default=5, help="test plans per environment (default: 5)")
     p.add_argument("--r2v", type=_count, default=None, help="R2V test plans (default: the whole test split)")
     p.add_argument("--replays", type=_positive_int, default=2, help="replayed scenes per test set (default: 2)")
-    p.add_argument("--out", default="reports/detection", help="report folder (default: reports/detection)")
+    p.add_argument("--out", default="reports/detection", type=_output_folder, help="report folder (default: reports/detection)")
     p.set_defaults(run=cmd_report)
 
     p = sub.add_parser("train", help="train a model and write its weights and training report")
     p.add_argument("model", choices=sorted(REPORT_FOLDERS), help="which model (met-gnn: the room and the wall model)")
     p.add_argument("--seed", type=_seed, default=0, help="training seed (default: 0, the shipped weights)")
-    p.add_argument("--output", default=None,
+    p.add_argument("--output", default=None, type=_output_path,
                    help="weights file (sem-gat) or folder (met-gnn) (default: the package's shipped weights)")
-    p.add_argument("--report", default=None, help="report folder (default: reports/sem_gat or reports/met_gnn)")
+    p.add_argument("--report", default=None, type=_output_folder, help="report folder (default: reports/sem_gat or reports/met_gnn)")
     p.add_argument("--quick", action="store_true",
                    help="a seconds-long smoke run on a handful of plans, written to f3dsg-train-quick/")
     p.set_defaults(run=cmd_train)
@@ -437,6 +463,9 @@ def main(argv: list[str] | None = None) -> int:
     except InvalidInputError as err:
         print(f"f3dsg: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader stopped early (`f3dsg evaluate … | head`): nothing to report
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except OSError as err:
         print(f"f3dsg: error: {err.filename or ''}: {err.strerror or err}", file=sys.stderr)
         return 2

@@ -4,8 +4,11 @@ communities (ground-truth rooms and walls with their centroids) drawn from them.
 Synthetic scenes: every reference environment, with seeds from disjoint ranges per split
 (``SPLIT_SEEDS``), so training never sees a validation or test plan. Real scenes: the R2V plans of
 the split named by ``r2v_split`` (a hash of the plan id). Training scenes are corrupted with a random
-profile per scene (augmentation: rotation, noise, dropout, splits, occlusion); validation and test
-scenes with the environment's documented profile (``frontend``; ``heavy`` for ``mixed``).
+profile (augmentation: rotation, noise, dropout, splits, occlusion) drawn from the plan's seed,
+``SPLIT_SEEDS["train"] + i``, whatever the environment: plan i of every environment and R2V plan i
+share one profile, so N plans per environment see N profiles (the shipped weights were trained so;
+separate streams per environment would change them). Validation and test scenes are corrupted with
+the environment's documented profile (``frontend``; ``heavy`` for ``mixed``).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from f3dsg.corruption import PROFILES, CorruptionProfile, corrupt
+from f3dsg.corruption import CorruptionProfile, corrupt
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan import derive_scene
 from f3dsg.floorplan.ground_truth import room_shape
@@ -49,11 +52,18 @@ def random_profile(rng: np.random.Generator) -> CorruptionProfile:
     )
 
 
+def _checked_split(split: str) -> str:
+    if split not in SPLIT_SEEDS:
+        raise InvalidInputError(f"unknown split {split!r} (expected one of {', '.join(SPLIT_SEEDS)})")
+    return split
+
+
 def synthetic_scenes(split: str, per_environment: int, environments=None, progress: bool = True, first: int = 0) -> list[LabelledScene]:
     """``per_environment`` plans of each environment for ``split`` (the ``first``-th on), derived and corrupted."""
     from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
 
-    names = list(environments or ENVIRONMENTS)
+    _checked_split(split)
+    names = list(ENVIRONMENTS if environments is None else environments)
     out = []
     jobs = [(name, i) for name in names for i in range(first, first + per_environment)]
     for name, i in tqdm(jobs, desc=f"synthetic {split}", unit="plan", disable=not progress):
@@ -67,6 +77,7 @@ def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> l
     """The imported R2V plans of ``split`` (rejected plans are counted in the import report, not here)."""
     from f3dsg.floorplan.r2v import import_r2v_dataset
 
+    _checked_split(split)
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 0):
         raise InvalidInputError(f"the number of R2V plans must be a non-negative integer or None, got {limit!r}")
     if limit == 0:
@@ -101,16 +112,19 @@ def train_and_val_scenes(train_per_environment: int, val_per_environment: int, r
 def _front_end_view(scene: Scene, split: str, profile: str, seed: int) -> Scene:
     """Validation and test scenes under the documented profile; training scenes under a random one."""
     if split != "train":
-        return corrupt(scene, PROFILES[profile], seed=seed)
+        return corrupt(scene, profile, seed=seed)
     rng = np.random.default_rng(seed)
     # Sem-GAT's features do not see the turn (they are invariant); the centroid models do
     return corrupt(scene, random_profile(rng), seed=rng).transformed(rng.uniform(-math.pi, math.pi), (0.0, 0.0))
 
 
-def scene_sets(split: str, per_environment: int, r2v_limit: int | None = None, progress: bool = True) -> dict[str, list[Scene]]:
-    """The scenes of ``split`` grouped by source: one list per reference environment, and ``r2v``."""
+def scene_sets(split: str, per_environment: int, r2v_limit: int | None = None, progress: bool = True,
+               environments=None) -> dict[str, list[Scene]]:
+    """The scenes of ``split`` grouped by source: one list per reference environment (``environments``:
+    all by default), and ``r2v``."""
     sets: dict[str, list[Scene]] = {}
-    items = synthetic_scenes(split, per_environment, progress=progress) + r2v_scenes(split, limit=r2v_limit, progress=progress)
+    items = (synthetic_scenes(split, per_environment, environments, progress=progress)
+             + r2v_scenes(split, limit=r2v_limit, progress=progress))
     for item in items:
         sets.setdefault(item.source, []).append(item.scene)
     return sets

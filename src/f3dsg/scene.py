@@ -502,6 +502,18 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def json_ready(data: Any) -> Any:
+    """``data`` with each non-finite float as text (``"nan"``, ``"inf"``, ``"-inf"``), which strict JSON cannot hold:
+    for reports and grids, where a ratio over nothing or an infinite setting is a result, not bad data."""
+    if isinstance(data, float) and not math.isfinite(data):
+        return str(data)
+    if isinstance(data, dict):
+        return {key: json_ready(value) for key, value in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [json_ready(value) for value in data]
+    return data
+
+
 def write_json(data: Any, path: str | Path) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import statistics
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 from tqdm import tqdm
@@ -14,6 +16,23 @@ def _timed(fn: Callable[[], Any]) -> tuple[Any, float]:
     start = time.perf_counter()
     out = fn()
     return out, time.perf_counter() - start
+
+
+def _on_one_thread(benchmark: Callable[..., Any]) -> Callable[..., Any]:
+    """``benchmark`` timed on one torch thread; the process gets its threads back afterwards."""
+
+    @functools.wraps(benchmark)
+    def on_one_thread(*args, **kwargs):
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            return benchmark(*args, **kwargs)
+        finally:
+            torch.set_num_threads(threads)
+
+    return on_one_thread
 
 
 def _dtype_name(model) -> str:
@@ -60,23 +79,23 @@ def scene_with_planes(planes: int, seed: int = 0):
     return corrupt(derive_scene(generate_floorplan("dense-office", seed=seed, config=config)), "frontend", seed=seed)
 
 
-def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30, model=None) -> dict[str, Any]:
+@_on_one_thread
+def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30, model=None, k: int | None = None) -> dict[str, Any]:
     """Median ms of Sem-GAT's batched Monte-Carlo forward on one CPU thread, as shipped (passes split
     into batches of at most ``MC_BATCH_ROWS`` edge rows) and as one forward over all passes, against a
-    loop of single passes (``model``: the shipped one by default; pass a bfloat16 one to time that)."""
-    import torch
-
-    from f3dsg.graph import build_proximity_graph
+    loop of single passes, on proximity graphs of ``k`` neighbours per plane (default: Sem-GAT's, 15;
+    detection uses 25) (``model``: the shipped one by default; pass a bfloat16 one to time that)."""
+    from f3dsg.graph import DEFAULT_K, build_proximity_graph
     from f3dsg.models.loading import load_sem_gat
     from f3dsg.models.sem_gat import pass_batches
 
-    torch.set_num_threads(1)
+    k = DEFAULT_K if k is None else k
     model = load_sem_gat() if model is None else model
     dtype = _dtype_name(model)
     rows = []
     for size in tqdm(sizes, desc="Sem-GAT", unit="size"):
         scene = scene_with_planes(size)
-        graph = build_proximity_graph(scene)
+        graph = build_proximity_graph(scene, k=k)
         edges = graph.edge_index.shape[1]
         forwards = len(pass_batches(passes, edges))
         times: dict[str, list[float]] = {"batched": [], "one_forward": [], "loop": []}
@@ -93,21 +112,20 @@ def benchmark_sem_gat(sizes=(100, 1000), passes: int = 10, repeat: int = 30, mod
                      "batched_ms": median["batched"], "one_forward_ms": one, "loop_ms": median["loop"],
                      "speed_up": median["loop"] / median["batched"], "one_forward_speed_up": median["loop"] / one})
     text = "\n".join(
-        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms"
+        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes at k = {k} ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms"
         + (f" in {r['forwards']} forwards (one forward of all passes {r['one_forward_ms']:.1f} ms, "
            f"{r['one_forward_speed_up']:.1f}x the loop)" if r["forwards"] > 1 else " in one forward")
         + f", loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)" for r in rows
     )
-    return {"passes": passes, "dtype": dtype, "rows": rows, "text": text}
+    return {"passes": passes, "k": k, "dtype": dtype, "rows": rows, "text": text}
 
 
+@_on_one_thread
 def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_png: str | None = None,
                      model=None) -> dict[str, Any]:
     """Median ms per stage of the online detector (one thread) against the number of planes: proximity
     graph, Sem-GAT's MC passes (``model``, the shipped one by default), rooms and walls, their Met-GNN
     centroids (MC passes), tracking."""
-    import torch
-
     from f3dsg.concepts import DetectionSettings
     from f3dsg.concepts.detector import concepts_from_probabilities, located
     from f3dsg.concepts.location import Locator
@@ -115,9 +133,8 @@ def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_
     from f3dsg.graph import build_proximity_graph
     from f3dsg.models.loading import load_sem_gat
 
-    torch.set_num_threads(1)
-    model, locator = load_sem_gat() if model is None else model, Locator()
     settings = DetectionSettings()
+    model, locator = load_sem_gat() if model is None else model, Locator(passes=settings.passes)
     rows = []
     for size in tqdm(sizes, desc="detect", unit="size"):
         scene = scene_with_planes(size)
@@ -162,6 +179,7 @@ def _plot_stage_times(rows, stages, path, title: str) -> None:
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
 
 

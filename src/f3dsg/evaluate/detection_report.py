@@ -3,7 +3,6 @@ geometric baseline, broken down by room complexity, plus the online replay."""
 
 from __future__ import annotations
 
-import json
 import statistics
 from pathlib import Path
 
@@ -14,6 +13,7 @@ from f3dsg.baselines import geometric_concepts
 from f3dsg.concepts import DetectionSettings, detect
 from f3dsg.evaluate.detection import EntityMetrics, evaluate_graph
 from f3dsg.evaluate.replay import replay
+from f3dsg.scene import json_ready, write_json
 
 
 def detection_metrics(model, sets: dict[str, list], settings: DetectionSettings = DetectionSettings(), progress: bool = True) -> dict:
@@ -66,7 +66,7 @@ def write_detection_report(results: dict, replays: dict, settings: DetectionSett
     folder.mkdir(parents=True, exist_ok=True)
     _plot_by_planes(results, folder / "iou_by_room_planes.png")
     plain = {name: {k: (v.as_dict() if isinstance(v, EntityMetrics) else v) for k, v in m.items()} for name, m in results.items()}
-    (folder / "metrics.json").write_text(json.dumps({"detection": plain, "replay": replays, "settings": settings.__dict__}, indent=1))
+    write_json(json_ready({"detection": plain, "replay": replays, "settings": settings.__dict__}), folder / "metrics.json")
     lines = [
         "# Detection report",
         "",

@@ -7,7 +7,6 @@ i.e. a reference environment or R2V, or a room shape). Calibration is per axis: 
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from matplotlib.figure import Figure
 
 from f3dsg.datasets import CommunitySet
 from f3dsg.evaluate.detection import rmse
+from f3dsg.scene import json_ready, write_json
 
 MC_PASSES = 10
 
@@ -122,7 +122,7 @@ def write_met_gnn_report(results: dict[str, dict[str, Any]], faulted: dict[str, 
     _plot_curves(histories, folder / "curves.png")
     _plot_by_shape(results, folder / "by_shape.png")
     metrics = {kind: _without_errors(r) for kind, r in results.items()} | {"room_with_faults": _without_errors(faulted)}
-    (folder / "metrics.json").write_text(json.dumps({"metrics": metrics, "histories": histories, "settings": settings}, indent=1))
+    write_json(json_ready({"metrics": metrics, "histories": histories, "settings": settings}), folder / "metrics.json")
     lines = [
         "# Met-GNN training report", "",
         f"Reproduce: `{command}`. Test communities: the ground-truth rooms and walls of the test split (fresh",

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +10,7 @@ import numpy as np
 
 from f3dsg.evaluate.classification import classification_metrics, monte_carlo_predictions
 from f3dsg.graph import CLASS_NAMES, graph_recall
+from f3dsg.scene import json_ready, write_json
 
 MC_PASSES = 10
 
@@ -83,7 +83,7 @@ def write_report(results: dict[str, Any], history: dict[str, Any], settings: dic
     folder.mkdir(parents=True, exist_ok=True)
     _plot_curves(history, folder / "curves.png")
     _plot_confusions(results, folder / "confusion.png")
-    (folder / "metrics.json").write_text(json.dumps({"test": results, "history": history, "settings": settings}, indent=1))
+    write_json(json_ready({"test": results, "history": history, "settings": settings}), folder / "metrics.json")
     lines = [
         "# Sem-GAT training report",
         "",
