@@ -26,14 +26,14 @@ class TrackerSettings:
     """Least IoU between a community and a track to match."""
     confirm_hits: int = 2
     """Hits before a tentative track can become a node (from 2 on, a community seen once never does)."""
-    max_misses: int = 2
-    """Misses in a row that a track survives; one more retires it (0: retired at its first miss)."""
-    beta: float = 0.75
+    max_misses: int = 1
+    """Misses in a row that a track survives; one more retires it (at least 1, so that a room missed for
+    one step keeps its id)."""
+    beta: float = 0.25
     """Weight of the past in the confidence EMA."""
-    tau_sn: float = 0.5
-    """Least EMA confidence for a confirmed track to be a node (on validation replays no gate raises the IoU;
-    0.5 ties with none there and, with β 0.75, hides a track of confidence below 0.67 at its first miss
-    in a row and below 0.89 at its second, before it is retired, which lowers the variance)."""
+    tau_sn: float = 0.0
+    """Least EMA confidence for a confirmed track to be a node (on validation replays no gate raises the
+    IoU, and none lowers the variance at these settings)."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.tau_j <= 1.0:

@@ -116,7 +116,9 @@ def plot_detection_grid(result: dict, path) -> None:
 TAU_J = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 CONFIRM_HITS = (2, 3)
 """Not 1: new tracks are tentative by design (a community seen once never becomes a node), whatever it costs in IoU."""
-MAX_MISSES = (0, 1, 2, 3)
+MAX_MISSES = (1, 2, 3)
+"""Not 0: a room missed for one step keeps its id by design (retiring it at once scored 0.9140 against
+0.9138, both within the tie)."""
 BETA = (0.0, 0.25, 0.5, 0.75)
 TAU_SN = (0.0, 0.1, 0.3, 0.5)
 
