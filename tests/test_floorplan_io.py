@@ -36,6 +36,9 @@ SQUARE = {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]
         ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [1e9, 0]]}, thickness=0.1)], "absurd coordinate"),
         ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [10**400, 0]]}, thickness=0.1)], "absurd coordinate"),
         ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [1, 0]]}, thickness=10**400)], "absurdly large"),
+        # a bow tie: mending it would drop half the wall
+        ([_feature("wall", {"type": "Polygon", "coordinates": [[[0, 0], [4, 0.4], [4, 0], [0, 0.2], [0, 0]]]})],
+         "polygon is invalid \\(self-intersecting: Self-intersection"),
     ],
 )
 def test_malformed_features_are_named(tmp_path, features, message):
@@ -77,3 +80,11 @@ def test_polygon_walls_and_rooms_with_labels(tmp_path):
     scene = derive_scene(read_floorplan(path))
     assert len(scene.planes) == 4
     assert scene.meta["room_labels"] == {"0": "kitchen"}
+
+
+def test_a_wall_whose_ring_touches_itself_in_a_sliver_is_mended(tmp_path):
+    # a drawing slip: the ring runs 1 mm back along an edge; the sliver is dropped, the wall stays whole
+    ring = [[0, 0], [4, 0], [4, 0.2], [2, 0.2], [2, 0.199], [2, 0.2], [0, 0.2], [0, 0]]
+    plan = read_floorplan(_write(tmp_path, {"type": "FeatureCollection", "features": [
+        _feature("wall", {"type": "Polygon", "coordinates": [ring]})]}))
+    assert len(plan.walls) == 1 and abs(plan.walls[0].footprint.area - 0.8) < 1e-9

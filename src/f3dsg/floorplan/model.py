@@ -171,6 +171,10 @@ def _positions(coords: Any, what: str, minimum: int) -> list[tuple[float, float]
     return out
 
 
+NEGLIGIBLE_AREA_SHARE = 1e-3
+"""The most area, as a share of the largest piece, that mending a self-touching polygon may drop."""
+
+
 def _polygon(geometry: dict, what: str) -> Polygon:
     rings = geometry.get("coordinates")
     if not isinstance(rings, list) or not rings:
@@ -185,10 +189,14 @@ def _polygon(geometry: dict, what: str) -> Polygon:
     if polygon.area <= 0.0:
         raise InvalidInputError(f"{what}: polygon has zero area")
     if not polygon.is_valid:
-        polygon = shapely.make_valid(polygon)
-        polygon = max(getattr(polygon, "geoms", [polygon]), key=lambda g: g.area)
-        if not isinstance(polygon, Polygon):
-            raise InvalidInputError(f"{what}: polygon is invalid (self-intersecting)")
+        pieces = [g for g in getattr(shapely.make_valid(polygon), "geoms", [shapely.make_valid(polygon)])
+                  if isinstance(g, Polygon)]
+        largest = max(pieces, key=lambda g: g.area, default=None)
+        lost = sum(g.area for g in pieces) - (largest.area if largest is not None else 0.0)
+        # a drawing's sliver (a ring that touches itself) is mended; a real crossing would lose part of the shape
+        if largest is None or lost > NEGLIGIBLE_AREA_SHARE * largest.area:
+            raise InvalidInputError(f"{what}: polygon is invalid (self-intersecting: {shapely.is_valid_reason(polygon)})")
+        polygon = largest
     return polygon
 
 
