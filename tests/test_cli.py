@@ -124,6 +124,10 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
         (["detect", "s.json", "-o", "g.json", "--png", "g.bmp"], "needs an image suffix: "),
         (["train", "sem-gat", "--output", str(tmp_path / "a-file" / "w.pt")], "cannot write"),
         (["report", "detection", "--out", str(tmp_path / "a-file" / "report")], "cannot write"),
+        (["benchmark", "factor", "--bf16"], "--bf16 applies to sem-gat and detect only, not to factor"),
+        (["benchmark", "sem-gat", "--png", str(tmp_path / "t.png")], "--png applies to detect only"),
+        (["benchmark", "detect", "--rooms", "3"], "--rooms applies to floorplan only"),
+        (["tune", "--what", "tracker", "--png", str(tmp_path / "t.png")], "--png applies to detection only"),
     ):
         result = run_cli(*args)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr, args
@@ -230,3 +234,13 @@ def test_quick_met_gnn_training_and_the_factor_benchmark(tmp_path):
     rows = json.loads(bench.stdout)["factors"]
     assert set(rows) == {"learned room", "classic room", "learned wall"} and rows["learned wall"]["planes"] == 2
     assert all(r["linearize_us"] > 0 for r in rows.values())
+
+
+def test_a_training_report_names_the_command_that_reproduces_it(tmp_path):
+    from f3dsg.cli import _train_command, build_parser
+
+    w, r = tmp_path / "w", tmp_path / "r"
+    for argv, command in ((["train", "sem-gat"], "f3dsg train sem-gat"),
+                          (["train", "met-gnn", "--seed", "3", "--output", str(w), "--report", str(r)],
+                           f"f3dsg train met-gnn --seed 3 --output {w} --report {r}")):
+        assert _train_command(build_parser().parse_args(argv)) == command

@@ -104,11 +104,20 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _refuse_unused(args: argparse.Namespace, target: str, options: dict[str, tuple[str, ...]]) -> None:
+    """An option given for a target that does not use it is an error, not silently ignored."""
+    for option, targets in options.items():
+        if getattr(args, option.removeprefix("--").replace("-", "_")) not in (None, False) and target not in targets:
+            raise InvalidInputError(f"{option} applies to {' and '.join(targets)} only, not to {target}")
+
+
 def cmd_benchmark(args: argparse.Namespace) -> int:
     from f3dsg.evaluate.benchmark import benchmark_detect, benchmark_factor, benchmark_floorplan, benchmark_sem_gat
 
+    _refuse_unused(args, args.target, {"--weights": ("sem-gat", "detect"), "--bf16": ("sem-gat", "detect"),
+                                       "--png": ("detect",), "--rooms": ("floorplan",)})
     if args.target == "floorplan":
-        result = benchmark_floorplan(rooms=args.rooms, repeat=args.repeat)
+        result = benchmark_floorplan(rooms=args.rooms or 200, repeat=args.repeat)
     elif args.target == "sem-gat":
         result = benchmark_sem_gat(repeat=args.repeat, model=_sem_gat(args))
     elif args.target == "factor":
@@ -163,6 +172,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     from f3dsg.floorplan.synthetic import ENVIRONMENTS
 
+    _refuse_unused(args, args.what, {"--png": ("detection",)})
     names = [*ENVIRONMENTS, "r2v"]
     unknown = sorted(set(args.sets or ()) - set(names))
     if unknown:
@@ -231,6 +241,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    args.command = _train_command(args)
     if args.quick:  # a smoke run never overwrites the shipped weights or report
         args.report = args.report or QUICK_FOLDER / ("" if args.model == "sem-gat" else "met_gnn")
     args.report = args.report or REPORT_FOLDERS[args.model]
@@ -238,8 +249,10 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def _train_command(args: argparse.Namespace) -> str:
-    """The command line that reproduces a training run, for its report."""
-    return f"f3dsg train {args.model}" + (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
+    """The command line that reproduces a training run, for its report (read before the defaults fill in)."""
+    given = [f" --{name} {getattr(args, name)}" for name in ("output", "report") if getattr(args, name) is not None]
+    flags = (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
+    return f"f3dsg train {args.model}{flags}" + "".join(given)
 
 
 def _train_sem_gat(args: argparse.Namespace) -> int:
@@ -263,7 +276,7 @@ def _train_sem_gat(args: argparse.Namespace) -> int:
     print(f"wrote {save_checkpoint(model, args.output, asdict(settings), history)}")
     test_sets = sem_gat_test_sets(1 if args.quick else 10, settings.k, r2v_limit=0 if args.quick else None)
     results = evaluate_test_sets(model, test_sets)
-    report = write_report(results, history, asdict(settings), _train_command(args), args.report)
+    report = write_report(results, history, asdict(settings), args.command, args.report)
     for name, m in results.items():
         print(f"  {name:14s} F1 same-room {m['same-room']['f1']:.3f}  same-wall {m['same-wall']['f1']:.3f}  ECE {m['ece']:.3f}")
     print(f"wrote {report}")
@@ -294,7 +307,7 @@ def _train_met_gnn(args: argparse.Namespace) -> int:
         print(f"wrote {save_checkpoint(model, folder / f'met_gnn_{kind}.pt', asdict(settings), history, kind=kind)}")
         results[kind], histories[kind], models[kind] = centroid_metrics(model, community_set(test, kind)), history, model
     faulted = centroid_metrics(models["room"], community_set(test, "room", fault_rate=1.0, seed=settings.seed))
-    report = write_met_gnn_report(results, faulted, histories, asdict(settings), _train_command(args), args.report)
+    report = write_met_gnn_report(results, faulted, histories, asdict(settings), args.command, args.report)
     for kind, result in results.items():
         for name, r in result["source"].items():
             print(f"  {kind} {name:14s} RMSE {r['rmse']:.3f} m (mean of planes {r['classic_rmse']:.3f} m)  "
@@ -446,7 +459,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, or a factor")
     p.add_argument("target", choices=["floorplan", "sem-gat", "detect", "factor"], help="what to time")
     p.add_argument("--png", default=None, type=_image_path, help="detect: also plot the time per stage against graph order here")
-    p.add_argument("--rooms", type=_positive_int, default=200, help="floorplan: rooms in the plan (default: 200)")
+    p.add_argument("--rooms", type=_positive_int, default=None, help="floorplan: rooms in the plan (default: 200)")
     p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5; factor: 200× that)")
     p.add_argument("--weights", default=None, help="sem-gat, detect: Sem-GAT weights to time (default: the shipped ones)")
     p.add_argument("--bf16", action="store_true", help="sem-gat, detect: " + BF16_HELP)

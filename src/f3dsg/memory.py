@@ -23,7 +23,8 @@ TOP_PAD = 512 << 20
 
 
 def keep_freed_memory() -> bool:
-    """Tell glibc to keep and reuse freed blocks; False (and nothing changed) where libc is not glibc."""
+    """Tell glibc to keep and reuse freed blocks; False where libc is not glibc (nothing changed) or one of the
+    settings was refused (those before it stay set)."""
     name = ctypes.util.find_library("c")
     try:
         mallopt = ctypes.CDLL(name).mallopt

@@ -20,6 +20,7 @@ from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
 from f3dsg.errors import InvalidInputError
 from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph
+from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
 ROOM_METHODS = ("linkage", "modularity")
@@ -36,8 +37,9 @@ class DetectionSettings:
     """Knobs of one detection step; the defaults were chosen on the validation split (``evaluate.tuning``)."""
 
     k: int = DETECTION_K
-    passes: int = 10
-    """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each)."""
+    passes: int = MC_PASSES
+    """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each; a ``Locator``
+    handed to ``detect`` or ``ConceptDetector`` keeps its own number of passes)."""
     tau_e: float = 0.5
     """Least edge confidence for a same-wall pair to count (and a same-room pair, for ``rooms="modularity"``;
     the default linkage weighs every pair by its spread instead)."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
+from f3dsg.models.mc_dropout import MC_PASSES
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,7 @@ class Location:
 class Locator:
     """The room and wall Met-GNNs (the shipped ones by default), with M Monte-Carlo passes."""
 
-    def __init__(self, room_model=None, wall_model=None, passes: int = 10) -> None:
+    def __init__(self, room_model=None, wall_model=None, passes: int = MC_PASSES) -> None:
         from f3dsg.models.loading import load_met_gnn
 
         self.models = {"room": room_model or load_met_gnn("room"), "wall": wall_model or load_met_gnn("wall")}

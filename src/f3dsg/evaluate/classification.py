@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from f3dsg.graph import CLASS_NAMES
+from f3dsg.models.mc_dropout import MC_PASSES
 
 CALIBRATION_BINS = 15
 
@@ -52,7 +53,7 @@ def classification_metrics(probabilities: np.ndarray, labels: np.ndarray) -> dic
     return out
 
 
-def monte_carlo_predictions(model, graphs, passes: int = 10, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def monte_carlo_predictions(model, graphs, passes: int = MC_PASSES, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """MC-averaged probabilities ``(P, 3)`` and labels ``(P,)`` over labelled graphs (``graph.y``)."""
     probabilities, labels = [], []
     for k, graph in enumerate(graphs):

@@ -47,7 +47,9 @@ class Counts:
 
 @dataclass
 class EntityMetrics:
-    """Totals, and the same counts broken down by the ground-truth entity's number of planes."""
+    """Totals, and the same counts broken down by the ground-truth entity's number of planes. An unmatched
+    prediction's planes count as false positives in the totals only (no ground-truth entity gives them a
+    size), so the buckets' precision can exceed the total's and their counts need not add up to it."""
 
     total: Counts = field(default_factory=Counts)
     by_size: dict[int, Counts] = field(default_factory=dict)

@@ -16,9 +16,9 @@ from matplotlib.figure import Figure
 
 from f3dsg.datasets import CommunitySet
 from f3dsg.evaluate.detection import rmse
+from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.scene import json_ready, write_json
 
-MC_PASSES = 10
 
 
 def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict[str, np.ndarray]:

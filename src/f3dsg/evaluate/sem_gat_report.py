@@ -8,11 +8,11 @@ from typing import Any
 from matplotlib.figure import Figure
 import numpy as np
 
-from f3dsg.evaluate.classification import classification_metrics, monte_carlo_predictions
+from f3dsg.evaluate.classification import CALIBRATION_BINS, classification_metrics, monte_carlo_predictions
 from f3dsg.graph import CLASS_NAMES, graph_recall
+from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.scene import json_ready, write_json
 
-MC_PASSES = 10
 
 
 def evaluate_test_sets(model, test_sets: dict[str, list], passes: int = MC_PASSES) -> dict[str, Any]:
@@ -110,7 +110,7 @@ def write_report(results: dict[str, Any], history: dict[str, Any], settings: dic
     lines += [
         "",
         "F1 is measured over the pairs of the proximity graph; the graph recall is the share of ground-truth pairs that",
-        "the graph contains at all (the ceiling of any pair classifier on it). ECE: 15 equal-width bins of the",
+        f"the graph contains at all (the ceiling of any pair classifier on it). ECE: {CALIBRATION_BINS} equal-width bins of the",
         "top-class probability.",
         "",
         "![curves](curves.png)",

@@ -17,6 +17,10 @@ import torch
 from torch import nn
 
 
+MC_PASSES = 10
+"""Monte-Carlo dropout passes at inference (the paper's M), for Sem-GAT and the Met-GNNs alike."""
+
+
 class MonteCarlo:
     """Shared switch of a model's dropout layers: off, or M copies with their generators."""
 

@@ -18,7 +18,7 @@ from torch import nn
 from torch_geometric.nn import global_mean_pool
 
 from f3dsg.errors import InvalidInputError
-from f3dsg.models.mc_dropout import MCLinear, MonteCarlo
+from f3dsg.models.mc_dropout import MC_PASSES, MCLinear, MonteCarlo
 
 POSITION_SCALE = 5.0
 """Length scale S (m) of positions and plane lengths in the features and of the predicted offset."""
@@ -73,7 +73,7 @@ class MetGNN(nn.Module):
         return ([m for m in self.f_n if isinstance(m, nn.Linear)], [m for m in self.f_e if isinstance(m, nn.Linear)])
 
     @torch.no_grad()
-    def predict(self, centroids, normals, lengths, batch, sets: int, passes: int = 10, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    def predict(self, centroids, normals, lengths, batch, sets: int, passes: int = MC_PASSES, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean centroid ``ρ (B, 2)`` (m) and calibrated per-axis variance ``σ² (B, 2)`` (m²) over M passes.
 
         One batched forward over M copies of every set; pass ``m`` uses the dropout masks seeded ``seed + m``.

@@ -24,7 +24,7 @@ from torch import nn
 from torch_geometric.nn import GATv2Conv
 
 from f3dsg.graph import EDGE_FEATURES
-from f3dsg.models.mc_dropout import MCDropout, MCLinear, MonteCarlo
+from f3dsg.models.mc_dropout import MC_PASSES, MCDropout, MCLinear, MonteCarlo
 
 
 def _mlp(sizes: list[int], dropout: float, monte_carlo: MonteCarlo, last_activation: bool = True) -> nn.Sequential:
@@ -128,7 +128,7 @@ class SemGAT(nn.Module):
         """The parameters' dtype, in which the forward runs."""
         return self.decode[0].weight.dtype
 
-    def monte_carlo_probabilities(self, graph, passes: int = 10, seed: int = 0, batch_rows: int = MC_BATCH_ROWS) -> torch.Tensor:
+    def monte_carlo_probabilities(self, graph, passes: int = MC_PASSES, seed: int = 0, batch_rows: int = MC_BATCH_ROWS) -> torch.Tensor:
         """Class probabilities ``(passes, P, 3)``, float32, from ``passes`` dropout samples run as batched
         forwards of at most ``batch_rows`` edge rows (copies × directed edges; one forward where all passes
         fit), computed in the model's dtype (``model.bfloat16()`` is faster on CPUs with bfloat16 units)."""

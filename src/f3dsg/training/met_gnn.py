@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from f3dsg.datasets import CommunitySet, LabelledScene, train_and_val_scenes
 from f3dsg.errors import InvalidInputError
+from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
 
 ONE_SIGMA_SHARE = math.erf(1.0 / math.sqrt(2.0))
@@ -147,7 +148,7 @@ def train_met_gnn(kind: str, train: CommunitySet, val: CommunitySet, settings: M
     return model.eval(), history
 
 
-def calibrated_variance_scale(model: MetGNN, sets: CommunitySet, passes: int = 10) -> float:
+def calibrated_variance_scale(model: MetGNN, sets: CommunitySet, passes: int = MC_PASSES) -> float:
     """The factor on the MC variance that puts 68.3 % of the per-axis errors of ``sets`` within 1σ (the model's
     own scale and training flag are left as they were)."""
     scale, was_training = model.variance_scale.clone(), model.training

@@ -59,7 +59,8 @@ class SemGATTraining:
 
 
 def labelled_graphs(scenes: list[LabelledScene], k: int = DEFAULT_K) -> list:
-    """Proximity graphs built exactly as at inference, each with pair labels ``y`` from the ground truth."""
+    """Proximity graphs built by the function inference uses (at ``k`` neighbours: Sem-GAT's 15 here;
+    detection builds them at 25), each with pair labels ``y`` from the ground truth."""
     graphs = []
     for item in scenes:
         graph = build_proximity_graph(item.scene, k=k)
