@@ -222,3 +222,14 @@ def test_shipped_weights_come_from_the_default_training_recipe():
     checkpoint = load_checkpoint(SEM_GAT_WEIGHTS)
     assert checkpoint["training"] == asdict(SemGATTraining())
     assert checkpoint["config"] == SemGAT().config
+
+
+def test_a_schedule_that_cannot_train_is_refused():
+    from f3dsg.errors import InvalidInputError
+    from f3dsg.training.met_gnn import MetGNNTraining
+
+    for make, message in ((lambda: SemGATTraining(epochs=0), "epochs must be a positive integer, got 0"),
+                          (lambda: SemGATTraining(patience=2.5), "patience must be"),
+                          (lambda: MetGNNTraining(batch_size=0), "batch_size must be")):
+        with pytest.raises(InvalidInputError, match=message):
+            make()

@@ -80,7 +80,10 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 
 
 def near_pairs(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, distance: float) -> np.ndarray:
-    """Unordered pairs ``(P, 2)``, ``i < j``, whose segments come within ``distance`` of each other."""
+    """Unordered pairs ``(P, 2)``, ``i < j``, where an end of one segment comes within ``distance`` of the
+    other. Two segments that cross with every end farther away are not found (walls meet at their ends,
+    and the k-NN pairs hold such crossings); counting them would change the graphs the shipped Sem-GAT
+    was trained on."""
     if len(centroids) < 2:
         return np.zeros((0, 2), dtype=np.int64)
     ends = segment_endpoints(centroids, normals, lengths)

@@ -167,7 +167,8 @@ class Plane:
 
 @dataclass(frozen=True)
 class GroundTruthRoom:
-    """A room from the floor plan: its planes, the area centroid and the free-space polygon."""
+    """A room from the floor plan: its planes, the area centroid of its free space (holes such as columns
+    left out) and the outline of that free space (the holes are not kept)."""
 
     id: int
     planes: tuple[int, ...]

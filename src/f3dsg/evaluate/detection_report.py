@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from f3dsg.baselines import geometric_concepts
 from f3dsg.concepts import DetectionSettings, detect
+from f3dsg.concepts.location import Locator
 from f3dsg.evaluate.detection import EntityMetrics, evaluate_graph
 from f3dsg.evaluate.replay import replay
 from f3dsg.scene import json_ready, write_json
@@ -18,12 +19,12 @@ from f3dsg.scene import json_ready, write_json
 
 def detection_metrics(model, sets: dict[str, list], settings: DetectionSettings = DetectionSettings(), progress: bool = True) -> dict:
     """Learned and baseline metrics summed over each named list of scenes."""
-    out = {}
+    out, locator = {}, Locator(passes=settings.passes)
     for name, scenes in sets.items():
         learned = (EntityMetrics(), EntityMetrics())
         baseline = (EntityMetrics(), EntityMetrics())
         for scene in tqdm(scenes, desc=f"detect {name}", unit="scene", disable=not progress):
-            evaluate_graph(scene, detect(scene, model, settings), *learned)
+            evaluate_graph(scene, detect(scene, model, settings, locator), *learned)
             evaluate_graph(scene, geometric_concepts(scene), *baseline)
         out[name] = {"scenes": len(scenes), "rooms": learned[0], "walls": learned[1],
                      "baseline_rooms": baseline[0], "baseline_walls": baseline[1]}

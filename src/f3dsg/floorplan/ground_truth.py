@@ -4,7 +4,8 @@ Free space = bounding box minus all wall material (openings closed); the cell to
 outside, every other cell of at least ``MIN_ROOM_AREA`` is a room. Each maximal straight piece of a
 room's boundary is a plane whose normal points into the room; an opening narrower than
 ``MERGE_GAP`` does not interrupt it. Two planes form a wall when they face away from each other across
-wall material and overlap by at least ``MIN_OVERLAP`` along it.
+wall material, at most ``MAX_WALL_THICKNESS`` apart (a bound that DESIGN §5 does not state: faces of a
+thicker wall are not a GT wall), and overlap by at least ``MIN_OVERLAP`` along it.
 """
 
 from __future__ import annotations

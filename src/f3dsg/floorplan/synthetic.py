@@ -798,7 +798,8 @@ def generate_floorplan(environment: str, seed: int | None = None, config: Genera
         if plan is not None:
             _check_plan(plan, len(layout.rooms), environment)
             return plan
-    raise RuntimeError(f"{environment}: no layout in {LAYOUT_ATTEMPTS} draws could link all rooms by doors")
+    raise InvalidInputError(f"{environment}: no layout in {LAYOUT_ATTEMPTS} draws could link all rooms by doors "
+                            f"(seed {seed}; another seed or config may)")
 
 
 ENVIRONMENTS: dict[str, EnvironmentSpec] = {

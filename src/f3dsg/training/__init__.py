@@ -1,1 +1,13 @@
 """Training entry points: ``f3dsg train sem-gat`` and ``f3dsg train met-gnn`` reproduce the shipped weights from a seed."""
+
+from __future__ import annotations
+
+from f3dsg.errors import InvalidInputError
+
+
+def check_schedule(settings) -> None:
+    """Refuse a schedule that cannot train: no epoch (and so no best weights), no patience, empty batches, no thread."""
+    for name in ("epochs", "patience", "batch_size", "threads"):
+        value = getattr(settings, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise InvalidInputError(f"{name} must be a positive integer, got {value!r}")

@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from f3dsg.datasets import CommunitySet, LabelledScene, train_and_val_scenes
 from f3dsg.errors import InvalidInputError
+from f3dsg.training import check_schedule
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
 
@@ -54,6 +55,9 @@ class MetGNNTraining:
     )
     """Keyword arguments of ``MetGNN`` per concept type (its defaults where empty): a wall has two planes,
     so a wider per-plane MLP costs its factor little."""
+
+    def __post_init__(self) -> None:
+        check_schedule(self)
 
 
 def met_gnn_scenes(settings: MetGNNTraining, progress: bool = True) -> tuple[list[LabelledScene], list[LabelledScene]]:

@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from f3dsg.datasets import LabelledScene, scene_sets, train_and_val_scenes
 from f3dsg.errors import InvalidInputError
+from f3dsg.training import check_schedule
 from f3dsg.evaluate.classification import classification_metrics
 from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph, pair_labels
 from f3dsg.models.sem_gat import SemGAT
@@ -56,6 +57,9 @@ class SemGATTraining:
     threads: int = 2
     model: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of ``SemGAT`` (defaults when empty)."""
+
+    def __post_init__(self) -> None:
+        check_schedule(self)
 
 
 def labelled_graphs(scenes: list[LabelledScene], k: int = DEFAULT_K) -> list:
