@@ -72,6 +72,20 @@ def revealed_steps(model, scene: Scene, seed: int = 0, settings: DetectionSettin
         yield frozenset(known), observe(model, Scene(tuple(planes[i] for i in known)), settings.at_step(step))
 
 
+def known_truth(scene: Scene, known: frozenset[int]) -> tuple[dict[int, frozenset[int]], list[frozenset[int]]]:
+    """The ground truth of what is known so far: rooms with at least 2 known planes, cut to them, by room
+    id; walls whose planes are all known."""
+    gt = scene.ground_truth
+    rooms = {r.id: frozenset(r.planes) & known for r in gt.rooms}
+    walls = [frozenset(w.planes) for w in gt.walls if set(w.planes) <= known]
+    return {i: planes for i, planes in rooms.items() if len(planes) >= 2}, walls
+
+
+def snapshot(tracker: CommunityTracker) -> dict[int, set[int]]:
+    """The tracker's nodes as ``{track id: plane ids}``, what ``community_variance`` reads per step."""
+    return {t.id: set(t.members) for t in tracker.nodes()}
+
+
 @dataclass(frozen=True)
 class ReplayResult:
     steps: int
@@ -91,15 +105,12 @@ def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = Det
     for step, (known, found) in enumerate(revealed_steps(model, scene, seed, settings)):
         stabilized.update(found.rooms)
         raw.update(found.rooms)
-        nodes = stabilized.nodes()
-        snapshots_s.append({t.id: set(t.members) for t in nodes})
-        snapshots_r.append({t.id: set(t.members) for t in raw.nodes()})
-        for room in scene.ground_truth.rooms:
-            seen = frozenset(room.planes) & known
-            if len(seen) >= 2:
-                known_twice.setdefault(room.id, step)
-                if room.id not in appeared and any(iou(seen, t.members) >= APPEAR_IOU for t in nodes):
-                    appeared[room.id] = step
+        snapshots_s.append(snapshot(stabilized))
+        snapshots_r.append(snapshot(raw))
+        for room, seen in known_truth(scene, known)[0].items():
+            known_twice.setdefault(room, step)
+            if room not in appeared and any(iou(seen, nodes) >= APPEAR_IOU for nodes in snapshots_s[-1].values()):
+                appeared[room] = step
     delays = [appeared[r] - known_twice[r] for r in known_twice if r in appeared]
     return ReplayResult(
         steps=len(snapshots_s),

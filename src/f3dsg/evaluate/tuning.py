@@ -22,7 +22,7 @@ from f3dsg.concepts.detector import ROOM_SETTINGS, DetectionSettings, found_room
 from f3dsg.concepts.pairs import confident_classes
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.evaluate.detection import EntityMetrics, community_variance, entity_metrics
-from f3dsg.evaluate.replay import UNSTABILIZED, revealed_steps
+from f3dsg.evaluate.replay import UNSTABILIZED, known_truth, revealed_steps, snapshot
 from f3dsg.graph import build_proximity_graph
 
 K = (15, 20, 25, 30)
@@ -123,19 +123,16 @@ BETA = (0.0, 0.25, 0.5, 0.75)
 TAU_SN = (0.0, 0.1, 0.3, 0.5)
 
 
-def _truth_at(scene, known: set[int]) -> tuple[list[frozenset], list[frozenset]]:
-    """The ground truth of what is known so far: rooms with at least 2 known planes (cut to them), walls fully known."""
-    gt = scene.ground_truth
-    rooms = [frozenset(r.planes) & known for r in gt.rooms]
-    return [r for r in rooms if len(r) >= 2], [frozenset(w.planes) for w in gt.walls if set(w.planes) <= known]
-
-
 def replay_observations(model, scene, seed: int = 0, settings: DetectionSettings = DetectionSettings()) -> list[tuple]:
     """The steps of ``evaluate.replay.replay`` once: ``(observation, rooms known so far, walls known so far)`` per step.
 
     Sem-GAT runs here only; any tracker setting can then be replayed on these observations.
     """
-    return [(found, *_truth_at(scene, known)) for known, found in revealed_steps(model, scene, seed, settings)]
+    steps = []
+    for known, found in revealed_steps(model, scene, seed, settings):
+        rooms, walls = known_truth(scene, known)
+        steps.append((found, list(rooms.values()), walls))
+    return steps
 
 
 def track_replay(steps: list[tuple], tracking: TrackerSettings, rooms: EntityMetrics, walls: EntityMetrics,
@@ -149,7 +146,7 @@ def track_replay(steps: list[tuple], tracking: TrackerSettings, rooms: EntityMet
         room_tracks.update(found.rooms)
         wall_tracks.update(found.walls)
         room_nodes, wall_nodes = room_tracks.nodes(), wall_tracks.nodes()
-        snapshots.append({t.id: set(t.members) for t in room_nodes})
+        snapshots.append(snapshot(room_tracks))
         for nodes, truth, into, kind in ((room_nodes, true_rooms, rooms, 0), (wall_nodes, true_walls, walls, 1)):
             predicted = [t.members for t in nodes]
             key = (k, kind, tuple(sorted(tuple(sorted(m)) for m in predicted)))  # a multiset: duplicates count
