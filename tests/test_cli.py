@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -122,16 +123,20 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
         (["plot", "s.json", "-o", str(tmp_path / "out.xyz")], "needs an image suffix: "),
         (["plot", "s.json", "-o", str(tmp_path / "out")], "needs an image suffix: "),
         (["detect", "s.json", "-o", "g.json", "--png", "g.bmp"], "needs an image suffix: "),
-        (["train", "sem-gat", "--output", str(tmp_path / "a-file" / "w.pt")], "cannot write"),
-        (["report", "detection", "--out", str(tmp_path / "a-file" / "report")], "cannot write"),
+        (["train", "sem-gat", "--quick", "--output", str(tmp_path / "a-file" / "w.pt")], "a-file is a file"),
+        (["train", "sem-gat", "--quick", "--output", str(tmp_path)], "is a folder"),
+        (["train", "met-gnn", "--quick", "--output", str(tmp_path / "a-file")], "a-file is a file"),
+        (["report", "detection", "--per-environment", "1", "--r2v", "0", "--out", str(tmp_path / "a-file" / "report")],
+         "a-file is a file"),
+        (["tune", "--sets", "rect", "--per-environment", "1", "--r2v", "0", "--grid", str(tmp_path)], "is a folder"),
+        (["benchmark", "sem-gat", "--png", str(tmp_path / "new" / "t.png")], "--png applies to detect only"),
         (["benchmark", "factor", "--bf16"], "--bf16 applies to sem-gat and detect only, not to factor"),
-        (["benchmark", "sem-gat", "--png", str(tmp_path / "t.png")], "--png applies to detect only"),
         (["benchmark", "detect", "--rooms", "3"], "--rooms applies to floorplan only"),
         (["tune", "--what", "tracker", "--png", str(tmp_path / "t.png")], "--png applies to detection only"),
     ):
         result = run_cli(*args)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr, args
-    assert not (tmp_path / "out.xyz").exists()
+    assert not (tmp_path / "out.xyz").exists() and not (tmp_path / "new").exists()  # a refused command makes no folder
 
 
 def test_a_reader_that_stops_early_gets_no_error(tmp_path, two_room_plan):
@@ -141,8 +146,9 @@ def test_a_reader_that_stops_early_gets_no_error(tmp_path, two_room_plan):
 
     write_scene(derive_scene(two_room_plan), tmp_path / "scene.json")
     (tmp_path / "graph.json").write_text(json.dumps({"format": "f3dsg.graph/1", "rooms": [], "walls": []}))
+    buffered = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # as a shell pipe buffers it
     process = subprocess.Popen([sys.executable, "-m", "f3dsg.cli", "evaluate", str(tmp_path / "scene.json"),
-                                str(tmp_path / "graph.json")], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                                str(tmp_path / "graph.json")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=buffered)
     process.stdout.close()
     stderr = process.communicate(timeout=120)[1].decode()
     assert process.returncode == 1 and stderr == ""

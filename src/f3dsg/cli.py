@@ -173,11 +173,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from f3dsg.floorplan.synthetic import ENVIRONMENTS
 
     _refuse_unused(args, args.what, {"--png": ("detection",)})
-    names = [*ENVIRONMENTS, "r2v"]
-    unknown = sorted(set(args.sets or ()) - set(names))
+    set_names = [*ENVIRONMENTS, "r2v"]
+    unknown = sorted(set(args.sets or ()) - set(set_names))
     if unknown:
-        raise InvalidInputError(f"unknown validation set(s) {', '.join(unknown)}; valid: {', '.join(names)}")
-    chosen = args.sets or names
+        raise InvalidInputError(f"unknown validation set(s) {', '.join(unknown)}; valid: {', '.join(set_names)}")
+    chosen = args.sets or set_names
     sets = scene_sets("val", args.per_environment, args.r2v if "r2v" in chosen else 0,
                       environments=[name for name in ENVIRONMENTS if name in chosen])
     if args.what == "tracker":
@@ -241,6 +241,9 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    problem = args.output and _writable(Path(args.output), folder=args.model == "met-gnn")
+    if problem:
+        raise InvalidInputError(f"cannot write {args.output!r}: {problem}")
     args.command = _train_command(args)
     if args.quick:  # a smoke run never overwrites the shipped weights or report
         args.report = args.report or QUICK_FOLDER / ("" if args.model == "sem-gat" else "met_gnn")
@@ -346,20 +349,32 @@ def _seed(text: str) -> int:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
-def _output_path(text: str) -> Path:
-    """A file to write, whose folder is made at once, so that a path that cannot be written is refused
-    before the work and not after it."""
-    path = Path(text)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise argparse.ArgumentTypeError(f"cannot write {text!r}: {err.strerror or err}") from None
-    return path
+def _writable(path: Path, folder: bool) -> str | None:
+    """Why ``path`` (a file, or a ``folder``) could not be written, or None: its nearest existing folder must
+    let us write, and nothing there may be of the other kind. Checked, not made, while the arguments are read."""
+    if path.exists() and path.is_dir() != folder:
+        return f"{path} is {'a file' if folder else 'a folder'}"
+    existing = next(p for p in (path, *path.parents) if p.exists())
+    if not existing.is_dir():
+        return f"{existing} is a file"
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"{existing} is not writable"
+    return None
 
 
-def _output_folder(text: str) -> Path:
-    """A folder to write into, made at once (see ``_output_path``)."""
-    return _output_path(str(Path(text) / "_")).parent
+def _output_type(folder: bool):
+    """An argparse type for a file or folder to write, refused before the work and not after it."""
+
+    def checked(text: str) -> Path:
+        problem = _writable(Path(text), folder)
+        if problem:
+            raise argparse.ArgumentTypeError(f"cannot write {text!r}: {problem}")
+        return Path(text)
+
+    return checked
+
+
+_output_path, _output_folder = _output_type(folder=False), _output_type(folder=True)
 
 
 def _image_path(text: str) -> Path:
@@ -449,7 +464,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a model and write its weights and training report")
     p.add_argument("model", choices=sorted(REPORT_FOLDERS), help="which model (met-gnn: the room and the wall model)")
     p.add_argument("--seed", type=_seed, default=0, help="training seed (default: 0, the shipped weights)")
-    p.add_argument("--output", default=None, type=_output_path,
+    p.add_argument("--output", default=None,
                    help="weights file (sem-gat) or folder (met-gnn) (default: the package's shipped weights)")
     p.add_argument("--report", default=None, type=_output_folder, help="report folder (default: reports/sem_gat or reports/met_gnn)")
     p.add_argument("--quick", action="store_true",
@@ -472,7 +487,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     keep_freed_memory()
     try:
-        return args.run(args)
+        code = args.run(args)
+        sys.stdout.flush()  # a pipe's reader that stopped early fails this write, here and not at exit
+        return code
     except InvalidInputError as err:
         print(f"f3dsg: error: {err}", file=sys.stderr)
         return 2

@@ -21,6 +21,14 @@ ELLIPSE_SIGMAS = 2.0
 """Covariance ellipses are drawn at this many standard deviations."""
 
 
+def save_figure(fig: Figure, path, **options) -> Path:
+    """Write ``fig`` at ``path`` (its folder made first), 110 dpi."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, **options)
+    return path
+
+
 def _fill(ax, geometry, **style) -> None:
     polygons = geometry.geoms if isinstance(geometry, MultiPolygon) else [geometry]
     for poly in polygons:
@@ -106,7 +114,4 @@ def plot_scene(
     ax.set_ylabel("y (m)")
     ax.grid(True, linewidth=0.3, alpha=0.5)
     ax.autoscale_view()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    return path
+    return save_figure(fig, path, bbox_inches="tight")

@@ -38,8 +38,8 @@ class DetectionSettings:
 
     k: int = DETECTION_K
     passes: int = MC_PASSES
-    """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (one batched forward each; a ``Locator``
-    handed to ``detect`` or ``ConceptDetector`` keeps its own number of passes)."""
+    """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (batched forwards; a ``Locator`` handed to
+    ``detect`` or ``ConceptDetector`` keeps its own number of passes)."""
     tau_e: float = 0.5
     """Least edge confidence for a same-wall pair to count (and a same-room pair, for ``rooms="modularity"``;
     the default linkage weighs every pair by its spread instead)."""
@@ -74,7 +74,8 @@ class DetectionSettings:
     def at_step(self, step: int) -> "DetectionSettings":
         """The settings of step ``step`` of an online run, whose Monte-Carlo passes take seeds that no other
         step uses (``seed + step · passes`` on): steps seeded ``seed + step`` would share M − 1 of their
-        dropout masks, and their detections would look steadier than independent ones."""
+        dropout masks, and their detections would look steadier than independent ones. (A ``Locator`` with
+        more passes than ``passes`` reuses some Met-GNN masks across steps.)"""
         return replace(self, seed=self.seed + step * self.passes)
 
 
@@ -154,8 +155,9 @@ def make_concept(concept_id: int, planes, confidence: float, location: Location)
 
 def tracked_concepts(tracker: CommunityTracker, planes: frozenset[int]) -> tuple[Concept, ...]:
     """A tracker's current nodes as concepts, with their track ids and tracked confidences. A node missed
-    this step keeps its last members; those that are no longer among ``planes`` (merged or removed by the
-    SLAM front end) are left out, and a node left with fewer than two planes is not a concept."""
+    this step keeps its last members and location; members that are no longer among ``planes`` (merged or
+    removed by the SLAM front end) are left out, and a node left with fewer than two planes is not a
+    concept. Its centroid stays the one located from its last observed planes until it is seen again."""
     out = []
     for track in tracker.nodes():
         members = track.members & planes
@@ -217,8 +219,8 @@ class ConceptDetector:
         self.room_tracks.update(found.rooms)
         self.wall_tracks.update(found.walls)
         before = self.graph
-        planes = frozenset(p.id for p in scene.planes)
-        self.graph = ConceptGraph(tracked_concepts(self.room_tracks, planes), tracked_concepts(self.wall_tracks, planes))
+        present = frozenset(p.id for p in scene.planes)
+        self.graph = ConceptGraph(tracked_concepts(self.room_tracks, present), tracked_concepts(self.wall_tracks, present))
         rooms = _changes(before.rooms, self.graph.rooms)
         walls = _changes(before.walls, self.graph.walls)
         return ConceptDiff(*(ConceptGraph(r, w) for r, w in zip(rooms, walls)))

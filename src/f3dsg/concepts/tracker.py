@@ -27,8 +27,8 @@ class TrackerSettings:
     confirm_hits: int = 2
     """Hits before a tentative track can become a node (from 2 on, a community seen once never does)."""
     max_misses: int = 1
-    """Misses in a row that a track survives; one more retires it (at least 1, so that a room missed for
-    one step keeps its id)."""
+    """Misses in a row that a track survives; one more retires it (0 retires it at its first miss, as the
+    unstabilized baseline does; the tuning grid starts at 1, so that a room missed for one step keeps its id)."""
     beta: float = 0.25
     """Weight of the past in the confidence EMA."""
     tau_sn: float = 0.0

@@ -6,7 +6,6 @@ import dataclasses
 import functools
 import statistics
 import time
-from pathlib import Path
 from typing import Any, Callable
 
 from tqdm import tqdm
@@ -108,7 +107,7 @@ def benchmark_sem_gat(sizes=(100, 1000), passes: int | None = None, repeat: int 
                     graph, passes=passes, seed=r, batch_rows=passes * edges))[1])
             times["loop"].append(_timed(lambda: [model.monte_carlo_probabilities(graph, passes=1, seed=r + m)
                                                  for m in range(passes)])[1])
-        median = {k: statistics.median(v) * 1e3 if v else None for k, v in times.items()}
+        median = {name: statistics.median(v) * 1e3 if v else None for name, v in times.items()}
         one = median["one_forward"] or median["batched"]
         rows.append({"planes": len(scene.planes), "pairs": int(graph.pair_edges.shape[1]), "forwards": forwards,
                      "batched_ms": median["batched"], "one_forward_ms": one, "loop_ms": median["loop"],
@@ -168,6 +167,8 @@ def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_
 def _plot_stage_times(rows, stages, path, title: str) -> None:
     from matplotlib.figure import Figure
 
+    from f3dsg.plotting import save_figure
+
     planes = [r["planes"] for r in rows]
     fig = Figure(figsize=(7, 4.5))
     ax = fig.subplots()
@@ -181,8 +182,7 @@ def _plot_stage_times(rows, stages, path, title: str) -> None:
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
 
 
 def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:

@@ -81,9 +81,9 @@ def known_truth(scene: Scene, known: frozenset[int]) -> tuple[dict[int, frozense
     return {i: planes for i, planes in rooms.items() if len(planes) >= 2}, walls
 
 
-def snapshot(tracker: CommunityTracker) -> dict[int, set[int]]:
-    """The tracker's nodes as ``{track id: plane ids}``, what ``community_variance`` reads per step."""
-    return {t.id: set(t.members) for t in tracker.nodes()}
+def snapshot(nodes) -> dict[int, set[int]]:
+    """A tracker's nodes as ``{track id: plane ids}``, what ``community_variance`` reads per step."""
+    return {t.id: set(t.members) for t in nodes}
 
 
 @dataclass(frozen=True)
@@ -105,8 +105,8 @@ def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = Det
     for step, (known, found) in enumerate(revealed_steps(model, scene, seed, settings)):
         stabilized.update(found.rooms)
         raw.update(found.rooms)
-        snapshots_s.append(snapshot(stabilized))
-        snapshots_r.append(snapshot(raw))
+        snapshots_s.append(snapshot(stabilized.nodes()))
+        snapshots_r.append(snapshot(raw.nodes()))
         for room, seen in known_truth(scene, known)[0].items():
             known_twice.setdefault(room, step)
             if room not in appeared and any(iou(seen, nodes) >= APPEAR_IOU for nodes in snapshots_s[-1].values()):

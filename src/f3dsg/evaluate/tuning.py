@@ -95,6 +95,8 @@ def plot_detection_grid(result: dict, path) -> None:
     ``tau_e`` and other knobs), the chosen setting ringed: how much each k buys and how flat the choice is."""
     from matplotlib.figure import Figure
 
+    from f3dsg.plotting import save_figure
+
     knobs, best = result["knobs"], result["best"]
     knob = knobs[0]
     fig = Figure(figsize=(7, 4.5))
@@ -110,7 +112,7 @@ def plot_detection_grid(result: dict, path) -> None:
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
 
 
 TAU_J = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
@@ -146,7 +148,7 @@ def track_replay(steps: list[tuple], tracking: TrackerSettings, rooms: EntityMet
         room_tracks.update(found.rooms)
         wall_tracks.update(found.walls)
         room_nodes, wall_nodes = room_tracks.nodes(), wall_tracks.nodes()
-        snapshots.append(snapshot(room_tracks))
+        snapshots.append(snapshot(room_nodes))
         for nodes, truth, into, kind in ((room_nodes, true_rooms, rooms, 0), (wall_nodes, true_walls, walls, 1)):
             predicted = [t.members for t in nodes]
             key = (k, kind, tuple(sorted(tuple(sorted(m)) for m in predicted)))  # a multiset: duplicates count

@@ -189,8 +189,10 @@ def _polygon(geometry: dict, what: str) -> Polygon:
     if polygon.area <= 0.0:
         raise InvalidInputError(f"{what}: polygon has zero area")
     if not polygon.is_valid:
-        pieces = [g for g in getattr(shapely.make_valid(polygon), "geoms", [shapely.make_valid(polygon)])
-                  if isinstance(g, Polygon)]
+        parts = shapely.get_parts(shapely.make_valid(polygon))
+        while any(part.geom_type in ("MultiPolygon", "GeometryCollection") for part in parts):
+            parts = shapely.get_parts(parts)
+        pieces = [part for part in parts if isinstance(part, Polygon)]
         largest = max(pieces, key=lambda g: g.area, default=None)
         lost = sum(g.area for g in pieces) - (largest.area if largest is not None else 0.0)
         # a drawing's sliver (a ring that touches itself) is mended; a real crossing would lose part of the shape

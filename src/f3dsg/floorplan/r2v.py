@@ -284,7 +284,7 @@ def parse_r2v(path: str | Path) -> list[R2VItem]:
         where = f"{path}: line {number}"
         if not _FIELDS_MIN <= len(fields) <= _FIELDS_MAX:
             raise R2VPlanError(
-                f"{where}: expected {_FIELDS_MIN}–{_FIELDS_MAX} fields 'x_min y_min x_max y_max category [dump1 dump2]', "
+                f"{where}: expected {_FIELDS_MIN}–{_FIELDS_MAX} fields 'x_min y_min x_max y_max category [dump1 [dump2]]', "
                 f"got {len(fields)}",
                 "malformed line",
             )
