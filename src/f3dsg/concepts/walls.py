@@ -9,8 +9,8 @@ The gap is measured where the two faces overlap, not at the planes' centroids: a
 are off by a few degrees, and at a centroid metres away along the wall that tilt alone moves the gap by
 tens of centimetres (putting a thin wall's other face in front, a thick wall's beyond 0.5 m). On the
 validation split (``scene_sets("val", 6)``: 6 plans per environment + the 112 R2V plans, Sem-GAT's MC
-probabilities, τ_e 0.6, with the 32 / 48 Sem-GAT of that time; not re-measured since) the gap at the overlap raised the wall plane-IoU
-over all sets from 0.920 to 0.965, and letting the gap go down to −0.1 m (position noise of 3–5 cm on
+probabilities, τ_e 0.6, with the 32 / 48 Sem-GAT of that time; not re-measured since) the gap at
+the overlap raised the wall plane-IoU over all sets from 0.920 to 0.965, and letting the gap go down to −0.1 m (position noise of 3–5 cm on
 each face can turn a 0.1 m wall into a small negative gap) to 0.977 (``mixed`` 0.854 → 0.978,
 ``dense-office`` 0.902 → 0.987, R2V 0.931 → 0.954; no set worse). Chosen as the smallest magnitude at
 the plateau: −0.05 m gave 0.977 (``mixed`` 0.974), −0.15 to −0.3 m the same as −0.1 m. Left as they were,

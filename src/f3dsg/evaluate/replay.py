@@ -109,7 +109,7 @@ def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = Det
         snapshots_r.append(snapshot(raw.nodes()))
         for room, seen in known_truth(scene, known)[0].items():
             known_twice.setdefault(room, step)
-            if room not in appeared and any(iou(seen, nodes) >= APPEAR_IOU for nodes in snapshots_s[-1].values()):
+            if room not in appeared and any(iou(seen, members) >= APPEAR_IOU for members in snapshots_s[-1].values()):
                 appeared[room] = step
     delays = [appeared[r] - known_twice[r] for r in known_twice if r in appeared]
     return ReplayResult(

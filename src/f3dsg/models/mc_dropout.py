@@ -95,8 +95,8 @@ class MCLinear(nn.Linear):
     def gathered(self, nodes: torch.Tensor, edges: torch.Tensor, src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
         """The layer on each edge's ``[nodes[src], edges, nodes[dst]]``, ``(E, out)``, from nodes ``(N, hv)`` and
         edges ``(E, he)``. Under Monte Carlo a pass's mask is the same for every row, so the node columns
-        are multiplied once per node (the bias added there too) and the products gathered, which is exact and never builds the
-        ``(E, 2·hv + he)`` input: Sem-GAT's MC forward in float32 is 1.2–1.3× faster on 100 planes and
+        are multiplied once per node (the bias added there too) and the products gathered, which is exact
+        and never builds the ``(E, 2·hv + he)`` input: Sem-GAT's MC forward in float32 is 1.2–1.3× faster on 100 planes and
         1.07–1.2× on 1,000. In training, dropout is per element, so the input is built; in bfloat16
         too, where the two extra element-wise adds cost more than the smaller product saves (5–10 %
         slower)."""

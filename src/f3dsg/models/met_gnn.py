@@ -6,8 +6,8 @@ A star graph per concept, read out at the concept: a per-plane MLP ``f_n`` on
 scale ``POSITION_SCALE``. Working relative to ``m`` makes the model translation invariant; rotations are
 learned from randomly turned training sets. Activations are SiLU so that ``ρ`` is smooth in the planes
 (the factors differentiate it). Dropout sits on the input of every linear layer but the first (the
-output layer's too) — not on the raw geometry, where dropping the x coordinate of every plane in a pass is not a thinned network but a
-different question — and stays on for M Monte-Carlo passes run as one batched forward. ``variance_scale``
+output layer's too) — not on the raw geometry, where dropping the x coordinate of every plane in a
+pass is not a thinned network but a different question — and stays on for M Monte-Carlo passes run as one batched forward. ``variance_scale``
 (fitted on the validation split) calibrates the MC variance into the expected squared error.
 """
 
