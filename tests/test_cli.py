@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -240,6 +241,14 @@ def test_quick_met_gnn_training_and_the_factor_benchmark(tmp_path):
     rows = json.loads(bench.stdout)["factors"]
     assert set(rows) == {"learned room", "classic room", "learned wall"} and rows["learned wall"]["planes"] == 2
     assert all(r["linearize_us"] > 0 for r in rows.values())
+
+
+def test_only_the_shipped_recipe_writes_the_shipped_weights():
+    from f3dsg.cli import QUICK_FOLDER, _own_folder, build_parser
+
+    folders = [_own_folder(build_parser().parse_args(["train", model, *flags])) for model in ("sem-gat", "met-gnn")
+               for flags in ([], ["--seed", "3"], ["--quick"], ["--quick", "--seed", "3"])]
+    assert folders == [None, Path("f3dsg-train-seed3"), QUICK_FOLDER, QUICK_FOLDER] * 2
 
 
 def test_a_training_report_names_the_command_that_reproduces_it(tmp_path):

@@ -245,10 +245,19 @@ def cmd_train(args: argparse.Namespace) -> int:
     if problem:
         raise InvalidInputError(f"cannot write {args.output!r}: {problem}")
     args.command = _train_command(args)
-    if args.quick:  # a smoke run never overwrites the shipped weights or report
-        args.report = args.report or QUICK_FOLDER / ("" if args.model == "sem-gat" else "met_gnn")
+    args.own_folder = _own_folder(args)
+    if args.own_folder:
+        args.report = args.report or args.own_folder / ("" if args.model == "sem-gat" else "met_gnn")
     args.report = args.report or REPORT_FOLDERS[args.model]
     return _train_sem_gat(args) if args.model == "sem-gat" else _train_met_gnn(args)
+
+
+def _own_folder(args: argparse.Namespace) -> Path | None:
+    """Where a run that is not the shipped recipe writes what it is not told where to write: a smoke run
+    (``--quick``) or another seed never overwrites the shipped weights or reports."""
+    if args.quick:
+        return QUICK_FOLDER
+    return Path(f"f3dsg-train-seed{args.seed}") if args.seed else None
 
 
 def _train_command(args: argparse.Namespace) -> str:
@@ -269,11 +278,10 @@ def _train_sem_gat(args: argparse.Namespace) -> int:
     if args.quick:
         settings = SemGATTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_train_extra={},
                                   synthetic_val_per_environment=1, r2v_train=0, r2v_val=0, epochs=2, patience=2)
-        args.output = args.output or QUICK_FOLDER / "sem_gat.pt"
     if args.output is None:
         from f3dsg.models.loading import SEM_GAT_WEIGHTS
 
-        args.output = SEM_GAT_WEIGHTS
+        args.output = args.own_folder / "sem_gat.pt" if args.own_folder else SEM_GAT_WEIGHTS
     model, history = train_sem_gat(settings)
     print(f"best epoch {history['best_epoch'] + 1}: validation mean F1 {history['best_val_score']:.3f}")
     print(f"wrote {save_checkpoint(model, args.output, asdict(settings), history)}")
@@ -299,7 +307,7 @@ def _train_met_gnn(args: argparse.Namespace) -> int:
     if args.quick:
         settings = MetGNNTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_val_per_environment=1,
                                   r2v_train=0, r2v_val=0, epochs=3, patience=3)
-    folder = Path(args.output or (QUICK_FOLDER if args.quick else WEIGHTS_DIR))
+    folder = Path(args.output or args.own_folder or WEIGHTS_DIR)
     train, val = met_gnn_scenes(settings)
     test = synthetic_scenes("test", 1 if args.quick else 10) + r2v_scenes("test", limit=0 if args.quick else None)
     results, histories, models = {}, {}, {}
