@@ -156,12 +156,7 @@ class Plane:
 
     @classmethod
     def from_dict(cls, data: Any, index: int) -> "Plane":
-        what = f"planes[{index}]"
-        if not isinstance(data, dict):
-            raise InvalidInputError(f"{what} must be an object")
-        for key in ("id", "centroid", "normal", "length"):
-            if key not in data:
-                raise InvalidInputError(f"{what} has no '{key}'")
+        _require(data, ("id", "centroid", "normal", "length"), f"planes[{index}]")
         return cls(data["id"], data["centroid"], data["normal"], data["length"], data.get("height"))
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from f3dsg.concepts.walls import THICKNESS_RANGE, validated_walls, wall_overlaps
-from f3dsg.concepts.detector import MIN_PLANES, make_concept
+from f3dsg.concepts.detector import MIN_PLANES, make_concept, planes_at_their_mean
 from f3dsg.concepts.location import Location
 from f3dsg.geometry import segment_endpoints
 from f3dsg.graph import near_pairs, unique_pairs
@@ -46,7 +46,6 @@ def geometric_concepts(scene: Scene) -> ConceptGraph:
     rooms = []
     for group in sorted(nx.connected_components(corners), key=min):
         if len(group) >= 2:
-            index = sorted(group)
-            planes = [int(ids[i]) for i in index]
-            rooms.append(make_concept(len(rooms), planes, 1.0, Location.classic(centroids[index].mean(0))))
+            planes, where = planes_at_their_mean(ids, centroids, group)
+            rooms.append(make_concept(len(rooms), planes, 1.0, where))
     return ConceptGraph(tuple(rooms), tuple(walls))

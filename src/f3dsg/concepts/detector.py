@@ -117,9 +117,15 @@ def found_rooms(arrays: dict, classes: PairClasses, settings: DetectionSettings)
     ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
     rooms = []
     for members, q in found:
-        index = sorted(members)
-        rooms.append((frozenset(int(ids[i]) for i in index), q, Location.classic(centroids[index].mean(0))))
+        planes, where = planes_at_their_mean(ids, centroids, members)
+        rooms.append((frozenset(planes), q, where))
     return rooms
+
+
+def planes_at_their_mean(ids, centroids: np.ndarray, rows) -> tuple[list[int], Location]:
+    """Plane rows as their sorted plane ids and the mean of their 2-D centroids (a concept's classic location)."""
+    index = sorted(rows)
+    return [int(ids[i]) for i in index], Location.classic(centroids[index].mean(0))
 
 
 def found_walls(arrays: dict, classes: PairClasses) -> list[tuple[frozenset[int], float, Location]]:
@@ -166,13 +172,16 @@ def tracked_concepts(tracker: CommunityTracker, planes: frozenset[int]) -> tuple
     return tuple(out)
 
 
+def _shipped_sem_gat():
+    from f3dsg.models.loading import load_sem_gat
+
+    return load_sem_gat()
+
+
 def detect(scene: Scene, model=None, settings: DetectionSettings = DetectionSettings(),
            locator: Locator | None = None) -> ConceptGraph:
     """Rooms and walls of one plane set (batch, no temporal stabilization), located by the Met-GNNs."""
-    if model is None:
-        from f3dsg.models.loading import load_sem_gat
-
-        model = load_sem_gat()
+    model = _shipped_sem_gat() if model is None else model
     found = located(observe(model, scene, settings), scene, locator or Locator(passes=settings.passes), settings.seed)
     return ConceptGraph(
         tuple(make_concept(k, *room) for k, room in enumerate(found.rooms)),
@@ -199,10 +208,7 @@ class ConceptDetector:
     locator: Locator | None = None
 
     def __post_init__(self) -> None:
-        if self.model is None:
-            from f3dsg.models.loading import load_sem_gat
-
-            self.model = load_sem_gat()
+        self.model = _shipped_sem_gat() if self.model is None else self.model
         if self.locator is None:
             self.locator = Locator(passes=self.settings.passes)
         self.room_tracks = CommunityTracker(self.tracking)
