@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import InvalidInputError, checked_count
 
 
 @dataclass(frozen=True)
@@ -39,11 +39,8 @@ class TrackerSettings:
         if not 0.0 < self.tau_j <= 1.0:
             raise InvalidInputError(f"tau_j must lie in (0, 1] (at 0 a community matches a track it shares no plane "
                                     f"with), got {self.tau_j}")
-        for name in ("confirm_hits", "max_misses"):
-            value = getattr(self, name)
-            least = 1 if name == "confirm_hits" else 0
-            if isinstance(value, bool) or not isinstance(value, int) or value < least:
-                raise InvalidInputError(f"{name} must be an integer of at least {least}, got {value!r}")
+        checked_count(self.confirm_hits, "confirm_hits")
+        checked_count(self.max_misses, "max_misses", least=0)
         if not 0.0 <= self.beta < 1.0:
             raise InvalidInputError(f"beta must lie in [0, 1) (at 1 a confidence never moves), got {self.beta}")
         if not 0.0 <= self.tau_sn < 1.0:

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import checked_count
 
 
 def check_schedule(settings) -> None:
     """Refuse a schedule that cannot train: no epoch (and so no best weights), no patience, empty batches, no thread."""
     for name in ("epochs", "patience", "batch_size", "threads"):
-        value = getattr(settings, name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise InvalidInputError(f"{name} must be a positive integer, got {value!r}")
+        checked_count(getattr(settings, name), name)
