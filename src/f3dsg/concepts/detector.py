@@ -227,9 +227,14 @@ class ConceptDetector:
         before = self.graph
         present = frozenset(p.id for p in scene.planes)
         self.graph = ConceptGraph(tracked_concepts(self.room_tracks, present), tracked_concepts(self.wall_tracks, present))
-        rooms = _changes(before.rooms, self.graph.rooms)
-        walls = _changes(before.walls, self.graph.walls)
-        return ConceptDiff(*(ConceptGraph(r, w) for r, w in zip(rooms, walls)))
+        return graph_changes(before, self.graph)
+
+
+def graph_changes(before: ConceptGraph, after: ConceptGraph) -> ConceptDiff:
+    """What was added, updated (same id, anything else changed) and removed between two concept graphs."""
+    rooms = _changes(before.rooms, after.rooms)
+    walls = _changes(before.walls, after.walls)
+    return ConceptDiff(*(ConceptGraph(r, w) for r, w in zip(rooms, walls)))
 
 
 def _changes(before: tuple[Concept, ...], after: tuple[Concept, ...]):

@@ -20,7 +20,7 @@ from f3dsg.errors import InvalidInputError
 from f3dsg.factors.centroids import CentroidFunction
 from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
 from f3dsg.factors.planes import PlaneExtents, project_extents
-from f3dsg.scene import MAX_ID, Concept, ConceptGraph, Scene
+from f3dsg.scene import MAX_ID, Concept, ConceptGraph, Plane, Scene
 
 FACTOR_MODES = ("learned", "semantic-only", "classic")
 IDENTITY = np.eye(2)
@@ -75,32 +75,41 @@ def centroid_factor(centroid: int, planes: Sequence[int], extents: PlaneExtents,
     return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(covariance), [centroid, *planes], error)
 
 
+class ConceptFactors:
+    """Makes the factor of one room or wall in a ``mode`` of ``FACTOR_MODES`` (the Met-GNNs loaded once)."""
+
+    def __init__(self, mode: str = "learned", room_model=None, wall_model=None) -> None:
+        if mode not in FACTOR_MODES:
+            raise InvalidInputError(f"unknown factor mode {mode!r} (expected one of {', '.join(FACTOR_MODES)})")
+        self.mode = mode
+        if mode == "classic":
+            self.functions = {"room": CentroidFunction(), "wall": CentroidFunction()}
+        else:
+            from f3dsg.models.loading import load_met_gnn
+
+            self.functions = {"room": CentroidFunction(room_model or load_met_gnn("room")),
+                              "wall": CentroidFunction(wall_model or load_met_gnn("wall"))}
+
+    def covariance(self, concept: Concept) -> np.ndarray:
+        """Σ of the mode: the concept's own (learned), from its confidence alone (semantic-only), or fixed."""
+        if self.mode == "learned":
+            return np.array(concept.covariance)
+        if self.mode == "semantic-only":
+            return factor_covariance(np.ones(2), concept.confidence)
+        return CLASSIC_VARIANCE * np.eye(2)
+
+    def factor(self, kind: str, concept: Concept, planes: Sequence[Plane]) -> gtsam.CustomFactor:
+        """``κ = ρ' − f(planes)`` of a room or wall (``kind``) on its ``planes``, in the concept's plane order."""
+        key = room_key(concept.id) if kind == "room" else wall_key(concept.id)
+        return centroid_factor(key, [plane_key(p.id) for p in planes], PlaneExtents.of(planes),
+                               self.functions[kind], self.covariance(concept))
+
+
 def concept_factors(graph: ConceptGraph, scene: Scene, mode: str = "learned", room_model=None,
                     wall_model=None) -> list[gtsam.CustomFactor]:
     """One factor per room and wall of ``graph`` on the planes of ``scene`` (keys ``room_key``, ``wall_key``,
     ``plane_key``). ``learned`` uses each concept's covariance as the detector set it."""
-    if mode not in FACTOR_MODES:
-        raise InvalidInputError(f"unknown factor mode {mode!r} (expected one of {', '.join(FACTOR_MODES)})")
+    maker = ConceptFactors(mode, room_model, wall_model)
     graph.check_planes(scene)
-    if mode == "classic":
-        room_function = wall_function = CentroidFunction()
-    else:
-        from f3dsg.models.loading import load_met_gnn
-
-        room_function = CentroidFunction(room_model or load_met_gnn("room"))
-        wall_function = CentroidFunction(wall_model or load_met_gnn("wall"))
-
-    def covariance(concept: Concept) -> np.ndarray:
-        if mode == "learned":
-            return np.array(concept.covariance)
-        if mode == "semantic-only":
-            return factor_covariance(np.ones(2), concept.confidence)
-        return CLASSIC_VARIANCE * np.eye(2)
-
-    factors = []
-    for concepts, key, function in ((graph.rooms, room_key, room_function), (graph.walls, wall_key, wall_function)):
-        for concept in concepts:
-            extents = PlaneExtents.of([scene.plane(p) for p in concept.planes])
-            factors.append(centroid_factor(key(concept.id), [plane_key(p) for p in concept.planes], extents,
-                                           function, covariance(concept)))
-    return factors
+    return [maker.factor(kind, concept, [scene.plane(p) for p in concept.planes])
+            for kind, concepts in (("room", graph.rooms), ("wall", graph.walls)) for concept in concepts]
