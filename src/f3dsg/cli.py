@@ -34,38 +34,54 @@ def _print_summary(scene, heading: str) -> None:
         print(f"  rooms with {size:2d} planes: {count}")
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
-    from f3dsg.concepts import detect
-    from f3dsg.corruption import corrupt
-    from f3dsg.evaluate.detection import centroid_errors, evaluate_graph, format_metrics
-    from f3dsg.floorplan import derive_scene, write_floorplan
-    from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
-    from f3dsg.plotting import plot_scene
-    from f3dsg.scene import write_graph, write_scene
+DEMO_ENVIRONMENT = "large-nonrect"
+DEMO_METHODS = ("planes", "learned", "classic")
 
-    out = Path(args.out)
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from f3dsg.floorplan import write_floorplan
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
+
     plan = generate_floorplan(args.environment, seed=args.seed)
-    spec = ENVIRONMENTS[args.environment]
-    clean = derive_scene(plan)
-    observed = corrupt(clean, spec.corruption, seed=plan.meta["seed"])
-    print(f"environment '{args.environment}' (seed {plan.meta['seed']}): {spec.description}")
-    _print_summary(clean, "floor plan")
-    _print_summary(observed, f"as a front end sees it (corruption '{spec.corruption}')")
-    graph = detect(observed)
-    print(f"detected: {len(graph.rooms)} rooms, {len(graph.walls)} walls")
-    print(format_metrics(evaluate_graph(observed, graph)))
-    for name, e in centroid_errors(observed, graph).items():
-        if not e["matched"]:
-            print(f"{name[:-1]} centroids (Met-GNN): none matched with plane IoU ≥ 0.8")
-            continue
-        print(f"{name[:-1]} centroids (Met-GNN, {e['matched']} matched with plane IoU ≥ 0.8): RMSE {e['rmse']:.3f} m; "
-              f"mean of their planes {e['mean_of_planes_rmse']:.3f} m")
-    write_floorplan(plan, out / "plan.geojson")
-    write_scene(observed, out / "scene.json")
-    write_graph(graph, out / "graph.json")
-    plot_scene(observed, out / "ground_truth.png", floorplan=plan, title=f"{args.environment}: ground truth on observed planes")
-    plot_scene(observed, out / "demo.png", graph=graph, floorplan=plan, title=f"{args.environment}: detected rooms and walls")
-    print(f"wrote plan.geojson, scene.json, graph.json, ground_truth.png and demo.png in {out}")
+    print(f"environment '{args.environment}' (seed {plan.meta['seed']}): {ENVIRONMENTS[args.environment].description}")
+    simulation = _robot_run(plan, DEMO_METHODS, args.run_seed, Path(args.out))
+    write_floorplan(plan, Path(args.out) / "plan.geojson")
+    learned = Path(args.out) / "learned" / "map.png"
+    (Path(args.out) / "demo.png").write_bytes(learned.read_bytes())
+    best = min(simulation.metrics, key=lambda name: simulation.metrics[name].ate_rmse)
+    print(f"lowest ATE: {best}; wrote plan.geojson, demo.png (the learned map) and the run's files in {args.out}")
+    return 0
+
+
+def _robot_run(plan, methods, seed: int, out: Path):
+    """One robot run through ``plan`` with ``methods``: summary, comparison table, files in ``out``. Torch runs
+    on one thread: the detector's small forwards gain nothing from more, and lose much on a busy machine."""
+    import torch
+
+    from f3dsg.evaluate.slam_report import format_table, simulate, write_simulation
+    from f3dsg.slam.world import World
+
+    torch.set_num_threads(1)
+    world = World.of(plan)
+    _print_summary(world.truth, "floor plan")
+    simulation = simulate(world, methods, seed=seed, progress=True)
+    trajectory = simulation.recording.trajectory
+    print(f"robot run (seed {seed}): {trajectory.length:.0f} m through {len(trajectory.rooms)} rooms, "
+          f"{len(trajectory.poses)} keyframes" + (f"; {len(trajectory.unreachable)} rooms out of reach (rooms "
+          f"{', '.join(map(str, trajectory.unreachable))})" if trajectory.unreachable else ""))
+    print(format_table(simulation))
+    write_simulation(simulation, out)
+    return simulation
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from f3dsg.evaluate.slam_report import checked_methods
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
+
+    methods = checked_methods(args.methods.split(","))
+    plan = generate_floorplan(args.plan) if args.plan in ENVIRONMENTS else _load_floorplan(Path(args.plan))[0]
+    _robot_run(plan, methods, args.seed, Path(args.out))
+    print(f"wrote metrics.json, ate.png and per method trajectory.tum, online.tum, scene.json, graph.json, map.png in {args.out}")
     return 0
 
 
@@ -220,7 +236,17 @@ def _write_grid(rows: list[dict], path: str | None) -> None:
     print(f"wrote {path}")
 
 
+SLAM_REPORT = {"per_environment": 3, "r2v": 10, "out": "reports/slam"}
+"""Defaults of ``f3dsg report slam``: 3 test plans per environment and 10 R2V test plans."""
+
+
 def cmd_report(args: argparse.Namespace) -> int:
+    _refuse_unused(args, args.what, {"--replays": ("detection",), "--jobs": ("slam",)})
+    if args.what == "slam":
+        return _slam_report(args)
+    args.per_environment = args.per_environment or 5
+    args.replays = args.replays or 2
+    args.out = args.out or Path("reports/detection")
     from f3dsg.concepts import DetectionSettings
     from f3dsg.datasets import scene_sets
     from f3dsg.evaluate.detection_report import detection_metrics, replay_metrics, write_detection_report
@@ -236,6 +262,20 @@ def cmd_report(args: argparse.Namespace) -> int:
     for name, m in results.items():
         print(f"  {name:14s} rooms IoU {m['rooms'].total.iou:.3f} (baseline {m['baseline_rooms'].total.iou:.3f})  "
               f"walls IoU {m['walls'].total.iou:.3f} (baseline {m['baseline_walls'].total.iou:.3f})")
+    print(f"wrote {path}")
+    return 0
+
+
+def _slam_report(args: argparse.Namespace) -> int:
+    from f3dsg.evaluate.slam_report import report_sources, run_report, write_slam_report
+
+    per_environment = args.per_environment or SLAM_REPORT["per_environment"]
+    r2v = SLAM_REPORT["r2v"] if args.r2v is None else args.r2v
+    out = args.out or Path(SLAM_REPORT["out"])
+    command = f"f3dsg report slam --per-environment {per_environment} --r2v {r2v}"
+    results = run_report(report_sources("test", per_environment, r2v), "all", jobs=args.jobs or 1)
+    path = write_slam_report(results, command, out)
+    print(path.read_text(encoding="utf-8"))
     print(f"wrote {path}")
     return 0
 
@@ -397,15 +437,27 @@ def _image_path(text: str) -> Path:
 
 def build_parser() -> argparse.ArgumentParser:
     from f3dsg.corruption import PROFILES
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS
+    from f3dsg.slam import METHODS
 
     parser = argparse.ArgumentParser(prog="f3dsg", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("demo", help="generate a reference environment, derive planes and ground truth, draw it")
-    p.add_argument("--environment", default="mixed", help="reference environment (default: mixed)")
-    p.add_argument("--seed", type=_seed, default=None, help="fresh variant (default: the environment's own seed)")
-    p.add_argument("--out", default="f3dsg-demo", help="output folder (default: f3dsg-demo)")
+    p = sub.add_parser("demo", help="a robot run through a reference environment with planes, learned and classic factors")
+    p.add_argument("--environment", default=DEMO_ENVIRONMENT, choices=sorted(ENVIRONMENTS), metavar="ENV",
+                   help=f"reference environment (default: {DEMO_ENVIRONMENT})")
+    p.add_argument("--seed", type=_seed, default=None, help="fresh plan of the environment (default: its own seed)")
+    p.add_argument("--run-seed", type=_seed, default=0, help="seed of the sensor and odometry noise (default: 0)")
+    p.add_argument("--out", default="f3dsg-demo", type=_output_folder, help="output folder (default: f3dsg-demo)")
     p.set_defaults(run=cmd_demo)
+
+    p = sub.add_parser("simulate", help="a robot run through a floor plan, mapped by each method: ATE, map, rooms, walls")
+    p.add_argument("plan", metavar="ENV|plan.geojson|plan.txt", help="a reference environment, a GeoJSON plan or an R2V .txt")
+    p.add_argument("--methods", default="all",
+                   help=f"comma-separated methods of {', '.join(METHODS)}, or all (default: all)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the sensor and odometry noise and of the MC passes (default: 0)")
+    p.add_argument("--out", default="f3dsg-simulate", type=_output_folder, help="output folder (default: f3dsg-simulate)")
+    p.set_defaults(run=cmd_simulate)
 
     p = sub.add_parser("generate", help="write a synthetic floor plan (GeoJSON)")
     p.add_argument("environment", metavar="ENV", help="reference environment name")
@@ -461,12 +513,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", default=None, type=_output_path, help="also write every setting of the grid with its scores here (.json)")
     p.set_defaults(run=cmd_tune)
 
-    p = sub.add_parser("report", help="detection accuracy on the test sets, against the baseline, with the online replay")
-    p.add_argument("what", choices=["detection"], help="which report")
-    p.add_argument("--per-environment", type=_positive_int, default=5, help="test plans per environment (default: 5)")
-    p.add_argument("--r2v", type=_count, default=None, help="R2V test plans (default: the whole test split)")
-    p.add_argument("--replays", type=_positive_int, default=2, help="replayed scenes per test set (default: 2)")
-    p.add_argument("--out", default="reports/detection", type=_output_folder, help="report folder (default: reports/detection)")
+    p = sub.add_parser("report", help="test-split reports: detection accuracy against the baseline with the online "
+                                      "replay, or robot runs with every method")
+    p.add_argument("what", choices=["detection", "slam"], help="which report")
+    p.add_argument("--per-environment", type=_positive_int, default=None,
+                   help="test plans per environment (default: 5 for detection, 3 for slam)")
+    p.add_argument("--r2v", type=_count, default=None, help="R2V test plans (default: the whole split for detection, 10 for slam)")
+    p.add_argument("--replays", type=_positive_int, default=None, help="detection: replayed scenes per test set (default: 2)")
+    p.add_argument("--jobs", type=_positive_int, default=None, help="slam: runs in parallel processes (default: 1)")
+    p.add_argument("--out", default=None, type=_output_folder, help="report folder (default: reports/detection or reports/slam)")
     p.set_defaults(run=cmd_report)
 
     p = sub.add_parser("train", help="train a model and write its weights and training report")

@@ -58,10 +58,12 @@ def plot_scene(
     graph: ConceptGraph | None = None,
     floorplan: Floorplan | None = None,
     title: str | None = None,
+    trajectories: dict[str, np.ndarray] | None = None,
 ) -> Path:
     """Draw planes coloured by room, normals as ticks, walls as links, centroids and covariance ellipses.
 
-    Rooms and walls come from ``graph`` when given (detections), else from the scene's ground truth.
+    Rooms and walls come from ``graph`` when given (detections), else from the scene's ground truth;
+    ``trajectories`` are keyframe positions ``(K, 2+)`` by name, drawn as lines (the first one dashed).
     """
     fig = Figure(figsize=(10, 10))
     ax = fig.subplots()
@@ -107,6 +109,13 @@ def plot_scene(
         if covariance is not None:
             ax.add_patch(covariance_ellipse(centroid, covariance, fill=False, edgecolor=colour, linewidth=1.2, zorder=5))
 
+    for k, (name, positions) in enumerate((trajectories or {}).items()):
+        positions = np.asarray(positions)
+        ax.plot(positions[:, 0], positions[:, 1], linestyle="--" if k == 0 else "-", linewidth=0.9 if k == 0 else 0.7,
+                color="0.2" if k == 0 else matplotlib.colormaps["Set1"](k - 1), label=name, zorder=6)
+    if trajectories:
+        ax.legend(loc="upper right", fontsize=8)
+
     source = "detected" if graph is not None else "ground truth"
     ax.set_title(title or f"{len(scene.planes)} planes, {len(rooms)} rooms, {len(walls)} walls ({source})")
     ax.set_aspect("equal")
@@ -114,4 +123,23 @@ def plot_scene(
     ax.set_ylabel("y (m)")
     ax.grid(True, linewidth=0.3, alpha=0.5)
     ax.autoscale_view()
+    return save_figure(fig, path, bbox_inches="tight")
+
+
+def plot_bars(values: dict[str, dict[str, float]], path, ylabel: str, title: str) -> Path:
+    """Grouped bars: one group per outer key, one bar per inner key (e.g. ATE per method and environment)."""
+    groups = list(values)
+    names = list(dict.fromkeys(name for group in values.values() for name in group))
+    fig = Figure(figsize=(max(6.0, 1.2 * len(groups) * max(1, len(names)) / 3), 4.5))
+    ax = fig.subplots()
+    width = 0.8 / max(1, len(names))
+    for k, name in enumerate(names):
+        heights = [values[g].get(name, np.nan) for g in groups]
+        ax.bar(np.arange(len(groups)) + (k - (len(names) - 1) / 2) * width, heights, width, label=name,
+               color=matplotlib.colormaps["tab10"](k % 10))
+    ax.set_xticks(np.arange(len(groups)), groups, rotation=20 if len(groups) > 3 else 0, ha="right" if len(groups) > 3 else "center")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, axis="y", linewidth=0.3, alpha=0.5)
+    ax.legend(fontsize=8)
     return save_figure(fig, path, bbox_inches="tight")

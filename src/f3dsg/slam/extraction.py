@@ -16,7 +16,8 @@
    ``bridge_angle``, each within ``bridge_offset`` of the other's line), less than ``bridge_gap`` apart, with
    every beam between them passing through that line (a door), are one segment: the ground truth keeps a face
    interrupted by a door as one plane (DESIGN.md §5). Pieces of two rooms' faces on one line, apart by a
-   partition wall, are never seen through one gap, so they stay two planes.
+   partition wall, are never seen through one gap, so they stay two planes; nor are pieces on either side of a
+   junction, where a wall seen through the gap runs on from its end, more than a wall's thickness beyond the line.
 
 The fit's uncertainty (range noise σ over the points' spread) becomes the plane measurement's noise:
 σ_α² = σ² / Σ s_i² for the normal's angle and σ_d² = σ² / N + (s̄ σ_α)² for the offset, s the points'
@@ -33,6 +34,10 @@ import numpy as np
 
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan.ground_truth import MERGE_GAP
+from f3dsg.geometry import MAX_WALL_THICKNESS
+
+BRIDGE_LOOKAHEAD = 6
+"""How many pieces further round the sensor the other side of a door is looked for."""
 
 
 @dataclass(frozen=True)
@@ -110,24 +115,31 @@ def extract_segments(ranges: np.ndarray, bearings: np.ndarray, range_noise: floa
 
 
 def _bridged(points, fitted, ranges, bearings, range_noise, full_circle, settings):
-    """Consecutive ``(piece, segment)`` pairs on one line with a door between them, joined (rule 5)."""
+    """``(piece, segment)`` pairs on one line with a door between them, joined (rule 5). The next piece on the
+    line may come after pieces seen through the door, which lie beyond the line."""
     out = list(fitted)
     k = 0
-    while len(out) > 1 and k < len(out) - (0 if full_circle else 1):
-        (piece_a, a), (piece_b, b) = out[k], out[(k + 1) % len(out)]
-        joint = _bridge(points, piece_a, a, piece_b, b, ranges, bearings, range_noise, settings)
-        if joint is None:
+    while k < len(out):
+        for step in range(1, min(BRIDGE_LOOKAHEAD, len(out) - 1) + 1):
+            j = k + step
+            if j >= len(out) and not full_circle:
+                break
+            j %= len(out)
+            joint = _bridge(points, *out[k], *out[j], [seg for _, seg in out], ranges, bearings, range_noise, settings)
+            if joint is not None:
+                out[k] = joint
+                del out[j]
+                k -= int(j < k)
+                break
+        else:
             k += 1
-            continue
-        if k + 1 < len(out):
-            out[k:k + 2] = [joint]
-        else:  # the last piece and the first, across the start of the scan
-            out = [joint, *out[1:-1]]
-            k = 0
     return out
 
 
-def _bridge(points, piece_a, a: "Segment", piece_b, b: "Segment", ranges, bearings, range_noise, settings):
+def _bridge(points, piece_a, a: "Segment", piece_b, b: "Segment", others, ranges, bearings, range_noise, settings):
+    """The joint segment of ``a`` and the piece ``b`` that follows it round the sensor, or None; ``others``
+    are the scan's segments, among which a wall running on from an end of the gap, away beyond the line,
+    makes it a junction of two spaces rather than a door in one wall."""
     if a.normal @ b.normal < math.cos(settings.bridge_angle):
         return None
     if abs(a.normal @ b.centroid + a.offset) > settings.bridge_offset or abs(b.normal @ a.centroid + b.offset) > settings.bridge_offset:
@@ -145,6 +157,13 @@ def _bridge(points, piece_a, a: "Segment", piece_b, b: "Segment", ranges, bearin
     through = ~np.isfinite(ranges[between]) | (ranges[between] > to_line + 3.0 * range_noise)
     if not through.all():
         return None
+    gap_ends = np.array([a.ends[np.argmax(along_a * np.sign(along_b.mean() - along_a.mean()))],
+                         b.ends[np.argmax(along_b * np.sign(along_a.mean() - along_b.mean()))]])
+    for other in others:
+        behind = -(other.ends @ a.normal + a.offset)  # how far beyond a's line each end lies
+        near = np.linalg.norm(other.ends[:, None, :] - gap_ends[None, :, :], axis=2).min(axis=1) < 2 * settings.bridge_offset
+        if np.any(near & (behind.max() > MAX_WALL_THICKNESS)):
+            return None
     joint = np.r_[piece_a, piece_b]
     segment = _fit(points[joint], np.r_[a.beams, b.beams], range_noise, settings)
     return None if segment is None else (joint, segment)

@@ -114,6 +114,8 @@ def cast(world: World, pose: np.ndarray, bearings: np.ndarray, max_range: float)
         s = (w[:, 0] * u[:, 1] - w[:, 1] * u[:, 0]) / denominator  # (w × u) / (u × e)
     valid = (np.abs(denominator) > 1e-12) & (t > 1e-9) & (t <= max_range) & (s >= -1e-9) & (s <= 1.0 + 1e-9)
     beam, surface, t = beam[valid], surface[valid], t[valid]
+    if not len(beam):
+        return ranges, hit
     order = np.lexsort((t, beam))
     beam, surface, t = beam[order], surface[order], t[order]
     nearest = np.r_[True, beam[1:] != beam[:-1]]

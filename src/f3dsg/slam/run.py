@@ -25,6 +25,7 @@ import numpy as np
 
 from f3dsg.errors import InvalidInputError, checked_count, checked_seed
 from f3dsg.scene import ConceptGraph, Plane, Scene
+from f3dsg.slam import METHODS
 from f3dsg.slam.backend import Backend, BackendSettings, odometry_factor, plane_factor, pose_key, start_prior
 from f3dsg.slam.extraction import ExtractionSettings, Segment, extract_segments
 from f3dsg.slam.frontend import FrontEndSettings, MapPlanes, PlaneMap, associate, converged_pairs
@@ -34,7 +35,6 @@ from f3dsg.slam.trajectory import Trajectory, TrajectorySettings, plan_trajector
 from f3dsg.slam.truth import TrueConcepts, map_truth
 from f3dsg.slam.world import World
 
-METHODS = ("odometry", "planes", "learned", "semantic-only", "classic", "oracle")
 CONCEPT_MODES = {"learned": "learned", "semantic-only": "semantic-only", "classic": "classic", "oracle": "classic"}
 """The factor mode of each method with a concept layer."""
 
@@ -144,7 +144,10 @@ def run_method(recording: Recording, method: str, settings: RunSettings = RunSet
     if method == "odometry":
         run = _dead_reckoning(recording)
     else:
-        run = _Mapper(recording, method, settings, association, detector_factory).run(progress)
+        mapper = Mapper(recording, method, settings, association, detector_factory)
+        for k in _progress(range(len(recording.trajectory.poses)), progress, method):
+            mapper.step(k)
+        run = mapper.result()
     return replace(run, wall_seconds=time.perf_counter() - start)
 
 
@@ -158,8 +161,9 @@ def _dead_reckoning(recording: Recording) -> MethodRun:
     return MethodRun("odometry", poses, poses, Scene(()), ConceptGraph(), {})
 
 
-class _Mapper:
-    """The front end and backend of one method, keyframe by keyframe."""
+class Mapper:
+    """The front end, backend and concept layer of one method, stepped keyframe by keyframe (``step``) and read
+    at the end (``result``); ``live_concepts`` are the concept factors in the backend at any time."""
 
     def __init__(self, recording: Recording, method: str, settings: RunSettings, association: Association | None,
                  detector_factory) -> None:
@@ -184,22 +188,27 @@ class _Mapper:
 
                 self.concepts = ConceptDetector(settings=DetectionSettings(seed=recording.seed))
         self.steps = 0
+        self.online: list[tuple[float, float, float]] = []
 
-    def run(self, progress) -> MethodRun:
+    def step(self, k: int) -> None:
+        """Keyframe ``k`` (in order from 0): its odometry and plane measurements, then merges and the concept
+        layer when a concept step is due (every ``detect_every`` keyframes, and at the last)."""
         count = len(self.recording.trajectory.poses)
-        online = np.empty((count, 3))
-        for k in _progress(range(count), progress, self.method):
-            self._keyframe(k)
-            if k == count - 1 or (k > 0 and k % self.settings.detect_every == 0):
-                self._concept_step(k)
-            p = self.backend.pose(k)
-            online[k] = (p.x(), p.y(), p.rotation().yaw())
+        self._keyframe(k)
+        if k == count - 1 or (k > 0 and k % self.settings.detect_every == 0):
+            self._concept_step(k)
+        p = self.backend.pose(k)
+        self.online.append((p.x(), p.y(), p.rotation().yaw()))
+
+    def result(self) -> MethodRun:
+        """The final estimate (after a few more relinearising iterations), map planes and concept graph."""
+        count = len(self.online)
         self.backend.update(iterations=3)
         planes = self._planes(count)
         scene = Scene(tuple(planes), map_truth(self.recording.world, self.map, planes),
                       {"method": self.method, "keyframes": count})
         graph = self.concepts.graph if self.concepts is not None else ConceptGraph()
-        return MethodRun(self.method, self.backend.poses(count), online, scene, graph,
+        return MethodRun(self.method, self.backend.poses(count), np.array(self.online).reshape(-1, 3), scene, graph,
                          {name: np.array(values) for name, values in self.seconds.items()}, self.steps)
 
     def _keyframe(self, k: int) -> None:

@@ -1,0 +1,230 @@
+"""Robot runs end to end: one run with every method and its files (``f3dsg simulate``, ``f3dsg demo``), and the
+report over the test plans (``f3dsg report slam``): every reference environment on several plans, and R2V
+test plans, ATE and map accuracy per method, rooms and walls of the final maps.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+from f3dsg.evaluate.slam import RunMetrics, run_metrics
+from f3dsg.scene import json_ready, write_graph, write_json, write_scene
+from f3dsg.slam.run import METHODS, MethodRun, Recording, RunSettings, record, run_methods
+from f3dsg.slam.world import World
+
+TABLE_METRICS = (("ATE (cm)", "ate_rmse", 100.0), ("online ATE (cm)", "ate_online_rmse", 100.0),
+                 ("map RMSE (cm)", "map_rmse", 100.0), ("rooms IoU", "rooms_iou", 1.0), ("walls IoU", "walls_iou", 1.0),
+                 ("time (s)", "seconds", 1.0))
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """One robot run mapped by several methods, with each method's metrics."""
+
+    recording: Recording
+    runs: dict[str, MethodRun]
+    metrics: dict[str, RunMetrics]
+
+    def as_dict(self) -> dict:
+        """``{"keyframes", "planes", "methods": {name: metrics}}``, ``planes`` being the map planes of the run."""
+        planes = next((len(r.scene.planes) for r in self.runs.values() if r.scene.planes), 0)
+        return {"keyframes": len(self.recording.trajectory.poses), "planes": planes,
+                "path_length": self.recording.trajectory.length,
+                "unreachable_rooms": list(self.recording.trajectory.unreachable),
+                "methods": {name: m.as_dict() for name, m in self.metrics.items()}}
+
+
+def checked_methods(methods) -> list[str]:
+    """``methods`` in ``METHODS`` order (``"all"`` for every one); an unknown name is an error naming it."""
+    from f3dsg.errors import InvalidInputError
+
+    names = list(METHODS) if methods == "all" or methods == ["all"] else list(methods)
+    unknown = [m for m in names if m not in METHODS]
+    if unknown or not names:
+        raise InvalidInputError(f"unknown method(s) {', '.join(map(repr, unknown)) or '(none given)'}; "
+                                f"valid: {', '.join(METHODS)} or all")
+    return [m for m in METHODS if m in names]
+
+
+def simulate(world: World, methods, seed: int = 0, settings: RunSettings = RunSettings(), progress: bool = False) -> Simulation:
+    """Record one run through ``world`` and map it with each of ``methods``."""
+    methods = checked_methods(methods)
+    recording = record(world, settings, seed, progress=progress)
+    runs = run_methods(recording, methods, settings, progress=progress)
+    return Simulation(recording, runs, {name: run_metrics(recording, run) for name, run in runs.items()})
+
+
+def format_table(simulation: Simulation) -> str:
+    """The comparison table of one run, a line per method."""
+    header = f"{'method':14s}" + "".join(f"{title:>17s}" for title, _, _ in TABLE_METRICS)
+    lines = [header]
+    for name, metrics in simulation.metrics.items():
+        row = metrics.as_dict()
+        cells = "".join(f"{'—':>17s}" if row[key] is None else f"{row[key] * scale:17.3f}" for _, key, scale in TABLE_METRICS)
+        lines.append(f"{name:14s}{cells}")
+    return "\n".join(lines)
+
+
+def write_simulation(simulation: Simulation, out: Path) -> list[Path]:
+    """Per method ``NAME/trajectory.tum`` (final), ``NAME/online.tum``, ``NAME/scene.json``, ``NAME/graph.json``
+    and ``NAME/map.png``; ``ground_truth.tum``, ``metrics.json`` and ``ate.png`` beside them."""
+    from evo.tools import file_interface
+
+    from f3dsg.evaluate.slam import _evo_trajectory
+    from f3dsg.plotting import plot_bars, plot_scene
+
+    out = Path(out)
+    recording = simulation.recording
+    times, truth = recording.trajectory.times, recording.trajectory.poses
+    out.mkdir(parents=True, exist_ok=True)
+    written = [out / "ground_truth.tum", out / "metrics.json", out / "ate.png"]
+    file_interface.write_tum_trajectory_file(str(written[0]), _evo_trajectory(truth, times))
+    write_json(json_ready(simulation.as_dict()), written[1])
+    for name, run in simulation.runs.items():
+        folder = out / name
+        folder.mkdir(exist_ok=True)
+        for file, poses in (("trajectory.tum", run.poses), ("online.tum", run.online)):
+            file_interface.write_tum_trajectory_file(str(folder / file), _evo_trajectory(poses, times))
+        write_scene(run.scene, folder / "scene.json")
+        write_graph(run.graph, folder / "graph.json")
+        metrics = simulation.metrics[name]
+        title = (f"{name}: ATE {100 * metrics.ate_rmse:.2f} cm"
+                 + ("" if metrics.rooms is None else f", rooms IoU {metrics.rooms['iou']:.3f}, walls IoU {metrics.walls['iou']:.3f}"))
+        plot_scene(run.scene, folder / "map.png", graph=run.graph if run.concept_steps else None,
+                   floorplan=recording.world.plan, title=title,
+                   trajectories={"ground truth": truth, name: run.poses})
+        written += [folder / f for f in ("trajectory.tum", "online.tum", "scene.json", "graph.json", "map.png")]
+    plot_bars({"ATE": {n: 100 * m.ate_rmse for n, m in simulation.metrics.items()},
+               "online ATE": {n: 100 * m.ate_online_rmse for n, m in simulation.metrics.items()}},
+              written[2], "cm", f"trajectory error, {len(truth)} keyframes")
+    return written
+
+
+@dataclass(frozen=True)
+class PlanSource:
+    """Where a report's plan comes from: a reference environment and its generator seed, or an R2V file."""
+
+    set_name: str
+    environment: str | None = None
+    plan_seed: int | None = None
+    r2v_path: str | None = None
+
+    def world(self) -> World:
+        if self.r2v_path is not None:
+            from f3dsg.floorplan.r2v import import_r2v_plan
+
+            return World.of(import_r2v_plan(Path(self.r2v_path))[0])
+        from f3dsg.floorplan.synthetic import generate_floorplan
+
+        return World.of(generate_floorplan(self.environment, seed=self.plan_seed))
+
+
+def report_sources(split: str, per_environment: int, r2v: int, environments=None) -> list[tuple[PlanSource, int]]:
+    """``(plan, run seed)`` of a report: ``per_environment`` plans of each environment of ``split`` (generator
+    seeds ``SPLIT_SEEDS[split] + i``, run seed i) and the first ``r2v`` R2V plans of ``split`` that import."""
+    from f3dsg.datasets import SPLIT_SEEDS
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS
+
+    sources = [(PlanSource(name, name, SPLIT_SEEDS[split] + i), i)
+               for name in (environments or ENVIRONMENTS) for i in range(per_environment)]
+    if r2v:
+        from f3dsg.floorplan.r2v import find_r2v_root, import_r2v_plan, r2v_plan_ids, r2v_plan_path, r2v_split
+        from f3dsg.errors import InvalidInputError
+
+        root = find_r2v_root()
+        taken = 0
+        for plan_id in r2v_plan_ids(root):
+            if taken == r2v:
+                break
+            if r2v_split(plan_id) != split:
+                continue
+            path = r2v_plan_path(root, plan_id)
+            try:
+                import_r2v_plan(path, plan_id)
+            except InvalidInputError:
+                continue
+            sources.append((PlanSource("r2v", r2v_path=str(path)), taken))
+            taken += 1
+    return sources
+
+
+def _run_source(job: tuple[PlanSource, int, tuple[str, ...], RunSettings]) -> dict:
+    source, seed, methods, settings = job
+    import torch
+
+    torch.set_num_threads(1)
+    simulation = simulate(source.world(), methods, seed, settings)
+    return {"set": source.set_name, "plan": source.r2v_path or f"{source.environment} seed {source.plan_seed}",
+            "seed": seed, **simulation.as_dict()}
+
+
+def run_report(sources: list[tuple[PlanSource, int]], methods, settings: RunSettings = RunSettings(), jobs: int = 1,
+               progress: bool = True) -> list[dict]:
+    """Every plan of ``sources`` simulated with ``methods``, on ``jobs`` processes; one dict per run."""
+    from tqdm import tqdm
+
+    methods = tuple(checked_methods(methods))
+    work = [(source, seed, methods, settings) for source, seed in sources]
+    if jobs <= 1:
+        return [_run_source(job) for job in tqdm(work, desc="robot runs", unit="run", disable=not progress)]
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        return list(tqdm(pool.map(_run_source, work), total=len(work), desc="robot runs", unit="run", disable=not progress))
+
+
+def summarise(results: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
+    """Mean of each metric per set and method (``None`` metrics left out), and over all runs as ``all``."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for group in [*dict.fromkeys(r["set"] for r in results), "all"]:
+        rows = [r for r in results if group in ("all", r["set"])]
+        out[group] = {}
+        for method in dict.fromkeys(m for r in rows for m in r["methods"]):
+            values = {}
+            for _, key, _ in TABLE_METRICS:
+                found = [r["methods"][method][key] for r in rows if method in r["methods"] and r["methods"][method][key] is not None]
+                if found:
+                    values[key] = statistics.fmean(found)
+            out[group][method] = values
+    return out
+
+
+def write_slam_report(results: list[dict], command: str, out: str | Path) -> Path:
+    """``REPORT.md``, ``metrics.json`` (every run) and ``ate.png`` (mean ATE per set and method) in ``out``."""
+    from f3dsg.plotting import plot_bars
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarise(results)
+    write_json(json_ready({"command": command, "summary": summary, "runs": results}), out / "metrics.json")
+    plot_bars({group: {m: 100 * v["ate_rmse"] for m, v in methods.items() if "ate_rmse" in v}
+               for group, methods in summary.items() if group != "all"}, out / "ate.png", "ATE (cm)",
+              "ATE per reference environment and method (mean over runs)")
+    methods = list(dict.fromkeys(m for r in results for m in r["methods"]))
+    lines = ["# Robot runs: trajectory, map, rooms and walls", "", f"Reproduce: `{command}`", "",
+             f"{len(results)} runs ({sum(r['keyframes'] for r in results)} keyframes, "
+             f"{sum(r['path_length'] for r in results) / 1000:.1f} km).", ""]
+    for title, key, scale in TABLE_METRICS:
+        lines += [f"## {title}", "", "| set | " + " | ".join(methods) + " |", "|---" * (len(methods) + 1) + "|"]
+        for group, by_method in summary.items():
+            cells = [f"{by_method[m][key] * scale:.3f}" if m in by_method and key in by_method[m] else "—" for m in methods]
+            lines.append(f"| {group} | " + " | ".join(cells) + " |")
+        lines.append("")
+    for method in (m for m in methods if m not in ("odometry", "planes")):
+        change = relative_change(summary, method, "planes")
+        if change:
+            lines.append(f"- ATE of `{method}` against `planes`: " + ", ".join(f"{g} {100 * v:+.1f} %" for g, v in change.items()))
+    lines += ["", "![ATE per set](ate.png)", ""]
+    (out / "REPORT.md").write_text("\n".join(lines), encoding="utf-8")
+    return out / "REPORT.md"
+
+
+def relative_change(summary: dict, method: str, reference: str, key: str = "ate_rmse") -> dict[str, float]:
+    """``method``'s mean ``key`` over ``reference``'s, minus one, per set (negative: lower)."""
+    return {group: by_method[method][key] / by_method[reference][key] - 1.0
+            for group, by_method in summary.items()
+            if method in by_method and reference in by_method and by_method[reference].get(key)
+            and math.isfinite(by_method[reference][key])}
+
