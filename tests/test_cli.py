@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import run_cli
+from conftest import centreline_plan, run_cli
 from f3dsg.floorplan import write_floorplan
 
-COMMANDS = ["demo", "generate", "import-floorplan", "plot", "detect", "evaluate", "tune", "report", "train", "benchmark"]
+COMMANDS = ["demo", "simulate", "generate", "import-floorplan", "plot", "detect", "evaluate", "tune", "report", "train", "benchmark"]
 
 
 @pytest.mark.parametrize("command", COMMANDS)
@@ -130,7 +130,11 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
         (["report", "detection", "--per-environment", "1", "--r2v", "0", "--out", str(tmp_path / "a-file" / "report")],
          "a-file is a file"),
         (["tune", "--sets", "rect", "--per-environment", "1", "--r2v", "0", "--grid", str(tmp_path)], "is a folder"),
-        (["benchmark", "sem-gat", "--png", str(tmp_path / "new" / "t.png")], "--png applies to detect only"),
+        (["benchmark", "sem-gat", "--png", str(tmp_path / "new" / "t.png")], "--png applies to detect and slam only"),
+        (["tune", "--what", "detection", "--jobs", "2"], "--jobs applies to slam only"),
+        (["tune", "--what", "slam", "--sets", "atlantis"], "unknown validation set(s) atlantis"),
+        (["report", "detection", "--jobs", "2"], "--jobs applies to slam only"),
+        (["report", "slam", "--replays", "2"], "--replays applies to detection only"),
         (["benchmark", "factor", "--bf16"], "--bf16 applies to sem-gat and detect only, not to factor"),
         (["benchmark", "detect", "--rooms", "3"], "--rooms applies to floorplan only"),
         (["tune", "--what", "tracker", "--png", str(tmp_path / "t.png")], "--png applies to detection only"),
@@ -179,12 +183,58 @@ def test_generate_import_plot_chain_and_demo(tmp_path):
     assert run_cli("plot", str(scene), "-o", str(png), "--floorplan", str(plan)).returncode == 0
     assert png.read_bytes()[:4] == b"\x89PNG"
 
+
+
+def test_the_demo_is_a_robot_run_with_planes_learned_and_classic_factors(tmp_path):
     demo = run_cli("demo", "--out", str(tmp_path / "demo"))
     assert demo.returncode == 0, demo.stderr
-    assert "environment 'mixed'" in demo.stdout and "rooms with" in demo.stdout and "room centroids (Met-GNN" in demo.stdout
+    assert "environment 'large-nonrect'" in demo.stdout and "rooms with" in demo.stdout and "ATE (cm)" in demo.stdout
+    rows = {line.split()[0]: line.split()[1:] for line in demo.stdout.splitlines() if line.split()[:1] in (["planes"], ["learned"], ["classic"])}
+    assert set(rows) == {"planes", "learned", "classic"} and rows["planes"][3] == "—" and 0.5 < float(rows["learned"][3]) <= 1.0
     assert (tmp_path / "demo" / "demo.png").stat().st_size > 20_000
-    scene = json.loads((tmp_path / "demo" / "scene.json").read_text())
-    assert scene["meta"]["corruption"]["profile"] == "heavy"
+    metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
+    assert set(metrics["methods"]) == {"planes", "learned", "classic"} and metrics["keyframes"] > 100
+    assert all(m["ate_rmse"] < 0.05 for m in metrics["methods"].values())
+    scene = json.loads((tmp_path / "demo" / "learned" / "scene.json").read_text())
+    assert scene["format"] == "f3dsg.scene/1" and scene["ground_truth"]["rooms"]
+    assert "keyframe" in demo.stderr  # the progress bars
+
+
+def test_simulate_writes_every_method_and_its_metrics(tmp_path, two_room_plan):
+    from evo.tools import file_interface
+
+    write_floorplan(two_room_plan, tmp_path / "plan.geojson")
+    out = tmp_path / "run"
+    result = run_cli("simulate", str(tmp_path / "plan.geojson"), "--methods", "oracle,odometry,planes", "--seed", "2", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert list(metrics["methods"]) == ["odometry", "planes", "oracle"]  # in the order of METHODS
+    assert metrics["keyframes"] > 10 and metrics["planes"] >= 8
+    for name, m in metrics["methods"].items():
+        assert {"ate_rmse", "ate_online_rmse", "map_rmse", "rooms_iou", "walls_iou", "seconds"} <= set(m)
+        trajectory = file_interface.read_tum_trajectory_file(str(out / name / "trajectory.tum"))
+        assert trajectory.num_poses == metrics["keyframes"]
+        assert (out / name / "map.png").read_bytes()[:4] == b"\x89PNG"
+    assert metrics["methods"]["oracle"]["rooms_iou"] == 1.0 and metrics["methods"]["planes"]["rooms_iou"] is None
+    assert metrics["methods"]["planes"]["ate_rmse"] < metrics["methods"]["odometry"]["ate_rmse"]
+    assert (out / "ate.png").read_bytes()[:4] == b"\x89PNG" and (out / "ground_truth.tum").is_file()
+
+
+def test_simulate_refuses_bad_input_with_status_2(tmp_path, two_room_plan):
+    write_floorplan(two_room_plan, tmp_path / "plan.geojson")
+    closed = centreline_plan([((0, 0), (3, 0)), ((3, 0), (3, 0.5)), ((3, 0.5), (0, 0.5)), ((0, 0.5), (0, 0))], thickness=0.1)
+    write_floorplan(closed, tmp_path / "narrow.geojson")
+    (tmp_path / "a-file").write_text("")
+    for args, message in (
+        ([str(tmp_path / "plan.geojson"), "--methods", "planes,teleport"], "unknown method(s) 'teleport'"),
+        ([str(tmp_path / "narrow.geojson")], "no free space with 0.3 m clearance"),
+        ([str(tmp_path / "missing.geojson")], "no such file"),
+        (["no-such-environment"], "no such file"),
+        ([str(tmp_path / "plan.geojson"), "--seed", "-3"], "seed must be an integer"),
+        ([str(tmp_path / "plan.geojson"), "--out", str(tmp_path / "a-file")], "a-file is a file"),
+    ):
+        result = run_cli("simulate", *args, "--out", str(args[-1] if "--out" in args else tmp_path / "o"))
+        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr, (args, result.stderr)
 
 
 def test_r2v_text_plan_imports_through_the_cli(tmp_path):

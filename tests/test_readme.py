@@ -26,7 +26,7 @@ def test_the_readme_factor_graph_example_runs(tmp_path):
     readme = (ROOT / "README.md").read_text()
     example = readme.split("## Factors for GTSAM", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
     scene = corrupt(derive_scene(generate_floorplan("rect", seed=2)), "frontend", seed=2)
-    write_scene(scene, tmp_path / "f3dsg-demo" / "scene.json")
+    write_scene(scene, tmp_path / "f3dsg-demo" / "planes" / "scene.json")
     check = ("\nassert graph.size() == len(concepts.rooms) + len(concepts.walls) > 10\n"
              "print(graph.size(), graph.error(values))\n")
     result = subprocess.run([sys.executable, "-c", example + check], cwd=tmp_path, capture_output=True, text=True, timeout=300)

@@ -306,3 +306,16 @@ def test_the_ate_alignment_removes_a_rigid_motion():
     _, _, off = aligned(truth, moved + [0.1, 0, 0] * np.array([[1], [0], [0], [0]]), np.arange(4.0))
     assert off > 0.01
     assert pose3(np.array([1.0, 2.0, 0.5])).rotation().yaw() == pytest.approx(0.5)
+
+
+def test_tuning_the_factor_covariances_runs_every_setting_on_the_same_recordings(tmp_path):
+    from f3dsg.evaluate.slam_report import PlanSource, tune_slam
+    from f3dsg.floorplan import write_floorplan
+
+    write_floorplan(two_rooms(), tmp_path / "plan.geojson")
+    grid = {"alpha": (1e-4, 1.0), "classic_variance": (1e-3, 1e-1)}
+    result = tune_slam([(PlanSource("two rooms", path=str(tmp_path / "plan.geojson")), 4)], grid, progress=False)
+    assert [r["method"] for r in result["rows"]] == ["planes", "learned", "learned", "classic", "classic"]
+    assert set(result["alpha"]) == {1e-4, 1.0} and set(result["classic_variance"]) == {1e-3, 1e-1}
+    assert result["best"]["alpha"] in grid["alpha"] and result["best"]["classic_variance"] in grid["classic_variance"]
+    assert all(0 < r["ate_rmse"] < 0.05 for r in result["rows"])

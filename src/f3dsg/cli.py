@@ -79,6 +79,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
 
     methods = checked_methods(args.methods.split(","))
+    if args.plan not in ENVIRONMENTS and not Path(args.plan).exists():
+        raise InvalidInputError(f"{args.plan}: no such file, nor a reference environment ({', '.join(ENVIRONMENTS)})")
     plan = generate_floorplan(args.plan) if args.plan in ENVIRONMENTS else _load_floorplan(Path(args.plan))[0]
     _robot_run(plan, methods, args.seed, Path(args.out))
     print(f"wrote metrics.json, ate.png and per method trajectory.tum, online.tum, scene.json, graph.json, map.png in {args.out}")
@@ -131,13 +133,17 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from f3dsg.evaluate.benchmark import benchmark_detect, benchmark_factor, benchmark_floorplan, benchmark_sem_gat
 
     _refuse_unused(args, args.target, {"--weights": ("sem-gat", "detect"), "--bf16": ("sem-gat", "detect"),
-                                       "--png": ("detect",), "--rooms": ("floorplan",)})
+                                       "--png": ("detect", "slam"), "--rooms": ("floorplan",)})
     if args.target == "floorplan":
         result = benchmark_floorplan(rooms=args.rooms or 200, repeat=args.repeat)
     elif args.target == "sem-gat":
         result = benchmark_sem_gat(repeat=args.repeat, model=_sem_gat(args))
     elif args.target == "factor":
         result = benchmark_factor(repeat=200 * args.repeat)
+    elif args.target == "slam":
+        from f3dsg.evaluate.benchmark import benchmark_slam
+
+        result = benchmark_slam(out_png=args.png)
     else:
         result = benchmark_detect(repeat=args.repeat, out_png=args.png, model=_sem_gat(args))
     print(json.dumps(result, indent=1) if args.json else result["text"])
@@ -188,12 +194,15 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     from f3dsg.floorplan.synthetic import ENVIRONMENTS
 
-    _refuse_unused(args, args.what, {"--png": ("detection",)})
+    _refuse_unused(args, args.what, {"--png": ("detection",), "--jobs": ("slam",)})
     set_names = [*ENVIRONMENTS, "r2v"]
     unknown = sorted(set(args.sets or ()) - set(set_names))
     if unknown:
         raise InvalidInputError(f"unknown validation set(s) {', '.join(unknown)}; valid: {', '.join(set_names)}")
     chosen = args.sets or set_names
+    if args.what == "slam":
+        return _tune_slam(args, chosen)
+    args.per_environment = args.per_environment or 24
     sets = scene_sets("val", args.per_environment, args.r2v if "r2v" in chosen else 0,
                       environments=[name for name in ENVIRONMENTS if name in chosen])
     if args.what == "tracker":
@@ -223,6 +232,22 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.png:
         plot_detection_grid(result, args.png)
         print(f"wrote {args.png}")
+    return 0
+
+
+def _tune_slam(args: argparse.Namespace, chosen: list[str]) -> int:
+    from f3dsg.evaluate.slam_report import report_sources, tune_slam
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS
+
+    r2v = (2 if args.r2v is None else args.r2v) if "r2v" in chosen else 0
+    sources = report_sources("val", args.per_environment or 1, r2v, [name for name in ENVIRONMENTS if name in chosen])
+    result = tune_slam(sources, jobs=args.jobs or 1)
+    print(f"{result['runs']} validation runs; planes: ATE {100 * result['planes_ate_rmse']:.4f} cm")
+    for knob, method in (("alpha", "learned"), ("classic_variance", "classic")):
+        for value, ate in result[knob].items():
+            print(f"  {method} {knob} {value:g}: ATE {100 * ate:.4f} cm")
+        print(f"best {knob}: {result['best'][knob]:g}")
+    _write_grid(result["rows"], args.grid)
     return 0
 
 
@@ -504,10 +529,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_evaluate)
 
     p = sub.add_parser("tune", help="choose the detection thresholds on the validation split")
-    p.add_argument("--what", choices=["detection", "tracker"], default="detection",
-                   help="detection: k x tau_e x the linkage threshold x its spread floor (default); tracker: the tracker settings, on online replays")
-    p.add_argument("--per-environment", type=_positive_int, default=24, help="validation plans per environment (default: 24)")
-    p.add_argument("--r2v", type=_count, default=None, help="R2V validation plans (default: all)")
+    p.add_argument("--what", choices=["detection", "tracker", "slam"], default="detection",
+                   help="detection: k x tau_e x the linkage threshold x its spread floor (default); tracker: the tracker "
+                        "settings, on online replays; slam: the learned covariance's alpha and the classic factor's "
+                        "variance, against ATE on validation robot runs")
+    p.add_argument("--per-environment", type=_positive_int, default=None,
+                   help="validation plans per environment (default: 24; slam: 1)")
+    p.add_argument("--r2v", type=_count, default=None, help="R2V validation plans (default: all; slam: 2)")
+    p.add_argument("--jobs", type=_positive_int, default=None, help="slam: validation runs in parallel processes (default: 1)")
     p.add_argument("--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)")
     p.add_argument("--png", default=None, type=_image_path, help="detection: also plot room IoU against the linkage threshold for each k here")
     p.add_argument("--grid", default=None, type=_output_path, help="also write every setting of the grid with its scores here (.json)")
@@ -534,9 +563,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a seconds-long smoke run on a handful of plans, written to f3dsg-train-quick/")
     p.set_defaults(run=cmd_train)
 
-    p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, or a factor")
-    p.add_argument("target", choices=["floorplan", "sem-gat", "detect", "factor"], help="what to time")
-    p.add_argument("--png", default=None, type=_image_path, help="detect: also plot the time per stage against graph order here")
+    p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, a factor, or robot runs")
+    p.add_argument("target", choices=["floorplan", "sem-gat", "detect", "factor", "slam"], help="what to time")
+    p.add_argument("--png", default=None, type=_image_path,
+                   help="detect: also plot the time per stage against graph order here; slam: the iSAM2 update against map planes")
     p.add_argument("--rooms", type=_positive_int, default=None, help="floorplan: rooms in the plan (default: 200)")
     p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5; factor: 200× that)")
     p.add_argument("--weights", default=None, help="sem-gat, detect: Sem-GAT weights to time (default: the shipped ones)")

@@ -9,10 +9,12 @@ and variance, ``concepts.location``); a concept's covariance is ``α·σ²/max(q
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from f3dsg.concepts.covariance import ALPHA, EPSILON
 from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.pairs import PairClasses, confident_classes
 from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, SPREAD_FLOOR, linkage_rooms, linkage_weights, room_communities
@@ -54,9 +56,15 @@ class DetectionSettings:
     spread_floor: float = SPREAD_FLOOR
     """ε of the linkage's pair weights ``1 / (1 + σ/ε)``, σ the spread of the pair's P(same-room) over the
     MC passes (``concepts.rooms.linkage_weights``); ``math.inf`` weighs every pair alike."""
+    alpha: float = ALPHA
+    """α of a concept's covariance ``α·σ²/max(q, ε)`` (``concepts.covariance``)."""
+    epsilon: float = EPSILON
+    """ε of that covariance: the most a doubtful concept is weakened is 1/ε."""
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if not (self.alpha > 0 and self.epsilon > 0) or not (math.isfinite(self.alpha) and math.isfinite(self.epsilon)):
+            raise InvalidInputError(f"alpha and epsilon must be positive numbers, got alpha={self.alpha}, epsilon={self.epsilon}")
         if self.k < 1 or self.passes < 2:
             raise InvalidInputError(f"k must be at least 1 and passes at least 2 (a Monte-Carlo variance), "
                                     f"got k={self.k}, passes={self.passes}")
@@ -151,15 +159,17 @@ def located(found: Observation, scene: Scene, locator: Locator, seed: int = 0) -
     return Observation(*out)
 
 
-def make_concept(concept_id: int, planes, confidence: float, location: Location) -> Concept:
+def make_concept(concept_id: int, planes, confidence: float, location: Location, alpha: float = ALPHA,
+                 epsilon: float = EPSILON) -> Concept:
     """A concept at ``location``, its confidence clipped to [0, 1] and its covariance following from both."""
     confidence = float(min(max(confidence, 0.0), 1.0))
-    cov = location.covariance(confidence)
+    cov = location.covariance(confidence, alpha, epsilon)
     return Concept(concept_id, tuple(sorted(planes)), (float(location.centroid[0]), float(location.centroid[1])),
                    ((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))), confidence)
 
 
-def tracked_concepts(tracker: CommunityTracker, planes: frozenset[int]) -> tuple[Concept, ...]:
+def tracked_concepts(tracker: CommunityTracker, planes: frozenset[int],
+                     settings: DetectionSettings = DetectionSettings()) -> tuple[Concept, ...]:
     """A tracker's current nodes as concepts, with their track ids and tracked confidences. A node missed
     this step keeps its last members and location; members that are no longer among ``planes`` (merged or
     removed by the SLAM front end) are left out, and a node left with fewer than two planes is not a
@@ -168,7 +178,7 @@ def tracked_concepts(tracker: CommunityTracker, planes: frozenset[int]) -> tuple
     for track in tracker.nodes():
         members = track.members & planes
         if len(members) >= 2:
-            out.append(make_concept(track.id, members, track.confidence, track.payload))
+            out.append(make_concept(track.id, members, track.confidence, track.payload, settings.alpha, settings.epsilon))
     return tuple(out)
 
 
@@ -184,8 +194,8 @@ def detect(scene: Scene, model=None, settings: DetectionSettings = DetectionSett
     model = _shipped_sem_gat() if model is None else model
     found = located(observe(model, scene, settings), scene, locator or Locator(passes=settings.passes), settings.seed)
     return ConceptGraph(
-        tuple(make_concept(k, *room) for k, room in enumerate(found.rooms)),
-        tuple(make_concept(k, *wall) for k, wall in enumerate(found.walls)),
+        tuple(make_concept(k, *room, settings.alpha, settings.epsilon) for k, room in enumerate(found.rooms)),
+        tuple(make_concept(k, *wall, settings.alpha, settings.epsilon) for k, wall in enumerate(found.walls)),
     )
 
 
@@ -226,7 +236,8 @@ class ConceptDetector:
         self.wall_tracks.update(found.walls)
         before = self.graph
         present = frozenset(p.id for p in scene.planes)
-        self.graph = ConceptGraph(tracked_concepts(self.room_tracks, present), tracked_concepts(self.wall_tracks, present))
+        self.graph = ConceptGraph(tracked_concepts(self.room_tracks, present, self.settings),
+                                  tracked_concepts(self.wall_tracks, present, self.settings))
         return graph_changes(before, self.graph)
 
 

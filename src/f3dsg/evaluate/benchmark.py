@@ -227,3 +227,69 @@ def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:
     text = "\n".join(f"{name} ({r['planes']} planes): linearize {r['linearize_us']:.0f} µs median "
                      f"(projection + centroid model and Jacobians alone {r['model_us']:.0f} µs)" for name, r in rows.items())
     return {"factors": rows, "repeat": repeat, "text": text}
+
+
+SLAM_PLANS = {"small": ("rect", 8), "floor": ("dense-office", 200)}
+"""The robot-run benchmark's plans: (environment, rooms), about 40 and 1,000 planes."""
+
+
+@_on_one_thread
+def benchmark_slam(methods=("planes", "learned"), seed: int = 0, out_png: str | None = None,
+                   plans: dict[str, tuple[str, int]] | None = None) -> dict[str, Any]:
+    """A robot run with ``methods`` through a small plan (~40 planes) and a 200-room floor (~1,000 planes): the
+    median of each stage per keyframe (the backend's iSAM2 update, association; the concept layer per step),
+    the whole run's time and the process's peak memory after each plan."""
+    import resource
+
+    import numpy as np
+
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
+    from f3dsg.slam.run import record, run_methods
+    from f3dsg.slam.world import World
+
+    rows = {}
+    for name, (environment, rooms) in (plans or SLAM_PLANS).items():
+        config = dataclasses.replace(ENVIRONMENTS[environment].config, rooms=rooms)
+        world = World.of(generate_floorplan(environment, seed=seed, config=config))
+        recording, record_s = _timed(lambda: record(world, seed=seed, progress=True))
+        runs = run_methods(recording, methods, progress=True)
+        rows[name] = {
+            "environment": environment, "rooms": len(world.truth.ground_truth.rooms), "faces": len(world.truth.planes),
+            "keyframes": len(recording.scans), "path_m": recording.trajectory.length, "record_s": record_s,
+            "scan_and_extract_ms": 1e3 * record_s / len(recording.scans),
+            "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "methods": {m: {"map_planes": int(r.map_planes[-1]) if len(r.map_planes) else 0, "seconds": r.wall_seconds,
+                            **{f"{stage}_ms": 1e3 * float(np.median(v)) for stage, v in r.seconds.items() if len(v)}}
+                        for m, r in runs.items()},
+        }
+        if out_png and name == list(plans or SLAM_PLANS)[-1]:
+            _plot_backend_times(runs, out_png, f"{environment}, {rooms} rooms: iSAM2 update per keyframe")
+    lines = []
+    for name, r in rows.items():
+        lines.append(f"{name}: {r['environment']}, {r['rooms']} rooms, {r['faces']} faces, {r['keyframes']} keyframes "
+                     f"({r['path_m']:.0f} m); scan + extraction {r['scan_and_extract_ms']:.1f} ms per keyframe; "
+                     f"peak memory {r['peak_memory_mb']:.0f} MB")
+        for method, m in r["methods"].items():
+            stages = ", ".join(f"{k.removesuffix('_ms')} {v:.1f} ms" for k, v in m.items() if k.endswith("_ms"))
+            lines.append(f"  {method}: {m['map_planes']} map planes, {m['seconds']:.1f} s in all; medians: {stages}")
+    return {"plans": rows, "methods": list(methods), "text": "\n".join(lines)}
+
+
+def _plot_backend_times(runs, path, title: str) -> None:
+    from matplotlib.figure import Figure
+
+    from f3dsg.plotting import save_figure
+
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
+    for name, run in runs.items():
+        if len(run.seconds.get("backend", ())):
+            ax.plot(run.map_planes, 1e3 * run.seconds["backend"], ".", markersize=2, label=name, alpha=0.6)
+    ax.set_xlabel("map planes")
+    ax.set_ylabel("iSAM2 update per keyframe (ms), one thread")
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    save_figure(fig, path)

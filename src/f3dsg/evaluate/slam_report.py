@@ -106,18 +106,21 @@ def write_simulation(simulation: Simulation, out: Path) -> list[Path]:
 
 @dataclass(frozen=True)
 class PlanSource:
-    """Where a report's plan comes from: a reference environment and its generator seed, or an R2V file."""
+    """Where a report's plan comes from: a reference environment and its generator seed, or a file (an R2V
+    ``.txt`` or a GeoJSON plan), read in the process that runs it."""
 
     set_name: str
     environment: str | None = None
     plan_seed: int | None = None
-    r2v_path: str | None = None
+    path: str | None = None
 
     def world(self) -> World:
-        if self.r2v_path is not None:
+        if self.path is not None:
+            from f3dsg.floorplan import read_floorplan
             from f3dsg.floorplan.r2v import import_r2v_plan
 
-            return World.of(import_r2v_plan(Path(self.r2v_path))[0])
+            path = Path(self.path)
+            return World.of(import_r2v_plan(path)[0] if path.suffix.lower() == ".txt" else read_floorplan(path))
         from f3dsg.floorplan.synthetic import generate_floorplan
 
         return World.of(generate_floorplan(self.environment, seed=self.plan_seed))
@@ -130,7 +133,7 @@ def report_sources(split: str, per_environment: int, r2v: int, environments=None
     from f3dsg.floorplan.synthetic import ENVIRONMENTS
 
     sources = [(PlanSource(name, name, SPLIT_SEEDS[split] + i), i)
-               for name in (environments or ENVIRONMENTS) for i in range(per_environment)]
+               for name in (ENVIRONMENTS if environments is None else environments) for i in range(per_environment)]
     if r2v:
         from f3dsg.floorplan.r2v import find_r2v_root, import_r2v_plan, r2v_plan_ids, r2v_plan_path, r2v_split
         from f3dsg.errors import InvalidInputError
@@ -147,7 +150,7 @@ def report_sources(split: str, per_environment: int, r2v: int, environments=None
                 import_r2v_plan(path, plan_id)
             except InvalidInputError:
                 continue
-            sources.append((PlanSource("r2v", r2v_path=str(path)), taken))
+            sources.append((PlanSource("r2v", path=str(path)), taken))
             taken += 1
     return sources
 
@@ -158,7 +161,7 @@ def _run_source(job: tuple[PlanSource, int, tuple[str, ...], RunSettings]) -> di
 
     torch.set_num_threads(1)
     simulation = simulate(source.world(), methods, seed, settings)
-    return {"set": source.set_name, "plan": source.r2v_path or f"{source.environment} seed {source.plan_seed}",
+    return {"set": source.set_name, "plan": source.path or f"{source.environment} seed {source.plan_seed}",
             "seed": seed, **simulation.as_dict()}
 
 
@@ -228,3 +231,55 @@ def relative_change(summary: dict, method: str, reference: str, key: str = "ate_
             if method in by_method and reference in by_method and by_method[reference].get(key)
             and math.isfinite(by_method[reference][key])}
 
+
+
+SLAM_GRID = {"alpha": (1e-4, 1e-2, 1.0, 1e2), "classic_variance": (1e-4, 1e-3, 1e-2)}
+"""What ``tune_slam`` tries: α of the learned covariance (the paper's 1e-4 to ours, 1, and beyond) and the
+classic factor's variance per axis (m²) around the paper's 1e-3."""
+
+
+def _tune_source(job: tuple[PlanSource, int, dict]) -> list[dict]:
+    from dataclasses import replace
+
+    import torch
+
+    from f3dsg.evaluate.slam import aligned
+    from f3dsg.slam.run import Association, run_method
+
+    torch.set_num_threads(1)
+    source, seed, grid = job
+    recording = record(source.world(), seed=seed)
+    truth, times = recording.trajectory.poses, recording.trajectory.times
+    association = Association()
+    planes = run_method(recording, "planes", association=association)
+    rows = [{"set": source.set_name, "method": "planes", "ate_rmse": aligned(truth, planes.poses, times)[2]}]
+    for method, knob in (("learned", "alpha"), ("classic", "classic_variance")):
+        for value in grid[knob]:
+            run = run_method(recording, method, replace(RunSettings(), **{knob: value}), association=association)
+            rows.append({"set": source.set_name, "method": method, knob: value, "ate_rmse": aligned(truth, run.poses, times)[2]})
+    return rows
+
+
+def tune_slam(sources: list[tuple[PlanSource, int]], grid: dict | None = None, jobs: int = 1, progress: bool = True) -> dict:
+    """Mean ATE of ``learned`` at each α and of ``classic`` at each classic variance over validation runs,
+    beside ``planes``; the best value of each, ties going to the default."""
+    from tqdm import tqdm
+
+    from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE
+
+    grid = grid or SLAM_GRID
+    work = [(source, seed, grid) for source, seed in sources]
+    if jobs <= 1:
+        rows = [r for job in tqdm(work, desc="validation runs", unit="run", disable=not progress) for r in _tune_source(job)]
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            rows = [r for out in tqdm(pool.map(_tune_source, work), total=len(work), desc="validation runs", unit="run",
+                                      disable=not progress) for r in out]
+    planes = statistics.fmean(r["ate_rmse"] for r in rows if r["method"] == "planes")
+    out = {"runs": len(sources), "planes_ate_rmse": planes, "rows": rows, "best": {}}
+    for method, knob, default in (("learned", "alpha", ALPHA), ("classic", "classic_variance", CLASSIC_VARIANCE)):
+        means = {v: statistics.fmean(r["ate_rmse"] for r in rows if r["method"] == method and r[knob] == v) for v in grid[knob]}
+        out[knob] = means
+        best = min(means.values())
+        out["best"][knob] = default if means.get(default, math.inf) <= best * (1 + 1e-6) else min(means, key=means.get)
+    return out

@@ -78,10 +78,13 @@ def centroid_factor(centroid: int, planes: Sequence[int], extents: PlaneExtents,
 class ConceptFactors:
     """Makes the factor of one room or wall in a ``mode`` of ``FACTOR_MODES`` (the Met-GNNs loaded once)."""
 
-    def __init__(self, mode: str = "learned", room_model=None, wall_model=None) -> None:
+    def __init__(self, mode: str = "learned", room_model=None, wall_model=None,
+                 classic_variance: float = CLASSIC_VARIANCE) -> None:
         if mode not in FACTOR_MODES:
             raise InvalidInputError(f"unknown factor mode {mode!r} (expected one of {', '.join(FACTOR_MODES)})")
-        self.mode = mode
+        if not (isinstance(classic_variance, (int, float)) and np.isfinite(classic_variance) and classic_variance > 0):
+            raise InvalidInputError(f"the classic variance must be a positive number, got {classic_variance!r}")
+        self.mode, self.classic_variance = mode, float(classic_variance)
         if mode == "classic":
             self.functions = {"room": CentroidFunction(), "wall": CentroidFunction()}
         else:
@@ -96,7 +99,7 @@ class ConceptFactors:
             return np.array(concept.covariance)
         if self.mode == "semantic-only":
             return factor_covariance(np.ones(2), concept.confidence)
-        return CLASSIC_VARIANCE * np.eye(2)
+        return self.classic_variance * np.eye(2)
 
     def factor(self, kind: str, concept: Concept, planes: Sequence[Plane]) -> gtsam.CustomFactor:
         """``κ = ρ' − f(planes)`` of a room or wall (``kind``) on its ``planes``, in the concept's plane order."""

@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 
 from f3dsg.errors import InvalidInputError
 from f3dsg.slam.extraction import Segment
@@ -50,6 +51,22 @@ class FrontEndSettings:
                 raise InvalidInputError(f"front-end {name} must be a positive number, got {value!r}")
 
 
+class _Rows:
+    """A growing array of ``(2, 2)`` rows (appends in amortised constant time, read as one array)."""
+
+    def __init__(self) -> None:
+        self.data, self.count = np.empty((64, 2, 2)), 0
+
+    def append(self, row: np.ndarray) -> None:
+        if self.count == len(self.data):
+            self.data = np.concatenate([self.data, np.empty_like(self.data)])
+        self.data[self.count] = row
+        self.count += 1
+
+    def view(self) -> np.ndarray:
+        return self.data[:self.count]
+
+
 @dataclass
 class PlaneMap:
     """Map planes as the segments that measured them: per segment its keyframe, its index in that keyframe's
@@ -59,10 +76,12 @@ class PlaneMap:
     keyframe: list[int] = field(default_factory=list)
     index: list[int] = field(default_factory=list)
     plane: list[int] = field(default_factory=list)
-    ends: list[np.ndarray] = field(default_factory=list)
-    placed: list[np.ndarray] = field(default_factory=list)
+    ends: _Rows = field(default_factory=_Rows)
+    placed: _Rows = field(default_factory=_Rows)
     true_ends: list[np.ndarray] = field(default_factory=list)
     faces: list[dict[int, int]] = field(default_factory=list)
+    members: dict[int, list[int]] = field(default_factory=dict)
+    """Positions of each plane's segments."""
     next_id: int = 0
 
     def add(self, keyframe: int, index: int, plane: int, segment: Segment, pose: np.ndarray, faces: np.ndarray,
@@ -76,14 +95,16 @@ class PlaneMap:
         self.true_ends.append(hits[[segment.beams[0], segment.beams[-1]]])
         values, counts = np.unique(faces[segment.beams], return_counts=True)
         self.faces.append(dict(zip(values.tolist(), counts.tolist())))
+        self.members.setdefault(plane, []).append(len(self.plane) - 1)
         self.next_id = max(self.next_id, plane + 1)
 
     def ids(self) -> np.ndarray:
-        return np.unique(np.asarray(self.plane, dtype=np.int64))
+        return np.array(sorted(self.members), dtype=np.int64)
 
     def place(self, poses: np.ndarray) -> None:
         """Place every segment by the keyframe estimates ``poses (K, 3)``."""
-        self.placed = [placed(ends, poses[k]) for ends, k in zip(self.ends, self.keyframe)]
+        at = poses[np.asarray(self.keyframe, dtype=np.int64)]
+        self.placed.data[:self.placed.count] = placed(self.ends.view(), at)
 
     def extents(self, ids: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Extent ``lo, hi (N,)`` of each plane of ``ids (N,)`` (sorted) along t = (−n_y, n_x) of its world
@@ -93,32 +114,34 @@ class PlaneMap:
             return lo, hi
         row = np.searchsorted(ids, np.asarray(self.plane))
         t = np.stack([-normals[:, 1], normals[:, 0]], axis=1)[row]
-        along = np.einsum("mki,mi->mk", np.asarray(self.placed), t)
+        along = np.einsum("mki,mi->mk", self.placed.view(), t)
         np.minimum.at(lo, row, along.min(axis=1))
         np.maximum.at(hi, row, along.max(axis=1))
         return lo, hi
 
     def merge(self, into: int, other: int) -> list[int]:
         """Segments of ``other`` become segments of ``into``; returns their positions in the map."""
-        moved = [m for m, p in enumerate(self.plane) if p == other]
+        moved = self.members.pop(other)
         for m in moved:
             self.plane[m] = into
+        self.members[into] = sorted(self.members[into] + moved)
         return moved
 
     def face_of(self, plane: int) -> int:
         """The ground-truth face most of a plane's points hit (evaluation only)."""
         votes: dict[int, int] = {}
-        for m, p in enumerate(self.plane):
-            if p == plane:
-                for face, count in self.faces[m].items():
-                    votes[face] = votes.get(face, 0) + count
+        for m in self.members.get(plane, ()):
+            for face, count in self.faces[m].items():
+                votes[face] = votes.get(face, 0) + count
         return max(votes, key=lambda f: (votes[f], f)) if votes else NO_FACE
 
 
-def placed(ends: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Points ``(…, 2)`` of a keyframe's frame placed in the map by its planar ``pose`` (x, y, yaw)."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return np.asarray(ends) @ np.array([[c, s], [-s, c]]) + pose[:2]
+def placed(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Points ``(…, P, 2)`` of a keyframe's frame placed in the map by its planar ``pose (…, 3)`` (x, y, yaw)."""
+    pose = np.asarray(pose, dtype=float)
+    c, s = np.cos(pose[..., 2])[..., None], np.sin(pose[..., 2])[..., None]
+    x, y = points[..., 0], points[..., 1]
+    return np.stack([c * x - s * y + pose[..., None, 0], s * x + c * y + pose[..., None, 1]], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -182,20 +205,24 @@ def associate(segments: list[Segment], pose: np.ndarray, covariance: np.ndarray,
 
 def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> list[tuple[int, int]]:
     """Pairs ``(older, newer)`` of map plane ids that lie on one another (``merge_angle``, ``merge_offset``,
-    extents overlapping by ``min_overlap``), oldest first."""
-    count = len(planes.ids)
-    if count < 2:
+    extents overlapping by ``min_overlap``), oldest first. Candidates are the pairs whose segments come within
+    ``merge_offset`` of each other (an R-tree query), so the cost follows the planes that are close."""
+    if len(planes.ids) < 2:
         return []
-    cos = planes.normals @ planes.normals.T
-    centroids = planes.centroids
-    # distance of each plane's extent middle from the other plane's line, both ways
-    off = np.abs(centroids @ planes.normals.T + planes.offsets[None, :])
-    t = np.stack([-planes.normals[:, 1], planes.normals[:, 0]], axis=1)
+    centroids, t = planes.centroids, np.stack([-planes.normals[:, 1], planes.normals[:, 0]], axis=1)
     half = 0.5 * planes.lengths
-    along = centroids @ t.T  # s of plane i's middle on plane j's line, (N, N)
-    overlap = np.minimum(along + half[:, None], planes.hi[None, :]) - np.maximum(along - half[:, None], planes.lo[None, :])
-    close = (cos > math.cos(settings.merge_angle)) & (off < settings.merge_offset) & (off.T < settings.merge_offset) \
-        & (overlap >= settings.min_overlap) & (overlap.T >= settings.min_overlap)
-    i, j = np.nonzero(np.triu(close, k=1))
-    pairs = sorted((int(min(planes.ids[a], planes.ids[b])), int(max(planes.ids[a], planes.ids[b]))) for a, b in zip(i, j))
-    return pairs
+    segments = shapely.linestrings(np.stack([centroids - half[:, None] * t, centroids + half[:, None] * t], axis=1))
+    i, j = shapely.STRtree(segments).query(segments, predicate="dwithin", distance=settings.merge_offset)
+    i, j = i[i < j], j[i < j]
+    cos = np.einsum("ki,ki->k", planes.normals[i], planes.normals[j])
+    # distance of each plane's extent middle from the other's line, and the overlap on the other's line
+    off_ij = np.abs(np.einsum("ki,ki->k", centroids[i], planes.normals[j]) + planes.offsets[j])
+    off_ji = np.abs(np.einsum("ki,ki->k", centroids[j], planes.normals[i]) + planes.offsets[i])
+    along_ij = np.einsum("ki,ki->k", centroids[i], t[j])
+    along_ji = np.einsum("ki,ki->k", centroids[j], t[i])
+    overlap_ij = np.minimum(along_ij + half[i], planes.hi[j]) - np.maximum(along_ij - half[i], planes.lo[j])
+    overlap_ji = np.minimum(along_ji + half[j], planes.hi[i]) - np.maximum(along_ji - half[j], planes.lo[i])
+    close = (cos > math.cos(settings.merge_angle)) & (np.maximum(off_ij, off_ji) < settings.merge_offset) \
+        & (np.minimum(overlap_ij, overlap_ji) >= settings.min_overlap)
+    return sorted((int(min(planes.ids[a], planes.ids[b])), int(max(planes.ids[a], planes.ids[b])))
+                  for a, b in zip(i[close], j[close]))

@@ -17,12 +17,14 @@ segment is and when planes merge; the others replay those decisions, so they dif
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 
 import gtsam
 import numpy as np
 
+from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON
 from f3dsg.errors import InvalidInputError, checked_count, checked_seed
 from f3dsg.scene import ConceptGraph, Plane, Scene
 from f3dsg.slam import METHODS
@@ -49,9 +51,18 @@ class RunSettings:
     backend: BackendSettings = field(default_factory=BackendSettings)
     detect_every: int = 5
     """Keyframes between two runs of the concept layer (it also runs at the last keyframe)."""
+    alpha: float = ALPHA
+    """α of the learned covariance ``α·σ²/max(q, ε)``."""
+    epsilon: float = EPSILON
+    classic_variance: float = CLASSIC_VARIANCE
+    """Variance (m²) per axis of the classic factor."""
 
     def __post_init__(self) -> None:
         checked_count(self.detect_every, "detect_every")
+        for name in ("alpha", "epsilon", "classic_variance"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+                raise InvalidInputError(f"{name} must be a positive number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -116,6 +127,8 @@ class MethodRun:
     seconds: dict[str, np.ndarray]
     concept_steps: int = 0
     wall_seconds: float = 0.0
+    map_planes: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """Planes in the map after each keyframe."""
 
 
 def run_methods(recording: Recording, methods, settings: RunSettings = RunSettings(), detector_factory=None,
@@ -178,7 +191,7 @@ class Mapper:
         if method in CONCEPT_MODES:
             from f3dsg.factors import ConceptFactors
 
-            self.factors = ConceptFactors(CONCEPT_MODES[method])
+            self.factors = ConceptFactors(CONCEPT_MODES[method], classic_variance=settings.classic_variance)
             if method == "oracle":
                 self.concepts = TrueConcepts(recording.world, self.map)
             elif detector_factory is not None:
@@ -186,9 +199,11 @@ class Mapper:
             else:
                 from f3dsg.concepts import ConceptDetector, DetectionSettings
 
-                self.concepts = ConceptDetector(settings=DetectionSettings(seed=recording.seed))
+                self.concepts = ConceptDetector(settings=DetectionSettings(alpha=settings.alpha, epsilon=settings.epsilon,
+                                                                           seed=recording.seed))
         self.steps = 0
         self.online: list[tuple[float, float, float]] = []
+        self.map_planes: list[int] = []
 
     def step(self, k: int) -> None:
         """Keyframe ``k`` (in order from 0): its odometry and plane measurements, then merges and the concept
@@ -199,6 +214,7 @@ class Mapper:
             self._concept_step(k)
         p = self.backend.pose(k)
         self.online.append((p.x(), p.y(), p.rotation().yaw()))
+        self.map_planes.append(len(self.map.members))
 
     def result(self) -> MethodRun:
         """The final estimate (after a few more relinearising iterations), map planes and concept graph."""
@@ -209,7 +225,8 @@ class Mapper:
                       {"method": self.method, "keyframes": count})
         graph = self.concepts.graph if self.concepts is not None else ConceptGraph()
         return MethodRun(self.method, self.backend.poses(count), np.array(self.online).reshape(-1, 3), scene, graph,
-                         {name: np.array(values) for name, values in self.seconds.items()}, self.steps)
+                         {name: np.array(values) for name, values in self.seconds.items()}, self.steps,
+                         map_planes=np.array(self.map_planes, dtype=np.int64))
 
     def _keyframe(self, k: int) -> None:
         recording, backend = self.recording, self.backend

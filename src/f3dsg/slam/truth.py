@@ -50,7 +50,7 @@ def map_truth(world: World, plane_map: PlaneMap, planes: list[Plane]) -> GroundT
 
 def _true_span(plane_map: PlaneMap, plane: int, tangent: np.ndarray) -> tuple[float, float]:
     """Where a map plane's points really are along ``tangent``: ``(lo, hi)``."""
-    along = [plane_map.true_ends[m] @ tangent for m, p in enumerate(plane_map.plane) if p == plane]
+    along = [plane_map.true_ends[m] @ tangent for m in plane_map.members[plane]]
     values = np.concatenate(along)
     return float(values.min()), float(values.max())
 
