@@ -319,3 +319,13 @@ def test_tuning_the_factor_covariances_runs_every_setting_on_the_same_recordings
     assert set(result["alpha"]) == {1e-4, 1.0} and set(result["classic_variance"]) == {1e-3, 1e-1}
     assert result["best"]["alpha"] in grid["alpha"] and result["best"]["classic_variance"] in grid["classic_variance"]
     assert all(0 < r["ate_rmse"] < 0.05 for r in result["rows"])
+
+
+def test_concept_factors_with_free_centroids_leave_the_trajectory_where_the_planes_put_it(noisy_recording):
+    """κ = ρ' − f(planes) on a free ρ' can always be zeroed by ρ' alone, so it adds no information on the
+    planes or the poses: the oracle's rooms and walls (the ceiling) leave the planes-only estimate unchanged."""
+    association = _association(noisy_recording)
+    planes = run_method(noisy_recording, "planes", association=association)
+    oracle = run_method(noisy_recording, "oracle", association=association)
+    assert oracle.concept_steps > 3 and oracle.graph.rooms
+    np.testing.assert_allclose(oracle.poses, planes.poses, atol=1e-5)
