@@ -1,6 +1,7 @@
 """Robot runs: the simulator, the front end, the iSAM2 backend with concept factors, and the run's metrics."""
 
 import math
+import re
 
 import gtsam
 import numpy as np
@@ -329,3 +330,17 @@ def test_concept_factors_with_free_centroids_leave_the_trajectory_where_the_plan
     oracle = run_method(noisy_recording, "oracle", association=association)
     assert oracle.concept_steps > 3 and oracle.graph.rooms
     np.testing.assert_allclose(oracle.poses, planes.poses, atol=1e-5)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: LidarSettings(range_noise=-0.01), "LidarSettings.range_noise must be a finite number at least 0"),
+    (lambda: LidarSettings(dropout=1.0), "dropout must lie in [0, 1)"),
+    (lambda: TrajectorySettings(speed=float("nan")), "TrajectorySettings.speed must be a finite number above 0"),
+    (lambda: OdometrySettings(translation=True), "OdometrySettings.translation must be a finite number"),
+    (lambda: RunSettings(alpha=0.0), "RunSettings.alpha must be a finite number above 0"),
+    (lambda: RunSettings(detect_every=0), "detect_every must be a positive integer"),
+    (lambda: FrontEndSettings(min_overlap="0.1"), "FrontEndSettings.min_overlap must be a finite number"),
+])
+def test_settings_that_cannot_run_are_refused_by_name(make, message):
+    with pytest.raises(InvalidInputError, match=re.escape(message)):
+        make()

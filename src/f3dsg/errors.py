@@ -1,5 +1,6 @@
 """The one exception type for bad input, so the CLI can tell it from a bug."""
 
+import math
 import numbers
 
 MAX_SEED = 2**32 - 1
@@ -17,6 +18,18 @@ def checked_count(value, name: str, least: int = 1) -> int:
         kind = "a positive integer" if least == 1 else f"an integer of at least {least}"
         raise InvalidInputError(f"{name} must be {kind}, got {value!r}")
     return value
+
+
+def checked_numbers(owner, names, least: float = 0.0, strict: bool = True) -> None:
+    """An ``InvalidInputError`` naming the first attribute of ``owner`` in ``names`` that is not a finite real
+    number above ``least`` (at least ``least`` when not ``strict``): the check of the settings' lengths,
+    angles, noise levels and thresholds."""
+    for name in names:
+        value = getattr(owner, name)
+        number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not number or value < least or (strict and value == least):
+            bound = ("above " if strict else "at least ") + f"{least:g}"
+            raise InvalidInputError(f"{type(owner).__name__}.{name} must be a finite number {bound}, got {value!r}")
 
 
 def checked_seed(seed) -> int:

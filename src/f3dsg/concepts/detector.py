@@ -9,7 +9,6 @@ and variance, ``concepts.location``); a concept's covariance is ``α·σ²/max(q
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -20,7 +19,7 @@ from f3dsg.concepts.pairs import PairClasses, confident_classes
 from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, SPREAD_FLOOR, linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import InvalidInputError, checked_numbers
 from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
@@ -63,8 +62,7 @@ class DetectionSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (self.alpha > 0 and self.epsilon > 0) or not (math.isfinite(self.alpha) and math.isfinite(self.epsilon)):
-            raise InvalidInputError(f"alpha and epsilon must be positive numbers, got alpha={self.alpha}, epsilon={self.epsilon}")
+        checked_numbers(self, ("alpha", "epsilon"))
         if self.k < 1 or self.passes < 2:
             raise InvalidInputError(f"k must be at least 1 and passes at least 2 (a Monte-Carlo variance), "
                                     f"got k={self.k}, passes={self.passes}")

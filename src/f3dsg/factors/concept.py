@@ -16,7 +16,7 @@ from typing import Sequence
 import gtsam
 import numpy as np
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import InvalidInputError, checked_numbers
 from f3dsg.factors.centroids import CentroidFunction
 from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
 from f3dsg.factors.planes import PlaneExtents, project_extents
@@ -82,9 +82,8 @@ class ConceptFactors:
                  classic_variance: float = CLASSIC_VARIANCE) -> None:
         if mode not in FACTOR_MODES:
             raise InvalidInputError(f"unknown factor mode {mode!r} (expected one of {', '.join(FACTOR_MODES)})")
-        if not (isinstance(classic_variance, (int, float)) and np.isfinite(classic_variance) and classic_variance > 0):
-            raise InvalidInputError(f"the classic variance must be a positive number, got {classic_variance!r}")
-        self.mode, self.classic_variance = mode, float(classic_variance)
+        self.mode, self.classic_variance = mode, classic_variance
+        checked_numbers(self, ("classic_variance",))
         if mode == "classic":
             self.functions = {"room": CentroidFunction(), "wall": CentroidFunction()}
         else:

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import InvalidInputError, checked_count, checked_numbers
 from f3dsg.floorplan.ground_truth import MERGE_GAP
 from f3dsg.geometry import MAX_WALL_THICKNESS
 
@@ -64,17 +64,13 @@ class ExtractionSettings:
     offset_sigma_floor: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in ("split_distance", "merge_distance", "breakpoint_angle", "breakpoint_noise", "min_length", "max_rms",
-                     "bridge_angle", "bridge_offset", "bridge_gap", "normal_sigma_floor", "offset_sigma_floor"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
-                raise InvalidInputError(f"extraction {name} must be a positive number, got {value!r}")
+        checked_numbers(self, ("split_distance", "merge_distance", "breakpoint_angle", "breakpoint_noise", "min_length",
+                               "max_rms", "bridge_angle", "bridge_offset", "bridge_gap", "normal_sigma_floor",
+                               "offset_sigma_floor"))
         if not self.breakpoint_angle < math.pi / 2:
             raise InvalidInputError(f"extraction breakpoint_angle must be below 90°, got {self.breakpoint_angle!r}")
-        for name, least in (("max_missing_beams", 0), ("min_points", 2)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < least:
-                raise InvalidInputError(f"extraction {name} must be an integer of at least {least}, got {value!r}")
+        checked_count(self.max_missing_beams, "extraction max_missing_beams", least=0)
+        checked_count(self.min_points, "extraction min_points", least=2)
 
 
 @dataclass(frozen=True)

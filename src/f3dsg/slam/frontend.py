@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import checked_numbers
 from f3dsg.slam.extraction import Segment
 from f3dsg.slam.world import NO_FACE
 
@@ -45,10 +45,7 @@ class FrontEndSettings:
     merge_offset: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("gate", "min_overlap", "map_normal_sigma", "map_offset_sigma", "merge_angle", "merge_offset"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
-                raise InvalidInputError(f"front-end {name} must be a positive number, got {value!r}")
+        checked_numbers(self, ("gate", "min_overlap", "map_normal_sigma", "map_offset_sigma", "merge_angle", "merge_offset"))
 
 
 class _Rows:

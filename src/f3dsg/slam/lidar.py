@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import InvalidInputError, checked_numbers
 from f3dsg.slam.world import NO_FACE, World
 
 
@@ -32,17 +32,13 @@ class LidarSettings:
     """Height (m) of the scan plane above the floor: the z of every scan point."""
 
     def __post_init__(self) -> None:
-        for name in ("field_of_view", "resolution", "max_range", "height"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
-                raise InvalidInputError(f"lidar {name} must be a positive number, got {value!r}")
+        checked_numbers(self, ("field_of_view", "resolution", "max_range", "height"))
+        checked_numbers(self, ("min_range", "range_noise", "dropout"), strict=False)
         if self.field_of_view > math.tau + 1e-9:
             raise InvalidInputError(f"lidar field_of_view must be at most 2π (360°), got {self.field_of_view!r}")
-        if not (math.isfinite(self.min_range) and 0 <= self.min_range < self.max_range):
-            raise InvalidInputError(f"lidar min_range must lie in [0, max_range), got {self.min_range!r}")
-        if not (math.isfinite(self.range_noise) and self.range_noise >= 0):
-            raise InvalidInputError(f"lidar range_noise must be a non-negative number, got {self.range_noise!r}")
-        if not 0.0 <= self.dropout < 1.0:
+        if not self.min_range < self.max_range:
+            raise InvalidInputError(f"lidar min_range must be below max_range, got {self.min_range!r}")
+        if not self.dropout < 1.0:
             raise InvalidInputError(f"lidar dropout must lie in [0, 1), got {self.dropout!r}")
 
     @property

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import checked_numbers
 
 
 @dataclass(frozen=True)
@@ -29,12 +29,8 @@ class OdometrySettings:
     """σ (m and rad) of z, roll and pitch, and the floor of every other σ."""
 
     def __post_init__(self) -> None:
-        for name in ("translation", "heading_per_metre", "rotation"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
-                raise InvalidInputError(f"odometry {name} must be a non-negative number, got {value!r}")
-        if not (isinstance(self.tight, (int, float)) and math.isfinite(self.tight) and self.tight > 0):
-            raise InvalidInputError(f"odometry tight must be a positive number, got {self.tight!r}")
+        checked_numbers(self, ("translation", "heading_per_metre", "rotation"), strict=False)
+        checked_numbers(self, ("tight",))
 
     def sigmas(self, motion: np.ndarray) -> np.ndarray:
         """``(6,)`` σ in ``Pose3`` tangent order (roll, pitch, yaw, x, y, z) of a motion (dx, dy, dθ)."""

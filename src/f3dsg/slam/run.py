@@ -17,7 +17,6 @@ segment is and when planes merge; the others replay those decisions, so they dif
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field, replace
 
@@ -25,7 +24,7 @@ import gtsam
 import numpy as np
 
 from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON
-from f3dsg.errors import InvalidInputError, checked_count, checked_seed
+from f3dsg.errors import InvalidInputError, checked_count, checked_numbers, checked_seed
 from f3dsg.scene import ConceptGraph, Plane, Scene
 from f3dsg.slam import METHODS
 from f3dsg.slam.backend import Backend, BackendSettings, odometry_factor, plane_factor, pose_key, start_prior
@@ -59,10 +58,7 @@ class RunSettings:
 
     def __post_init__(self) -> None:
         checked_count(self.detect_every, "detect_every")
-        for name in ("alpha", "epsilon", "classic_variance"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
-                raise InvalidInputError(f"{name} must be a positive number, got {value!r}")
+        checked_numbers(self, ("alpha", "epsilon", "classic_variance"))
 
 
 @dataclass(frozen=True)

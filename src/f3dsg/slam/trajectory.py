@@ -23,7 +23,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from f3dsg.errors import InvalidInputError
+from f3dsg.errors import InvalidInputError, checked_count, checked_numbers
 from f3dsg.slam.world import World
 
 NO_ROOM = -1
@@ -50,15 +50,11 @@ class TrajectorySettings:
     """Rooms of the start of the tour that the robot enters again at the end."""
 
     def __post_init__(self) -> None:
-        for name in ("clearance", "resolution", "speed", "turn_rate", "keyframe_distance", "keyframe_angle"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
-                raise InvalidInputError(f"trajectory {name} must be a positive number, got {value!r}")
+        checked_numbers(self, ("clearance", "resolution", "speed", "turn_rate", "keyframe_distance", "keyframe_angle"))
         if self.resolution > self.clearance:
             raise InvalidInputError(f"trajectory resolution ({self.resolution} m) must not exceed the clearance "
                                     f"({self.clearance} m)")
-        if isinstance(self.revisit, bool) or not isinstance(self.revisit, int) or self.revisit < 0:
-            raise InvalidInputError(f"trajectory revisit must be a non-negative integer, got {self.revisit!r}")
+        checked_count(self.revisit, "trajectory revisit", least=0)
 
 
 @dataclass(frozen=True)
