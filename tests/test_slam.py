@@ -344,3 +344,32 @@ def test_concept_factors_with_free_centroids_leave_the_trajectory_where_the_plan
 def test_settings_that_cannot_run_are_refused_by_name(make, message):
     with pytest.raises(InvalidInputError, match=re.escape(message)):
         make()
+
+
+class RoomOfPlanes:
+    """A concept layer whose one room is a fixed pair of planes, as long as both are in the map."""
+
+    def __init__(self, pair):
+        self.pair, self.graph = pair, ConceptGraph()
+
+    def update(self, scene):
+        present = {p.id for p in scene.planes}
+        members = tuple(p for p in self.pair if p in present)
+        rooms = (Concept(1, members, (0.0, 0.0), ((1e-3, 0.0), (0.0, 1e-3)), 1.0),) if len(members) == 2 else ()
+        before, self.graph = self.graph, ConceptGraph(rooms)
+        return graph_changes(before, self.graph)
+
+
+def test_merging_the_planes_of_a_concept_keeps_the_run_going(noisy_recording):
+    """Two map planes of one face merge while a room holds exactly these two (the oracle meets this when a face
+    was mapped twice): the merged plane keeps only a weak prior, and the room's factor goes in the same update."""
+    association = _association(noisy_recording)
+    step, merges = min(association.merges.items())
+    pair = merges[0]
+    settings = RunSettings(detect_every=5)
+    mapper = Mapper(noisy_recording, "classic", settings, association, lambda: RoomOfPlanes(pair))
+    for k in range(step + 6):
+        mapper.step(k)
+        if k >= step:
+            assert mapper.live_concepts() == set() and plane_key(pair[1]) in mapper.backend.held
+    assert np.all(np.isfinite(mapper.result().poses))

@@ -106,7 +106,8 @@ class RunMetrics:
     rooms: dict | None
     walls: dict | None
     seconds: dict[str, float]
-    """Median seconds per keyframe of each stage (per concept step for ``concepts``), and ``total``."""
+    """Median seconds per keyframe of each stage (segment extraction, association, the iSAM2 update; per concept
+    step for ``concepts``), and ``total``, the method's whole run."""
 
     def as_dict(self) -> dict:
         return {
@@ -127,7 +128,8 @@ def run_metrics(recording: Recording, run: MethodRun) -> RunMetrics:
     _, _, online = aligned(truth, run.online, times)
     concepts = run.concept_steps > 0
     metrics = evaluate_graph(run.scene, run.graph) if concepts else None
-    stages = {name: float(np.median(values)) for name, values in run.seconds.items() if len(values)}
+    stages = {name: float(np.median(values)) for name, values in
+              {"extraction": recording.extraction_seconds, **run.seconds}.items() if len(values)}
     return RunMetrics(ate, online, rpe_per_metre(truth, run.poses, times), map_accuracy(recording, run.poses, rotation, translation),
                       metrics["rooms"].total.as_dict() if concepts else None,
                       metrics["walls"].total.as_dict() if concepts else None, {**stages, "total": run.wall_seconds})

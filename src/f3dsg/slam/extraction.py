@@ -92,6 +92,16 @@ class Segment:
         """d of the line n·x + d = 0 (positive: the sensor is on the normal's side)."""
         return float(-self.normal @ self.centroid)
 
+    @property
+    def measurement(self) -> np.ndarray:
+        """The vertical plane (n_x, n_y, 0, d) in the sensor's frame, as ``OrientedPlane3`` coefficients."""
+        return np.array([self.normal[0], self.normal[1], 0.0, self.offset])
+
+    @property
+    def sigmas(self) -> np.ndarray:
+        """σ of the measurement in ``OrientedPlane3``'s local coordinates (the normal's two, then d)."""
+        return np.array([self.normal_sigma, self.normal_sigma, self.offset_sigma])
+
 
 def extract_segments(ranges: np.ndarray, bearings: np.ndarray, range_noise: float,
                      settings: ExtractionSettings = ExtractionSettings()) -> list[Segment]:

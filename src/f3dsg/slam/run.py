@@ -23,8 +23,10 @@ from dataclasses import dataclass, field, replace
 import gtsam
 import numpy as np
 
+from f3dsg.concepts import ConceptDetector, DetectionSettings
 from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON
 from f3dsg.errors import InvalidInputError, checked_count, checked_numbers, checked_seed
+from f3dsg.factors import ConceptFactors, plane_key, room_key, wall_key
 from f3dsg.scene import ConceptGraph, Plane, Scene
 from f3dsg.slam import METHODS
 from f3dsg.slam.backend import Backend, BackendSettings, odometry_factor, plane_factor, pose_key, start_prior
@@ -42,6 +44,8 @@ CONCEPT_MODES = {"learned": "learned", "semantic-only": "semantic-only", "classi
 
 @dataclass(frozen=True)
 class RunSettings:
+    """Every setting of a robot run: the route, the sensors, the front end, the backend and the concept layer."""
+
     trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
     lidar: LidarSettings = field(default_factory=LidarSettings)
     odometry: OdometrySettings = field(default_factory=OdometrySettings)
@@ -185,16 +189,12 @@ class Mapper:
         self.concepts = None
         self.factors = None
         if method in CONCEPT_MODES:
-            from f3dsg.factors import ConceptFactors
-
             self.factors = ConceptFactors(CONCEPT_MODES[method], classic_variance=settings.classic_variance)
             if method == "oracle":
                 self.concepts = TrueConcepts(recording.world, self.map)
             elif detector_factory is not None:
                 self.concepts = detector_factory()
             else:
-                from f3dsg.concepts import ConceptDetector, DetectionSettings
-
                 self.concepts = ConceptDetector(settings=DetectionSettings(alpha=settings.alpha, epsilon=settings.epsilon,
                                                                            seed=recording.seed))
         self.steps = 0
@@ -252,11 +252,9 @@ class Mapper:
         self.seconds["association"].append(time.perf_counter() - start)
         scan_ = recording.scans[k]
         for m, (segment, plane) in enumerate(zip(segments, ids)):
-            measurement = np.array([segment.normal[0], segment.normal[1], 0.0, segment.offset])
-            if not backend.exists(_plane_key(plane)):
-                backend.insert(_plane_key(plane), gtsam.OrientedPlane3(measurement).transform(predicted.inverse()))
-            backend.add(("plane", k, m), plane_factor(k, plane, measurement,
-                                                      [segment.normal_sigma, segment.normal_sigma, segment.offset_sigma]))
+            if not backend.exists(plane_key(plane)):
+                backend.insert(plane_key(plane), gtsam.OrientedPlane3(segment.measurement).transform(predicted.inverse()))
+            backend.add(("plane", k, m), plane_factor(k, plane, segment.measurement, segment.sigmas))
             self.map.add(k, m, plane, segment, planar, scan_.faces, scan_.hits)
         start = time.perf_counter()
         backend.update()
@@ -288,6 +286,9 @@ class Mapper:
                 for i, c, n, length in zip(planes.ids, planes.centroids, planes.normals, planes.lengths)]
 
     def _concept_step(self, k: int) -> None:
+        """Merges, then the concept layer on the merged map, in one update: a concept factor on a merged plane
+        goes out with the merge (updating in between left such a plane held only by a weak prior against a
+        concept factor, which iSAM2 found indeterminate)."""
         self.map.place(self.backend.poses(k + 1))
         if self.replay:
             merges = self.association.merges.get(k, [])
@@ -297,9 +298,9 @@ class Mapper:
                 self.association.merges[k] = merges
         for into, other in merges:
             self._merge(into, other)
-        if merges:
-            self.backend.update()
         if self.concepts is None:
+            if merges:
+                self.backend.update()
             return
         start = time.perf_counter()
         planes = self._planes(k + 1)
@@ -310,7 +311,7 @@ class Mapper:
             for concept in (*removed, *updated):
                 self.backend.remove(("concept", kind, concept.id))
             for concept in (*updated, *added):
-                key = _concept_key(kind, concept.id)
+                key = room_key(concept.id) if kind == "room" else wall_key(concept.id)
                 if not self.backend.exists(key):
                     self.backend.insert(key, np.array(concept.centroid))
                 self.backend.add(("concept", kind, concept.id),
@@ -321,15 +322,13 @@ class Mapper:
 
     def _merge(self, into: int, other: int) -> None:
         """Plane ``other`` becomes ``into``: its measurement factors move to ``into``'s variable, and its own
-        variable keeps a weak prior (concept factors on it last until the concept step replaces them)."""
-        self.backend.hold(_plane_key(other))
+        variable keeps a weak prior."""
+        self.backend.hold(plane_key(other))
         for m in self.map.merge(into, other):
             k, index = self.map.keyframe[m], self.map.index[m]
             segment = self.recording.segments[k][index]
-            measurement = np.array([segment.normal[0], segment.normal[1], 0.0, segment.offset])
             self.backend.remove(("plane", k, index))
-            self.backend.add(("plane", k, index), plane_factor(k, into, measurement,
-                                                               [segment.normal_sigma, segment.normal_sigma, segment.offset_sigma]))
+            self.backend.add(("plane", k, index), plane_factor(k, into, segment.measurement, segment.sigmas))
 
     def live_concepts(self) -> set[tuple[str, int]]:
         """(kind, id) of every concept factor in the backend."""
@@ -351,14 +350,3 @@ def _merge_order(pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
             root[max(ra, rb)] = min(ra, rb)
     return sorted((find(i), i) for i in root)
 
-
-def _plane_key(plane: int) -> int:
-    from f3dsg.factors.concept import plane_key
-
-    return plane_key(plane)
-
-
-def _concept_key(kind: str, concept: int) -> int:
-    from f3dsg.factors.concept import room_key, wall_key
-
-    return room_key(concept) if kind == "room" else wall_key(concept)
