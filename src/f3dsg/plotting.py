@@ -126,11 +126,12 @@ def plot_scene(
     return save_figure(fig, path, bbox_inches="tight")
 
 
-def plot_bars(values: dict[str, dict[str, float]], path, ylabel: str, title: str) -> Path:
-    """Grouped bars: one group per outer key, one bar per inner key (e.g. ATE per method and environment)."""
+def plot_bars(values: dict[str, dict[str, float]], path, ylabel: str, title: str, log: bool = False) -> Path:
+    """Grouped bars: one group per outer key, one bar per inner key (e.g. ATE per method and environment);
+    ``log`` for values that span decades (dead reckoning beside SLAM)."""
     groups = list(values)
     names = list(dict.fromkeys(name for group in values.values() for name in group))
-    fig = Figure(figsize=(max(6.0, 1.2 * len(groups) * max(1, len(names)) / 3), 4.5))
+    fig = Figure(figsize=(min(16.0, max(6.0, 0.4 * len(groups) * max(1, len(names)))), 4.5))
     ax = fig.subplots()
     width = 0.8 / max(1, len(names))
     for k, name in enumerate(names):
@@ -139,7 +140,9 @@ def plot_bars(values: dict[str, dict[str, float]], path, ylabel: str, title: str
                color=matplotlib.colormaps["tab10"](k % 10))
     ax.set_xticks(np.arange(len(groups)), groups, rotation=20 if len(groups) > 3 else 0, ha="right" if len(groups) > 3 else "center")
     ax.set_ylabel(ylabel)
+    if log:
+        ax.set_yscale("log")
     ax.set_title(title)
-    ax.grid(True, axis="y", linewidth=0.3, alpha=0.5)
+    ax.grid(True, axis="y", which="both", linewidth=0.3, alpha=0.5)
     ax.legend(fontsize=8)
     return save_figure(fig, path, bbox_inches="tight")

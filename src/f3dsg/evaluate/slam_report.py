@@ -100,7 +100,7 @@ def write_simulation(simulation: Simulation, out: Path) -> list[Path]:
         written += [folder / f for f in ("trajectory.tum", "online.tum", "scene.json", "graph.json", "map.png")]
     plot_bars({"ATE": {n: 100 * m.ate_rmse for n, m in simulation.metrics.items()},
                "online ATE": {n: 100 * m.ate_online_rmse for n, m in simulation.metrics.items()}},
-              written[2], "cm", f"trajectory error, {len(truth)} keyframes")
+              written[2], "cm", f"trajectory error, {len(truth)} keyframes", log=True)
     return written
 
 
@@ -204,7 +204,7 @@ def write_slam_report(results: list[dict], command: str, out: str | Path) -> Pat
     write_json(json_ready({"command": command, "summary": summary, "runs": results}), out / "metrics.json")
     plot_bars({group: {m: 100 * v["ate_rmse"] for m, v in methods.items() if "ate_rmse" in v}
                for group, methods in summary.items() if group != "all"}, out / "ate.png", "ATE (cm)",
-              "ATE per reference environment and method (mean over runs)")
+              "ATE per reference environment and method (mean over runs)", log=True)
     methods = list(dict.fromkeys(m for r in results for m in r["methods"]))
     lines = ["# Robot runs: trajectory, map, rooms and walls", "", f"Reproduce: `{command}`", "",
              f"{len(results)} runs ({sum(r['keyframes'] for r in results)} keyframes, "
