@@ -237,6 +237,11 @@ class ScriptedConcepts:
         return graph_changes(before, self.graph)
 
 
+def _factor_planes(mapper) -> dict:
+    """The plane keys of each live concept factor in the backend, by (kind, id)."""
+    return {(tag[1], tag[2]): mapper.backend.keys_of[tag][1:] for tag in mapper.backend.tags("concept")}
+
+
 def test_live_concept_factors_always_equal_the_concept_graph(noisy_recording):
     association = Association()
     run_method(noisy_recording, "planes", association=association)
@@ -246,8 +251,9 @@ def test_live_concept_factors_always_equal_the_concept_graph(noisy_recording):
     for k in range(len(noisy_recording.trajectory.poses)):
         mapper.step(k)
         live = mapper.live_concepts()
-        expected = {("room", c.id) for c in mapper.concepts.graph.rooms} | {("wall", c.id) for c in mapper.concepts.graph.walls}
-        assert live == expected
+        graph = mapper.concepts.graph
+        expected = {("room", c.id): c.planes for c in graph.rooms} | {("wall", c.id): c.planes for c in graph.walls}
+        assert live == set(expected) and _factor_planes(mapper) == {k: tuple(map(plane_key, v)) for k, v in expected.items()}
         seen |= live
     assert mapper.concepts.step >= 5 and {("room", 1), ("room", 2), ("room", 3), ("wall", 5), ("wall", 6)} <= seen
     result = mapper.result()
@@ -261,7 +267,9 @@ def test_the_learned_run_keeps_its_factors_equal_to_its_detections(noisy_recordi
     for k in range(len(noisy_recording.trajectory.poses)):
         mapper.step(k)
         graph = mapper.concepts.graph
-        assert mapper.live_concepts() == {("room", c.id) for c in graph.rooms} | {("wall", c.id) for c in graph.walls}
+        expected = {("room", c.id): c.planes for c in graph.rooms} | {("wall", c.id): c.planes for c in graph.walls}
+        assert mapper.live_concepts() == set(expected)
+        assert _factor_planes(mapper) == {k: tuple(map(plane_key, v)) for k, v in expected.items()}
     result = mapper.result()
     metrics = run_metrics(noisy_recording, result)
     assert result.graph.rooms and metrics.rooms["iou"] > 0.5

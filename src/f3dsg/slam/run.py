@@ -59,10 +59,15 @@ class RunSettings:
     epsilon: float = EPSILON
     classic_variance: float = CLASSIC_VARIANCE
     """Variance (m²) per axis of the classic factor."""
+    refresh_ratio: float = 1.5
+    """An updated concept whose planes are the same keeps its factor unless a variance of its covariance has
+    changed by more than this factor: each step's Monte-Carlo passes move every learned covariance a little,
+    and replacing hundreds of N-ary factors per step for that would dominate the run on a large map."""
 
     def __post_init__(self) -> None:
         checked_count(self.detect_every, "detect_every")
         checked_numbers(self, ("alpha", "epsilon", "classic_variance"))
+        checked_numbers(self, ("refresh_ratio",), least=1.0, strict=False)
 
 
 @dataclass(frozen=True)
@@ -198,6 +203,8 @@ class Mapper:
                 self.concepts = ConceptDetector(settings=DetectionSettings(alpha=settings.alpha, epsilon=settings.epsilon,
                                                                            seed=recording.seed))
         self.steps = 0
+        self.factored: dict[tuple[str, int], tuple[tuple[int, ...], np.ndarray]] = {}
+        """The planes and covariance diagonal of each live concept factor."""
         self.online: list[tuple[float, float, float]] = []
         self.map_planes: list[int] = []
 
@@ -308,17 +315,28 @@ class Mapper:
         by_id = {p.id: p for p in planes}
         for kind, removed, updated, added in (("room", diff.removed.rooms, diff.updated.rooms, diff.added.rooms),
                                               ("wall", diff.removed.walls, diff.updated.walls, diff.added.walls)):
+            updated = [c for c in updated if self._stale(kind, c)]
             for concept in (*removed, *updated):
                 self.backend.remove(("concept", kind, concept.id))
+                del self.factored[(kind, concept.id)]
             for concept in (*updated, *added):
                 key = room_key(concept.id) if kind == "room" else wall_key(concept.id)
                 if not self.backend.exists(key):
                     self.backend.insert(key, np.array(concept.centroid))
                 self.backend.add(("concept", kind, concept.id),
                                  self.factors.factor(kind, concept, [by_id[p] for p in concept.planes]))
+                self.factored[(kind, concept.id)] = (concept.planes, np.diag(concept.covariance))
         self.backend.update()
         self.steps += 1
         self.seconds["concepts"].append(time.perf_counter() - start)
+
+    def _stale(self, kind: str, concept) -> bool:
+        """Whether an updated concept's factor must be replaced: its planes changed, or a variance moved by more
+        than ``refresh_ratio`` (its centroid alone never matters: the factor's centroid variable is free)."""
+        planes, variances = self.factored[(kind, concept.id)]
+        ratio = np.diag(concept.covariance) / variances
+        return concept.planes != planes or bool(np.any((ratio > self.settings.refresh_ratio)
+                                                       | (ratio < 1.0 / self.settings.refresh_ratio)))
 
     def _merge(self, into: int, other: int) -> None:
         """Plane ``other`` becomes ``into``: its measurement factors move to ``into``'s variable, and its own
@@ -331,7 +349,7 @@ class Mapper:
             self.backend.add(("plane", k, index), plane_factor(k, into, segment.measurement, segment.sigmas))
 
     def live_concepts(self) -> set[tuple[str, int]]:
-        """(kind, id) of every concept factor in the backend."""
+        """(kind, id) of every concept factor in the backend (each on the planes its concept has now)."""
         return {(tag[1], tag[2]) for tag in self.backend.tags("concept")}
 
 
