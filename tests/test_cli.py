@@ -246,6 +246,39 @@ def test_r2v_text_plan_imports_through_the_cli(tmp_path):
     assert json.loads((tmp_path / "s.json").read_text())["ground_truth"]["rooms"]
 
 
+def test_a_plan_in_millimetres_is_refused_then_read_with_units_and_stray_features_are_warned_of(tmp_path):
+    mm = centreline_plan([((0, 0), (4000, 0)), ((4000, 0), (4000, 4000)), ((4000, 4000), (0, 4000)),
+                          ((0, 4000), (0, 0))], doors=[((9000, 0), (9900, 0))], thickness=200)
+    write_floorplan(mm, tmp_path / "mm.geojson")
+    refused = run_cli("import-floorplan", str(tmp_path / "mm.geojson"), "-o", str(tmp_path / "s.json"))
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert "implausible in metres" in refused.stderr and "give --units mm" in refused.stderr
+    assert not (tmp_path / "s.json").exists()
+    read = run_cli("import-floorplan", str(tmp_path / "mm.geojson"), "-o", str(tmp_path / "s.json"), "--units", "mm")
+    assert read.returncode == 0, read.stderr
+    assert "4 planes, 1 rooms" in read.stdout
+    assert "f3dsg: warning: " in read.stderr and "openings that touch no wall open nothing: features 4" in read.stderr
+    bad = run_cli("import-floorplan", str(tmp_path / "mm.geojson"), "-o", str(tmp_path / "t.json"), "--units", "furlong")
+    assert bad.returncode == 2 and "--units 'furlong'" in bad.stderr
+
+
+def test_two_planes_back_to_back_are_a_wall_and_a_scene_without_truth_recalls_nothing(tmp_path):
+    planes = [{"id": 4, "centroid": [0, 0.1, 1.25], "normal": [0, 1, 0], "length": 3},
+              {"id": 9, "centroid": [0, -0.1, 1.25], "normal": [0, -1, 0], "length": 3}]
+    scene = {"format": "f3dsg.scene/1", "planes": planes, "ground_truth": {"rooms": [], "walls": []}}
+    (tmp_path / "pair.json").write_text(json.dumps(scene))
+    detected = run_cli("detect", str(tmp_path / "pair.json"), "-o", str(tmp_path / "g.json"))
+    assert detected.returncode == 0, detected.stderr
+    graph = json.loads((tmp_path / "g.json").read_text())
+    assert graph["rooms"] == [] and [w["planes"] for w in graph["walls"]] == [[4, 9]]
+    scored = run_cli("evaluate", str(tmp_path / "pair.json"), str(tmp_path / "g.json"), "--json")
+    assert scored.returncode == 0, scored.stderr
+    walls = json.loads(scored.stdout)["walls"]
+    assert walls["fp"] == 2 and walls["recall"] == "nan" and walls["precision"] == 0.0
+    text = run_cli("evaluate", str(tmp_path / "pair.json"), str(tmp_path / "g.json"))
+    assert "n/a" in text.stdout
+
+
 def test_quick_training_runs_and_leaves_the_shipped_weights_alone(tmp_path):
     from f3dsg.models.loading import SEM_GAT_WEIGHTS
 

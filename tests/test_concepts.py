@@ -16,6 +16,7 @@ from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.errors import InvalidInputError
 from f3dsg.concepts.walls import wall_overlaps
 from f3dsg.graph import NONE, SAME_ROOM
+from f3dsg.scene import Plane
 
 
 def test_confidence_is_the_mc_mean_of_the_winning_class_and_tau_e_rejects():
@@ -201,6 +202,45 @@ def test_a_room_missing_for_one_step_keeps_its_id():
     assert list(during) == [0] and list(after) == [0]
 
 
+PLANES_OF_A_ROOM = [Plane(0, (2.0, 0.0, 1.25), (0.0, 1.0, 0.0), 4.0), Plane(1, (4.0, 2.0, 1.25), (-1.0, 0.0, 0.0), 4.0),
+                    Plane(2, (2.0, 4.0, 1.25), (0.0, -1.0, 0.0), 4.0), Plane(3, (0.0, 2.0, 1.25), (1.0, 0.0, 0.0), 4.0)]
+
+
+@pytest.fixture
+def model_seeds():
+    """A detector whose Sem-GAT records the seed of each step's Monte-Carlo passes."""
+    from f3dsg.concepts.detector import ConceptDetector
+    from f3dsg.models.loading import load_sem_gat
+
+    seeds = []
+
+    class SeedSpy:
+        def __init__(self, model):
+            self.model = model
+
+        def monte_carlo_probabilities(self, graph, passes, seed):
+            seeds.append(seed)
+            return self.model.monte_carlo_probabilities(graph, passes=passes, seed=seed)
+
+    return ConceptDetector(SeedSpy(load_sem_gat())), seeds
+
+
+def test_a_miss_decays_the_confidence_by_beta():
+    tracker = CommunityTracker(TrackerSettings(beta=0.25))
+    tracker.update([(frozenset({1, 2, 3}), 0.8, None)])
+    tracker.update([])  # q_t = β·q_{t−1} + (1 − β)·0 on a miss
+    assert tracker.tracks[0].confidence == pytest.approx(0.25 * 0.8)
+
+
+def test_online_steps_never_share_a_dropout_seed(model_seeds):
+    detector, seeds = model_seeds
+    for _ in range(3):
+        detector.update(PLANES_OF_A_ROOM)
+    passes = detector.settings.passes
+    drawn = [set(range(seed, seed + passes)) for seed in seeds]
+    assert len(drawn) == 3 and all(not (a & b) for k, a in enumerate(drawn) for b in drawn[k + 1:])
+
+
 def test_a_community_seen_once_never_becomes_a_node():
     tracker = CommunityTracker()
     steps = [_step(tracker, {1, 2, 3}, {7, 8})] + [_step(tracker, {1, 2, 3}) for _ in range(5)]
@@ -227,3 +267,15 @@ def test_matching_is_one_to_one_and_low_confidence_is_not_a_node():
 def test_tracker_settings_refuse_values_that_break_tracking(bad, message):
     with pytest.raises(InvalidInputError, match=message):
         TrackerSettings(**bad)
+
+
+def test_faces_seen_each_in_part_are_a_wall_when_the_overlap_may_be_negative():
+    from f3dsg.concepts.walls import wall_overlaps
+
+    # the two faces of a 0.2 m wall, seen over x in [0, 1.5] and [1.8, 3]: 0.3 m apart along it
+    c, n, length = _planes(((0.75, 0.0), (0, 1), 1.5), ((2.4, -0.2), (0, -1), 1.2))
+    for least, ok in ((0.3, False), (0.0, False), (-0.25, False), (-0.5, True)):
+        found, fo = wall_overlaps(c, n, length, np.array([0]), np.array([1]), least)
+        assert bool(found[0]) == ok, least
+    assert fo.separation[0] == pytest.approx(0.3) and fo.gap[0] == pytest.approx(0.2)
+    assert fo.centroid[0] == pytest.approx([1.65, -0.1])  # between the near ends, halfway through the wall

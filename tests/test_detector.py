@@ -8,6 +8,8 @@ import json
 import numpy as np
 import pytest
 import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from conftest import run_cli
 from f3dsg.concepts import ConceptDetector, detect
@@ -143,3 +145,84 @@ def test_detected_concepts_carry_learned_centroids_and_covariances(model):
         assert tuple(sorted(members)) == room.planes and where.learned
         np.testing.assert_allclose(room.covariance, factor_covariance(where.variance, q))
         np.testing.assert_allclose(room.centroid, where.centroid)
+
+
+def test_copies_of_planes_are_detected_once_and_given_the_same_rooms_and_walls(model):
+    from f3dsg.concepts.duplicates import near_duplicates
+    from f3dsg.scene import Plane, Scene
+
+    base = derive_scene(generate_floorplan("rect", seed=3)).planes
+    rng = np.random.default_rng(0)
+    copies = [Plane(1000 + k, (p.centroid[0] + rng.normal(0, 0.003), p.centroid[1], p.centroid[2]), p.normal, p.length * 0.98)
+              for k, p in enumerate(base[:6])]
+    found = near_duplicates(Scene(tuple(base) + tuple(copies)))
+    assert found.copies == {p.id: (1000 + k,) for k, p in enumerate(base[:6])}
+    assert near_duplicates(Scene(tuple(base))).copies == {}  # faces of one plan are never copies of each other
+    one = detect(Scene(tuple(base)), model)
+    both = detect(Scene(tuple(base) + tuple(copies)), model)
+    for room in one.rooms:
+        extra = {1000 + k for k, p in enumerate(base[:6]) if p.id in room.planes}
+        assert any(set(r.planes) == set(room.planes) | extra for r in both.rooms)
+    assert len(both.walls) >= len(one.walls)
+    assert {p for w in both.walls for p in w.planes} >= {1000 + k for k, p in enumerate(base[:6])
+                                                          if any(p.id in w.planes for w in one.walls)}
+
+
+def test_a_thousand_copies_of_one_plane_detect_quickly(model):
+    from f3dsg.scene import Plane, Scene
+
+    graph = detect(Scene(tuple(Plane(i, (0.0, 0.0, 1.0), (1.0, 0.0, 0.0), 2.0) for i in range(1000))), model)
+    assert graph.rooms == () and graph.walls == ()  # one face seen a thousand times: no room, no wall
+
+
+def test_a_map_far_from_its_origin_gets_the_same_rooms_walls_centroids_and_covariances(model, office):
+    shift = np.array([99_950.0, -99_950.0])
+    near, far = detect(office, model), detect(office.transformed(0.0, tuple(shift)), model)
+    for kind in ("rooms", "walls"):
+        a, b = getattr(near, kind), getattr(far, kind)
+        assert [c.planes for c in a] == [c.planes for c in b] and a
+        np.testing.assert_allclose(np.array([c.centroid for c in b]) - shift, [c.centroid for c in a], atol=1e-3)
+        np.testing.assert_allclose([np.diag(c.covariance) for c in b], [np.diag(c.covariance) for c in a], rtol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def warm_cli(tmp_path_factory):
+    """``f3dsg detect`` run once, so that the imports it makes on first use are not counted as its memory."""
+    from f3dsg.cli import main
+
+    folder = tmp_path_factory.mktemp("warm")
+    planes = [{"id": i, "centroid": [i, 0, 1], "normal": [1, 0, 0], "length": 2} for i in range(4)]
+    (folder / "scene.json").write_text(json.dumps({"format": "f3dsg.scene/1", "planes": planes}))
+    assert main(["detect", str(folder / "scene.json"), "-o", str(folder / "graph.json")]) == 0
+    return main
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(0, 2 * np.pi), st.floats(0.3, 8),
+                          st.integers(1, 60), st.floats(0, 1.5)), min_size=1, max_size=6),
+       st.integers(0, 2**32 - 1))
+def test_random_plane_sets_with_copies_and_overlaps_detect_in_bounded_memory(tmp_path, warm_cli, bases, seed):
+    """Faces drawn again and again (a robot that sits still) and overlapping pieces: memory stays bounded by the
+    pairs the graph keeps, the command exits 0 or 2 with no traceback, and every concept names known planes."""
+    import tracemalloc
+
+    rng = np.random.default_rng(seed)
+    planes = []
+    for x, y, angle, length, copies, slide in bases:
+        normal = np.array([np.cos(angle), np.sin(angle)])
+        along = np.array([-normal[1], normal[0]])
+        for _ in range(copies):  # copies up to 1 mm off, or pieces slid up to ``slide`` along the face
+            at = np.array([x, y]) + rng.normal(0, 0.001, 2) + along * rng.uniform(-slide, slide)
+            planes.append({"id": len(planes), "centroid": [float(at[0]), float(at[1]), 1.25],
+                           "normal": [float(normal[0]), float(normal[1]), 0.0], "length": length})
+    path, out = tmp_path / f"planes-{seed}.json", tmp_path / f"graph-{seed}.json"
+    path.write_text(json.dumps({"format": "f3dsg.scene/1", "planes": planes}))
+    tracemalloc.start()
+    try:
+        code = warm_cli(["detect", str(path), "-o", str(out)])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert code == 0 and peak < 64 * 2**20, (code, peak / 2**20)  # 200 copies once took 3.3 GiB
+    graph = json.loads(out.read_text())
+    assert {p for c in graph["rooms"] + graph["walls"] for p in c["planes"]} <= set(range(len(planes)))

@@ -57,6 +57,8 @@ def test_graph_round_trip(tmp_path):
         ([_plane(length=0)], "plane 0 length must be positive"),
         ([_plane(length=-1)], "plane 0 length must be positive"),
         ([_plane(length=1e9)], "absurdly large"),
+        ([_plane(length=1e-300)], "plane 0 length 1e-300 m is shorter than 0.001 m"),
+        ([_plane(height=1e-6)], "plane 0 height 1e-06 m is shorter than 0.001 m"),
         ([_plane(centroid=[1e12, 0, 0])], "absurd value"),
         ([_plane(0), _plane(0)], "duplicate plane id 0"),
         ([_plane(id="a")], "plane id must be an integer"),
@@ -79,6 +81,20 @@ def test_ground_truth_must_refer_to_known_planes():
     gt = {"rooms": [{"id": 0, "planes": [0, 7], "centroid": [0, 0], "polygon": [[0, 0], [1, 0], [1, 1]]}]}
     with pytest.raises(InvalidInputError, match=r"ground-truth room 0 refers to unknown plane ids \[7\]"):
         Scene.from_dict(_scene([_plane(0)], ground_truth=gt))
+
+
+def test_a_room_needs_planes():
+    room = {"id": 4, "planes": [], "centroid": [0, 0], "covariance": [[1, 0], [0, 1]], "confidence": 1}
+    with pytest.raises(InvalidInputError, match="concept 4 has no planes"):
+        ConceptGraph.from_dict({"format": "f3dsg.graph/1", "rooms": [room], "walls": []})
+
+
+def test_nan_is_refused_where_it_is(tmp_path):
+    path = tmp_path / "scene.json"
+    path.write_text('{"format": "f3dsg.scene/1", "planes": [' + json.dumps(_plane(0)) + ', {"id": 7, "centroid": '
+                    '[1, NaN, 0], "normal": [1, 0, 0], "length": 2}]}')
+    with pytest.raises(InvalidInputError, match=r"scene.json: JSON contains NaN at planes\[1\] \(id 7\)\.centroid\[1\]"):
+        read_scene(path)
 
 
 def test_wall_needs_exactly_two_planes():

@@ -4,27 +4,55 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
+import warnings
 from pathlib import Path
 
 from f3dsg.errors import InvalidInputError, checked_seed
+from f3dsg.files import staged
 from f3dsg.memory import keep_freed_memory
 
 REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn"}
 QUICK_FOLDER = Path("f3dsg-train-quick")
+THREADS_HELP = ("CPU threads for the networks (default: 1: their small forwards gain little from more, and more "
+                "threads than free cores made one detection 6x slower on a busy machine)")
 BF16_HELP = "run Sem-GAT in bfloat16: faster on CPUs with bfloat16 units (AVX512-BF16, AMX), nearly the same rooms and walls"
 
 
-def _load_floorplan(path: Path):
+UNITS_HELP = ("length unit of a GeoJSON plan (m, cm, mm, in, ft) or metres per unit; for an R2V .txt, metres per "
+              "pixel (default: a GeoJSON plan must look like metres, an R2V plan's scale comes from its doors)")
+
+
+def _load_floorplan(path: Path, units: str | None = None):
     """A floor plan and its derived scene; an R2V ``.txt`` goes through the importer's rejection rules."""
-    from f3dsg.floorplan import derive_scene, read_floorplan
+    from f3dsg.floorplan import UNITS, FloorplanWarning, derive_scene, read_floorplan
     from f3dsg.floorplan.r2v import import_r2v_plan
 
+    scale = None if units is None else UNITS.get(units) or _metres_per_unit(units)
     if path.suffix.lower() == ".txt":
-        return import_r2v_plan(path)
-    plan = read_floorplan(path)
+        if units in UNITS:
+            raise InvalidInputError(f"--units {units}: an R2V plan is drawn in pixels; give metres per pixel")
+        return import_r2v_plan(path, metres_per_pixel=scale)
+    with warnings.catch_warnings(record=True, action="always", category=FloorplanWarning) as caught:
+        plan = read_floorplan(path, scale)
+    for w in caught:
+        if issubclass(w.category, FloorplanWarning):
+            print(f"f3dsg: warning: {path}: {w.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     return plan, derive_scene(plan)
+
+
+def _metres_per_unit(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise InvalidInputError(f"--units {text!r}: expected m, cm, mm, in, ft or a positive number of metres per unit")
+    return value
 
 
 def _print_summary(scene, heading: str) -> None:
@@ -44,7 +72,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     plan = generate_floorplan(args.environment, seed=args.seed)
     print(f"environment '{args.environment}' (seed {plan.meta['seed']}): {ENVIRONMENTS[args.environment].description}")
-    simulation = _robot_run(plan, DEMO_METHODS, args.run_seed, Path(args.out))
+    simulation = _robot_run(plan, DEMO_METHODS, args.run_seed, Path(args.out), args.threads)
     write_floorplan(plan, Path(args.out) / "plan.geojson")
     learned = Path(args.out) / "learned" / "map.png"
     (Path(args.out) / "demo.png").write_bytes(learned.read_bytes())
@@ -53,15 +81,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _robot_run(plan, methods, seed: int, out: Path):
-    """One robot run through ``plan`` with ``methods``: summary, comparison table, files in ``out``. Torch runs
-    on one thread: the detector's small forwards gain nothing from more, and lose much on a busy machine."""
-    import torch
-
+def _robot_run(plan, methods, seed: int, out: Path, threads: int = 1):
+    """One robot run through ``plan`` with ``methods``: summary, comparison table, files in ``out``."""
+    _torch_threads(threads)
     from f3dsg.evaluate.slam_report import format_table, simulate, write_simulation
     from f3dsg.slam.world import World
 
-    torch.set_num_threads(1)
     world = World.of(plan)
     _print_summary(world.truth, "floor plan")
     simulation = simulate(world, methods, seed=seed, progress=True)
@@ -81,8 +106,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     methods = checked_methods(args.methods.split(","))
     if args.plan not in ENVIRONMENTS and not Path(args.plan).exists():
         raise InvalidInputError(f"{args.plan}: no such file, nor a reference environment ({', '.join(ENVIRONMENTS)})")
-    plan = generate_floorplan(args.plan) if args.plan in ENVIRONMENTS else _load_floorplan(Path(args.plan))[0]
-    _robot_run(plan, methods, args.seed, Path(args.out))
+    if args.plan in ENVIRONMENTS and args.units is not None:
+        raise InvalidInputError(f"--units applies to a plan file, not to the reference environment {args.plan!r}")
+    plan = generate_floorplan(args.plan) if args.plan in ENVIRONMENTS else _load_floorplan(Path(args.plan), args.units)[0]
+    _robot_run(plan, methods, args.seed, Path(args.out), args.threads)
     print(f"wrote metrics.json, ate.png and per method trajectory.tum, online.tum, scene.json, graph.json, map.png in {args.out}")
     return 0
 
@@ -101,7 +128,7 @@ def cmd_import_floorplan(args: argparse.Namespace) -> int:
     from f3dsg.corruption import corrupt
     from f3dsg.scene import write_scene
 
-    _, scene = _load_floorplan(Path(args.input))
+    _, scene = _load_floorplan(Path(args.input), args.units)
     scene = corrupt(scene, args.corruption, seed=args.seed)
     write_scene(scene, args.output)
     _print_summary(scene, f"wrote {args.output}")
@@ -110,14 +137,15 @@ def cmd_import_floorplan(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from f3dsg.plotting import plot_scene
-    from f3dsg.scene import read_graph, read_scene
+    from f3dsg.scene import read_scene
 
     scene = read_scene(args.scene)
     graph = None
     if args.graph is not None:
-        graph = read_graph(args.graph)
-        graph.check_planes(scene)
-    plan = None if args.floorplan is None else _load_floorplan(Path(args.floorplan))[0]
+        graph = _graph_of(args.graph, scene, args.scene)
+    if args.floorplan is None and args.units is not None:
+        raise InvalidInputError("--units applies to --floorplan, which was not given")
+    plan = None if args.floorplan is None else _load_floorplan(Path(args.floorplan), args.units)[0]
     print(f"wrote {plot_scene(scene, args.output, graph=graph, floorplan=plan)}")
     return 0
 
@@ -159,29 +187,54 @@ def _sem_gat(args: argparse.Namespace):
     return load_sem_gat(getattr(args, "weights", None), bfloat16=args.bf16)
 
 
+def _torch_threads(threads: int) -> None:
+    """Import torch (after the input is read: a bad file is refused before seconds of importing) on ``threads``."""
+    import torch
+
+    torch.set_num_threads(threads)
+
+
 def cmd_detect(args: argparse.Namespace) -> int:
-    from f3dsg.concepts import DetectionSettings, detect
     from f3dsg.scene import read_scene, write_graph
 
     scene = read_scene(args.scene)
-    settings = DetectionSettings(seed=args.seed, **{name: getattr(args, name) for name in ("k", "linkage", "spread_floor", "tau_e") if getattr(args, name) is not None})
+    _torch_threads(args.threads)
+    from f3dsg.concepts import DetectionSettings, detect
+
+    settings = DetectionSettings(seed=args.seed, **{name: getattr(args, name) for name in ("k", "linkage", "spread_floor", "tau_e", "wall_overlap") if getattr(args, name) is not None})
     graph = detect(scene, _sem_gat(args), settings)
-    write_graph(graph, args.output)
+    with staged() as output:  # the graph and its picture land together or not at all
+        write_graph(graph, output(args.output))
+        if args.png:
+            from f3dsg.plotting import plot_scene
+
+            plot_scene(scene, output(args.png), graph=graph)
     print(f"wrote {args.output}: {len(graph.rooms)} rooms, {len(graph.walls)} walls over {len(scene.planes)} planes")
     if args.png:
-        from f3dsg.plotting import plot_scene
-
-        print(f"wrote {plot_scene(scene, args.png, graph=graph)}")
+        print(f"wrote {args.png}")
     return 0
+
+
+def _graph_of(path: str, scene, scene_path: str):
+    """The concept graph at ``path``, refused with both file names if it names planes the scene lacks."""
+    from f3dsg.scene import read_graph
+
+    graph = read_graph(path)
+    try:
+        graph.check_planes(scene)
+    except InvalidInputError as err:
+        raise InvalidInputError(f"{path}: {err} (planes of {scene_path})") from None
+    return graph
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from f3dsg.evaluate.detection import evaluate_graph, format_metrics
-    from f3dsg.scene import read_graph, read_scene
+    from f3dsg.scene import json_ready, read_scene
 
-    metrics = evaluate_graph(read_scene(args.scene), read_graph(args.graph))
+    scene = read_scene(args.scene)
+    metrics = evaluate_graph(scene, _graph_of(args.graph, scene, args.scene))
     if args.json:
-        print(json.dumps({k: v.as_dict() for k, v in metrics.items()}, indent=1))
+        print(json.dumps(json_ready({k: v.as_dict() for k, v in metrics.items()}), indent=1, allow_nan=False))
     else:
         print(format_metrics(metrics))
     return 0
@@ -221,7 +274,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     def line(row: dict) -> str:
         knobs = "  ".join(f"{n} {row[n]:.3f}" for n in result["knobs"])
-        return f"k {row['k']}  tau_e {row['tau_e']:.2f}  {knobs}  rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}"
+        return (f"k {row['k']}  tau_e {row['tau_e']:.2f}  wall_overlap {row['wall_overlap']:g}  {knobs}  "
+                f"rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
 
     for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
         print(line(row))
@@ -236,11 +290,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _tune_slam(args: argparse.Namespace, chosen: list[str]) -> int:
-    from f3dsg.evaluate.slam_report import report_sources, tune_slam
+    from f3dsg.datasets import plan_sources
+    from f3dsg.evaluate.slam_report import tune_slam
     from f3dsg.floorplan.synthetic import ENVIRONMENTS
 
     r2v = (2 if args.r2v is None else args.r2v) if "r2v" in chosen else 0
-    sources = report_sources("val", args.per_environment or 1, r2v, [name for name in ENVIRONMENTS if name in chosen])
+    sources = plan_sources("val", args.per_environment or 1, r2v, [name for name in ENVIRONMENTS if name in chosen])
     result = tune_slam(sources, jobs=args.jobs or 1)
     print(f"{result['runs']} validation runs; planes: ATE {100 * result['planes_ate_rmse']:.4f} cm")
     for knob, method in (("alpha", "learned"), ("classic_variance", "classic")):
@@ -292,13 +347,14 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def _slam_report(args: argparse.Namespace) -> int:
-    from f3dsg.evaluate.slam_report import report_sources, run_report, write_slam_report
+    from f3dsg.datasets import plan_sources
+    from f3dsg.evaluate.slam_report import run_report, write_slam_report
 
     per_environment = args.per_environment or SLAM_REPORT["per_environment"]
     r2v = SLAM_REPORT["r2v"] if args.r2v is None else args.r2v
     out = args.out or Path(SLAM_REPORT["out"])
     command = f"f3dsg report slam --per-environment {per_environment} --r2v {r2v}"
-    results = run_report(report_sources("test", per_environment, r2v), "all", jobs=args.jobs or 1)
+    results = run_report(plan_sources("test", per_environment, r2v), "all", jobs=args.jobs or 1)
     path = write_slam_report(results, command, out)
     print(path.read_text(encoding="utf-8"))
     print(f"wrote {path}")
@@ -342,7 +398,8 @@ def _train_sem_gat(args: argparse.Namespace) -> int:
     settings = SemGATTraining(seed=args.seed)
     if args.quick:
         settings = SemGATTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_train_extra={},
-                                  synthetic_val_per_environment=1, r2v_train=0, r2v_val=0, epochs=2, patience=2)
+                                  synthetic_val_per_environment=1, r2v_train=0, r2v_val=0, robot_runs=None, epochs=2,
+                                  patience=2)
     if args.output is None:
         from f3dsg.models.loading import SEM_GAT_WEIGHTS
 
@@ -371,7 +428,7 @@ def _train_met_gnn(args: argparse.Namespace) -> int:
     settings = MetGNNTraining(seed=args.seed)
     if args.quick:
         settings = MetGNNTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_val_per_environment=1,
-                                  r2v_train=0, r2v_val=0, epochs=3, patience=3)
+                                  r2v_train=0, r2v_val=0, robot_runs=None, epochs=3, patience=3)
     folder = Path(args.output or args.own_folder or WEIGHTS_DIR)
     train, val = met_gnn_scenes(settings)
     test = synthetic_scenes("test", 1 if args.quick else 10) + r2v_scenes("test", limit=0 if args.quick else None)
@@ -427,6 +484,8 @@ def _writable(path: Path, folder: bool) -> str | None:
     let us write, and nothing there may be of the other kind. Checked, not made, while the arguments are read."""
     if path.exists() and path.is_dir() != folder:
         return f"{path} is {'a file' if folder else 'a folder'}"
+    if path.exists() and not folder:  # a file to replace, or a device or pipe to write into
+        return None if os.access(path, os.W_OK) else f"{path} is not writable"
     existing = next(p for p in (path, *path.parents) if p.exists())
     if not existing.is_dir():
         return f"{existing} is a file"
@@ -474,6 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=None, help="fresh plan of the environment (default: its own seed)")
     p.add_argument("--run-seed", type=_seed, default=0, help="seed of the sensor and odometry noise (default: 0)")
     p.add_argument("--out", default="f3dsg-demo", type=_output_folder, help="output folder (default: f3dsg-demo)")
+    p.add_argument("--threads", type=_positive_int, default=1, help=THREADS_HELP)
     p.set_defaults(run=cmd_demo)
 
     p = sub.add_parser("simulate", help="a robot run through a floor plan, mapped by each method: ATE, map, rooms, walls")
@@ -482,19 +542,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"comma-separated methods of {', '.join(METHODS)}, or all (default: all)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the sensor and odometry noise and of the MC passes (default: 0)")
     p.add_argument("--out", default="f3dsg-simulate", type=_output_folder, help="output folder (default: f3dsg-simulate)")
+    p.add_argument("--threads", type=_positive_int, default=1, help=THREADS_HELP)
+    p.add_argument("--units", default=None, help=UNITS_HELP)
     p.set_defaults(run=cmd_simulate)
 
     p = sub.add_parser("generate", help="write a synthetic floor plan (GeoJSON)")
     p.add_argument("environment", metavar="ENV", help="reference environment name")
     p.add_argument("--seed", type=_seed, default=None, help="fresh variant (default: the environment's own seed)")
-    p.add_argument("-o", "--output", required=True, help="output .geojson")
+    p.add_argument("-o", "--output", required=True, type=_output_path, help="output .geojson")
     p.set_defaults(run=cmd_generate)
 
     p = sub.add_parser("import-floorplan", help="floor plan (GeoJSON or R2V .txt) -> scene.json with ground truth")
     p.add_argument("input", help="plan.geojson or an R2V plan.txt")
-    p.add_argument("-o", "--output", required=True, help="output scene .json")
+    p.add_argument("-o", "--output", required=True, type=_output_path, help="output scene .json")
     p.add_argument("--corruption", default="none", choices=sorted(PROFILES), help="front-end corruption (default: none)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the corruption (default: 0)")
+    p.add_argument("--units", default=None, help=UNITS_HELP)
     p.set_defaults(run=cmd_import_floorplan)
 
     p = sub.add_parser("plot", help="top-down picture of a scene and, optionally, a concept graph")
@@ -502,11 +565,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("graph", nargs="?", default=None, help="concept graph .json (optional)")
     p.add_argument("-o", "--output", required=True, type=_image_path, help="output .png")
     p.add_argument("--floorplan", default=None, help="draw this floor plan's walls and doors underneath")
+    p.add_argument("--units", default=None, help=UNITS_HELP)
     p.set_defaults(run=cmd_plot)
 
     p = sub.add_parser("detect", help="planes in, rooms and walls out (concept graph JSON)")
     p.add_argument("scene", help="scene .json")
-    p.add_argument("-o", "--output", required=True, help="output concept graph .json")
+    p.add_argument("-o", "--output", required=True, type=_output_path, help="output concept graph .json")
     p.add_argument("--png", default=None, type=_image_path, help="also draw the detected graph here")
     p.add_argument("--weights", default=None, help="Sem-GAT weights (default: the shipped ones)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte-Carlo dropout passes")
@@ -519,7 +583,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "MC passes (default: 0.05; inf weighs all alike)")
     p.add_argument("--tau-e", type=float, default=None,
                    help="least edge confidence for a same-wall pair to count (default: 0.5; f3dsg tune chooses it)")
+    p.add_argument("--wall-overlap", type=float, default=None,
+                   help="least overlap (m) of a wall's two faces along it; negative: faces seen in part may be that far apart")
     p.add_argument("--bf16", action="store_true", help=BF16_HELP)
+    p.add_argument("--threads", type=_positive_int, default=1, help=THREADS_HELP)
     p.set_defaults(run=cmd_detect)
 
     p = sub.add_parser("evaluate", help="plane-level precision / recall / IoU of a concept graph against the scene's ground truth")

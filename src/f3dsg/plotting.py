@@ -12,6 +12,7 @@ from matplotlib.path import Path as MplPath
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.polygon import orient
 
+from f3dsg.files import write_atomically
 from f3dsg.floorplan.model import Floorplan
 from f3dsg.scene import ConceptGraph, Scene
 
@@ -22,11 +23,8 @@ ELLIPSE_SIGMAS = 2.0
 
 
 def save_figure(fig: Figure, path, **options) -> Path:
-    """Write ``fig`` at ``path`` (its folder made first), 110 dpi."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, **options)
-    return path
+    """Write ``fig`` at ``path`` (its folder made first), 110 dpi, whole or not at all."""
+    return write_atomically(path, lambda p: fig.savefig(p, dpi=110, **options))
 
 
 def _fill(ax, geometry, **style) -> None:

@@ -1,6 +1,6 @@
 """Planes, scenes and concept graphs, with validation and the versioned JSON formats.
 
-Formats (DESIGN.md §4): ``f3dsg.scene/1`` (planes and optional ground truth) and ``f3dsg.graph/1``
+Formats (docs/method.md §11): ``f3dsg.scene/1`` (planes and optional ground truth) and ``f3dsg.graph/1``
 (detected rooms and walls with centroids, covariances and confidences).
 """
 
@@ -16,6 +16,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from f3dsg.errors import InvalidInputError
+from f3dsg.files import write_text
 from f3dsg.geometry import segment_endpoints
 
 SCENE_FORMAT = "f3dsg.scene/1"
@@ -23,6 +24,8 @@ GRAPH_FORMAT = "f3dsg.graph/1"
 CONCEPT_KINDS = ("room", "wall")
 MAX_COORDINATE = 1.0e5
 """Largest coordinate or length accepted (m): anything bigger is a unit or parsing mistake."""
+MIN_LENGTH = 1.0e-3
+"""Shortest plane length or height accepted (m): a shorter plane is a degenerate fit, not a surface."""
 UNIT_TOLERANCE = 1.0e-3
 MAX_NORMAL_Z = 0.2
 """Planes are vertical: a normal with a larger z component is rejected."""
@@ -73,6 +76,13 @@ def _number(value: Any, what: str, positive: bool = False) -> float:
     return out
 
 
+def _at_least(value: Any, least: float, what: str) -> float:
+    out = _number(value, what, positive=True)
+    if out < least:
+        raise InvalidInputError(f"{what} {out:g} m is shorter than {least:g} m: a degenerate plane")
+    return out
+
+
 MAX_ID = 2**53
 """Ids must stay below this in magnitude: exact in JSON numbers and in int64 arrays."""
 
@@ -108,7 +118,7 @@ def _plane_refs(planes: Any, known: set[int] | None, what: str) -> tuple[int, ..
 
 @dataclass(frozen=True)
 class Plane:
-    """A vertical planar surface seen from one side (DESIGN.md §3)."""
+    """A vertical planar surface seen from one side (docs/method.md §1)."""
 
     id: int
     centroid: tuple[float, float, float]
@@ -128,9 +138,9 @@ class Plane:
         if abs(normal[2]) > MAX_NORMAL_Z:
             raise InvalidInputError(f"{what} normal {list(normal)} is not horizontal: planes are vertical")
         object.__setattr__(self, "normal", normal)
-        object.__setattr__(self, "length", _number(self.length, f"{what} length", positive=True))
+        object.__setattr__(self, "length", _at_least(self.length, MIN_LENGTH, f"{what} length"))
         if self.height is not None:
-            object.__setattr__(self, "height", _number(self.height, f"{what} height", positive=True))
+            object.__setattr__(self, "height", _at_least(self.height, MIN_LENGTH, f"{what} height"))
 
     @property
     def normal_2d(self) -> np.ndarray:
@@ -214,7 +224,7 @@ class GroundTruthWall:
 
 @dataclass(frozen=True)
 class GroundTruth:
-    """Rooms and walls of a scene as defined by DESIGN.md §5."""
+    """Rooms and walls of a scene as defined by docs/method.md §2."""
 
     rooms: tuple[GroundTruthRoom, ...] = ()
     walls: tuple[GroundTruthWall, ...] = ()
@@ -364,6 +374,8 @@ class Concept:
         what = f"concept {cid}"
         object.__setattr__(self, "id", cid)
         object.__setattr__(self, "planes", _plane_refs(self.planes, None, what))
+        if not self.planes:
+            raise InvalidInputError(f"{what} has no planes: a room or wall is made of planes")
         object.__setattr__(self, "centroid", _vector(self.centroid, 2, f"{what} centroid"))
         if not isinstance(self.covariance, (list, tuple)) or len(self.covariance) != 2:
             raise InvalidInputError(f"{what} covariance must be a 2x2 matrix")
@@ -466,17 +478,42 @@ def read_json(path: str | Path) -> Any:
     if not text.strip():
         raise InvalidInputError(f"{path}: file is empty")
     try:
-        return json.loads(text, parse_constant=_reject_constant, parse_int=_parse_int, object_pairs_hook=_unique_keys)
+        data = json.loads(text, parse_constant=_NotANumber, parse_int=_parse_int, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as err:
         raise InvalidInputError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
     except InvalidInputError as err:
         raise InvalidInputError(f"{path}: {err}") from None
     except RecursionError:
         raise InvalidInputError(f"{path}: JSON is nested too deeply to read") from None
+    try:
+        where = _first_constant(data)
+    except RecursionError:
+        raise InvalidInputError(f"{path}: JSON is nested too deeply to read") from None
+    if where is not None:
+        name, at = where
+        raise InvalidInputError(f"{path}: JSON contains {name} at {at or 'the top'}, which is not a number")
+    return data
 
 
-def _reject_constant(name: str) -> float:
-    raise InvalidInputError(f"JSON contains {name}, which is not a number")
+class _NotANumber(str):
+    """What JSON's NaN, Infinity and -Infinity parse to, so that the error can say where they are."""
+
+
+def _first_constant(data: Any, at: str = "") -> tuple[str, str] | None:
+    """The first NaN or infinity in ``data`` and where: ``planes[3] (id 7).centroid[0]``."""
+    if isinstance(data, _NotANumber):
+        return str(data), at
+    items = []
+    if isinstance(data, dict):
+        items = [(f"{at}.{key}" if at else str(key), value) for key, value in data.items()]
+    elif isinstance(data, list):
+        items = [(f"{at}[{k}]" + (f" (id {value['id']!r})" if isinstance(value, dict) and "id" in value else ""), value)
+                 for k, value in enumerate(data)]
+    for where, value in items:
+        found = _first_constant(value, where)
+        if found is not None:
+            return found
+    return None
 
 
 def _parse_int(digits: str) -> int:
@@ -511,9 +548,8 @@ def json_ready(data: Any) -> Any:
 
 
 def write_json(data: Any, path: str | Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    """Strict JSON (no NaN), written whole or not at all (``files.write_atomically``)."""
+    write_text(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
 
 
 def read_scene(path: str | Path) -> Scene:

@@ -14,19 +14,22 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from f3dsg.concepts.covariance import ALPHA, EPSILON
+from f3dsg.concepts.duplicates import near_duplicates
 from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.pairs import PairClasses, confident_classes
 from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, SPREAD_FLOOR, linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
+from f3dsg.floorplan.ground_truth import MIN_OVERLAP
 from f3dsg.errors import InvalidInputError, checked_numbers
 from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
 ROOM_METHODS = ("linkage", "modularity")
-MIN_PLANES = 3
-"""Fewer planes than this give an empty graph (DESIGN.md §3: 0, 1 and 2 planes are valid, and empty)."""
+MIN_PLANES = 2
+"""Fewer planes than this give an empty graph (0 and 1 plane are valid input). Two planes back to back are a
+wall when they are all a front end has mapped: they are judged by the wall rule alone (``lone_pair``)."""
 DETECTION_K = 25
 """Neighbours per plane of the detection graph, more than the training graph's ``DEFAULT_K`` (15): the
 extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.943 at
@@ -55,6 +58,9 @@ class DetectionSettings:
     spread_floor: float = SPREAD_FLOOR
     """ε of the linkage's pair weights ``1 / (1 + σ/ε)``, σ the spread of the pair's P(same-room) over the
     MC passes (``concepts.rooms.linkage_weights``); ``math.inf`` weighs every pair alike."""
+    wall_overlap: float = MIN_OVERLAP
+    """Least signed overlap (m) along the wall of a same-wall pair's two faces (``concepts.walls``): negative,
+    faces seen each only in part may be that far apart and still be one wall."""
     alpha: float = ALPHA
     """α of a concept's covariance ``α·σ²/max(q, ε)`` (``concepts.covariance``)."""
     epsilon: float = EPSILON
@@ -94,23 +100,44 @@ class Observation:
 
 
 def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings()) -> Observation:
-    """One pass of the pipeline over a plane set, before tracking."""
-    if len(scene.planes) < MIN_PLANES:
+    """One pass of the pipeline over a plane set, before tracking: on one plane of each group of copies
+    (``concepts.duplicates``), the others given the same rooms and walls."""
+    duplicates = near_duplicates(scene)
+    kept = duplicates.kept
+    if len(kept.planes) < MIN_PLANES:
         return Observation([], [])
-    graph = build_proximity_graph(scene, k=settings.k)
-    probabilities = model.monte_carlo_probabilities(graph, passes=settings.passes, seed=settings.seed)
-    return concepts_from_probabilities(scene, graph.pair_index, probabilities, settings)
+    if len(kept.planes) == 2:
+        found = lone_pair(kept, settings)
+    else:
+        graph = build_proximity_graph(kept, k=settings.k)
+        probabilities = model.monte_carlo_probabilities(graph, passes=settings.passes, seed=settings.seed)
+        found = concepts_from_probabilities(kept, graph.pair_index, probabilities, settings)
+    if not duplicates.copies:
+        return found
+    return Observation([(duplicates.rooms(members), q, where) for members, q, where in found.rooms],
+                       [(pair, q, where) for members, q, where in found.walls for pair in duplicates.walls(members)])
+
+
+def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
+    """Two planes alone: Sem-GAT, trained on whole floors, has no context to judge them (it scores a lone
+    back-to-back pair 0.3–0.4 same-wall), so the wall rule alone decides (``walls.validated_walls``), with
+    confidence 1; two planes are no room."""
+    arrays = scene.arrays()
+    ids = arrays["ids"]
+    walls = validated_walls(np.array([[0, 1]]), np.ones(1), arrays["centroids"][:, :2], arrays["normals"],
+                            arrays["lengths"], settings.wall_overlap)
+    return Observation([], [(frozenset(int(ids[i]) for i in members), q, Location.classic(c)) for members, q, c in walls])
 
 
 def concepts_from_probabilities(scene: Scene, pair_index, probabilities, settings: DetectionSettings) -> Observation:
     """Rooms and walls from Sem-GAT's MC probabilities ``(M, P, 3)`` over the graph's pairs."""
     classes, arrays = confident_classes(probabilities, pair_index, settings.tau_e), scene.arrays()
-    return Observation(found_rooms(arrays, classes, settings), found_walls(arrays, classes))
+    return Observation(found_rooms(arrays, classes, settings), found_walls(arrays, classes, settings))
 
 
 ROOM_SETTINGS = {"linkage": ("linkage", "spread_floor"), "modularity": ("tau_e", "resolution")}
-"""The settings that each way of finding rooms reads (walls read only ``tau_e``): a grid over the
-settings need find rooms only once per distinct value of these."""
+"""The settings that each way of finding rooms reads (walls read only ``tau_e`` and ``wall_overlap``): a grid
+over the settings need find rooms only once per distinct value of these."""
 
 
 def found_rooms(arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[tuple[frozenset[int], float, Location]]:
@@ -134,13 +161,14 @@ def planes_at_their_mean(ids, centroids: np.ndarray, rows) -> tuple[list[int], L
     return [int(ids[i]) for i in index], Location.classic(centroids[index].mean(0))
 
 
-def found_walls(arrays: dict, classes: PairClasses) -> list[tuple[frozenset[int], float, Location]]:
+def found_walls(arrays: dict, classes: PairClasses, settings: DetectionSettings = DetectionSettings()
+                ) -> list[tuple[frozenset[int], float, Location]]:
     """Walls as ``(plane ids, confidence, Location)``: the confident same-wall pairs that pass the geometric check."""
     ids = arrays["ids"]
     return [
         (frozenset(int(ids[i]) for i in members), q, Location.classic(centroid))
         for members, q, centroid in validated_walls(*classes.of_class(SAME_WALL), arrays["centroids"][:, :2],
-                                                    arrays["normals"], arrays["lengths"])
+                                                    arrays["normals"], arrays["lengths"], settings.wall_overlap)
     ]
 
 

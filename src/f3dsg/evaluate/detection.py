@@ -1,4 +1,4 @@
-"""Detection metrics of DESIGN.md §6: plane-level precision / recall / IoU, and community variance.
+"""Detection metrics of docs/method.md §12: plane-level precision / recall / IoU, and community variance.
 
 Each predicted entity (a set of plane ids) is paired one-to-one with the ground-truth entity sharing
 the most planes (Hungarian assignment on the shared counts; a pair sharing nothing is no match).
@@ -8,6 +8,7 @@ an unmatched ground-truth entity counts all its planes as FN, an unmatched predi
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping, Sequence
 
@@ -26,19 +27,19 @@ class Counts:
         self.fp += fp
         self.fn += fn
 
-    # with nothing to count, a ratio is perfect: no wrong plane was claimed, none was missed
+    # with nothing to count a ratio is undefined (nan), not perfect: an empty ground truth recalls nothing
     @property
     def precision(self) -> float:
-        return self.tp / (self.tp + self.fp) if self.tp + self.fp else 1.0
+        return self.tp / (self.tp + self.fp) if self.tp + self.fp else math.nan
 
     @property
     def recall(self) -> float:
-        return self.tp / (self.tp + self.fn) if self.tp + self.fn else 1.0
+        return self.tp / (self.tp + self.fn) if self.tp + self.fn else math.nan
 
     @property
     def iou(self) -> float:
         total = self.tp + self.fp + self.fn
-        return self.tp / total if total else 1.0
+        return self.tp / total if total else math.nan
 
     def as_dict(self) -> dict[str, float]:
         return {"tp": self.tp, "fp": self.fp, "fn": self.fn, "precision": self.precision,
@@ -122,10 +123,17 @@ def format_metrics(metrics: dict) -> str:
     lines = [f"{'':8s} {'precision':>9s} {'recall':>7s} {'IoU':>7s}"]
     for name in ("rooms", "walls"):
         c = metrics[name].total
-        lines.append(f"{name:8s} {c.precision:9.3f} {c.recall:7.3f} {c.iou:7.3f}")
+        lines.append(f"{name:8s} {_ratio(c.precision):>9s} {_ratio(c.recall):>7s} {_ratio(c.iou):>7s}")
     for size, c in sorted(metrics["rooms"].by_size.items()):
-        lines.append(f"  rooms of {size:2d} planes: precision {c.precision:.3f} recall {c.recall:.3f} IoU {c.iou:.3f}")
+        lines.append(f"  rooms of {size:2d} planes: precision {_ratio(c.precision)} recall {_ratio(c.recall)} "
+                     f"IoU {_ratio(c.iou)}")
+    if any("n/a" in line for line in lines):
+        lines.append("n/a: nothing to count (no ground truth to recall, or nothing detected to be precise about)")
     return "\n".join(lines)
+
+
+def _ratio(value: float) -> str:
+    return "n/a" if math.isnan(value) else f"{value:.3f}"
 
 
 def rmse(errors: np.ndarray) -> float:

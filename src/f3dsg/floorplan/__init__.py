@@ -1,7 +1,7 @@
 """Floor plans: the model, ground truth derivation, synthetic layouts and real-plan importers."""
 
 from f3dsg.floorplan.ground_truth import derive_scene, door_graph
-from f3dsg.floorplan.model import Floorplan, Opening, Room, Wall, read_floorplan, write_floorplan
+from f3dsg.floorplan.model import UNITS, Floorplan, FloorplanWarning, Opening, Room, Wall, read_floorplan, write_floorplan
 from f3dsg.floorplan.r2v import (
     R2V_ENV_VAR,
     R2VImportReport,
@@ -20,12 +20,14 @@ __all__ = [
     "ENVIRONMENTS",
     "EnvironmentSpec",
     "Floorplan",
+    "FloorplanWarning",
     "GeneratorConfig",
     "Opening",
     "R2VImportReport",
     "R2VPlanError",
     "R2V_ENV_VAR",
     "Room",
+    "UNITS",
     "Wall",
     "derive_scene",
     "door_graph",

@@ -1,8 +1,10 @@
-"""`Floorplan`: wall footprints, openings and rooms in metres, with GeoJSON read/write (DESIGN.md §4)."""
+"""`Floorplan`: wall footprints, openings and rooms in metres, with GeoJSON read/write (docs/method.md §11)."""
 
 from __future__ import annotations
 
 import math
+import statistics
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +23,18 @@ DEFAULT_OPENING_DEPTH = 0.5
 """Depth (m) across the wall of a LineString opening when neither it nor any centreline wall gives one."""
 META_KEY = "f3dsg"
 """Foreign member of the FeatureCollection that carries plan-level metadata (height, provenance)."""
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
+"""Length units a plan may be drawn in, in metres: ``read_floorplan(..., scale=UNITS["mm"])``."""
+PLAUSIBLE_EXTENT = (1.0, 10_000.0)
+"""A building in metres is this many metres across (m): a plan outside it is in another unit."""
+PLAUSIBLE_THICKNESS = (0.01, 2.0)
+"""Median wall thickness (m) of a plan in metres; outside it, the plan is in another unit."""
+TYPICAL_THICKNESS = 0.2
+"""The wall thickness (m) that the unit guess of an implausible plan aims for."""
+
+
+class FloorplanWarning(UserWarning):
+    """A feature of a plan that f3dsg reads but that changes nothing (an opening or a room on no wall)."""
 
 
 def wall_footprint(centreline: LineString, thickness: float) -> Polygon:
@@ -124,9 +138,69 @@ class Floorplan:
             raise InvalidInputError("floor plan has no wall features")
         drawn = [w.thickness for w in walls if w.thickness is not None]
         depth = max(drawn) if drawn else DEFAULT_OPENING_DEPTH
-        openings = [_opening(p, depth) for p in parsed if isinstance(p, _DrawnOpening)]
-        rooms = [p for p in parsed if isinstance(p, Room)]
-        return cls(tuple(walls), tuple(openings), tuple(rooms), height, meta)
+        openings = {i: _opening(p, depth) for i, p in enumerate(parsed) if isinstance(p, _DrawnOpening)}
+        rooms = {i: p for i, p in enumerate(parsed) if isinstance(p, Room)}
+        plan = cls(tuple(walls), tuple(openings.values()), tuple(rooms.values()), height, meta)
+        _warn_dropped(plan, openings, rooms)
+        return plan
+
+    def wall_thickness(self) -> float:
+        """Median thickness (m) of the wall features: drawn, or twice area over perimeter of a footprint."""
+        return statistics.median(w.thickness if w.thickness is not None else 2.0 * w.footprint.area / w.footprint.length
+                                 for w in self.walls)
+
+    def extent(self) -> float:
+        """The larger side (m) of the walls' bounding box."""
+        minx, miny, maxx, maxy = self.walls_union().bounds
+        return max(maxx - minx, maxy - miny)
+
+
+def _warn_dropped(plan: Floorplan, openings: dict[int, Opening], rooms: dict[int, Room]) -> None:
+    """Warn (``FloorplanWarning``, with the feature numbers) of openings that cut no wall and of rooms that lie
+    in no space the walls enclose: both change nothing, which a user should hear of."""
+    from f3dsg.floorplan.ground_truth import free_space  # derived from this module's plans
+
+    walls = plan.walls_union()
+    idle = [i for i, o in openings.items() if not o.region.intersects(walls)]
+    if idle:
+        warnings.warn(FloorplanWarning(f"openings that touch no wall open nothing: features {_listed(idle)}"), stacklevel=3)
+    enclosed = shapely.union_all(free_space(walls)[0])
+    stray = [i for i, r in rooms.items() if r.polygon.intersection(enclosed).area <= 0.0]
+    if stray:
+        warnings.warn(FloorplanWarning(f"rooms in no space that the walls enclose name no room: features {_listed(stray)}"),
+                      stacklevel=3)
+
+
+def _listed(indices: list[int], most: int = 20) -> str:
+    shown = ", ".join(map(str, indices[:most]))
+    return shown + (f" and {len(indices) - most} more" if len(indices) > most else "")
+
+
+def check_metres(plan: Floorplan) -> None:
+    """Refuse a plan whose size or wall thickness is implausible in metres, naming the unit it looks like."""
+    extent, thickness = plan.extent(), plan.wall_thickness()
+    if _plausible(extent, thickness):
+        return
+    raise InvalidInputError(
+        f"the plan is {extent:.3g} units across with walls {thickness:.3g} thick, implausible in metres (a building "
+        f"is {PLAUSIBLE_EXTENT[0]:g} m to {PLAUSIBLE_EXTENT[1] / 1000:g} km across, its walls {PLAUSIBLE_THICKNESS[0] * 100:g} cm "
+        f"to {PLAUSIBLE_THICKNESS[1]:g} m thick): {_unit_guess(plan, extent, thickness)}")
+
+
+def _plausible(extent: float, thickness: float) -> bool:
+    return (PLAUSIBLE_EXTENT[0] <= extent <= PLAUSIBLE_EXTENT[1]
+            and PLAUSIBLE_THICKNESS[0] <= thickness <= PLAUSIBLE_THICKNESS[1])
+
+
+def _unit_guess(plan: Floorplan, extent: float, thickness: float) -> str:
+    minx, miny, maxx, maxy = plan.walls_union().bounds
+    if extent < PLAUSIBLE_EXTENT[0] and max(abs(minx), abs(maxx)) <= 180 and max(abs(miny), abs(maxy)) <= 90:
+        return "it looks like longitude and latitude in degrees; project it to metres first"
+    fits = [name for name, metres in UNITS.items() if _plausible(extent * metres, thickness * metres)]
+    if not fits:
+        return "no unit that f3dsg knows makes it plausible; give --units METRES_PER_UNIT"
+    best = min(fits, key=lambda name: abs(math.log(thickness * UNITS[name] / TYPICAL_THICKNESS)))
+    return f"it looks like {best}; give --units {best} (or --units METRES_PER_UNIT)"
 
 
 def _plain(value: Any) -> Any:
@@ -187,6 +261,8 @@ def _polygon(geometry: dict, what: str) -> Polygon:
         parsed.append(points)
     polygon = Polygon(parsed[0], parsed[1:])
     if polygon.area <= 0.0:
+        if not polygon.is_valid:  # a bow tie's two lobes cancel: its trouble is the crossing, not the area
+            raise InvalidInputError(f"{what}: polygon is invalid (self-intersecting: {shapely.is_valid_reason(polygon)})")
         raise InvalidInputError(f"{what}: polygon has zero area")
     if not polygon.is_valid:
         parts = shapely.get_parts(shapely.make_valid(polygon))
@@ -270,12 +346,51 @@ def _opening(drawn: _DrawnOpening, default_depth: float) -> Opening:
     return Opening(geometry, width)
 
 
-def read_floorplan(path: str | Path) -> Floorplan:
+def read_floorplan(path: str | Path, scale: float | None = None) -> Floorplan:
+    """A GeoJSON plan; ``scale`` (metres per unit of the file) converts it, else it must look like metres."""
     data = read_json(path)
     try:
-        return Floorplan.from_geojson(data)
+        if scale is None:
+            plan = Floorplan.from_geojson(data)
+            check_metres(plan)
+            return plan
+        return Floorplan.from_geojson(_scaled(data, _positive(scale, "scale")))
     except InvalidInputError as err:
         raise InvalidInputError(f"{path}: {err}") from None
+
+
+def _scaled(data: Any, scale: float) -> Any:
+    """GeoJSON data with every length (positions, thicknesses, the plan height) times ``scale``; what is not
+    a number is left as it is, for the parser to refuse by name."""
+    if not isinstance(data, dict) or not isinstance(data.get("features"), list):
+        return data
+    out = dict(data)
+    if isinstance(data.get(META_KEY), dict) and "height" in data[META_KEY]:
+        out[META_KEY] = {**data[META_KEY], "height": _times(data[META_KEY]["height"], scale)}
+    out["features"] = [_scaled_feature(f, scale) for f in data["features"]]
+    return out
+
+
+def _scaled_feature(feature: Any, scale: float) -> Any:
+    if not isinstance(feature, dict):
+        return feature
+    out = dict(feature)
+    if isinstance(feature.get("geometry"), dict) and "coordinates" in feature["geometry"]:
+        out["geometry"] = {**feature["geometry"], "coordinates": _times(feature["geometry"]["coordinates"], scale)}
+    if isinstance(feature.get("properties"), dict) and "thickness" in feature["properties"]:
+        out["properties"] = {**feature["properties"], "thickness": _times(feature["properties"]["thickness"], scale)}
+    return out
+
+
+def _times(value: Any, scale: float) -> Any:
+    if isinstance(value, list):
+        return [_times(v, scale) for v in value]
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        try:
+            return value * scale
+        except OverflowError:  # past float's range: the parser calls it absurd
+            return value
+    return value
 
 
 def write_floorplan(plan: Floorplan, path: str | Path) -> None:

@@ -64,7 +64,7 @@ from shapely.geometry import LineString, Point, Polygon
 
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan.ground_truth import MERGE_GAP, derive_scene, free_space
-from f3dsg.floorplan.model import Floorplan, Opening, Room, Wall, wall_footprint
+from f3dsg.floorplan.model import PLAUSIBLE_EXTENT, Floorplan, Opening, Room, Wall, wall_footprint
 from f3dsg.scene import Scene
 
 R2V_ENV_VAR = "F3DSG_R2V_DIR"
@@ -491,6 +491,7 @@ def read_r2v(
         if not (math.isfinite(metres_per_pixel) and metres_per_pixel > 0):
             raise InvalidInputError(f"metres_per_pixel must be positive, got {metres_per_pixel!r}")
         scale, rule, cues = float(metres_per_pixel), "given", {}
+    _check_extent(path, walls_px, scale)
     x0 = min(min(it.x1, it.x2) for it in walls_px)
     y0 = max(max(it.y1, it.y2) for it in walls_px)
 
@@ -530,6 +531,20 @@ def read_r2v(
     if zero:
         meta["zero_length_segments"] = dict(sorted(zero.items()))
     return Floorplan(walls, tuple(openings), tuple(rooms), meta=meta)
+
+
+def _check_extent(path: Path, walls: list[R2VItem], scale: float) -> None:
+    """Refuse walls that reach farther than a building at the plan's scale, naming the farthest one's line."""
+    ends = np.array([(it.x1, it.y1, it.x2, it.y2) for it in walls]).reshape(-1, 2, 2)
+    extent = float(np.max(ends.reshape(-1, 2).max(0) - ends.reshape(-1, 2).min(0))) * scale
+    if extent <= PLAUSIBLE_EXTENT[1]:
+        return
+    offset = np.abs(ends - np.median(ends.reshape(-1, 2), axis=0)).max(axis=(1, 2))
+    far = walls[int(np.argmax(offset))]
+    raise R2VPlanError(
+        f"{path}: line {far.line}: the walls span {extent:.3g} m at {scale:.3g} m/px, more than a building "
+        f"({PLAUSIBLE_EXTENT[1] / 1000:g} km); this wall lies {offset.max():.3g} px from the plan's middle",
+        "implausible extent")
 
 
 # ----------------------------------------------------------------------------------------------------

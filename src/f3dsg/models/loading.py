@@ -33,6 +33,8 @@ def save_checkpoint(model, path: str | Path, training: dict, history: dict, **ex
 
 def load_checkpoint(path: str | Path) -> dict:
     path = Path(path)
+    if path.is_dir():
+        raise InvalidInputError(f"{path}: a folder, not a weights file (.pt)")
     if not path.is_file():
         raise InvalidInputError(f"{path}: no such weights file (train one with `f3dsg train`)")
     try:

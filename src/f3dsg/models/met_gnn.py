@@ -77,17 +77,20 @@ class MetGNN(nn.Module):
         """Mean centroid ``ρ (B, 2)`` (m) and calibrated per-axis variance ``σ² (B, 2)`` (m²) over M passes.
 
         One batched forward over M copies of every set; pass ``m`` uses the dropout masks seeded ``seed + m``.
+        The features are made in float64 (each set centred on its mean) and only then cast to the model's
+        float32, so a map far from its origin gives the same centroids and variances as one near it.
         """
         if passes < 2:
             raise InvalidInputError(f"a Monte-Carlo variance needs at least 2 passes, got {passes}")
-        centroids, normals, lengths = (torch.as_tensor(a, dtype=torch.float32) for a in (centroids, normals, lengths))
+        centroids, normals, lengths = (torch.as_tensor(a, dtype=torch.float64) for a in (centroids, normals, lengths))
         batch = torch.as_tensor(batch, dtype=torch.long)
         x, reference = plane_features(centroids, normals, lengths, batch, sets)
+        x = x.float()
         copies = torch.arange(passes).repeat_interleave(len(batch)) * sets
         self.monte_carlo.start(passes, seed)
         try:
             offsets = self(x.repeat(passes, 1), batch.repeat(passes) + copies, passes * sets)
         finally:
             self.monte_carlo.stop()
-        samples = reference.double() + POSITION_SCALE * offsets.view(passes, sets, 2).double()
+        samples = reference + POSITION_SCALE * offsets.view(passes, sets, 2).double()
         return samples.mean(0), self.variance_scale * samples.var(0, unbiased=True)

@@ -1,0 +1,83 @@
+"""Near-duplicate planes: one face mapped many times over (a robot that sits still, a front end that never
+merges). Detection runs on one plane of each group and gives the others the same rooms and walls.
+
+Without this the proximity graph links every copy with every other (their segments all lie within ``NEAR``
+of each other) and each pair's sight lines cross every other copy: time and memory grow with the cube of
+the copies (1,000 copies of one plane asked for 74 GiB). Two planes are copies when their normals agree
+within ``DUPLICATE_ANGLE``, each one's middle lies within ``DUPLICATE_OFFSET`` of the other's line, and each
+covers ``DUPLICATE_SHARE`` of the other along it; a group is the copies linked to one another, its
+representative the longest plane (then the smallest id).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from f3dsg.geometry import segment_endpoints, tangent
+from f3dsg.scene import Scene
+
+DUPLICATE_ANGLE = math.radians(1.0)
+DUPLICATE_OFFSET = 0.02
+"""Largest distance (m) of a copy's middle from the other's line: within a front end's noise on one face,
+well below the thinnest wall, whose two faces face away from each other anyway."""
+DUPLICATE_SHARE = 0.9
+
+
+@dataclass(frozen=True)
+class Duplicates:
+    """``kept``: the scene with one plane per group; ``copies``: the other plane ids of each kept plane's group."""
+
+    kept: Scene
+    copies: dict[int, tuple[int, ...]]
+
+    def rooms(self, members: frozenset[int]) -> frozenset[int]:
+        """A room's planes with every copy of each."""
+        return frozenset(members).union(*(self.copies.get(p, ()) for p in members))
+
+    def walls(self, pair: frozenset[int]) -> list[frozenset[int]]:
+        """A wall of two kept planes, and one more wall for each copy of either with the other kept plane."""
+        a, b = sorted(pair)
+        return [frozenset((a, b))] + [frozenset((c, b)) for c in self.copies.get(a, ())] \
+            + [frozenset((a, c)) for c in self.copies.get(b, ())]
+
+
+def near_duplicates(scene: Scene) -> Duplicates:
+    """The groups of copies among ``scene``'s planes (candidates from one R-tree query over the segments)."""
+    arrays = scene.arrays()
+    ids, count = arrays["ids"], len(scene.planes)
+    if count < 2:
+        return Duplicates(scene, {})
+    centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
+    segments = shapely.linestrings(segment_endpoints(centroids, normals, lengths))
+    i, j = shapely.STRtree(segments).query(segments, predicate="dwithin", distance=DUPLICATE_OFFSET)
+    i, j = i[i < j], j[i < j]
+    t = tangent(normals)
+    same = np.einsum("ki,ki->k", normals[i], normals[j]) > math.cos(DUPLICATE_ANGLE)
+    close = np.maximum(np.abs(np.einsum("ki,ki->k", centroids[i] - centroids[j], normals[j])),
+                       np.abs(np.einsum("ki,ki->k", centroids[j] - centroids[i], normals[i]))) < DUPLICATE_OFFSET
+    along = np.einsum("ki,ki->k", centroids[j] - centroids[i], t[i])
+    shared = np.minimum(0.5 * lengths[i], along + 0.5 * lengths[j]) - np.maximum(-0.5 * lengths[i], along - 0.5 * lengths[j])
+    covers = shared >= DUPLICATE_SHARE * np.maximum(lengths[i], lengths[j])
+    copy = same & close & covers
+    if not copy.any():
+        return Duplicates(scene, {})
+    links = coo_matrix((np.ones(int(copy.sum())), (i[copy], j[copy])), shape=(count, count))
+    _, group = connected_components(links, directed=False)
+    order = np.lexsort((ids, -lengths))  # longest first, then smallest id
+    representative = {}
+    for row in order:
+        representative.setdefault(int(group[row]), int(row))
+    copies: dict[int, list[int]] = {}
+    for row in range(count):
+        kept = representative[int(group[row])]
+        if kept != row:
+            copies.setdefault(int(ids[kept]), []).append(int(ids[row]))
+    keep = set(representative.values())
+    return Duplicates(Scene(tuple(p for r, p in enumerate(scene.planes) if r in keep), None, scene.meta),
+                      {k: tuple(sorted(v)) for k, v in copies.items()})
