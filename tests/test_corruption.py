@@ -88,3 +88,22 @@ def test_profiles_validate():
             corrupt(square, "frontend", seed=seed)
     with pytest.raises(InvalidInputError, match="unknown corruption profile 'wild'"):
         corrupt(derive_scene(centreline_plan([((0, 0), (4, 0)), ((4, 0), (4, 4)), ((4, 4), (0, 4)), ((0, 4), (0, 0))])), "wild")
+
+
+def test_a_wall_seen_in_part_is_still_a_wall_with_the_plans_centroid(corridor_scene):
+    """DESIGN.md §5: the overlap is judged on the plan, so two faces of a wall whose observed pieces no longer
+    overlap are still a wall, and its centroid is where the faces overlap on the plan."""
+    from f3dsg.geometry import facing_overlap
+
+    plan_centroids = {w.centroid for w in corridor_scene.ground_truth.walls}
+    overlaps = []
+    for seed in range(30):
+        out = corrupt(corridor_scene, CorruptionProfile(occlusion=0.999), seed=seed)
+        assert {w.centroid for w in out.ground_truth.walls} <= plan_centroids
+        # no split: at most one pair per wall (none where a face's piece no longer reaches the wall at all)
+        assert len({w.centroid for w in out.ground_truth.walls}) == len(out.ground_truth.walls)
+        for wall in out.ground_truth.walls:
+            a, b = (out.plane(p) for p in wall.planes)
+            overlaps.append(facing_overlap(np.array(a.centroid[:2]), a.normal_2d, a.length,
+                                           np.array(b.centroid[:2]), b.normal_2d, b.length).overlap)
+    assert min(overlaps) < 0.3  # walls that the former rule (observed overlap ≥ 0.3 m) dropped

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from shapely.geometry import LineString
 
 from conftest import centreline_plan
-from f3dsg.floorplan import derive_scene, door_graph, read_floorplan, write_floorplan
+from f3dsg.floorplan import Floorplan, Wall, derive_scene, door_graph, read_floorplan, write_floorplan
+from f3dsg.floorplan.model import wall_footprint
 
 
 def _planes_by_position(scene):
@@ -110,3 +114,17 @@ def test_column_inside_a_room_gives_faces_facing_into_the_room():
     assert len(inner) == 4
     for p in inner:  # normals point away from the column, into the room
         assert (np.array(p.centroid[:2]) - (3.0, 3.0)) @ np.array(p.normal[:2]) > 0
+
+
+@pytest.mark.parametrize("joined", [True, False])
+def test_faces_at_a_reflex_corner_of_centreline_walls_have_their_full_length(joined):
+    """An L-shaped room drawn on centrelines with 0.2 m walls: the two faces that meet at its reflex corner
+    are 3.0 m, as on the centrelines (each wall's square cap closes the corner); the faces that end at convex
+    corners lose half a thickness at each end (5.8 and 2.8 m)."""
+    outline = [(0, 0), (6, 0), (6, 3), (3, 3), (3, 6), (0, 6), (0, 0)]
+    lines = [outline] if joined else [outline[k:k + 2] for k in range(6)]
+    walls = tuple(Wall(wall_footprint(LineString(l), 0.2), LineString(l), 0.2) for l in lines)
+    scene = derive_scene(Floorplan(walls))
+    assert sorted(round(p.length, 6) for p in scene.planes) == [2.8, 2.8, 3.0, 3.0, 5.8, 5.8]
+    reflex = [p for p in scene.planes if math.isclose(p.length, 3.0)]
+    assert all(np.isclose(p.segment, 2.9).all(axis=1).any() for p in reflex)  # each ends at the corner (2.9, 2.9)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from f3dsg.datasets import LabelledScene, community_set, synthetic_scenes
+from f3dsg.datasets import CommunitySet, LabelledScene, community_set, synthetic_scenes
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan.ground_truth import room_shape
 from f3dsg.models.loading import load_met_gnn, load_sem_gat
@@ -148,3 +148,18 @@ def test_shipped_models_load_and_refuse_the_wrong_kind(tmp_path):
         torch.save({**shipped, "config": config}, crafted)
         with pytest.raises(InvalidInputError, match=message):
             load_sem_gat(crafted)
+
+
+def test_the_convex_hull_baseline_is_the_area_centroid_of_the_planes_ends():
+    from f3dsg.evaluate.met_gnn_report import hull_centroids
+
+    # an L-shaped room (a 4 x 4 square without its 2 x 2 corner) and a wall of two faces 0.2 m apart
+    room = [((2, 0), (0, 1), 4), ((4, 1), (-1, 0), 2), ((3, 2), (0, -1), 2), ((2, 3), (-1, 0), 2), ((1, 4), (0, -1), 2),
+            ((0, 2), (1, 0), 4)]
+    wall = [((0, 0), (0, 1), 2), ((0, 0.2), (0, -1), 2)]
+    rows = room + wall
+    sets = CommunitySet(np.array([r[0] for r in rows], float), np.array([r[1] for r in rows], float),
+                        np.array([r[2] for r in rows], float), np.array([0] * 6 + [1] * 2), np.zeros((2, 2)),
+                        ("a", "b"), ("l-shaped", "wall"))
+    # the hull of an L is the square with one corner cut: area 14, centroid pulled off the L's own (5/3, 5/3)
+    np.testing.assert_allclose(hull_centroids(sets), [[2 - 4 / 21, 2 - 4 / 21], [0.0, 0.1]], atol=1e-9)

@@ -318,7 +318,8 @@ def test_the_ate_alignment_removes_a_rigid_motion():
 
 
 def test_tuning_the_factor_covariances_runs_every_setting_on_the_same_recordings(tmp_path):
-    from f3dsg.evaluate.slam_report import PlanSource, tune_slam
+    from f3dsg.datasets import PlanSource
+    from f3dsg.evaluate.slam_report import tune_slam
     from f3dsg.floorplan import write_floorplan
 
     write_floorplan(two_rooms(), tmp_path / "plan.geojson")

@@ -15,7 +15,7 @@ from f3dsg.concepts.pairs import confident_classes
 from f3dsg.datasets import synthetic_scenes
 from f3dsg.evaluate.detection import EntityMetrics
 from f3dsg.evaluate.replay import UNSTABILIZED, replay
-from f3dsg.evaluate.tuning import (BETA, CONFIRM_HITS, K, LINKAGE, MAX_MISSES, RESOLUTION, SPREAD_FLOOR, TAU_E, TAU_J, TAU_SN, TIE,
+from f3dsg.evaluate.tuning import (BETA, CONFIRM_HITS, K, LINKAGE, MAX_MISSES, RESOLUTION, SPREAD_FLOOR, TAU_E, WALL_OVERLAP, TAU_J, TAU_SN, TIE,
                                    replay_observations, track_replay, tune_detection, tune_tracker)
 from f3dsg.graph import build_proximity_graph
 
@@ -39,10 +39,12 @@ def test_detection_grid_scores_every_setting_and_keeps_the_best(model, scene):
     result = tune_detection(model, [scene], progress=False)
     grid = result["grid"]
     assert result["knobs"] == ["linkage", "spread_floor"]
-    assert [(r["k"], r["tau_e"], r["linkage"], r["spread_floor"]) for r in grid] == list(itertools.product(K, TAU_E, LINKAGE, SPREAD_FLOOR))
+    assert [(r["k"], r["tau_e"], r["wall_overlap"], r["linkage"], r["spread_floor"]) for r in grid] == \
+        list(itertools.product(K, TAU_E, WALL_OVERLAP, LINKAGE, SPREAD_FLOOR))
     modularity = tune_detection(model, [scene], DetectionSettings(rooms="modularity"), ks=(15,), progress=False)
     assert modularity["knobs"] == ["resolution"]
-    assert [(r["k"], r["tau_e"], r["resolution"]) for r in modularity["grid"]] == list(itertools.product((15,), TAU_E, RESOLUTION))
+    assert [(r["k"], r["tau_e"], r["wall_overlap"], r["resolution"]) for r in modularity["grid"]] == \
+        list(itertools.product((15,), TAU_E, WALL_OVERLAP, RESOLUTION))
     for row in grid:
         assert 0.0 <= row["rooms_iou"] <= 1.0 and 0.0 <= row["walls_iou"] <= 1.0
         assert row["score"] == pytest.approx(0.5 * (row["rooms_iou"] + row["walls_iou"]))

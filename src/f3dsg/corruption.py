@@ -2,9 +2,11 @@
 
 Applied in this order per plane: dropout, partial occlusion, splitting into collinear pieces with gaps,
 then independent noise on every piece's normal and position; finally ids are renumbered in random
-order. The ground truth follows the planes: a room keeps its surviving pieces, and two pieces of the
-two faces of a ground-truth wall form a wall where they still overlap by ``MIN_OVERLAP`` (measured on
-the observed extents before noise, i.e. on the truth of what was seen).
+order. The ground truth follows the planes: a room keeps its surviving pieces; a ground-truth wall (two
+faces that overlap on the plan) is each pair of pieces of its two faces that were seen on the part of the
+faces where they overlap (their true extents, before noise, reach into it), whether or not the pieces still
+overlap each other: the overlap is judged on the plan, so a wall seen in part is still a wall (docs/method.md §2),
+and its centroid stays the plan's.
 """
 
 from __future__ import annotations
@@ -15,8 +17,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from f3dsg.errors import InvalidInputError, checked_seed
-from f3dsg.floorplan.ground_truth import MIN_FACE_LENGTH, MIN_OVERLAP
-from f3dsg.geometry import facing_overlap, rotation_2d, tangent
+from f3dsg.floorplan.ground_truth import MIN_FACE_LENGTH, reaches, wall_region
+from f3dsg.geometry import rotation_2d, tangent
 from f3dsg.scene import GroundTruth, GroundTruthRoom, GroundTruthWall, Plane, Scene
 
 
@@ -131,6 +133,12 @@ def _split_interval(lo: float, hi: float, pieces: int, gap: tuple[float, float],
     return out
 
 
+def _span(piece: _Piece, t: np.ndarray) -> tuple[float, float]:
+    """A piece's true extent along ``t``."""
+    middle = float(piece.centroid @ t)
+    return middle - 0.5 * piece.length, middle + 0.5 * piece.length
+
+
 def corrupt(scene: Scene, profile: CorruptionProfile | str, seed: int | np.random.Generator = 0) -> Scene:
     """The scene as a front end would see it under ``profile``, with ground truth carried along."""
     if isinstance(profile, str):
@@ -166,12 +174,10 @@ def corrupt(scene: Scene, profile: CorruptionProfile | str, seed: int | np.rando
             rooms.append(GroundTruthRoom(room.id, members, room.centroid, room.polygon))
     walls = []
     for wall in scene.ground_truth.walls:
-        for ka in by_source.get(wall.planes[0], []):
-            for kb in by_source.get(wall.planes[1], []):
-                a, b = pieces[ka], pieces[kb]
-                fo = facing_overlap(a.centroid, a.normal, a.length, b.centroid, b.normal, b.length)
-                if fo.overlap >= MIN_OVERLAP:
-                    walls.append(((new_ids[ka], new_ids[kb]), fo.centroid))
+        region = wall_region(scene.plane(wall.planes[0]), scene.plane(wall.planes[1]))
+        on_a, on_b = ([k for k in by_source.get(face, []) if reaches(_span(pieces[k], region[0]), region)]
+                      for face in wall.planes)
+        walls += [((new_ids[ka], new_ids[kb]), wall.centroid) for ka in on_a for kb in on_b]
     walls.sort(key=lambda w: w[0])
-    gt_walls = tuple(GroundTruthWall(i, pair, (c[0], c[1])) for i, (pair, c) in enumerate(walls))
+    gt_walls = tuple(GroundTruthWall(i, pair, c) for i, (pair, c) in enumerate(walls))
     return Scene(tuple(planes), GroundTruth(tuple(rooms), gt_walls), meta)

@@ -3,24 +3,32 @@ communities (ground-truth rooms and walls with their centroids) drawn from them.
 
 Synthetic scenes: every reference environment, with seeds from disjoint ranges per split
 (``SPLIT_SEEDS``), so training never sees a validation or test plan. Real scenes: the R2V plans of
-the split named by ``r2v_split`` (a hash of the plan id). Training scenes are corrupted with a random
-profile (augmentation: rotation, noise, dropout, splits, occlusion) drawn from the plan's seed,
-``SPLIT_SEEDS["train"] + i``, whatever the environment: plan i of every environment and R2V plan i
-share one profile, so N plans per environment see N profiles (the shipped weights were trained so;
-separate streams per environment would change them). Validation and test scenes are corrupted with
-the environment's documented profile (``frontend``; ``heavy`` for ``mixed``).
+the split named by ``r2v_split`` (a hash of the plan id). Two views of each plan:
+
+* *corrupted*: the plan's planes under a corruption profile. Training scenes get a random profile
+  (augmentation: rotation, noise, dropout, splits, occlusion) drawn from a stream of their own (the plan's
+  seed and the environment's name); validation and test scenes the environment's documented profile
+  (``frontend``; ``heavy`` for ``mixed``).
+* *robot runs* (``robot_run_scenes``): the map planes of a simulated robot run through the plan
+  (``f3dsg.slam``), snapshots along it, with the ground truth through the faces: what a front end delivers
+  (partial faces, splits, pieces across doors, drift). Runs are cached on disk (``RobotRunData.cache``).
 """
 
 from __future__ import annotations
 
+import json
 import math
+import zlib
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from f3dsg.corruption import CorruptionProfile, corrupt
 from f3dsg.errors import InvalidInputError
+from f3dsg.files import write_text
 from f3dsg.floorplan import derive_scene
 from f3dsg.floorplan.ground_truth import room_shape
 from f3dsg.scene import Scene, checked_kind
@@ -68,9 +76,30 @@ def synthetic_scenes(split: str, per_environment: int, environments=None, progre
     jobs = [(name, i) for name in names for i in range(first, first + per_environment)]
     for name, i in tqdm(jobs, desc=f"synthetic {split}", unit="plan", disable=not progress):
         seed = SPLIT_SEEDS[split] + i
-        scene = derive_scene(generate_floorplan(name, seed=seed))
-        out.append(LabelledScene(name, _front_end_view(scene, split, ENVIRONMENTS[name].corruption, seed)))
+        config = training_config(ENVIRONMENTS[name].config, seed) if split == "train" and i % 2 else None
+        scene = derive_scene(generate_floorplan(name, seed=seed, config=config))
+        out.append(LabelledScene(name, _front_end_view(scene, split, ENVIRONMENTS[name].corruption, seed, name)))
     return out
+
+
+TRAINING_WALLS = (0.05, 0.55)
+"""Range (m) of each room's wall offset in every other training plan (the others keep their environment's),
+and of its exterior wall (walls between rooms are the mean of two): real walls run from thin partitions to
+0.6 m, the reference environments only from 0.08 to 0.35."""
+
+
+def training_config(config, seed: int):
+    """An environment's generator knobs with the walls of a training plan: each room's offset drawn from
+    ``TRAINING_WALLS`` (as far as its rooms leave space for a door), the exterior thickness from the same."""
+    from dataclasses import replace
+
+    from f3dsg.floorplan.synthetic import DOOR_CLEARANCE
+
+    rng = np.random.default_rng([seed, zlib.crc32(b"walls")])
+    room = 0.5 * (config.room_size[0] - config.door_width[1]) - DOOR_CLEARANCE - 0.01
+    thickest = min(TRAINING_WALLS[1], room)
+    return replace(config, wall_thickness=(TRAINING_WALLS[0], thickest),
+                   exterior_thickness=float(rng.uniform(TRAINING_WALLS[0], TRAINING_WALLS[1])))
 
 
 def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> list[LabelledScene]:
@@ -85,20 +114,22 @@ def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> l
     report = import_r2v_dataset(split=split, progress=progress)
     ids = sorted(report.scenes)[:limit]
     return [
-        LabelledScene("r2v", _front_end_view(report.scenes[i], split, R2V_PROFILE, SPLIT_SEEDS[split] + k))
+        LabelledScene("r2v", _front_end_view(report.scenes[i], split, R2V_PROFILE, SPLIT_SEEDS[split] + k, "r2v"))
         for k, i in enumerate(ids)
     ]
 
 
 def train_and_val_scenes(train_per_environment: int, val_per_environment: int, r2v_train: int | None,
                          r2v_val: int | None, train_extra: dict[str, int] | None = None,
-                         progress: bool = True) -> tuple[list[LabelledScene], list[LabelledScene]]:
+                         progress: bool = True, robot_runs: "RobotRunData | None" = None
+                         ) -> tuple[list[LabelledScene], list[LabelledScene]]:
     """Training scenes (``train_per_environment`` plans of every environment, ``train_extra[name]`` more
-    of some, then R2V's training plans) and validation scenes (synthetic, then R2V); with R2V plans asked
-    for, a missing data set fails at once, not after the synthetic plans are made. ``None``: every R2V plan."""
+    of some, then R2V's training plans, then the ``robot_runs``' snapshots) and validation scenes (the same
+    kinds); with R2V plans asked for, a missing data set fails at once, not after the synthetic plans are
+    made. ``None``: every R2V plan."""
     from f3dsg.floorplan.r2v import find_r2v_root
 
-    if r2v_train != 0 or r2v_val != 0:
+    if r2v_train != 0 or r2v_val != 0 or (robot_runs and (robot_runs.r2v_train or robot_runs.r2v_val)):
         find_r2v_root()
     train = synthetic_scenes("train", train_per_environment, progress=progress)
     for name, extra in (train_extra or {}).items():
@@ -106,14 +137,134 @@ def train_and_val_scenes(train_per_environment: int, val_per_environment: int, r
     train += r2v_scenes("train", limit=r2v_train, progress=progress)
     val = synthetic_scenes("val", val_per_environment, progress=progress)
     val += r2v_scenes("val", limit=r2v_val, progress=progress)
+    if robot_runs is not None:
+        train += robot_run_scenes("train", robot_runs.train_per_environment, robot_runs.r2v_train, robot_runs, progress)
+        val += robot_run_scenes("val", robot_runs.val_per_environment, robot_runs.r2v_val, robot_runs, progress)
     return train, val
 
 
-def _front_end_view(scene: Scene, split: str, profile: str, seed: int) -> Scene:
-    """Validation and test scenes under the documented profile; training scenes under a random one."""
+@dataclass(frozen=True)
+class PlanSource:
+    """A plan of a split: a reference environment and its generator seed, or a file (an R2V ``.txt`` or a
+    GeoJSON plan), read where it is used (a worker process reads its own)."""
+
+    set_name: str
+    environment: str | None = None
+    plan_seed: int | None = None
+    path: str | None = None
+
+    @property
+    def name(self) -> str:
+        return self.path or f"{self.environment} seed {self.plan_seed}"
+
+    def floorplan(self):
+        if self.path is not None:
+            from f3dsg.floorplan import read_floorplan
+            from f3dsg.floorplan.r2v import import_r2v_plan
+
+            path = Path(self.path)
+            return import_r2v_plan(path)[0] if path.suffix.lower() == ".txt" else read_floorplan(path)
+        from f3dsg.floorplan.synthetic import generate_floorplan
+
+        return generate_floorplan(self.environment, seed=self.plan_seed)
+
+
+def plan_sources(split: str, per_environment: int, r2v: int | None, environments=None) -> list[tuple[PlanSource, int]]:
+    """``(plan, run seed)`` of a split: ``per_environment`` plans of each environment (generator seeds
+    ``SPLIT_SEEDS[split] + i``, run seed i) and the first ``r2v`` R2V plans of ``split`` that import
+    (None: all of them), run seeds 0, 1, …"""
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS
+
+    _checked_split(split)
+    sources = [(PlanSource(name, name, SPLIT_SEEDS[split] + i), i)
+               for name in (ENVIRONMENTS if environments is None else environments) for i in range(per_environment)]
+    if r2v != 0:
+        from f3dsg.floorplan.r2v import find_r2v_root, import_r2v_plan, r2v_plan_ids, r2v_plan_path, r2v_split
+
+        root, taken = find_r2v_root(), 0
+        for plan_id in (i for i in r2v_plan_ids(root) if r2v_split(i) == split):
+            if taken == r2v:
+                break
+            path = r2v_plan_path(root, plan_id)
+            try:
+                import_r2v_plan(path, plan_id)
+            except InvalidInputError:
+                continue
+            sources.append((PlanSource("r2v", path=str(path)), taken))
+            taken += 1
+    return sources
+
+
+@dataclass(frozen=True)
+class RobotRunData:
+    """Robot runs whose map planes, at ``snapshots`` (shares of the run), become labelled scenes."""
+
+    train_per_environment: int = 8
+    r2v_train: int | None = 200
+    val_per_environment: int = 3
+    r2v_val: int | None = 60
+    snapshots: tuple[float, ...] = (0.5, 1.0)
+    jobs: int = 2
+    """Worker processes for the runs."""
+    cache: str | None = "f3dsg-data/robot-runs"
+    """Folder where each run's scenes are kept (JSON), so that the next training reads them; None: none."""
+
+
+def robot_run_scenes(split: str, per_environment: int, r2v: int | None, data: RobotRunData = RobotRunData(),
+                     progress: bool = True) -> list[LabelledScene]:
+    """Snapshots of the map planes of a robot run through each plan of ``split`` (``plan_sources``), with
+    their ground truth through the faces; training snapshots are turned by a random angle about the start."""
+    from tqdm import tqdm
+
+    jobs = [(source, seed, split, data.snapshots, data.cache) for source, seed in plan_sources(split, per_environment, r2v)]
+    if data.jobs <= 1:
+        runs = [_robot_run(job) for job in tqdm(jobs, desc=f"robot runs {split}", unit="run", disable=not progress)]
+    else:
+        with ProcessPoolExecutor(max_workers=data.jobs) as pool:
+            runs = list(tqdm(pool.map(_robot_run, jobs), total=len(jobs), desc=f"robot runs {split}", unit="run",
+                             disable=not progress))
+    return [LabelledScene(source.set_name, Scene.from_dict(scene)) for (source, *_), scenes in zip(jobs, runs)
+            for scene in scenes]
+
+
+def _robot_run(job) -> list[dict]:
+    """The snapshot scenes of one run, as scene dicts (read from the cache when it has them)."""
+    source, seed, split, snapshots, cache = job
+    key = f"{source.set_name}-{zlib.crc32(source.name.encode('utf-8')):08x}-{seed}-{'-'.join(map(str, snapshots))}"
+    path = Path(cache) / split / f"{key}.json" if cache else None
+    if path is not None and path.is_file():
+        return json.loads(path.read_text(encoding="utf-8"))
+    import torch
+
+    from f3dsg.slam.run import Mapper, RunSettings, record
+    from f3dsg.slam.world import World
+
+    torch.set_num_threads(1)
+    recording = record(World.of(source.floorplan()), seed=seed)
+    mapper = Mapper(recording, "planes", RunSettings(), None, None)
+    count = len(recording.trajectory.poses)
+    at = {min(count - 1, max(0, int(round(share * count)) - 1)) for share in snapshots}
+    rng = np.random.default_rng([SPLIT_SEEDS[split] + seed, zlib.crc32(source.name.encode("utf-8"))])
+    scenes = []
+    for k in range(count):
+        mapper.step(k)
+        if k in at:
+            scene = mapper.snapshot()
+            if split == "train":  # as corrupted training scenes: the centroid models must not learn the plan's axes
+                scene = scene.transformed(rng.uniform(-math.pi, math.pi), (0.0, 0.0))
+            if scene.planes:
+                scenes.append(scene.to_dict())
+    if path is not None:  # written whole: a reader in another process never sees half a file
+        write_text(path, json.dumps(scenes))
+    return scenes
+
+
+def _front_end_view(scene: Scene, split: str, profile: str, seed: int, source: str = "") -> Scene:
+    """Validation and test scenes under the documented profile; training scenes under a random one drawn
+    from a stream of the plan's own (its seed and the name of its ``source``)."""
     if split != "train":
         return corrupt(scene, profile, seed=seed)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng([seed, zlib.crc32(source.encode("utf-8"))])
     # Sem-GAT's features do not see the turn (they are invariant); the centroid models do
     return corrupt(scene, random_profile(rng), seed=rng).transformed(rng.uniform(-math.pi, math.pi), (0.0, 0.0))
 

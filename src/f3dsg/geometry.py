@@ -17,9 +17,9 @@ def tangent(normal: np.ndarray) -> np.ndarray:
     return np.stack([-normal[..., 1], normal[..., 0]], axis=-1)
 
 
-MAX_WALL_THICKNESS = 0.5
-"""Two faces further apart than this (m) are never the two sides of one wall: the one bound shared by the
-ground truth, the proximity graph and the detector's wall check."""
+MAX_WALL_THICKNESS = 0.6
+"""Two faces further apart than this (m) are never the two sides of one wall (real walls reach 0.6 m,
+docs/method.md §2): the one bound shared by the ground truth, the proximity graph and the detector's wall check."""
 
 
 def segment_endpoints(centroid: np.ndarray, normal: np.ndarray, length) -> np.ndarray:
@@ -40,14 +40,16 @@ def left_normal(direction: np.ndarray) -> np.ndarray:
 class FacingOverlap:
     """How two planes on the two faces of one wall overlap.
 
-    ``overlap``: length along plane a shared with b's projection (m); ``gap``: distance of b behind a
-    along a's normal (m, positive when b is behind a); ``centroid``: midpoint of the shared part, halfway
-    between the two faces.
+    ``overlap``: length along plane a shared with b's projection (m); ``separation``: how far apart along a
+    they are where they share nothing (m, 0 where they overlap); ``gap``: distance of b behind a along a's
+    normal (m, positive when b is behind a); ``centroid``: midpoint of the shared part (or of the space
+    between their nearest ends), halfway between the two faces.
     """
 
     overlap: float | np.ndarray
     gap: float | np.ndarray
     centroid: np.ndarray
+    separation: float | np.ndarray = 0.0
 
 
 def facing_overlap(
@@ -74,7 +76,7 @@ def facing_overlap(
     gap = -np.einsum("...i,...i->...", cb - ca, na)
     on_a = ca + ta * (0.5 * (lo + hi))[..., None]
     on_b = on_a - nb * np.einsum("...i,...i->...", on_a - cb, nb)[..., None]
-    return FacingOverlap(overlap=overlap, gap=gap, centroid=0.5 * (on_a + on_b))
+    return FacingOverlap(overlap=overlap, gap=gap, centroid=0.5 * (on_a + on_b), separation=np.maximum(0.0, lo - hi))
 
 
 def rotation_2d(angle: float) -> np.ndarray:

@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 from torch_geometric.data import Data
 
 from f3dsg.errors import InvalidInputError
-from f3dsg.geometry import MAX_WALL_THICKNESS, segment_endpoints, tangent
+from f3dsg.geometry import segment_endpoints, tangent
 from f3dsg.scene import Scene
 
 DEFAULT_K = 15
@@ -24,9 +24,10 @@ LENGTH_SCALE = 5.0
 """Plane lengths are divided by this (m): a typical room side maps to about 1."""
 DISTANCE_SCALE = 10.0
 """Distances are divided by this (m): the k-NN neighbourhood of a plane spans a few metres."""
-NEAR = MAX_WALL_THICKNESS
-"""Pairs whose segments come this close (m) are linked too, whatever k: the faces of one wall always meet
-in the graph, even when one of them is a long corridor face whose centroid is far away."""
+NEAR = 0.5
+"""Pairs whose segments come this close (m) are linked too, whatever k: the faces of one wall meet in the
+graph, even when one of them is a long corridor face whose centroid is far away (the shipped Sem-GAT was
+trained on graphs with this reach; faces of a thicker wall are k-NN neighbours in practice)."""
 NONE, SAME_ROOM, SAME_WALL = 0, 1, 2
 CLASS_NAMES = ("none", "same-room", "same-wall")
 EDGE_FEATURES = (

@@ -14,6 +14,8 @@ from f3dsg.concepts import DetectionSettings, detect
 from f3dsg.concepts.location import Locator
 from f3dsg.evaluate.detection import EntityMetrics, evaluate_graph
 from f3dsg.evaluate.replay import replay
+from f3dsg.plotting import save_figure
+from f3dsg.files import write_text
 from f3dsg.scene import json_ready, write_json
 
 
@@ -59,7 +61,7 @@ def _plot_by_planes(results: dict, path: Path) -> None:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
 
 
 def write_detection_report(results: dict, replays: dict, settings: DetectionSettings, command: str, folder: str | Path) -> Path:
@@ -92,5 +94,5 @@ def write_detection_report(results: dict, replays: dict, settings: DetectionSett
         lines.append(f"| {name} | {r['steps']:.0f} | {r['variance_stabilized']:.2f} | {r['variance_unstabilized']:.2f} | "
                      f"{r['median_steps_to_appear']} | {r['rooms_never_appeared']} |")
     path = folder / "REPORT.md"
-    path.write_text("\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
     return path

@@ -1,8 +1,11 @@
-"""The Met-GNN training report: centroid RMSE against the mean-of-planes centroid, and calibration of σ.
+"""The Met-GNN training report: centroid RMSE against geometric centroids, and calibration of σ.
 
-Errors are 2-D distances to the DESIGN §5 centroid; RMSE is over the communities of a group (a source,
-i.e. a reference environment or R2V, or a room shape). Calibration is per axis: the share of
-``|ρ_x − c_x| ≤ kσ_x`` (and y), 68.3 % and 95.4 % for k = 1, 2 if σ is right.
+Errors are 2-D distances to the docs/method.md §2 centroid; RMSE is over the communities of a group (a source,
+i.e. a reference environment or R2V, or a room shape). The geometric baselines: the mean of the plane
+centroids (the classic factor's), the length-weighted mean, and the area centroid of the convex hull of
+the planes' end points. Calibration per axis: the share of ``|ρ_x − c_x| ≤ kσ_x`` (and y), 68.3 % and
+95.4 % for k = 1, 2 if σ is right; and of the ellipses: the share of true centroids inside the 68 %,
+95 % and 99 % ellipse of the per-axis variances (χ² with 2 degrees of freedom).
 """
 
 from __future__ import annotations
@@ -14,9 +17,14 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+import shapely
+
 from f3dsg.datasets import CommunitySet
+from f3dsg.geometry import segment_endpoints
 from f3dsg.evaluate.detection import rmse
 from f3dsg.models.mc_dropout import MC_PASSES
+from f3dsg.plotting import save_figure
+from f3dsg.files import write_text
 from f3dsg.scene import json_ready, write_json
 
 
@@ -31,18 +39,34 @@ def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dic
         return np.stack([np.bincount(sets.batch, weights * sets.centroids[:, k], len(sets)) for k in range(2)], 1) / total
 
     return {"learned": mean.numpy() - sets.targets, "classic": weighted_mean(np.ones(len(sets.batch))) - sets.targets,
-            "weighted": weighted_mean(sets.lengths) - sets.targets, "variance": variance.numpy()}
+            "weighted": weighted_mean(sets.lengths) - sets.targets, "hull": hull_centroids(sets) - sets.targets,
+            "variance": variance.numpy()}
+
+
+ELLIPSES = {0.68: 2.279, 0.95: 5.991, 0.99: 9.210}
+"""χ² quantiles with 2 degrees of freedom: a centroid lies in the p ellipse when Σ e_i²/σ_i² ≤ the quantile."""
+
+
+def hull_centroids(sets: CommunitySet) -> np.ndarray:
+    """Area centroid ``(B, 2)`` of the convex hull of each community's plane end points (the middle of the
+    hull's outline where it has no area)."""
+    ends = segment_endpoints(sets.centroids, sets.normals, sets.lengths)
+    hulls = shapely.convex_hull(shapely.multipoints(ends.reshape(-1, 2), indices=np.repeat(sets.batch, 2)))
+    return shapely.get_coordinates(shapely.centroid(hulls))
 
 
 def _summary(errors: dict[str, np.ndarray], index: np.ndarray) -> dict[str, float]:
     learned, classic = errors["learned"][index], errors["classic"][index]
     z = np.abs(learned) / np.sqrt(np.maximum(errors["variance"][index], 1e-12))
-    learned_rmse, classic_rmse = rmse(learned), rmse(classic)
+    learned_rmse, classic_rmse, hull_rmse = rmse(learned), rmse(classic), rmse(errors["hull"][index])
+    squared = np.sum(z**2, axis=1)
     return {
         "count": int(len(index)), "rmse": learned_rmse, "classic_rmse": classic_rmse,
-        "weighted_rmse": rmse(errors["weighted"][index]),
+        "weighted_rmse": rmse(errors["weighted"][index]), "hull_rmse": hull_rmse,
         "ratio": learned_rmse / classic_rmse if classic_rmse > 0 else math.nan,
+        "hull_ratio": learned_rmse / hull_rmse if hull_rmse > 0 else math.nan,
         "within_1sigma": float(np.mean(z <= 1.0)), "within_2sigma": float(np.mean(z <= 2.0)),
+        **{f"ellipse_{round(100 * p)}": float(np.mean(squared <= q)) for p, q in ELLIPSES.items()},
         "median_sigma": float(np.median(np.sqrt(errors["variance"][index]))),
     }
 
@@ -63,11 +87,13 @@ def centroid_metrics(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict
 
 def _table(rows: dict[str, dict[str, float]]) -> list[str]:
     lines = ["| group | count | learned RMSE (m) | mean-of-planes RMSE (m) | ratio | length-weighted RMSE (m) | "
-             "within 1σ | within 2σ | median σ (m) |", "|---|---|---|---|---|---|---|---|---|"]
+             "convex-hull RMSE (m) | ratio to hull | within 1σ / 2σ | in 68 / 95 / 99 % ellipse | median σ (m) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         lines.append(f"| {name} | {r['count']} | {r['rmse']:.3f} | {r['classic_rmse']:.3f} | {r['ratio']:.2f} | "
-                     f"{r['weighted_rmse']:.3f} | "
-                     f"{r['within_1sigma']:.2f} | {r['within_2sigma']:.2f} | {r['median_sigma']:.3f} |")
+                     f"{r['weighted_rmse']:.3f} | {r['hull_rmse']:.3f} | {r['hull_ratio']:.2f} | "
+                     f"{r['within_1sigma']:.2f} / {r['within_2sigma']:.2f} | "
+                     f"{r['ellipse_68']:.2f} / {r['ellipse_95']:.2f} / {r['ellipse_99']:.2f} | {r['median_sigma']:.3f} |")
     return lines
 
 
@@ -83,7 +109,7 @@ def _plot_curves(histories: dict[str, dict[str, Any]], path: Path) -> None:
         ax.set_title(f"Met-GNN {kind}")
         ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
 
 
 def _plot_by_shape(results: dict[str, dict[str, Any]], path: Path) -> None:
@@ -107,7 +133,7 @@ def _plot_by_shape(results: dict[str, dict[str, Any]], path: Path) -> None:
     ax_cal.set_ylabel("share of test errors")
     ax_cal.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
 
 
 def _without_errors(result: dict[str, Any]) -> dict[str, Any]:
@@ -128,8 +154,10 @@ def write_met_gnn_report(results: dict[str, dict[str, Any]], faulted: dict[str, 
         f"Reproduce: `{command}`. Test communities: the ground-truth rooms and walls of the test split (fresh",
         "synthetic seeds under each environment's corruption profile, and the R2V test split), as the front end",
         "sees them. Learned: MC mean of the Met-GNN; mean of planes: the classic factor's centroid (ratio =",
-        "learned / mean of planes); length-weighted: plane midpoints weighted by length. σ is the calibrated",
-        "MC standard deviation (scale fitted on the validation split); coverage is per axis.", "",
+        "learned / mean of planes); length-weighted: plane midpoints weighted by length; convex hull: area",
+        "centroid of the hull of the planes' end points (ratio to hull = learned / hull). σ is the calibrated",
+        "MC standard deviation (scale fitted on the validation split); coverage per axis, and of the 68, 95",
+        "and 99 % ellipses of the per-axis variances.", "",
     ]
     for kind, history in histories.items():
         lines.append(f"- {kind}: {history['train_sets']} training / {history['val_sets']} validation {kind}s, best epoch "
@@ -143,5 +171,5 @@ def write_met_gnn_report(results: dict[str, dict[str, Any]], faulted: dict[str, 
     lines += _table({"all": faulted["all"], **faulted["source"]})
     lines += ["", "![curves](curves.png)", "", "![by shape](by_shape.png)", ""]
     path = folder / "REPORT.md"
-    path.write_text("\n".join(lines))
+    write_text(path, "\n".join(lines))
     return path

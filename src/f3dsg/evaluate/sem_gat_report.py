@@ -11,6 +11,8 @@ import numpy as np
 from f3dsg.evaluate.classification import CALIBRATION_BINS, classification_metrics, monte_carlo_predictions
 from f3dsg.graph import CLASS_NAMES, graph_recall
 from f3dsg.models.mc_dropout import MC_PASSES
+from f3dsg.plotting import save_figure
+from f3dsg.files import write_text
 from f3dsg.scene import json_ready, write_json
 
 
@@ -50,7 +52,7 @@ def _plot_curves(history: dict[str, Any], path: Path) -> None:
     ax_score.set_ylabel("validation mean F1 (same-room, same-wall)")
     ax_score.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
 
 
 def _plot_confusions(results: dict[str, Any], path: Path) -> None:
@@ -74,7 +76,7 @@ def _plot_confusions(results: dict[str, Any], path: Path) -> None:
     for ax in list(axes.flat)[len(names):]:
         ax.axis("off")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
 
 
 def write_report(results: dict[str, Any], history: dict[str, Any], settings: dict[str, Any], command: str, folder: str | Path) -> Path:
@@ -119,5 +121,5 @@ def write_report(results: dict[str, Any], history: dict[str, Any], settings: dic
         "",
     ]
     path = folder / "REPORT.md"
-    path.write_text("\n".join(lines))
+    write_text(path, "\n".join(lines))
     return path

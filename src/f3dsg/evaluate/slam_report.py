@@ -11,7 +11,9 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from f3dsg.datasets import PlanSource
 from f3dsg.evaluate.slam import RunMetrics, run_metrics
+from f3dsg.files import write_text
 from f3dsg.scene import json_ready, write_graph, write_json, write_scene
 from f3dsg.slam.run import METHODS, MethodRun, Recording, RunSettings, record, run_methods
 from f3dsg.slam.world import World
@@ -104,64 +106,13 @@ def write_simulation(simulation: Simulation, out: Path) -> list[Path]:
     return written
 
 
-@dataclass(frozen=True)
-class PlanSource:
-    """Where a report's plan comes from: a reference environment and its generator seed, or a file (an R2V
-    ``.txt`` or a GeoJSON plan), read in the process that runs it."""
-
-    set_name: str
-    environment: str | None = None
-    plan_seed: int | None = None
-    path: str | None = None
-
-    def world(self) -> World:
-        if self.path is not None:
-            from f3dsg.floorplan import read_floorplan
-            from f3dsg.floorplan.r2v import import_r2v_plan
-
-            path = Path(self.path)
-            return World.of(import_r2v_plan(path)[0] if path.suffix.lower() == ".txt" else read_floorplan(path))
-        from f3dsg.floorplan.synthetic import generate_floorplan
-
-        return World.of(generate_floorplan(self.environment, seed=self.plan_seed))
-
-
-def report_sources(split: str, per_environment: int, r2v: int, environments=None) -> list[tuple[PlanSource, int]]:
-    """``(plan, run seed)`` of a report: ``per_environment`` plans of each environment of ``split`` (generator
-    seeds ``SPLIT_SEEDS[split] + i``, run seed i) and the first ``r2v`` R2V plans of ``split`` that import."""
-    from f3dsg.datasets import SPLIT_SEEDS
-    from f3dsg.floorplan.synthetic import ENVIRONMENTS
-
-    sources = [(PlanSource(name, name, SPLIT_SEEDS[split] + i), i)
-               for name in (ENVIRONMENTS if environments is None else environments) for i in range(per_environment)]
-    if r2v:
-        from f3dsg.floorplan.r2v import find_r2v_root, import_r2v_plan, r2v_plan_ids, r2v_plan_path, r2v_split
-        from f3dsg.errors import InvalidInputError
-
-        root = find_r2v_root()
-        taken = 0
-        for plan_id in r2v_plan_ids(root):
-            if taken == r2v:
-                break
-            if r2v_split(plan_id) != split:
-                continue
-            path = r2v_plan_path(root, plan_id)
-            try:
-                import_r2v_plan(path, plan_id)
-            except InvalidInputError:
-                continue
-            sources.append((PlanSource("r2v", path=str(path)), taken))
-            taken += 1
-    return sources
-
-
 def _run_source(job: tuple[PlanSource, int, tuple[str, ...], RunSettings]) -> dict:
     source, seed, methods, settings = job
     import torch
 
     torch.set_num_threads(1)
-    simulation = simulate(source.world(), methods, seed, settings)
-    return {"set": source.set_name, "plan": source.path or f"{source.environment} seed {source.plan_seed}",
+    simulation = simulate(World.of(source.floorplan()), methods, seed, settings)
+    return {"set": source.set_name, "plan": source.name,
             "seed": seed, **simulation.as_dict()}
 
 
@@ -220,7 +171,7 @@ def write_slam_report(results: list[dict], command: str, out: str | Path) -> Pat
         if change:
             lines.append(f"- ATE of `{method}` against `planes`: " + ", ".join(f"{g} {100 * v:+.1f} %" for g, v in change.items()))
     lines += ["", "![ATE per set](ate.png)", ""]
-    (out / "REPORT.md").write_text("\n".join(lines), encoding="utf-8")
+    write_text(out / "REPORT.md", "\n".join(lines))
     return out / "REPORT.md"
 
 
@@ -248,7 +199,7 @@ def _tune_source(job: tuple[PlanSource, int, dict]) -> list[dict]:
 
     torch.set_num_threads(1)
     source, seed, grid = job
-    recording = record(source.world(), seed=seed)
+    recording = record(World.of(source.floorplan()), seed=seed)
     truth, times = recording.trajectory.poses, recording.trajectory.times
     association = Association()
     planes = run_method(recording, "planes", association=association)

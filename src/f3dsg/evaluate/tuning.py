@@ -31,6 +31,8 @@ each costs time (Sem-GAT's work grows with the edges)."""
 TAU_E = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
 RESOLUTION = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
 LINKAGE = (0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25, 0.275, 0.3, 0.325, 0.35, 0.375, 0.4, 0.425, 0.45, 0.5)
+WALL_OVERLAP = (0.3, 0.1, 0.0, -0.25, -0.5, -1.0)
+"""Least signed overlap of a wall's two faces (m): from the ground truth's 0.3 m to faces 1 m apart."""
 SPREAD_FLOOR = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, math.inf)
 """ε of the linkage's pair weights; ``math.inf`` weighs every pair alike."""
 ROOM_GRIDS = {"linkage": LINKAGE, "spread_floor": SPREAD_FLOOR, "resolution": RESOLUTION}
@@ -43,9 +45,9 @@ fastest) wins, for the tracker the lowest community variance."""
 
 def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(), ks: tuple[int, ...] = K,
                    tie: float = TIE, progress: bool = True) -> dict:
-    """Grid over the graph order ``k`` × ``tau_e`` × the room knobs of ``base.rooms`` (the linkage threshold
-    and ε, or the modularity resolution); returns every setting's room / wall IoU and the best one: the
-    smallest ``k`` among the settings within ``tie`` of the best score, then its best score."""
+    """Grid over the graph order ``k`` × ``tau_e`` × the walls' least overlap × the room knobs of ``base.rooms``
+    (the linkage threshold and ε, or the modularity resolution); returns every setting's room / wall IoU and
+    the best one: the smallest ``k`` among the settings within ``tie`` of the best score, then its best score."""
     knobs = {name: ROOM_GRIDS[name] for name in ROOM_SETTINGS[base.rooms] if name != "tau_e"}
     rows = []
     for k in ks:
@@ -55,18 +57,18 @@ def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(),
             cached.append((scene, scene.arrays(), graph.pair_index,
                            model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed)))
         rooms_iou, walls_iou = {}, {}
-        grid = list(itertools.product(TAU_E, *knobs.values()))
-        for tau_e, *values in tqdm(grid, desc=f"settings, k = {k}", unit="setting", disable=not progress):
+        grid = list(itertools.product(TAU_E, WALL_OVERLAP, *knobs.values()))
+        for tau_e, wall_overlap, *values in tqdm(grid, desc=f"settings, k = {k}", unit="setting", disable=not progress):
             room_knobs = dict(zip(knobs, values))
-            settings = replace(base, k=k, tau_e=tau_e, **room_knobs)
+            settings = replace(base, k=k, tau_e=tau_e, wall_overlap=wall_overlap, **room_knobs)
             rooms_key = tuple(getattr(settings, name) for name in ROOM_SETTINGS[settings.rooms])
             if rooms_key not in rooms_iou:
                 rooms_iou[rooms_key] = _pooled_iou(cached, settings, "rooms")
-            if tau_e not in walls_iou:
-                walls_iou[tau_e] = _pooled_iou(cached, settings, "walls")
-            rooms, walls = rooms_iou[rooms_key], walls_iou[tau_e]
-            rows.append({"k": k, "tau_e": tau_e, **room_knobs, "rooms_iou": rooms, "walls_iou": walls,
-                         "score": 0.5 * (rooms + walls)})
+            if (tau_e, wall_overlap) not in walls_iou:
+                walls_iou[tau_e, wall_overlap] = _pooled_iou(cached, settings, "walls")
+            rooms, walls = rooms_iou[rooms_key], walls_iou[tau_e, wall_overlap]
+            rows.append({"k": k, "tau_e": tau_e, "wall_overlap": wall_overlap, **room_knobs, "rooms_iou": rooms,
+                         "walls_iou": walls, "score": 0.5 * (rooms + walls)})
     best = _tied_best(rows, tie, key=lambda r: (r["k"], -r["score"]))
     return {"grid": rows, "best": best, "knobs": list(knobs)}
 
@@ -79,7 +81,7 @@ def _pooled_iou(cached: list[tuple], settings: DetectionSettings, kind: str) -> 
         if kind == "rooms":
             found, truth = found_rooms(arrays, classes, settings), scene.ground_truth.rooms
         else:
-            found, truth = found_walls(arrays, classes), scene.ground_truth.walls
+            found, truth = found_walls(arrays, classes, settings), scene.ground_truth.walls
         entity_metrics([f[0] for f in found], [t.planes for t in truth], counts)
     return counts.total.iou
 

@@ -1,10 +1,10 @@
-"""Planes and ground truth from a floor plan: the one definition of DESIGN.md §5.
+"""Planes and ground truth from a floor plan: the one definition of docs/method.md §2.
 
 Free space = bounding box minus all wall material (openings closed); the cell touching the box is the
 outside, every other cell of at least ``MIN_ROOM_AREA`` is a room. Each maximal straight piece of a
 room's boundary is a plane whose normal points into the room; an opening narrower than
 ``MERGE_GAP`` does not interrupt it. Two planes form a wall when they face away from each other across
-wall material, at most ``MAX_WALL_THICKNESS`` apart (a bound that DESIGN §5 does not state: faces of a
+wall material, at most ``MAX_WALL_THICKNESS`` apart (a bound of f3dsg's, not of the paper's definition: faces of a
 thicker wall are not a GT wall), and overlap by at least ``MIN_OVERLAP`` along it.
 """
 
@@ -109,7 +109,7 @@ def _split_by_openings(start: np.ndarray, end: np.ndarray, wide_openings) -> lis
 
 
 def derive_scene(plan: Floorplan) -> Scene:
-    """Planes and ground-truth rooms and walls of a floor plan (DESIGN.md §5)."""
+    """Planes and ground-truth rooms and walls of a floor plan (docs/method.md §2)."""
     cells, slivers = free_space_cells(plan)
     wide = [o.region for o in plan.openings if o.width >= MERGE_GAP]
     wide_openings = shapely.union_all(wide) if wide else None
@@ -194,6 +194,23 @@ def _is_wall_material(fo, normal_a: np.ndarray, wall_material) -> bool:
         return False
     # area minus the free part: GEOS can return an invalid intersection when strip edges lie on wall faces
     return strip.area - strip.difference(wall_material).area >= WALL_MATERIAL_SHARE * strip.area
+
+
+def wall_region(face_a: Plane, face_b: Plane) -> tuple[np.ndarray, float, float]:
+    """Where the two faces of a ground-truth wall overlap on the plan: face a's tangent t and the interval
+    ``(lo, hi)`` of t·x that the overlap covers. Pieces of the faces that a front end saw reach into it or not
+    (``reaches``): the overlap is judged on the plan, not on what was seen (docs/method.md §2)."""
+    fo = facing_overlap(np.asarray(face_a.centroid[:2]), face_a.normal_2d, face_a.length,
+                        np.asarray(face_b.centroid[:2]), face_b.normal_2d, face_b.length)
+    t = tangent(face_a.normal_2d)
+    middle = float(fo.centroid @ t)
+    return t, middle - 0.5 * float(fo.overlap), middle + 0.5 * float(fo.overlap)
+
+
+def reaches(span: tuple[float, float], region: tuple[np.ndarray, float, float]) -> bool:
+    """Whether a piece seen over ``span`` (along the region's tangent) reaches into a wall's ``region``."""
+    _, lo, hi = region
+    return min(span[1], hi) - max(span[0], lo) > 0.0
 
 
 def door_graph(plan: Floorplan, scene: Scene) -> nx.Graph:

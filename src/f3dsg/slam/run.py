@@ -219,13 +219,17 @@ class Mapper:
         self.online.append((p.x(), p.y(), p.rotation().yaw()))
         self.map_planes.append(len(self.map.members))
 
+    def snapshot(self) -> Scene:
+        """The map planes now, with their ground truth through the faces (training data of the models)."""
+        planes = self._planes(len(self.online))
+        return Scene(tuple(planes), map_truth(self.recording.world, self.map, planes),
+                     {"method": self.method, "keyframes": len(self.online)})
+
     def result(self) -> MethodRun:
         """The final estimate (after a few more relinearising iterations), map planes and concept graph."""
         count = len(self.online)
         self.backend.update(iterations=3)
-        planes = self._planes(count)
-        scene = Scene(tuple(planes), map_truth(self.recording.world, self.map, planes),
-                      {"method": self.method, "keyframes": count})
+        scene = self.snapshot()
         graph = self.concepts.graph if self.concepts is not None else ConceptGraph()
         return MethodRun(self.method, self.backend.poses(count), np.array(self.online).reshape(-1, 3), scene, graph,
                          {name: np.array(values) for name, values in self.seconds.items()}, self.steps,

@@ -2,9 +2,9 @@
 
 A map plane belongs to the ground-truth face most of its points hit (``PlaneMap.face_of``); a ground-truth
 room is the map planes of its faces; a ground-truth wall (faces a and b) is each pair of map planes on a and
-b whose true extents (where their points really hit, not where the estimate puts them) overlap by at least
-``MIN_OVERLAP`` along the wall, or, where no pair does, the pair that overlaps most: a wall seen only in part
-is still a wall (DESIGN.md §5). The ``oracle`` method runs these rooms and walls as its concepts.
+b whose true extents (where their points really hit, not where the estimate puts them) reach into the part
+of the faces that overlap on the plan, as for corrupted planes (``corruption``): a wall seen only in part is
+still a wall, with the plan's centroid (docs/method.md §2). The ``oracle`` method runs these as its concepts.
 """
 
 from __future__ import annotations
@@ -13,14 +13,14 @@ import numpy as np
 
 from f3dsg.concepts.detector import ConceptDiff, graph_changes
 from f3dsg.concepts.covariance import CLASSIC_VARIANCE
-from f3dsg.floorplan.ground_truth import MIN_OVERLAP
+from f3dsg.floorplan.ground_truth import reaches, wall_region
 from f3dsg.scene import Concept, ConceptGraph, GroundTruth, GroundTruthRoom, GroundTruthWall, Plane, Scene
 from f3dsg.slam.frontend import PlaneMap
 from f3dsg.slam.world import NO_FACE, World
 
 
 def map_truth(world: World, plane_map: PlaneMap, planes: list[Plane]) -> GroundTruth:
-    """Ground-truth rooms and walls over the map ``planes`` (DESIGN.md §5, through the faces)."""
+    """Ground-truth rooms and walls over the map ``planes`` (docs/method.md §2, through the faces)."""
     faces = {p.id: plane_map.face_of(p.id) for p in planes}
     on_face: dict[int, list[int]] = {}
     for plane, face in faces.items():
@@ -34,16 +34,10 @@ def map_truth(world: World, plane_map: PlaneMap, planes: list[Plane]) -> GroundT
     walls = []
     for wall in world.truth.ground_truth.walls:
         face_a, face_b = wall.planes
-        if face_a not in on_face or face_b not in on_face:
-            continue
-        tangent = np.asarray(world.truth.plane(face_a).segment[1] - world.truth.plane(face_a).segment[0])
-        tangent /= np.linalg.norm(tangent)
-        spans = {p: _true_span(plane_map, p, tangent) for p in on_face[face_a] + on_face[face_b]}
-        overlaps = {(a, b): min(spans[a][1], spans[b][1]) - max(spans[a][0], spans[b][0])
-                    for a in on_face[face_a] for b in on_face[face_b]}
-        pairs = [pair for pair, overlap in overlaps.items() if overlap >= MIN_OVERLAP]
-        for pair in pairs or [max(overlaps, key=lambda q: (overlaps[q], q))]:
-            walls.append((tuple(sorted(pair)), wall.centroid))
+        region = wall_region(world.truth.plane(face_a), world.truth.plane(face_b))
+        on_a, on_b = ([p for p in on_face.get(face, ()) if reaches(_true_span(plane_map, p, region[0]), region)]
+                      for face in wall.planes)
+        walls += [(tuple(sorted((a, b))), wall.centroid) for a in on_a for b in on_b]
     walls.sort()
     return GroundTruth(tuple(rooms), tuple(GroundTruthWall(k, pair, c) for k, (pair, c) in enumerate(walls)))
 

@@ -3,7 +3,7 @@
 Communities come from synthetic plans of every reference environment and from the R2V training split,
 as the front end sees them (noise, occlusion, splits, dropout). Training rooms also get the faults that
 detection makes: with probability ``fault_rate`` a room loses one plane or gains a stray neighbour.
-Targets are the DESIGN §5 centroids: the area centroid of a room's cell, the middle of a wall's
+Targets are the docs/method.md §2 centroids: the area centroid of a room's cell, the middle of a wall's
 overlap. Each batch turns every community by a random angle about its mean plane centroid.
 ``variance_scale`` is then fitted on the validation split so that 68 % of the per-axis errors fall
 within 1σ. ``f3dsg train met-gnn`` reproduces the shipped weights from a seed.
@@ -22,7 +22,7 @@ import torch
 from torch_geometric.nn import global_mean_pool
 from tqdm import tqdm
 
-from f3dsg.datasets import CommunitySet, LabelledScene, train_and_val_scenes
+from f3dsg.datasets import CommunitySet, LabelledScene, RobotRunData, train_and_val_scenes
 from f3dsg.errors import InvalidInputError
 from f3dsg.training import check_schedule
 from f3dsg.models.mc_dropout import MC_PASSES
@@ -42,6 +42,8 @@ class MetGNNTraining:
     r2v_train: int | None = None
     """R2V training plans to use (None: the whole training split)."""
     r2v_val: int | None = None
+    robot_runs: RobotRunData | None = field(default_factory=RobotRunData)
+    """Robot runs whose map planes are training and validation scenes too (what a front end delivers)."""
     fault_rate: float = 0.3
     epochs: int = 300
     patience: int = 60
@@ -63,7 +65,7 @@ class MetGNNTraining:
 def met_gnn_scenes(settings: MetGNNTraining, progress: bool = True) -> tuple[list[LabelledScene], list[LabelledScene]]:
     """Training and validation scenes: synthetic plans of every environment and R2V plans."""
     return train_and_val_scenes(settings.synthetic_train_per_environment, settings.synthetic_val_per_environment,
-                                settings.r2v_train, settings.r2v_val, progress=progress)
+                                settings.r2v_train, settings.r2v_val, progress=progress, robot_runs=settings.robot_runs)
 
 
 def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:

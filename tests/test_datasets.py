@@ -1,0 +1,40 @@
+"""Training data: the corruption streams of training plans, their wall thicknesses, and robot-run snapshots."""
+
+import json
+
+import numpy as np
+
+from f3dsg.datasets import TRAINING_WALLS, PlanSource, _front_end_view, _robot_run, training_config
+from f3dsg.floorplan import derive_scene, write_floorplan
+from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
+from f3dsg.scene import Scene
+
+
+def test_training_plans_have_walls_from_thin_partitions_to_thick_exteriors():
+    for name, spec in ENVIRONMENTS.items():
+        config = training_config(spec.config, 1_000_001)
+        assert TRAINING_WALLS[0] == config.wall_thickness[0] < config.wall_thickness[1] <= TRAINING_WALLS[1]
+        assert TRAINING_WALLS[0] <= config.exterior_thickness <= TRAINING_WALLS[1]
+        derive_scene(generate_floorplan(name, seed=1_000_001, config=config))  # the generator takes it
+
+
+def test_each_environment_draws_its_own_corruption_for_one_seed():
+    scene = derive_scene(generate_floorplan("rect", seed=5))
+    a, b = (_front_end_view(scene, "train", "frontend", 1_000_005, source) for source in ("rect", "mixed"))
+    assert a != b and a == _front_end_view(scene, "train", "frontend", 1_000_005, "rect")
+    assert _front_end_view(scene, "val", "frontend", 7, "rect") == _front_end_view(scene, "val", "frontend", 7, "mixed")
+
+
+def test_a_robot_run_becomes_labelled_snapshots_and_is_read_back_from_its_cache(tmp_path, two_room_plan):
+    write_floorplan(two_room_plan, tmp_path / "plan.geojson")
+    source = PlanSource("two rooms", path=str(tmp_path / "plan.geojson"))
+    cache = tmp_path / "cache"
+    scenes = _robot_run((source, 3, "val", (0.5, 1.0), str(cache)))
+    assert len(scenes) == 2 and list(cache.glob("val/*.json"))
+    first, last = (Scene.from_dict(s) for s in scenes)
+    assert len(first.planes) <= len(last.planes) and min(len(r.planes) for r in last.ground_truth.rooms) >= 4
+    assert last.ground_truth.walls  # the partition's two faces
+    assert _robot_run((source, 3, "val", (0.5, 1.0), str(cache))) == json.loads(json.dumps(scenes))
+    turned = Scene.from_dict(_robot_run((source, 3, "train", (1.0,), None))[0])
+    normals = np.array([p.normal_2d for p in turned.planes])
+    assert np.abs(normals).min(axis=1).max() > 0.05  # a training snapshot is turned off the plan's axes
