@@ -130,6 +130,17 @@ def test_the_factor_centroid_is_the_met_gnn_without_dropout(functions, kind):
         assert none_c is None and none_n is None and d_centroids.shape == d_normals.shape == (count, 2, 2)
 
 
+def test_the_projection_of_a_centroid_onto_a_known_plane():
+    """Worked by hand: the plane x = 2 (normal +x) takes the observed centroid (5, 3, 1) to (2, 3); the plane
+    x + y = 2 (normal (1, 1)/√2) takes (2, 2, 1) to (1, 1), with the offset n·c + d = √2 between them."""
+    planes = [gtsam.OrientedPlane3(1.0, 0.0, 0.0, -2.0), gtsam.OrientedPlane3(*(np.array([1.0, 1.0, 0.0]) / np.sqrt(2)), -np.sqrt(2))]
+    extents = PlaneExtents(np.array([[5.0, 3.0, 1.0], [2.0, 2.0, 1.0]]), np.array([4.0, 4.0]))
+    projection = project_extents(planes, extents)
+    np.testing.assert_allclose(projection.centroids, [[2.0, 3.0], [1.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(projection.offsets, [3.0, np.sqrt(2)], atol=1e-12)
+    np.testing.assert_allclose(projection.normals, [[1.0, 0.0], [np.sqrt(0.5), np.sqrt(0.5)]], atol=1e-12)
+
+
 def test_projected_centroids_lie_on_the_current_plane_estimate():
     rng = np.random.default_rng(0)
     planes, extents = _random_room(rng, 5)

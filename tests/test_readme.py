@@ -15,7 +15,7 @@ def test_ci_runs_the_readme_test_command():
     assert f"{SETUP} && .venv/bin/f3dsg demo" in readme
 
 
-def test_the_readme_factor_graph_example_runs(tmp_path):
+def test_the_readme_python_example_runs(tmp_path):
     import subprocess
     import sys
 
@@ -24,14 +24,18 @@ def test_the_readme_factor_graph_example_runs(tmp_path):
     from f3dsg.scene import write_scene
 
     readme = (ROOT / "README.md").read_text()
-    example = readme.split("## Factors for GTSAM", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    example = readme.split("## Python example", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
     scene = corrupt(derive_scene(generate_floorplan("rect", seed=2)), "frontend", seed=2)
     write_scene(scene, tmp_path / "f3dsg-demo" / "planes" / "scene.json")
-    check = ("\nassert graph.size() == len(concepts.rooms) + len(concepts.walls) > 10\n"
-             "print(graph.size(), graph.error(values))\n")
+    check = ("\nconcept_count = len(concepts.rooms) + len(concepts.walls)\n"
+             "assert concept_count > 10\n"
+             "assert graph.size() == concept_count + 1 + len(scene.planes)  # concept factors, the pose prior, planes\n"
+             "print(concept_count, graph.error(values), graph.error(estimate))\n")
     result = subprocess.run([sys.executable, "-c", example + check], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    size, error = map(float, result.stdout.strip().splitlines()[-1].split())
-    # the example starts at the detector's centroids, which the learned factors reproduce up to the MC mean's
-    # difference from the dropout-free Met-GNN: well within each covariance, so error = ½Σχ² < size (E[χ²₂] = 2)
-    assert 0.0 < error < size
+    concept_count, initial, optimised = map(float, result.stdout.strip().splitlines()[-1].split())
+    # the example starts at the measured planes and at the detector's centroids, which the learned factors reproduce
+    # up to the MC mean's difference from the dropout-free Met-GNN: well within each covariance, so the initial
+    # error = ½Σχ² < the number of concept factors (E[χ²₂] = 2); the plane measurements add nothing at the start
+    assert 0.0 < initial < concept_count
+    assert optimised <= initial

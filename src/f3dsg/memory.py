@@ -1,14 +1,11 @@
 """Keeping freed memory in the process, for fast repeated Monte-Carlo forwards on a CPU.
 
-glibc serves large allocations (above a threshold that starts at 128 kB and can rise to no more than
-32 MB) by a fresh ``mmap`` and unmaps them when freed, so each batched MC forward (M copies of every
-edge: temporaries of several MB, 40–130 MB on 1,000 planes at k = 25 with the former 32 / 48 Sem-GAT)
-page-faults all of them back in; at 1,000 planes that costs a third of the forward. With mmap off
-(``M_MMAP_MAX`` 0) and high trim thresholds, freed blocks stay in the heap for the next forward, as
-PyTorch's CPU tuning guide gets by preloading jemalloc or tcmalloc: at k = 25, a 1,000-plane forward
-page-faults 55 k times with a 32 MB mmap threshold and 0–5 k times (while the heap still grows) with
-mmap off, 734 → 644 ms. The CLI does this at start; a library user who runs many detections in one
-process can call ``keep_freed_memory()`` once.
+glibc serves large allocations by a fresh ``mmap`` and unmaps them when freed, so each batched MC forward
+(temporaries of several to a hundred MB) page-faults all of them back in. With mmap off (``M_MMAP_MAX`` 0)
+and high trim thresholds, freed blocks stay in the heap for the next forward, as PyTorch's CPU tuning guide
+gets by preloading jemalloc or tcmalloc. The CLI does this at start; a library user who runs many
+detections in one process can call ``keep_freed_memory()`` once. Measured gains: ``docs/experiments.md``
+(Sem-GAT speed).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The simple geometric rule (DESIGN.md §7): corners make rooms, facing pairs make walls.
+"""The simple geometric rule (docs/method.md §2): corners make rooms, facing pairs make walls.
 
 Two planes are in one room when an end of one lies within ``CORNER_TOLERANCE`` of an end of the other
 and they are not the two faces of a wall; rooms are the connected groups of at least two planes. Walls

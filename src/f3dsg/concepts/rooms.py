@@ -1,45 +1,16 @@
 """Rooms from Sem-GAT's pair probabilities.
 
-Default (``linkage_rooms``): average-linkage agglomeration over the proximity graph. Every plane starts
-as its own cluster; the two clusters whose proximity-graph pairs between them have the highest mean
-P(same-room) are merged, again and again, while that mean is at least ``LINKAGE_THRESHOLD``. Unlike
-modularity over the confident pairs, this needs no resolution (which at 2.5 splits even a perfectly
-labelled room: greedy modularity on the ground-truth same-room pairs of the proximity graph scores
-0.928 room IoU on validation, connected components 0.988) and it weighs the evidence against a
-merge: the many `none` pairs seen through an opening pull the mean down, where modularity sees only
-the few confident same-room pairs across it; and two arms of an L that do not see each other still
-join through the planes both arms see.
+``linkage_rooms`` (the default): average-linkage agglomeration over the proximity graph. Every plane starts
+as its own cluster; the two clusters whose graph pairs between them have the highest weighted mean
+P(same-room) merge, again and again, while that mean is at least ``LINKAGE_THRESHOLD``. Each pair's weight
+``1 / (1 + σ/ε)`` falls with how much the Monte-Carlo passes disagree on it (σ their standard deviation, ε
+``SPREAD_FLOOR``; ``linkage_weights``). Why linkage and not the paper's modularity: it needs no resolution
+(which splits even perfectly labelled rooms) and it weighs the evidence against a merge, the many `none`
+pairs seen through an opening, where modularity sees only the few confident same-room pairs across it.
 
-Chosen on the validation split (6 plans per environment + 112 R2V plans, Sem-GAT's MC probabilities
-cached once per scene), scored by room plane-IoU pooled over all scenes: greedy modularity of the
-confident pairs (τ_e 0.6, resolution 2.5, ``room_communities``) 0.815; the same with other edge
-weights (q_e², P(same) − P(none), clipped log-odds), Louvain, label propagation or connected
-components 0.718–0.828, each with some environment 0.02–0.21 worse; merging modularity communities
-(resolution 2.5–10) by this linkage afterwards 0.822–0.866; average linkage from single planes at a threshold of 0.3 /
-0.325 / 0.35 / 0.375 / 0.4 / 0.45 / 0.5: 0.876 / 0.876 / 0.877 / 0.880 / 0.877 / 0.869 / 0.858 (flat
-over 0.3–0.4). 0.375 was the best, and no environment got worse by more than 0.001 (per set,
-modularity → linkage: rect 0.843 → 0.922, l-shaped 0.923 → 0.963, eight-plane 0.838 → 0.838,
-triangular 0.813 → 0.924, large-nonrect 0.774 → 0.905, non-manhattan 0.887 → 0.930, dense-office
-0.802 → 0.921, mixed 0.748 → 0.842, R2V 0.815 → 0.857).
-
-Re-tuned (``f3dsg tune``) for each shipped Sem-GAT. The narrow one (8 × 4 heads, 40 epochs) on the
-k = 15 graph: 0.3 / 0.325 / 0.35 / 0.375 / 0.4 / 0.45 / 0.5 give 0.863 / 0.868 / 0.878 / 0.884 / 0.883
-/ 0.878 / 0.870 (the same model trained for 30 epochs peaked at 0.45 with 0.885, and a rerun of that
-at 0.45 with 0.876: the peak moves by a step or two from one training run to the next, the surface
-stays flat around it). On the detection graph of k = 25 neighbours: 0.375 / 0.4 / 0.425 / 0.45 / 0.5
-give 0.893 / 0.902 / 0.901 / 0.900 / 0.886, so 0.4. The shipped Sem-GAT, which max-pools its messages
-over the neighbours, was best unweighted at k = 20 with 0.375 (0.904; k = 25 at 0.35–0.375: 0.906, within the tie).
-
-Each pair's weight in the means falls with how much the MC passes disagree on it (``linkage_weights``),
-chosen on 24 validation plans per environment + 112 R2V plans (``f3dsg tune``). With the former
-32 / 48-wide Sem-GAT, at k = 25, ε = 0.002 and a threshold of 0.2 scored 0.928 room IoU against 0.919
-for the best unweighted linkage (0.35): a disputed pair counts so little that the mean across two
-clusters is set by the pairs the passes agree on, most of them near 0 or 1, so the best threshold fell.
-The 64 / 96 Sem-GAT with input dropout disputed fewer pairs and wanted a softer weighting: at k = 20,
-ε = 0.05 and 0.275 (0.935); at k = 15, ε = 0.02 and 0.35 (0.931) against 0.926 unweighted (0.4). The
-shipped one, whose raw features are no longer dropped, is surer still and prefers a higher threshold
-at the same ε = 0.05: at k = 25, 0.4 (0.950); at k = 15, 0.45 (0.943, unweighted 0.942); at k = 20,
-0.45 (0.947); at k = 30, 0.35 (0.952).
+``room_communities``: greedy modularity of the confident same-room pairs (the paper's method), kept for
+comparison. The threshold and ε are chosen by ``f3dsg tune`` for each shipped Sem-GAT; the alternatives tried
+and their validation scores: ``docs/experiments.md`` (Rooms).
 """
 
 from __future__ import annotations
@@ -55,7 +26,7 @@ from f3dsg.errors import InvalidInputError
 
 LINKAGE_THRESHOLD = 0.4
 """Least weighted mean P(same-room) over the proximity-graph pairs between two clusters for them to
-merge, with the pairs weighted at ``SPREAD_FLOOR`` (chosen on validation, see above)."""
+merge, with the pairs weighted at ``SPREAD_FLOOR`` (chosen by ``f3dsg tune`` on validation)."""
 SPREAD_FLOOR = 0.05
 """ε of ``linkage_weights``, chosen with ``LINKAGE_THRESHOLD`` on validation."""
 

@@ -1,4 +1,4 @@
-"""Metrics of a robot run (DESIGN.md §6): trajectory error, map accuracy, rooms and walls, time per stage.
+"""Metrics of a robot run (docs/method.md §12): trajectory error, map accuracy, rooms and walls, time per stage.
 
 * ATE: RMSE of the keyframe positions after Umeyama SE(3) alignment without scale (``evo``), of the final
   estimate and of the online one (each keyframe as estimated when it was added: causal, as S-Graphs reports).

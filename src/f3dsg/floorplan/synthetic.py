@@ -1,4 +1,4 @@
-"""Synthetic floor plans of the reference environments (DESIGN.md §7).
+"""Synthetic floor plans of the reference environments (docs/method.md §2).
 
 A *layout* is a set of room polygons drawn on the wall centrelines that exactly partition a footprint
 (neighbours share edges, with identical coordinates wherever the construction allows). Every layout becomes

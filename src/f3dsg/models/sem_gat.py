@@ -9,10 +9,9 @@ functions of its two ends and two directions, ``g_d([v_i + v_j, v_i ⊙ v_j, e_i
 so renumbering the planes cannot change a prediction. Every linear layer after the encoders has dropout
 on its input (``MCLinear``, also as the attention's edge projection; ``MCDropout`` on the attention's
 node input), which stays on for Monte-Carlo passes; the encoders' weights are sampled through the
-masks on their outputs, which the first hop applies. Their inputs, the raw features, are kept whole (``input_dropout`` 0): a dropped
-``clearest_sight`` reads as two planes that see each other. Taking the input masks off the former
-model, trained with them, already raised validation same-room F1 (large-nonrect 0.931 → 0.933, mixed
-0.927 → 0.932) and cut its ECE from 0.037 to 0.014.
+masks on their outputs, which the first hop applies. The raw input features are kept whole
+(``input_dropout`` 0): a dropped ``clearest_sight`` reads as two planes that see each other. Widths, hops
+and dropout choices with their validation scores: ``docs/experiments.md`` (Sem-GAT).
 """
 
 from __future__ import annotations

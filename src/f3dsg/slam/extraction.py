@@ -15,7 +15,7 @@
 5. *Bridge*: two pieces that follow each other round the sensor on one line (normals within
    ``bridge_angle``, each within ``bridge_offset`` of the other's line), less than ``bridge_gap`` apart, with
    every beam between them passing through that line (a door), are one segment: the ground truth keeps a face
-   interrupted by a door as one plane (DESIGN.md §5). Pieces of two rooms' faces on one line, apart by a
+   interrupted by a door as one plane (docs/method.md §2). Pieces of two rooms' faces on one line, apart by a
    partition wall, are never seen through one gap, so they stay two planes; nor are pieces on either side of a
    junction, where a wall seen through the gap runs on from its end, more than a wall's thickness beyond the line.
 

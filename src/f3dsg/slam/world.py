@@ -2,7 +2,7 @@
 ground-truth faces each surface belongs to (for evaluation only).
 
 The wall material of the plan with its openings cut out is what a beam stops at; the edges of that
-material are the *surfaces*. A surface that lies on a ground-truth face of DESIGN.md §5 (a plane of
+material are the *surfaces*. A surface that lies on a ground-truth face of docs/method.md §2 (a plane of
 ``derive_scene``) carries that face's id, so that every scan point knows which face it came from; a
 surface that is no face (a door jamb, a wall end, a face towards the outside) carries ``NO_FACE``.
 """

@@ -11,7 +11,7 @@ import torch
 from torch_geometric.loader import DataLoader
 from tqdm import tqdm
 
-from f3dsg.datasets import LabelledScene, scene_sets, train_and_val_scenes
+from f3dsg.datasets import LabelledScene, RobotRunData, scene_sets, train_and_val_scenes
 from f3dsg.errors import InvalidInputError
 from f3dsg.training import check_schedule
 from f3dsg.evaluate.classification import classification_metrics
@@ -33,23 +33,17 @@ class SemGATTraining:
     r2v_train: int | None = None
     """R2V training plans to use (None: the whole training split)."""
     r2v_val: int | None = None
+    robot_runs: RobotRunData | None = field(default_factory=RobotRunData)
+    """Robot runs whose map planes are training and validation scenes too (what a front end delivers)."""
     k: int = DEFAULT_K
     epochs: int = 36
-    """Length of the cosine schedule, what fits the 64 / 96-wide model in 60 minutes on 2 cores (49.5 min
-    when the encoders still dropped inputs, 43.8 min now; validation F1 0.979 at epoch 32). The former
-    32 / 48 model reached 0.956 in 40 epochs and 0.952–0.954 in 30 (best epoch 28 of 30, still rising)."""
+    """Length of the cosine schedule: what fits the 64 / 96-wide model in about an hour on 2 cores."""
     patience: int = 40
-    """Epochs without a better validation score before stopping. At least the schedule: the validation
-    score is noisy and the gains come late, as the cosine learning rate falls (a patience of 6 stopped the
-    8 × 4-head model at epoch 11 with 0.939)."""
+    """Epochs without a better validation score before stopping: at least the schedule, since the validation
+    score is noisy and the gains come late, as the cosine learning rate falls."""
     class_weight_power: float = 0.5
     """Class weights are the inverse class frequencies to this power: rare classes count more without
-    drowning ``none``. At 0.5 the validation recall exceeds the precision (same-room 0.954 / 0.900,
-    same-wall 0.999 / 0.964); 0.25 balances them and lifts the validation F1 (0.957 against 0.954) and
-    the calibration (test ECE 0.02–0.04 against 0.04–0.05), but its lower P(same-room) costs the rooms
-    built from it: validation room IoU 0.875 at its best linkage threshold (0.3) against 0.885; 0.75
-    lowers both (validation F1 0.948, room IoU 0.878 at its best thresholds). All three on the 30-epoch
-    schedule."""
+    drowning ``none`` (0.25 and 0.75 cost validation room IoU: ``docs/experiments.md``, Sem-GAT)."""
     batch_size: int = 2
     """Graphs per step: two take 1.3× less time per graph than one on 2 cores, which pays for the width."""
     learning_rate: float = 3e-3
@@ -107,7 +101,7 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     start = time.perf_counter()
     train_scenes, val_scenes = train_and_val_scenes(
         settings.synthetic_train_per_environment, settings.synthetic_val_per_environment, settings.r2v_train,
-        settings.r2v_val, settings.synthetic_train_extra, progress)
+        settings.r2v_val, settings.synthetic_train_extra, progress, settings.robot_runs)
     train_graphs = [g for g in labelled_graphs(train_scenes, settings.k) if g.y.numel()]
     val_graphs = [g for g in labelled_graphs(val_scenes, settings.k) if g.y.numel()]
     if not train_graphs or not val_graphs:
