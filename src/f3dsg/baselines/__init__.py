@@ -1,5 +1,9 @@
-"""Baselines the learned detector is measured against."""
+"""Baselines the learned detector is measured against: the geometric rule, S-Graphs+ and Hydra."""
 
+from f3dsg.baselines.free_space import FreeSpace
 from f3dsg.baselines.geometric import geometric_concepts
+from f3dsg.baselines.hydra import hydra_concepts
+from f3dsg.baselines.sgraphs import sgraphs_concepts, sgraphs_factors, sgraphs_room_factor
 
-__all__ = ["geometric_concepts"]
+__all__ = ["FreeSpace", "geometric_concepts", "hydra_concepts", "sgraphs_concepts", "sgraphs_factors",
+           "sgraphs_room_factor"]
