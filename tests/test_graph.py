@@ -42,9 +42,9 @@ def test_pairs_are_unordered_with_both_directions(office_scene):
 
 
 def test_knn_pairs_small_inputs():
-    assert knn_pairs(np.zeros((0, 2))).shape == (0, 2)
-    assert knn_pairs(np.zeros((1, 2))).shape == (0, 2)
-    assert knn_pairs(np.array([[0.0, 0.0], [1.0, 0.0]])).tolist() == [[0, 1]]
+    assert knn_pairs(np.zeros((0, 2)), 15).shape == (0, 2)
+    assert knn_pairs(np.zeros((1, 2)), 15).shape == (0, 2)
+    assert knn_pairs(np.array([[0.0, 0.0], [1.0, 0.0]]), 15).tolist() == [[0, 1]]
     empty = build_proximity_graph(Scene(()))
     assert empty.edge_index.shape == (2, 0) and empty.pair_edges.shape == (2, 0)
 

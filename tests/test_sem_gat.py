@@ -141,7 +141,8 @@ def test_bfloat16_drops_the_same_units_and_agrees_with_float32():
     small, large = timed["rows"]
     assert timed["dtype"] == "bfloat16" and "Sem-GAT (bfloat16)" in timed["text"] and small["batched_ms"] > 0
     assert small["forwards"] == 1 and small["one_forward_ms"] == small["batched_ms"]
-    assert large["forwards"] == 2 and large["one_forward_ms"] > 0 and "in 2 forwards (one forward of all passes" in timed["text"]
+    assert large["forwards"] > 1 and large["one_forward_ms"] > 0
+    assert f"in {large['forwards']} forwards (one forward of all passes" in timed["text"]
 
 
 def test_weights_from_before_the_pooling_and_input_dropout_settings_load_as_trained(tmp_path):

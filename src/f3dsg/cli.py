@@ -362,15 +362,27 @@ def _slam_report(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    problem = args.output and _writable(Path(args.output), folder=args.model == "met-gnn")
+    from f3dsg.models.loading import SEM_GAT_WEIGHTS, WEIGHTS_DIR
+    from f3dsg.training.met_gnn import MetGNNTraining
+    from f3dsg.training.reproduce import quick_met_gnn, quick_sem_gat, reproduce_met_gnn, reproduce_sem_gat
+    from f3dsg.training.sem_gat import SemGATTraining
+
+    sem_gat = args.model == "sem-gat"
+    problem = args.output and _writable(Path(args.output), folder=not sem_gat)
     if problem:
         raise InvalidInputError(f"cannot write {args.output!r}: {problem}")
-    args.command = _train_command(args)
-    args.own_folder = _own_folder(args)
-    if args.own_folder:
-        args.report = args.report or args.own_folder / ("" if args.model == "sem-gat" else "met_gnn")
-    args.report = args.report or REPORT_FOLDERS[args.model]
-    return _train_sem_gat(args) if args.model == "sem-gat" else _train_met_gnn(args)
+    own = _own_folder(args)
+    report = args.report or (own / ("" if sem_gat else "met_gnn") if own else REPORT_FOLDERS[args.model])
+    if sem_gat:
+        settings = quick_sem_gat(args.seed) if args.quick else SemGATTraining(seed=args.seed)
+        weights = args.output or (own / "sem_gat.pt" if own else SEM_GAT_WEIGHTS)
+        written = reproduce_sem_gat(settings, weights, report, _train_command(args), quick=args.quick)
+    else:
+        settings = quick_met_gnn(args.seed) if args.quick else MetGNNTraining(seed=args.seed)
+        folder = args.output or own or WEIGHTS_DIR
+        written = reproduce_met_gnn(settings, folder, report, _train_command(args), quick=args.quick)
+    print(f"wrote {written}")
+    return 0
 
 
 def _own_folder(args: argparse.Namespace) -> Path | None:
@@ -382,71 +394,10 @@ def _own_folder(args: argparse.Namespace) -> Path | None:
 
 
 def _train_command(args: argparse.Namespace) -> str:
-    """The command line that reproduces a training run, for its report (read before the defaults fill in)."""
+    """The command line that reproduces a training run, for its report."""
     given = [f" --{name} {getattr(args, name)}" for name in ("output", "report") if getattr(args, name) is not None]
     flags = (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
     return f"f3dsg train {args.model}{flags}" + "".join(given)
-
-
-def _train_sem_gat(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
-
-    from f3dsg.evaluate.sem_gat_report import evaluate_test_sets, write_report
-    from f3dsg.models.loading import save_checkpoint
-    from f3dsg.training.sem_gat import SemGATTraining, sem_gat_test_sets, train_sem_gat
-
-    settings = SemGATTraining(seed=args.seed)
-    if args.quick:
-        settings = SemGATTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_train_extra={},
-                                  synthetic_val_per_environment=1, r2v_train=0, r2v_val=0, robot_runs=None, epochs=2,
-                                  patience=2)
-    if args.output is None:
-        from f3dsg.models.loading import SEM_GAT_WEIGHTS
-
-        args.output = args.own_folder / "sem_gat.pt" if args.own_folder else SEM_GAT_WEIGHTS
-    model, history = train_sem_gat(settings)
-    print(f"best epoch {history['best_epoch'] + 1}: validation mean F1 {history['best_val_score']:.3f}")
-    print(f"wrote {save_checkpoint(model, args.output, asdict(settings), history)}")
-    test_sets = sem_gat_test_sets(1 if args.quick else 10, settings.k, r2v_limit=0 if args.quick else None)
-    results = evaluate_test_sets(model, test_sets)
-    report = write_report(results, history, asdict(settings), args.command, args.report)
-    for name, m in results.items():
-        print(f"  {name:14s} F1 same-room {m['same-room']['f1']:.3f}  same-wall {m['same-wall']['f1']:.3f}  ECE {m['ece']:.3f}")
-    print(f"wrote {report}")
-    return 0
-
-
-def _train_met_gnn(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
-
-    from f3dsg.datasets import community_set, r2v_scenes, synthetic_scenes
-    from f3dsg.evaluate.met_gnn_report import centroid_metrics, write_met_gnn_report
-    from f3dsg.models.loading import WEIGHTS_DIR, save_checkpoint
-    from f3dsg.scene import CONCEPT_KINDS
-    from f3dsg.training.met_gnn import MetGNNTraining, met_gnn_scenes, train_met_gnn
-
-    settings = MetGNNTraining(seed=args.seed)
-    if args.quick:
-        settings = MetGNNTraining(seed=args.seed, synthetic_train_per_environment=2, synthetic_val_per_environment=1,
-                                  r2v_train=0, r2v_val=0, robot_runs=None, epochs=3, patience=3)
-    folder = Path(args.output or args.own_folder or WEIGHTS_DIR)
-    train, val = met_gnn_scenes(settings)
-    test = synthetic_scenes("test", 1 if args.quick else 10) + r2v_scenes("test", limit=0 if args.quick else None)
-    results, histories, models = {}, {}, {}
-    for kind in CONCEPT_KINDS:
-        model, history = train_met_gnn(kind, community_set(train, kind, settings.fault_rate, settings.seed),
-                                       community_set(val, kind), settings)
-        print(f"{kind}: best epoch {history['best_epoch'] + 1}, validation RMSE {history['best_val_rmse']:.3f} m")
-        print(f"wrote {save_checkpoint(model, folder / f'met_gnn_{kind}.pt', asdict(settings), history, kind=kind)}")
-        results[kind], histories[kind], models[kind] = centroid_metrics(model, community_set(test, kind)), history, model
-    faulted = centroid_metrics(models["room"], community_set(test, "room", fault_rate=1.0, seed=settings.seed))
-    report = write_met_gnn_report(results, faulted, histories, asdict(settings), args.command, args.report)
-    for kind, result in results.items():
-        for name, r in result["source"].items():
-            print(f"  {kind} {name:14s} RMSE {r['rmse']:.3f} m (mean of planes {r['classic_rmse']:.3f} m)  "
-                  f"within 1σ {r['within_1sigma']:.2f}")
-    print(f"wrote {report}")
-    return 0
 
 
 def _int(text: str) -> int:

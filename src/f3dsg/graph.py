@@ -19,7 +19,12 @@ from f3dsg.errors import InvalidInputError
 from f3dsg.geometry import segment_endpoints, tangent
 from f3dsg.scene import Scene
 
-DEFAULT_K = 15
+TRAINING_K = 15
+"""Neighbours per plane of the graphs Sem-GAT is trained on (a smaller k trains faster and generalises to more)."""
+DETECTION_K = 25
+"""Neighbours per plane of the detection graph, more than ``TRAINING_K``: the extra pairs between the parts of a
+big room are evidence for the linkage (chosen by ``f3dsg tune``: the smallest k within 0.002 of the best
+validation score; numbers in ``docs/experiments.md``). Every default that builds a graph uses it."""
 LENGTH_SCALE = 5.0
 """Plane lengths are divided by this (m): a typical room side maps to about 1."""
 DISTANCE_SCALE = 10.0
@@ -54,7 +59,7 @@ SIGHT_OFFSET = 0.05
 """Sight points sit ``SIGHT_INSET`` of a plane's length in from its ends and ``SIGHT_OFFSET`` (m) in front."""
 
 
-def knn_pairs(centroids: np.ndarray, k: int = DEFAULT_K) -> np.ndarray:
+def knn_pairs(centroids: np.ndarray, k: int) -> np.ndarray:
     """Unordered pairs ``(P, 2)`` with ``i < j`` where j is among i's k nearest neighbours or vice versa."""
     n = len(centroids)
     if n < 2 or k < 1:
@@ -194,7 +199,7 @@ class PlaneGraph(Data):
         return super().__cat_dim__(key, value, *args, **kwargs)
 
 
-def build_proximity_graph(scene: Scene, k: int = DEFAULT_K) -> PlaneGraph:
+def build_proximity_graph(scene: Scene, k: int = DETECTION_K) -> PlaneGraph:
     """The k-NN graph of a scene.
 
     ``x (N, 1)`` scaled lengths; ``edge_index (2, 2P)`` both directions of each pair; ``edge_attr (2P, F)``;

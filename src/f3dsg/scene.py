@@ -10,6 +10,7 @@ import json
 import math
 import numbers
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -283,22 +284,31 @@ class Scene:
                 _plane_refs(w.planes, known, f"ground-truth wall {w.id}")
 
     def plane(self, plane_id: int) -> Plane:
-        for p in self.planes:
-            if p.id == plane_id:
-                return p
-        raise KeyError(plane_id)
+        """The plane with id ``plane_id`` (``KeyError`` if none)."""
+        return self._by_id[plane_id]
+
+    @cached_property
+    def _by_id(self) -> dict[int, Plane]:
+        return {p.id: p for p in self.planes}
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Planes as arrays: ``ids (N,)``, ``centroids (N, 3)``, horizontal unit ``normals (N, 2)``,
-        ``lengths (N,)``."""
+        ``lengths (N,)``; made once per scene and read-only, since every stage of a step reads them."""
+        return dict(self._arrays)
+
+    @cached_property
+    def _arrays(self) -> dict[str, np.ndarray]:
         n = len(self.planes)
         normals = np.array([p.normal[:2] for p in self.planes], dtype=float).reshape(n, 2)
-        return {
+        arrays = {
             "ids": np.array([p.id for p in self.planes], dtype=np.int64),
             "centroids": np.array([p.centroid for p in self.planes], dtype=float).reshape(n, 3),
             "normals": normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-12),
             "lengths": np.array([p.length for p in self.planes], dtype=float),
         }
+        for array in arrays.values():
+            array.flags.writeable = False
+        return arrays
 
     def transformed(self, angle: float, translation: Sequence[float]) -> "Scene":
         """The scene after a rigid motion in the plane: rotation by ``angle`` (rad), then ``translation``."""

@@ -10,6 +10,7 @@ and variance, ``concepts.location``); a concept's covariance is ``α·σ²/max(q
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -22,7 +23,7 @@ from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
 from f3dsg.floorplan.ground_truth import MIN_OVERLAP
 from f3dsg.errors import InvalidInputError, checked_numbers
-from f3dsg.graph import SAME_ROOM, SAME_WALL, build_proximity_graph
+from f3dsg.graph import DETECTION_K, SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
@@ -30,10 +31,6 @@ ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 2
 """Fewer planes than this give an empty graph (0 and 1 plane are valid input). Two planes back to back are a
 wall when they are all a front end has mapped: they are judged by the wall rule alone (``lone_pair``)."""
-DETECTION_K = 25
-"""Neighbours per plane of the detection graph, more than the training graph's ``DEFAULT_K`` (15): the
-extra pairs between the parts of a big room are evidence for the linkage (validation room IoU 0.943 at
-k = 15, 0.947 at 20, 0.950 at 25, 0.952 at 30; ``f3dsg tune``: the smallest k within 0.002 of the best score)."""
 
 
 @dataclass(frozen=True)
@@ -91,12 +88,20 @@ class DetectionSettings:
         return replace(self, seed=self.seed + step * self.passes)
 
 
+class Found(NamedTuple):
+    """A room or wall that one detection step found, before tracking."""
+
+    planes: frozenset[int]
+    confidence: float
+    location: Location
+
+
 @dataclass(frozen=True)
 class Observation:
-    """What one detection step found: rooms and walls as ``(plane ids, confidence, Location)``."""
+    """What one detection step found: its rooms and its walls."""
 
-    rooms: list[tuple[frozenset[int], float, Location]]
-    walls: list[tuple[frozenset[int], float, Location]]
+    rooms: list[Found]
+    walls: list[Found]
 
 
 def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings()) -> Observation:
@@ -114,8 +119,8 @@ def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings
         found = concepts_from_probabilities(kept, graph.pair_index, probabilities, settings)
     if not duplicates.copies:
         return found
-    return Observation([(duplicates.rooms(members), q, where) for members, q, where in found.rooms],
-                       [(pair, q, where) for members, q, where in found.walls for pair in duplicates.walls(members)])
+    return Observation([Found(duplicates.rooms(members), q, where) for members, q, where in found.rooms],
+                       [Found(pair, q, where) for members, q, where in found.walls for pair in duplicates.walls(members)])
 
 
 def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
@@ -126,7 +131,8 @@ def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
     ids = arrays["ids"]
     walls = validated_walls(np.array([[0, 1]]), np.ones(1), arrays["centroids"][:, :2], arrays["normals"],
                             arrays["lengths"], settings.wall_overlap)
-    return Observation([], [(frozenset(int(ids[i]) for i in members), q, Location.classic(c)) for members, q, c in walls])
+    return Observation([], [Found(frozenset(int(ids[i]) for i in members), q, Location.classic(c))
+                            for members, q, c in walls])
 
 
 def concepts_from_probabilities(scene: Scene, pair_index, probabilities, settings: DetectionSettings) -> Observation:
@@ -140,8 +146,8 @@ ROOM_SETTINGS = {"linkage": ("linkage", "spread_floor"), "modularity": ("tau_e",
 over the settings need find rooms only once per distinct value of these."""
 
 
-def found_rooms(arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[tuple[frozenset[int], float, Location]]:
-    """Rooms as ``(plane ids, confidence, Location)`` from the pair classes of the planes ``arrays`` (``Scene.arrays``)."""
+def found_rooms(arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:
+    """Rooms from the pair classes of the planes ``arrays`` (``Scene.arrays``), at the mean of their planes."""
     if settings.rooms == "linkage":
         found = linkage_rooms(classes.pairs, classes.mean[:, SAME_ROOM], settings.linkage,
                               linkage_weights(classes.spread[:, SAME_ROOM], settings.spread_floor))
@@ -151,7 +157,7 @@ def found_rooms(arrays: dict, classes: PairClasses, settings: DetectionSettings)
     rooms = []
     for members, q in found:
         planes, where = planes_at_their_mean(ids, centroids, members)
-        rooms.append((frozenset(planes), q, where))
+        rooms.append(Found(frozenset(planes), q, where))
     return rooms
 
 
@@ -161,12 +167,11 @@ def planes_at_their_mean(ids, centroids: np.ndarray, rows) -> tuple[list[int], L
     return [int(ids[i]) for i in index], Location.classic(centroids[index].mean(0))
 
 
-def found_walls(arrays: dict, classes: PairClasses, settings: DetectionSettings = DetectionSettings()
-                ) -> list[tuple[frozenset[int], float, Location]]:
-    """Walls as ``(plane ids, confidence, Location)``: the confident same-wall pairs that pass the geometric check."""
+def found_walls(arrays: dict, classes: PairClasses, settings: DetectionSettings = DetectionSettings()) -> list[Found]:
+    """Walls: the confident same-wall pairs that pass the geometric check, at the middle of their overlap."""
     ids = arrays["ids"]
     return [
-        (frozenset(int(ids[i]) for i in members), q, Location.classic(centroid))
+        Found(frozenset(int(ids[i]) for i in members), q, Location.classic(centroid))
         for members, q, centroid in validated_walls(*classes.of_class(SAME_WALL), arrays["centroids"][:, :2],
                                                     arrays["normals"], arrays["lengths"], settings.wall_overlap)
     ]
@@ -181,7 +186,7 @@ def located(found: Observation, scene: Scene, locator: Locator, seed: int = 0) -
     for kind, concepts in (("room", found.rooms), ("wall", found.walls)):
         rows = [np.array([row_of[p] for p in sorted(members)]) for members, _, _ in concepts]
         locations = locator.locate(kind, rows, *planes, seed=seed)
-        out.append([(members, q, where) for (members, q, _), where in zip(concepts, locations)])
+        out.append([Found(members, q, where) for (members, q, _), where in zip(concepts, locations)])
     return Observation(*out)
 
 

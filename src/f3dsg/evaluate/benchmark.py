@@ -82,14 +82,14 @@ def scene_with_planes(planes: int, seed: int = 0):
 def benchmark_sem_gat(sizes=(100, 1000), passes: int | None = None, repeat: int = 30, model=None, k: int | None = None) -> dict[str, Any]:
     """Median ms of Sem-GAT's batched Monte-Carlo forward on one CPU thread, as shipped (passes split
     into batches of at most ``MC_BATCH_ROWS`` edge rows) and as one forward over all passes, against a
-    loop of single passes, on proximity graphs of ``k`` neighbours per plane (default: Sem-GAT's, 15;
-    detection uses 25) (``model``: the shipped one by default; pass a bfloat16 one to time that)."""
-    from f3dsg.graph import DEFAULT_K, build_proximity_graph
+    loop of single passes, on proximity graphs of ``k`` neighbours per plane (default: detection's,
+    ``DETECTION_K``) (``model``: the shipped one by default; pass a bfloat16 one to time that)."""
+    from f3dsg.graph import DETECTION_K, build_proximity_graph
     from f3dsg.models.loading import load_sem_gat
     from f3dsg.models.mc_dropout import MC_PASSES
     from f3dsg.models.sem_gat import pass_batches
 
-    k = DEFAULT_K if k is None else k
+    k = DETECTION_K if k is None else k
     passes = MC_PASSES if passes is None else passes
     model = load_sem_gat() if model is None else model
     dtype = _dtype_name(model)

@@ -15,7 +15,7 @@ from f3dsg.datasets import LabelledScene, RobotRunData, scene_sets, train_and_va
 from f3dsg.errors import InvalidInputError
 from f3dsg.training import check_schedule
 from f3dsg.evaluate.classification import classification_metrics
-from f3dsg.graph import DEFAULT_K, SAME_ROOM, SAME_WALL, build_proximity_graph, pair_labels
+from f3dsg.graph import TRAINING_K, SAME_ROOM, SAME_WALL, build_proximity_graph, pair_labels
 from f3dsg.models.sem_gat import SemGAT
 
 
@@ -35,7 +35,7 @@ class SemGATTraining:
     r2v_val: int | None = None
     robot_runs: RobotRunData | None = field(default_factory=RobotRunData)
     """Robot runs whose map planes are training and validation scenes too (what a front end delivers)."""
-    k: int = DEFAULT_K
+    k: int = TRAINING_K
     epochs: int = 36
     """Length of the cosine schedule: what fits the 64 / 96-wide model in about an hour on 2 cores."""
     patience: int = 40
@@ -56,7 +56,7 @@ class SemGATTraining:
         check_schedule(self)
 
 
-def labelled_graphs(scenes: list[LabelledScene], k: int = DEFAULT_K) -> list:
+def labelled_graphs(scenes: list[LabelledScene], k: int = TRAINING_K) -> list:
     """Proximity graphs built by the function inference uses (at ``k`` neighbours: Sem-GAT's 15 here;
     detection builds them at 25), each with pair labels ``y`` from the ground truth."""
     graphs = []
@@ -155,7 +155,7 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     return model, history
 
 
-def sem_gat_test_sets(per_environment: int, k: int = DEFAULT_K, r2v_limit: int | None = None, progress: bool = True) -> dict[str, list]:
+def sem_gat_test_sets(per_environment: int, k: int = TRAINING_K, r2v_limit: int | None = None, progress: bool = True) -> dict[str, list]:
     """Labelled ``(graph, scene)`` test sets: one per reference environment, and the R2V test split."""
     sets = scene_sets("test", per_environment, r2v_limit, progress)
     return {
