@@ -16,7 +16,7 @@ THICKNESS = 0.2
 
 def centreline_plan(lines, doors=(), thickness: float = THICKNESS) -> Floorplan:
     """A floor plan from wall centrelines and door segments, all of one thickness."""
-    walls = tuple(Wall(wall_footprint(LineString(l), thickness), LineString(l), thickness) for l in lines)
+    walls = tuple(Wall(wall_footprint(LineString(line), thickness), LineString(line), thickness) for line in lines)
     openings = tuple(Opening.on_centreline(LineString(d), thickness) for d in doors)
     return Floorplan(walls, openings)
 

@@ -16,7 +16,9 @@ from f3dsg.floorplan.synthetic import generate_floorplan
 def test_the_corner_rule_solves_clean_planes_but_not_corrupted_ones(environment):
     clean = derive_scene(generate_floorplan(environment))
     on_clean = evaluate_graph(clean, geometric_concepts(clean))
-    on_corrupted = evaluate_graph(corrupt(clean, "frontend", seed=2), geometric_concepts(corrupt(clean, "frontend", seed=2)))
+    on_corrupted = evaluate_graph(
+        corrupt(clean, "frontend", seed=2), geometric_concepts(corrupt(clean, "frontend", seed=2))
+    )
     assert on_clean["rooms"].total.iou > 0.99 and on_clean["walls"].total.iou > 0.99
     assert on_corrupted["rooms"].total.iou < 0.6
 

@@ -43,16 +43,23 @@ PLANS = {
     "two rooms": lambda: centreline_plan(_box(0, 0, 8, 4) + [((4, 0), (4, 4))], doors=[((4, 1.5), (4, 2.4))]),
     "office": lambda: centreline_plan(
         _box(0, 0, 12, 6) + [((0, 2), (12, 2)), ((4, 2), (4, 6)), ((8, 2), (8, 6))],
-        doors=[((1.5, 2), (2.4, 2)), ((5.5, 2), (6.4, 2)), ((9.5, 2), (10.4, 2))]),
+        doors=[((1.5, 2), (2.4, 2)), ((5.5, 2), (6.4, 2)), ((9.5, 2), (10.4, 2))],
+    ),
     # openings as wide as the end faces: those faces are no planes, the corridor is its two long walls
     "corridor": lambda: centreline_plan(_box(0, 0, 10, 2.4), doors=[((0, 0.1), (0, 2.3)), ((10, 0.1), (10, 2.3))]),
-    "l-shaped": lambda: centreline_plan([((0, 0), (8, 0)), ((8, 0), (8, 4)), ((8, 4), (4, 4)), ((4, 4), (4, 8)),
-                                         ((4, 8), (0, 8)), ((0, 8), (0, 0))]),
+    "l-shaped": lambda: centreline_plan(
+        [((0, 0), (8, 0)), ((8, 0), (8, 4)), ((8, 4), (4, 4)), ((4, 4), (4, 8)), ((4, 8), (0, 8)), ((0, 8), (0, 0))]
+    ),
 }
 EXPECTED_IOU = {  # least room IoU on each plan (S-Graphs on the L is tested on its own)
-    ("sgraphs", "one room"): 1.0, ("sgraphs", "two rooms"): 1.0, ("sgraphs", "office"): 1.0,
+    ("sgraphs", "one room"): 1.0,
+    ("sgraphs", "two rooms"): 1.0,
+    ("sgraphs", "office"): 1.0,
     ("sgraphs", "corridor"): 1.0,
-    ("hydra", "one room"): 1.0, ("hydra", "two rooms"): 1.0, ("hydra", "office"): 1.0, ("hydra", "corridor"): 1.0,
+    ("hydra", "one room"): 1.0,
+    ("hydra", "two rooms"): 1.0,
+    ("hydra", "office"): 1.0,
+    ("hydra", "corridor"): 1.0,
     ("hydra", "l-shaped"): 1.0,
 }
 
@@ -122,8 +129,14 @@ def test_scans_mark_a_box_free_inside_occupied_on_its_walls_and_unknown_beyond()
     inside = np.stack([xs.ravel(), ys.ravel()], 1)
     assert np.all(log_odds[at(inside)] < 0) and np.all(free.free[at(inside)])
     along_x, along_y = np.linspace(0.3, 3.7, 18), np.linspace(0.3, 2.7, 13)
-    walls = np.concatenate([np.stack([along_x, np.zeros(18)], 1), np.stack([along_x, np.full(18, 3.0)], 1),
-                            np.stack([np.zeros(13), along_y], 1), np.stack([np.full(13, 4.0), along_y], 1)])
+    walls = np.concatenate(
+        [
+            np.stack([along_x, np.zeros(18)], 1),
+            np.stack([along_x, np.full(18, 3.0)], 1),
+            np.stack([np.zeros(13), along_y], 1),
+            np.stack([np.full(13, 4.0), along_y], 1),
+        ]
+    )
     assert np.all(log_odds[at(walls)] > 0) and not np.any(free.free[at(walls)])
     assert log_odds[at([origin])][0] == 0 and not free.free[at([origin])][0]
     assert free.clearance.max() == pytest.approx(1.5, abs=0.1)
@@ -134,7 +147,9 @@ def test_scans_of_a_200_keyframe_run_mark_every_pose_free():
     rng = np.random.default_rng(0)
     poses = np.column_stack([rng.uniform(0.5, 3.5, 200), rng.uniform(0.5, 2.5, 200), rng.uniform(-3, 3, 200)])
     free = FreeSpace.of_scans(poses, [_box_scan(p, beams=720) for p in poses])
-    cells = np.rint((poses[:, :2] - free.origin) / free.resolution).astype(int)  # cell (i, j) centred at origin + r·(j, i)
+    cells = np.rint((poses[:, :2] - free.origin) / free.resolution).astype(
+        int
+    )  # cell (i, j) centred at origin + r·(j, i)
     assert free.free[cells[:, 1], cells[:, 0]].all()
 
 
@@ -316,8 +331,10 @@ def test_sgraphs_room_factor_jacobians_match_central_differences():
     factor = sgraphs_room_factor(room_key(0), [plane_key(k) for k in range(4)], np.eye(2))
     for _ in range(5):
         yaw = rng.uniform(-0.3, 0.3)
-        normals = [np.array([math.cos(a), math.sin(a), rng.normal(0, 0.05)]) for a in
-                   (yaw, yaw + math.pi, yaw + math.pi / 2, yaw - math.pi / 2)]
+        normals = [
+            np.array([math.cos(a), math.sin(a), rng.normal(0, 0.05)])
+            for a in (yaw, yaw + math.pi, yaw + math.pi / 2, yaw - math.pi / 2)
+        ]
         planes = [gtsam.OrientedPlane3(gtsam.Unit3(n / np.linalg.norm(n)), rng.uniform(-6, 6)) for n in normals]
         values = _room_values(rng.normal(0, 2, 2), planes)
         jacobian, _ = factor.linearize(values).jacobian()
@@ -326,7 +343,8 @@ def test_sgraphs_room_factor_jacobians_match_central_differences():
         columns = [slice(0, 2), *(slice(2 + 3 * k, 5 + 3 * k) for k in range(4))]
         for key, start, column in zip(keys, starts, columns):
             numeric = numericalDerivative11(
-                lambda value, key=key, values=values: factor.unwhitenedError(_moved(values, key, value)), start, 1e-5)
+                lambda value, key=key, values=values: factor.unwhitenedError(_moved(values, key, value)), start, 1e-5
+            )
             np.testing.assert_allclose(jacobian[:, column], numeric, atol=1e-7)
 
 

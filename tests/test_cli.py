@@ -13,7 +13,19 @@ import pytest
 from conftest import centreline_plan, run_cli
 from f3dsg.floorplan import write_floorplan
 
-COMMANDS = ["demo", "simulate", "generate", "import-floorplan", "plot", "detect", "evaluate", "tune", "report", "train", "benchmark"]
+COMMANDS = [
+    "demo",
+    "simulate",
+    "generate",
+    "import-floorplan",
+    "plot",
+    "detect",
+    "evaluate",
+    "tune",
+    "report",
+    "train",
+    "benchmark",
+]
 
 
 @pytest.mark.parametrize("command", COMMANDS)
@@ -41,13 +53,26 @@ def test_import_and_plot_a_hand_built_plan(tmp_path, two_room_plan):
     assert scene["format"] == "f3dsg.scene/1" and len(scene["planes"]) == 8
     graph = {
         "format": "f3dsg.graph/1",
-        "rooms": [{"id": 1, "planes": [0, 1, 2, 3], "centroid": [2, 2], "covariance": [[0.04, 0.01], [0.01, 0.02]], "confidence": 0.8}],
+        "rooms": [
+            {
+                "id": 1,
+                "planes": [0, 1, 2, 3],
+                "centroid": [2, 2],
+                "covariance": [[0.04, 0.01], [0.01, 0.02]],
+                "confidence": 0.8,
+            }
+        ],
         "walls": [],
     }
     (tmp_path / "graph.json").write_text(json.dumps(graph))
     result = run_cli(
-        "plot", str(tmp_path / "scene.json"), str(tmp_path / "graph.json"), "-o", str(tmp_path / "g.png"),
-        "--floorplan", str(tmp_path / "plan.geojson"),
+        "plot",
+        str(tmp_path / "scene.json"),
+        str(tmp_path / "graph.json"),
+        "-o",
+        str(tmp_path / "g.png"),
+        "--floorplan",
+        str(tmp_path / "plan.geojson"),
     )
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "g.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -59,7 +84,10 @@ def _scene_text(planes):
 
 PLANE = {"id": 0, "centroid": [0, 0, 1], "normal": [1, 0, 0], "length": 2}
 BAD_SCENES = {
-    "nan": ('{"format": "f3dsg.scene/1", "planes": [{"id": 0, "centroid": [NaN, 0, 1], "normal": [1, 0, 0], "length": 2}]}', "NaN"),
+    "nan": (
+        '{"format": "f3dsg.scene/1", "planes": [{"id": 0, "centroid": [NaN, 0, 1], "normal": [1, 0, 0], "length": 2}]}',
+        "NaN",
+    ),
     "duplicate ids": (_scene_text([PLANE, PLANE]), "duplicate plane id 0"),
     "empty file": ("", "file is empty"),
     "not json": ("this is not json", "not valid JSON"),
@@ -83,8 +111,13 @@ def test_bad_scene_exits_2_with_a_message(tmp_path, case):
 def test_unclosed_wall_polygon_exits_2(tmp_path):
     plan = {
         "type": "FeatureCollection",
-        "features": [{"type": "Feature", "properties": {"kind": "wall", "id": "w1"},
-                      "geometry": {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]]]}}],
+        "features": [
+            {
+                "type": "Feature",
+                "properties": {"kind": "wall", "id": "w1"},
+                "geometry": {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]]]},
+            }
+        ],
     }
     (tmp_path / "plan.geojson").write_text(json.dumps(plan))
     result = run_cli("import-floorplan", str(tmp_path / "plan.geojson"), "-o", str(tmp_path / "s.json"))
@@ -98,8 +131,11 @@ def test_graph_with_unknown_planes_exits_2(tmp_path, two_room_plan):
     from f3dsg.scene import write_scene
 
     write_scene(derive_scene(two_room_plan), tmp_path / "scene.json")
-    graph = {"format": "f3dsg.graph/1", "rooms": [{"id": 1, "planes": [0, 99], "centroid": [0, 0],
-             "covariance": [[1, 0], [0, 1]], "confidence": 0.5}], "walls": []}
+    graph = {
+        "format": "f3dsg.graph/1",
+        "rooms": [{"id": 1, "planes": [0, 99], "centroid": [0, 0], "covariance": [[1, 0], [0, 1]], "confidence": 0.5}],
+        "walls": [],
+    }
     (tmp_path / "graph.json").write_text(json.dumps(graph))
     result = run_cli("plot", str(tmp_path / "scene.json"), str(tmp_path / "graph.json"), "-o", str(tmp_path / "o.png"))
     assert result.returncode == 2
@@ -118,7 +154,10 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
     # refused while the arguments are read, before any work: seeds, counts, picture suffixes, output folders
     (tmp_path / "a-file").write_text("")
     for args, message in (
-        (["import-floorplan", "x.geojson", "-o", "s.json", "--seed", "-1"], "seed must be an integer in [0, 4294967295]"),
+        (
+            ["import-floorplan", "x.geojson", "-o", "s.json", "--seed", "-1"],
+            "seed must be an integer in [0, 4294967295]",
+        ),
         (["detect", "s.json", "-o", "g.json", "--seed", str(2**64)], "seed must be an integer in [0, 4294967295]"),
         (["tune", "--r2v", "-1"], "must be at least 0"),
         (["plot", "s.json", "-o", str(tmp_path / "out.xyz")], "needs an image suffix: "),
@@ -127,8 +166,19 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
         (["train", "sem-gat", "--quick", "--output", str(tmp_path / "a-file" / "w.pt")], "a-file is a file"),
         (["train", "sem-gat", "--quick", "--output", str(tmp_path)], "is a folder"),
         (["train", "met-gnn", "--quick", "--output", str(tmp_path / "a-file")], "a-file is a file"),
-        (["report", "detection", "--per-environment", "1", "--r2v", "0", "--out", str(tmp_path / "a-file" / "report")],
-         "a-file is a file"),
+        (
+            [
+                "report",
+                "detection",
+                "--per-environment",
+                "1",
+                "--r2v",
+                "0",
+                "--out",
+                str(tmp_path / "a-file" / "report"),
+            ],
+            "a-file is a file",
+        ),
         (["tune", "--sets", "rect", "--per-environment", "1", "--r2v", "0", "--grid", str(tmp_path)], "is a folder"),
         (["benchmark", "sem-gat", "--png", str(tmp_path / "new" / "t.png")], "--png applies to detect and slam only"),
         (["tune", "--what", "detection", "--jobs", "2"], "--jobs applies to slam only"),
@@ -152,15 +202,21 @@ def test_a_reader_that_stops_early_gets_no_error(tmp_path, two_room_plan):
     write_scene(derive_scene(two_room_plan), tmp_path / "scene.json")
     (tmp_path / "graph.json").write_text(json.dumps({"format": "f3dsg.graph/1", "rooms": [], "walls": []}))
     buffered = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # as a shell pipe buffers it
-    process = subprocess.Popen([sys.executable, "-m", "f3dsg.cli", "evaluate", str(tmp_path / "scene.json"),
-                                str(tmp_path / "graph.json")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=buffered)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "f3dsg.cli", "evaluate", str(tmp_path / "scene.json"), str(tmp_path / "graph.json")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=buffered,
+    )
     process.stdout.close()
     stderr = process.communicate(timeout=120)[1].decode()
     assert process.returncode == 1 and stderr == ""
 
 
-@pytest.mark.parametrize("environment", ["rect", "l-shaped", "eight-plane", "triangular", "large-nonrect",
-                                         "non-manhattan", "dense-office", "mixed"])
+@pytest.mark.parametrize(
+    "environment",
+    ["rect", "l-shaped", "eight-plane", "triangular", "large-nonrect", "non-manhattan", "dense-office", "mixed"],
+)
 def test_every_environment_generates_converts_and_plots(tmp_path, environment):
     from f3dsg.corruption import corrupt
     from f3dsg.floorplan import derive_scene, read_floorplan
@@ -184,13 +240,20 @@ def test_generate_import_plot_chain_and_demo(tmp_path):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
-
 def test_the_demo_is_a_robot_run_with_planes_learned_and_classic_factors(tmp_path):
     demo = run_cli("demo", "--out", str(tmp_path / "demo"))
     assert demo.returncode == 0, demo.stderr
     assert "environment 'large-nonrect'" in demo.stdout and "rooms with" in demo.stdout and "ATE (cm)" in demo.stdout
-    rows = {line.split()[0]: line.split()[1:] for line in demo.stdout.splitlines() if line.split()[:1] in (["planes"], ["learned"], ["classic"])}
-    assert set(rows) == {"planes", "learned", "classic"} and rows["planes"][3] == "—" and 0.5 < float(rows["learned"][3]) <= 1.0
+    rows = {
+        line.split()[0]: line.split()[1:]
+        for line in demo.stdout.splitlines()
+        if line.split()[:1] in (["planes"], ["learned"], ["classic"])
+    }
+    assert (
+        set(rows) == {"planes", "learned", "classic"}
+        and rows["planes"][3] == "—"
+        and 0.5 < float(rows["learned"][3]) <= 1.0
+    )
     assert (tmp_path / "demo" / "demo.png").stat().st_size > 20_000
     metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
     assert set(metrics["methods"]) == {"planes", "learned", "classic"} and metrics["keyframes"] > 100
@@ -205,7 +268,16 @@ def test_simulate_writes_every_method_and_its_metrics(tmp_path, two_room_plan):
 
     write_floorplan(two_room_plan, tmp_path / "plan.geojson")
     out = tmp_path / "run"
-    result = run_cli("simulate", str(tmp_path / "plan.geojson"), "--methods", "oracle,odometry,planes", "--seed", "2", "--out", str(out))
+    result = run_cli(
+        "simulate",
+        str(tmp_path / "plan.geojson"),
+        "--methods",
+        "oracle,odometry,planes",
+        "--seed",
+        "2",
+        "--out",
+        str(out),
+    )
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert list(metrics["methods"]) == ["odometry", "planes", "oracle"]  # in the order of METHODS
@@ -222,7 +294,9 @@ def test_simulate_writes_every_method_and_its_metrics(tmp_path, two_room_plan):
 
 def test_simulate_refuses_bad_input_with_status_2(tmp_path, two_room_plan):
     write_floorplan(two_room_plan, tmp_path / "plan.geojson")
-    closed = centreline_plan([((0, 0), (3, 0)), ((3, 0), (3, 0.5)), ((3, 0.5), (0, 0.5)), ((0, 0.5), (0, 0))], thickness=0.1)
+    closed = centreline_plan(
+        [((0, 0), (3, 0)), ((3, 0), (3, 0.5)), ((3, 0.5), (0, 0.5)), ((0, 0.5), (0, 0))], thickness=0.1
+    )
     write_floorplan(closed, tmp_path / "narrow.geojson")
     (tmp_path / "a-file").write_text("")
     for args, message in (
@@ -234,7 +308,10 @@ def test_simulate_refuses_bad_input_with_status_2(tmp_path, two_room_plan):
         ([str(tmp_path / "plan.geojson"), "--out", str(tmp_path / "a-file")], "a-file is a file"),
     ):
         result = run_cli("simulate", *args, "--out", str(args[-1] if "--out" in args else tmp_path / "o"))
-        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr, (args, result.stderr)
+        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr, (
+            args,
+            result.stderr,
+        )
 
 
 def test_r2v_text_plan_imports_through_the_cli(tmp_path):
@@ -247,8 +324,11 @@ def test_r2v_text_plan_imports_through_the_cli(tmp_path):
 
 
 def test_a_plan_in_millimetres_is_refused_then_read_with_units_and_stray_features_are_warned_of(tmp_path):
-    mm = centreline_plan([((0, 0), (4000, 0)), ((4000, 0), (4000, 4000)), ((4000, 4000), (0, 4000)),
-                          ((0, 4000), (0, 0))], doors=[((9000, 0), (9900, 0))], thickness=200)
+    mm = centreline_plan(
+        [((0, 0), (4000, 0)), ((4000, 0), (4000, 4000)), ((4000, 4000), (0, 4000)), ((0, 4000), (0, 0))],
+        doors=[((9000, 0), (9900, 0))],
+        thickness=200,
+    )
     write_floorplan(mm, tmp_path / "mm.geojson")
     refused = run_cli("import-floorplan", str(tmp_path / "mm.geojson"), "-o", str(tmp_path / "s.json"))
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
@@ -258,13 +338,17 @@ def test_a_plan_in_millimetres_is_refused_then_read_with_units_and_stray_feature
     assert read.returncode == 0, read.stderr
     assert "4 planes, 1 rooms" in read.stdout
     assert "f3dsg: warning: " in read.stderr and "openings that touch no wall open nothing: features 4" in read.stderr
-    bad = run_cli("import-floorplan", str(tmp_path / "mm.geojson"), "-o", str(tmp_path / "t.json"), "--units", "furlong")
+    bad = run_cli(
+        "import-floorplan", str(tmp_path / "mm.geojson"), "-o", str(tmp_path / "t.json"), "--units", "furlong"
+    )
     assert bad.returncode == 2 and "--units 'furlong'" in bad.stderr
 
 
 def test_two_planes_back_to_back_are_a_wall_and_a_scene_without_truth_recalls_nothing(tmp_path):
-    planes = [{"id": 4, "centroid": [0, 0.1, 1.25], "normal": [0, 1, 0], "length": 3},
-              {"id": 9, "centroid": [0, -0.1, 1.25], "normal": [0, -1, 0], "length": 3}]
+    planes = [
+        {"id": 4, "centroid": [0, 0.1, 1.25], "normal": [0, 1, 0], "length": 3},
+        {"id": 9, "centroid": [0, -0.1, 1.25], "normal": [0, -1, 0], "length": 3},
+    ]
     scene = {"format": "f3dsg.scene/1", "planes": planes, "ground_truth": {"rooms": [], "walls": []}}
     (tmp_path / "pair.json").write_text(json.dumps(scene))
     detected = run_cli("detect", str(tmp_path / "pair.json"), "-o", str(tmp_path / "g.json"))
@@ -290,7 +374,9 @@ def test_quick_training_runs_and_leaves_the_shipped_weights_alone(tmp_path):
     assert "| rect |" in report and "Reproduce: `f3dsg train sem-gat --quick`" in report
     assert SEM_GAT_WEIGHTS.read_bytes() == before
     # the benchmark times any weights file, e.g. this one against the shipped model
-    bench = run_cli("benchmark", "sem-gat", "--weights", "f3dsg-train-quick/sem_gat.pt", "--repeat", "1", "--json", cwd=tmp_path)
+    bench = run_cli(
+        "benchmark", "sem-gat", "--weights", "f3dsg-train-quick/sem_gat.pt", "--repeat", "1", "--json", cwd=tmp_path
+    )
     assert bench.returncode == 0, bench.stderr
     assert [row["batched_ms"] > 0 for row in json.loads(bench.stdout)["rows"]] == [True, True]
     missing = run_cli("benchmark", "sem-gat", "--weights", "nowhere.pt", cwd=tmp_path)
@@ -300,7 +386,9 @@ def test_quick_training_runs_and_leaves_the_shipped_weights_alone(tmp_path):
 def test_rejected_r2v_plan_exits_2_with_its_reason(tmp_path):
     from pathlib import Path
 
-    rejected = Path(__file__).parent / "fixtures/r2v/data/floorplan_representation/09/ec/84fddc3b9e2acb4f43d450f23c99/0002.txt"
+    rejected = (
+        Path(__file__).parent / "fixtures/r2v/data/floorplan_representation/09/ec/84fddc3b9e2acb4f43d450f23c99/0002.txt"
+    )
     result = run_cli("import-floorplan", str(rejected), "-o", str(tmp_path / "s.json"))
     assert result.returncode == 2
     assert "open to the outside" in result.stderr and "Traceback" not in result.stderr
@@ -329,8 +417,11 @@ def test_quick_met_gnn_training_and_the_factor_benchmark(tmp_path):
 def test_only_the_shipped_recipe_writes_the_shipped_weights():
     from f3dsg.cli import QUICK_FOLDER, _own_folder, build_parser
 
-    folders = [_own_folder(build_parser().parse_args(["train", model, *flags])) for model in ("sem-gat", "met-gnn")
-               for flags in ([], ["--seed", "3"], ["--quick"], ["--quick", "--seed", "3"])]
+    folders = [
+        _own_folder(build_parser().parse_args(["train", model, *flags]))
+        for model in ("sem-gat", "met-gnn")
+        for flags in ([], ["--seed", "3"], ["--quick"], ["--quick", "--seed", "3"])
+    ]
     assert folders == [None, Path("f3dsg-train-seed3"), QUICK_FOLDER, QUICK_FOLDER] * 2
 
 
@@ -338,7 +429,11 @@ def test_a_training_report_names_the_command_that_reproduces_it(tmp_path):
     from f3dsg.cli import _train_command, build_parser
 
     w, r = tmp_path / "w", tmp_path / "r"
-    for argv, command in ((["train", "sem-gat"], "f3dsg train sem-gat"),
-                          (["train", "met-gnn", "--seed", "3", "--output", str(w), "--report", str(r)],
-                           f"f3dsg train met-gnn --seed 3 --output {w} --report {r}")):
+    for argv, command in (
+        (["train", "sem-gat"], "f3dsg train sem-gat"),
+        (
+            ["train", "met-gnn", "--seed", "3", "--output", str(w), "--report", str(r)],
+            f"f3dsg train met-gnn --seed 3 --output {w} --report {r}",
+        ),
+    ):
         assert _train_command(build_parser().parse_args(argv)) == command

@@ -13,18 +13,20 @@ from hypothesis import strategies as st
 from f3dsg.concepts.pairs import confident_classes
 from f3dsg.concepts.rooms import linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
-from f3dsg.errors import InvalidInputError
 from f3dsg.concepts.walls import wall_overlaps
+from f3dsg.errors import InvalidInputError
 from f3dsg.graph import NONE, SAME_ROOM
 from f3dsg.scene import Plane
 
 
 def test_confidence_is_the_mc_mean_of_the_winning_class_and_tau_e_rejects():
     # 2 passes, 3 pairs
-    probabilities = torch.tensor([
-        [[0.1, 0.8, 0.1], [0.2, 0.3, 0.5], [0.6, 0.2, 0.2]],
-        [[0.1, 0.6, 0.3], [0.2, 0.5, 0.3], [0.4, 0.3, 0.3]],
-    ])
+    probabilities = torch.tensor(
+        [
+            [[0.1, 0.8, 0.1], [0.2, 0.3, 0.5], [0.6, 0.2, 0.2]],
+            [[0.1, 0.6, 0.3], [0.2, 0.5, 0.3], [0.4, 0.3, 0.3]],
+        ]
+    )
     pair_index = torch.tensor([[0, 1, 2], [1, 2, 3]])
     out = confident_classes(probabilities, pair_index, tau_e=0.5)
     assert out.pairs.tolist() == [[0, 1], [1, 2], [2, 3]]
@@ -112,15 +114,24 @@ def _naive_average_linkage(pairs, p, threshold, weights):
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 11), st.integers(0, 11), st.integers(0, 8), st.sampled_from([1.0, 0.5, 0.25])),
-                max_size=40),
-       st.sampled_from([0.25, 0.375, 0.5, 0.625]), st.booleans())
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 11), st.integers(0, 11), st.integers(0, 8), st.sampled_from([1.0, 0.5, 0.25])),
+        max_size=40,
+    ),
+    st.sampled_from([0.25, 0.375, 0.5, 0.625]),
+    st.booleans(),
+)
 def test_linkage_rooms_equal_brute_force_average_linkage(rows, threshold, weighted):
     # probabilities in eighths, weights in binary fractions: sums are exact, so ties break the same way in both
     unique = {tuple(sorted((i, j))): (q / 8, w if weighted else 1.0) for i, j, q, w in rows if i != j}
     pairs, p, weights = list(unique), [v[0] for v in unique.values()], [v[1] for v in unique.values()]
-    found = linkage_rooms(np.array(pairs, dtype=int).reshape(-1, 2), np.array(p), threshold=threshold,
-                          weights=np.array(weights) if weighted else None)
+    found = linkage_rooms(
+        np.array(pairs, dtype=int).reshape(-1, 2),
+        np.array(p),
+        threshold=threshold,
+        weights=np.array(weights) if weighted else None,
+    )
     assert sorted(sorted(r) for r, _ in found) == _naive_average_linkage(pairs, p, threshold, weights)
 
 
@@ -140,10 +151,10 @@ def _planes(*rows):
 @pytest.mark.parametrize(
     "b, ok",
     [
-        (((0.0, -0.2), (0, -1), 3.0), True),   # the other face of a 0.2 m wall
-        (((0.0, -0.2), (0, 1), 3.0), False),   # parallel, not antiparallel
-        (((0.0, 2.0), (0, -1), 3.0), False),   # facing each other across a 2 m room
-        (((0.0, 0.2), (0, -1), 3.0), False),   # 0.2 m in front, facing away: across free space
+        (((0.0, -0.2), (0, -1), 3.0), True),  # the other face of a 0.2 m wall
+        (((0.0, -0.2), (0, 1), 3.0), False),  # parallel, not antiparallel
+        (((0.0, 2.0), (0, -1), 3.0), False),  # facing each other across a 2 m room
+        (((0.0, 0.2), (0, -1), 3.0), False),  # 0.2 m in front, facing away: across free space
         (((0.0, -1.5), (0, -1), 3.0), False),  # too thick for a wall
         (((2.9, -0.2), (0, -1), 3.0), False),  # overlap 0.1 m < 0.3 m
     ],
@@ -173,8 +184,15 @@ def test_detection_settings_are_checked():
     from f3dsg.concepts import DetectionSettings
     from f3dsg.errors import InvalidInputError
 
-    for bad in (dict(passes=0), dict(tau_e=1.5), dict(resolution=0.0), dict(k=0), dict(spread_floor=0.0),
-                dict(spread_floor=-1.0), dict(spread_floor=float("nan"))):
+    for bad in (
+        dict(passes=0),
+        dict(tau_e=1.5),
+        dict(resolution=0.0),
+        dict(k=0),
+        dict(spread_floor=0.0),
+        dict(spread_floor=-1.0),
+        dict(spread_floor=float("nan")),
+    ):
         with pytest.raises(InvalidInputError):
             DetectionSettings(**bad)
     assert DetectionSettings(spread_floor=math.inf).spread_floor == math.inf  # unweighted linkage
@@ -202,8 +220,12 @@ def test_a_room_missing_for_one_step_keeps_its_id():
     assert list(during) == [0] and list(after) == [0]
 
 
-PLANES_OF_A_ROOM = [Plane(0, (2.0, 0.0, 1.25), (0.0, 1.0, 0.0), 4.0), Plane(1, (4.0, 2.0, 1.25), (-1.0, 0.0, 0.0), 4.0),
-                    Plane(2, (2.0, 4.0, 1.25), (0.0, -1.0, 0.0), 4.0), Plane(3, (0.0, 2.0, 1.25), (1.0, 0.0, 0.0), 4.0)]
+PLANES_OF_A_ROOM = [
+    Plane(0, (2.0, 0.0, 1.25), (0.0, 1.0, 0.0), 4.0),
+    Plane(1, (4.0, 2.0, 1.25), (-1.0, 0.0, 0.0), 4.0),
+    Plane(2, (2.0, 4.0, 1.25), (0.0, -1.0, 0.0), 4.0),
+    Plane(3, (0.0, 2.0, 1.25), (1.0, 0.0, 0.0), 4.0),
+]
 
 
 @pytest.fixture
@@ -238,7 +260,7 @@ def test_online_steps_never_share_a_dropout_seed(model_seeds):
         detector.update(PLANES_OF_A_ROOM)
     passes = detector.settings.passes
     drawn = [set(range(seed, seed + passes)) for seed in seeds]
-    assert len(drawn) == 3 and all(not (a & b) for k, a in enumerate(drawn) for b in drawn[k + 1:])
+    assert len(drawn) == 3 and all(not (a & b) for k, a in enumerate(drawn) for b in drawn[k + 1 :])
 
 
 def test_a_community_seen_once_never_becomes_a_node():
@@ -259,11 +281,18 @@ def test_matching_is_one_to_one_and_low_confidence_is_not_a_node():
     assert [t.id for t in tracker.nodes()] == []
 
 
-@pytest.mark.parametrize("bad, message", [
-    ({"tau_j": 0.0}, "tau_j must lie in"), ({"tau_j": math.nan}, "tau_j must lie in"), ({"confirm_hits": 0}, "confirm_hits"),
-    ({"max_misses": -1}, "max_misses"), ({"max_misses": 1.5}, "max_misses"), ({"beta": 1.0}, "beta must lie in"),
-    ({"tau_sn": -0.1}, "tau_sn must lie in"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        ({"tau_j": 0.0}, "tau_j must lie in"),
+        ({"tau_j": math.nan}, "tau_j must lie in"),
+        ({"confirm_hits": 0}, "confirm_hits"),
+        ({"max_misses": -1}, "max_misses"),
+        ({"max_misses": 1.5}, "max_misses"),
+        ({"beta": 1.0}, "beta must lie in"),
+        ({"tau_sn": -0.1}, "tau_sn must lie in"),
+    ],
+)
 def test_tracker_settings_refuse_values_that_break_tracking(bad, message):
     with pytest.raises(InvalidInputError, match=message):
         TrackerSettings(**bad)

@@ -87,7 +87,10 @@ def test_profiles_validate():
         with pytest.raises(InvalidInputError, match="seed must be an integer"):
             corrupt(square, "frontend", seed=seed)
     with pytest.raises(InvalidInputError, match="unknown corruption profile 'wild'"):
-        corrupt(derive_scene(centreline_plan([((0, 0), (4, 0)), ((4, 0), (4, 4)), ((4, 4), (0, 4)), ((0, 4), (0, 0))])), "wild")
+        corrupt(
+            derive_scene(centreline_plan([((0, 0), (4, 0)), ((4, 0), (4, 4)), ((4, 4), (0, 4)), ((0, 4), (0, 0))])),
+            "wild",
+        )
 
 
 def test_a_wall_seen_in_part_is_still_a_wall_with_the_plans_centroid(corridor_scene):
@@ -104,6 +107,9 @@ def test_a_wall_seen_in_part_is_still_a_wall_with_the_plans_centroid(corridor_sc
         assert len({w.centroid for w in out.ground_truth.walls}) == len(out.ground_truth.walls)
         for wall in out.ground_truth.walls:
             a, b = (out.plane(p) for p in wall.planes)
-            overlaps.append(facing_overlap(np.array(a.centroid[:2]), a.normal_2d, a.length,
-                                           np.array(b.centroid[:2]), b.normal_2d, b.length).overlap)
+            overlaps.append(
+                facing_overlap(
+                    np.array(a.centroid[:2]), a.normal_2d, a.length, np.array(b.centroid[:2]), b.normal_2d, b.length
+                ).overlap
+            )
     assert min(overlaps) < 0.3  # walls that the former rule (observed overlap ≥ 0.3 m) dropped

@@ -82,7 +82,9 @@ def test_online_graph_refers_only_to_the_current_planes(model, office):
 
 def test_detect_and_evaluate_commands(tmp_path, office):
     write_scene(office, tmp_path / "scene.json")
-    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "graph.json"), "--png", str(tmp_path / "g.png"))
+    result = run_cli(
+        "detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "graph.json"), "--png", str(tmp_path / "g.png")
+    )
     assert result.returncode == 0, result.stderr
     graph = json.loads((tmp_path / "graph.json").read_text())
     assert graph["format"] == "f3dsg.graph/1" and graph["rooms"]
@@ -93,15 +95,29 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     assert "by_planes" in metrics["rooms"]
     # the fast setting: a smaller graph, still a good one
-    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "fast.json"), "--k", "15", "--linkage", "0.45")
+    result = run_cli(
+        "detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "fast.json"), "--k", "15", "--linkage", "0.45"
+    )
     assert result.returncode == 0, result.stderr
-    metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "fast.json"), "--json").stdout)
+    metrics = json.loads(
+        run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "fast.json"), "--json").stdout
+    )
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     # the unweighted linkage (every pair alike): also a good graph
-    result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "unweighted.json"), "--spread-floor", "inf",
-                     "--linkage", "0.4")
+    result = run_cli(
+        "detect",
+        str(tmp_path / "scene.json"),
+        "-o",
+        str(tmp_path / "unweighted.json"),
+        "--spread-floor",
+        "inf",
+        "--linkage",
+        "0.4",
+    )
     assert result.returncode == 0, result.stderr
-    metrics = json.loads(run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "unweighted.json"), "--json").stdout)
+    metrics = json.loads(
+        run_cli("evaluate", str(tmp_path / "scene.json"), str(tmp_path / "unweighted.json"), "--json").stdout
+    )
     assert 0.8 < metrics["rooms"]["iou"] <= 1.0
     # bfloat16 Sem-GAT: the same rooms and walls on this plan
     result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "bf16.json"), "--bf16")
@@ -109,9 +125,13 @@ def test_detect_and_evaluate_commands(tmp_path, office):
     half = json.loads((tmp_path / "bf16.json").read_text())
     for kind in ("rooms", "walls"):
         assert sorted(c["planes"] for c in half[kind]) == sorted(c["planes"] for c in graph[kind])
-    for bad, message in ((["--k", "0"], "must be at least 1"), (["--linkage", "1.5"], "linkage must lie in (0, 1]"),
-                         (["--linkage", "nan"], "linkage must lie in (0, 1]"),
-                         (["--spread-floor", "0"], "spread_floor must be positive"), (["--tau-e", "2"], "tau_e must lie in [0, 1]")):
+    for bad, message in (
+        (["--k", "0"], "must be at least 1"),
+        (["--linkage", "1.5"], "linkage must lie in (0, 1]"),
+        (["--linkage", "nan"], "linkage must lie in (0, 1]"),
+        (["--spread-floor", "0"], "spread_floor must be positive"),
+        (["--tau-e", "2"], "tau_e must lie in [0, 1]"),
+    ):
         result = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "bad.json"), *bad)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
 
@@ -153,8 +173,10 @@ def test_copies_of_planes_are_detected_once_and_given_the_same_rooms_and_walls(m
 
     base = derive_scene(generate_floorplan("rect", seed=3)).planes
     rng = np.random.default_rng(0)
-    copies = [Plane(1000 + k, (p.centroid[0] + rng.normal(0, 0.003), p.centroid[1], p.centroid[2]), p.normal, p.length * 0.98)
-              for k, p in enumerate(base[:6])]
+    copies = [
+        Plane(1000 + k, (p.centroid[0] + rng.normal(0, 0.003), p.centroid[1], p.centroid[2]), p.normal, p.length * 0.98)
+        for k, p in enumerate(base[:6])
+    ]
     found = near_duplicates(Scene(tuple(base) + tuple(copies)))
     assert found.copies == {p.id: (1000 + k,) for k, p in enumerate(base[:6])}
     assert near_duplicates(Scene(tuple(base))).copies == {}  # faces of one plan are never copies of each other
@@ -164,8 +186,9 @@ def test_copies_of_planes_are_detected_once_and_given_the_same_rooms_and_walls(m
         extra = {1000 + k for k, p in enumerate(base[:6]) if p.id in room.planes}
         assert any(set(r.planes) == set(room.planes) | extra for r in both.rooms)
     assert len(both.walls) >= len(one.walls)
-    assert {p for w in both.walls for p in w.planes} >= {1000 + k for k, p in enumerate(base[:6])
-                                                          if any(p.id in w.planes for w in one.walls)}
+    assert {p for w in both.walls for p in w.planes} >= {
+        1000 + k for k, p in enumerate(base[:6]) if any(p.id in w.planes for w in one.walls)
+    }
 
 
 def test_a_thousand_copies_of_one_plane_detect_quickly(model):
@@ -198,9 +221,21 @@ def warm_cli(tmp_path_factory):
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(0, 2 * np.pi), st.floats(0.3, 8),
-                          st.integers(1, 60), st.floats(0, 1.5)), min_size=1, max_size=6),
-       st.integers(0, 2**32 - 1))
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(-20, 20),
+            st.floats(-20, 20),
+            st.floats(0, 2 * np.pi),
+            st.floats(0.3, 8),
+            st.integers(1, 60),
+            st.floats(0, 1.5),
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    st.integers(0, 2**32 - 1),
+)
 def test_random_plane_sets_with_copies_and_overlaps_detect_in_bounded_memory(tmp_path, warm_cli, bases, seed):
     """Faces drawn again and again (a robot that sits still) and overlapping pieces: memory stays bounded by the
     pairs the graph keeps, the command exits 0 or 2 with no traceback, and every concept names known planes."""
@@ -213,8 +248,14 @@ def test_random_plane_sets_with_copies_and_overlaps_detect_in_bounded_memory(tmp
         along = np.array([-normal[1], normal[0]])
         for _ in range(copies):  # copies up to 1 mm off, or pieces slid up to ``slide`` along the face
             at = np.array([x, y]) + rng.normal(0, 0.001, 2) + along * rng.uniform(-slide, slide)
-            planes.append({"id": len(planes), "centroid": [float(at[0]), float(at[1]), 1.25],
-                           "normal": [float(normal[0]), float(normal[1]), 0.0], "length": length})
+            planes.append(
+                {
+                    "id": len(planes),
+                    "centroid": [float(at[0]), float(at[1]), 1.25],
+                    "normal": [float(normal[0]), float(normal[1]), 0.0],
+                    "length": length,
+                }
+            )
     path, out = tmp_path / f"planes-{seed}.json", tmp_path / f"graph-{seed}.json"
     path.write_text(json.dumps({"format": "f3dsg.scene/1", "planes": planes}))
     tracemalloc.start()

@@ -11,7 +11,14 @@ from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
 from f3dsg.concepts.location import Location
 from f3dsg.errors import InvalidInputError
 from f3dsg.factors import (
-    CentroidFunction, PlaneExtents, centroid_factor, concept_factors, plane_key, plane_variable, project_extents, room_key,
+    CentroidFunction,
+    PlaneExtents,
+    centroid_factor,
+    concept_factors,
+    plane_key,
+    plane_variable,
+    project_extents,
+    room_key,
 )
 from f3dsg.floorplan import derive_scene, generate_floorplan
 from f3dsg.floorplan.ground_truth import room_shape
@@ -23,8 +30,11 @@ ROOM = room_key(0)
 
 @pytest.fixture(scope="module")
 def functions():
-    return {"room": CentroidFunction(load_met_gnn("room")), "wall": CentroidFunction(load_met_gnn("wall")),
-            "classic": CentroidFunction()}
+    return {
+        "room": CentroidFunction(load_met_gnn("room")),
+        "wall": CentroidFunction(load_met_gnn("wall")),
+        "classic": CentroidFunction(),
+    }
 
 
 def _random_room(rng, count, tilt=0.02):
@@ -32,10 +42,17 @@ def _random_room(rng, count, tilt=0.02):
     angles = np.sort(rng.uniform(0, 2 * np.pi, count))
     normals = -np.stack([np.cos(angles), np.sin(angles), rng.normal(0, tilt, count)], 1)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    centroids = np.concatenate([np.stack([4 * np.cos(angles), 3 * np.sin(angles)], 1) + rng.normal(0, 0.3, (count, 2)),
-                                np.full((count, 1), 1.2)], 1)
+    centroids = np.concatenate(
+        [
+            np.stack([4 * np.cos(angles), 3 * np.sin(angles)], 1) + rng.normal(0, 0.3, (count, 2)),
+            np.full((count, 1), 1.2),
+        ],
+        1,
+    )
     extents = PlaneExtents(centroids + rng.normal(0, 0.1, (count, 3)), rng.uniform(0.5, 5, count))
-    estimates = [gtsam.OrientedPlane3(gtsam.Unit3(n), -float(n @ c) + rng.normal(0, 0.05)) for n, c in zip(normals, centroids)]
+    estimates = [
+        gtsam.OrientedPlane3(gtsam.Unit3(n), -float(n @ c) + rng.normal(0, 0.05)) for n, c in zip(normals, centroids)
+    ]
     return estimates, extents
 
 
@@ -50,15 +67,19 @@ def _values(room, planes):
 def _max_relative_jacobian_error(factor, values, planes):
     """Analytic Jacobians (from ``linearize`` with a unit noise model) against central differences."""
     jacobian, _ = factor.linearize(values).jacobian()
-    worst = np.linalg.norm(jacobian[:, :2] - numericalDerivative11(
-        lambda r: factor.unwhitenedError(_values(r, planes)), values.atPoint2(ROOM), 1e-5)) / np.sqrt(2)
+    worst = np.linalg.norm(
+        jacobian[:, :2]
+        - numericalDerivative11(lambda r: factor.unwhitenedError(_values(r, planes)), values.atPoint2(ROOM), 1e-5)
+    ) / np.sqrt(2)
     for k, plane in enumerate(planes):
+
         def error(p, k=k):
             moved = gtsam.Values(values)
             moved.update(plane_key(k), p)
             return factor.unwhitenedError(moved)
+
         numeric = numericalDerivative11(error, plane, 1e-5)
-        analytic = jacobian[:, 2 + 3 * k: 5 + 3 * k]
+        analytic = jacobian[:, 2 + 3 * k : 5 + 3 * k]
         worst = max(worst, np.linalg.norm(analytic - numeric) / np.linalg.norm(numeric))
     return worst
 
@@ -79,14 +100,22 @@ def test_tilted_planes_keep_their_footprint_in_the_factor(functions):
     of the renormalisation match central differences."""
     rng = np.random.default_rng(4)
     angles, tilts = np.sort(rng.uniform(0, 2 * np.pi, 6)), rng.uniform(-0.2, 0.2, 6)
-    planes = [Plane(k, (4 * np.cos(a), 3 * np.sin(a), 1.2), (-np.cos(a) * np.cos(t), -np.sin(a) * np.cos(t), np.sin(t)),
-                    rng.uniform(1, 4)) for k, (a, t) in enumerate(zip(angles, tilts))]
+    planes = [
+        Plane(
+            k,
+            (4 * np.cos(a), 3 * np.sin(a), 1.2),
+            (-np.cos(a) * np.cos(t), -np.sin(a) * np.cos(t), np.sin(t)),
+            rng.uniform(1, 4),
+        )
+        for k, (a, t) in enumerate(zip(angles, tilts))
+    ]
     arrays = Scene(planes).arrays()
     detected, _, _ = functions["room"](arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"], False)
     keys = [plane_key(k) for k in range(len(planes))]
     factor = centroid_factor(ROOM, keys, PlaneExtents.of(planes), functions["room"], np.eye(2))
-    np.testing.assert_allclose(factor.unwhitenedError(_values(detected, [plane_variable(p) for p in planes])), 0.0,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        factor.unwhitenedError(_values(detected, [plane_variable(p) for p in planes])), 0.0, atol=1e-12
+    )
     estimates, extents = _random_room(rng, 6, tilt=0.2)
     factor = centroid_factor(ROOM, keys, extents, functions["room"], np.eye(2))
     assert _max_relative_jacobian_error(factor, _values([0.4, -0.3], estimates), estimates) <= 1e-6
@@ -100,10 +129,14 @@ def test_wall_factor_jacobians_match_numerical_derivatives(functions):
         t = np.array([-n[1], n[0], 0.0])
         base = np.array([*rng.uniform(-5, 5, 2), 1.0])
         thickness = rng.uniform(0.08, 0.3)
-        extents = PlaneExtents(np.stack([base + rng.uniform(-1, 1) * t, base - thickness * n + rng.uniform(-1, 1) * t]),
-                               rng.uniform(1, 6, 2))
-        planes = [gtsam.OrientedPlane3(gtsam.Unit3(v), -float(v @ c) + rng.normal(0, 0.02))
-                  for v, c in zip([-n + rng.normal(0, 0.02, 3), n + rng.normal(0, 0.02, 3)], extents.centroids)]
+        extents = PlaneExtents(
+            np.stack([base + rng.uniform(-1, 1) * t, base - thickness * n + rng.uniform(-1, 1) * t]),
+            rng.uniform(1, 6, 2),
+        )
+        planes = [
+            gtsam.OrientedPlane3(gtsam.Unit3(v), -float(v @ c) + rng.normal(0, 0.02))
+            for v, c in zip([-n + rng.normal(0, 0.02, 3), n + rng.normal(0, 0.02, 3)], extents.centroids)
+        ]
         factor = centroid_factor(ROOM, [plane_key(0), plane_key(1)], extents, functions["wall"], np.eye(2))
         assert _max_relative_jacobian_error(factor, _values(base[:2], planes), planes) <= 1e-6
 
@@ -133,7 +166,10 @@ def test_the_factor_centroid_is_the_met_gnn_without_dropout(functions, kind):
 def test_the_projection_of_a_centroid_onto_a_known_plane():
     """Worked by hand: the plane x = 2 (normal +x) takes the observed centroid (5, 3, 1) to (2, 3); the plane
     x + y = 2 (normal (1, 1)/√2) takes (2, 2, 1) to (1, 1), with the offset n·c + d = √2 between them."""
-    planes = [gtsam.OrientedPlane3(1.0, 0.0, 0.0, -2.0), gtsam.OrientedPlane3(*(np.array([1.0, 1.0, 0.0]) / np.sqrt(2)), -np.sqrt(2))]
+    planes = [
+        gtsam.OrientedPlane3(1.0, 0.0, 0.0, -2.0),
+        gtsam.OrientedPlane3(*(np.array([1.0, 1.0, 0.0]) / np.sqrt(2)), -np.sqrt(2)),
+    ]
     extents = PlaneExtents(np.array([[5.0, 3.0, 1.0], [2.0, 2.0, 1.0]]), np.array([4.0, 4.0]))
     projection = project_extents(planes, extents)
     np.testing.assert_allclose(projection.centroids, [[2.0, 3.0], [1.0, 1.0]], atol=1e-12)
@@ -183,8 +219,15 @@ def test_optimising_noisy_planes_with_one_room_factor_finds_the_centroid(functio
         noisy = plane_variable(plane).retract(rng.normal(0, [0.02, 0.02, 0.05]))
         graph.add(gtsam.OrientedPlane3Factor(noisy.planeCoefficients(), plane_noise, keyframe, plane_key(k)))
         initial.insert(plane_key(k), noisy)
-    graph.add(centroid_factor(ROOM, [plane_key(k) for k in range(len(planes))], PlaneExtents.of(planes),
-                              functions[which], 1e-3 * np.eye(2)))
+    graph.add(
+        centroid_factor(
+            ROOM,
+            [plane_key(k) for k in range(len(planes))],
+            PlaneExtents.of(planes),
+            functions[which],
+            1e-3 * np.eye(2),
+        )
+    )
     initial.insert(ROOM, np.array(room.centroid) + [2.0, -1.5])
     result = gtsam.LevenbergMarquardtOptimizer(graph, initial, gtsam.LevenbergMarquardtParams()).optimize()
     error = np.linalg.norm(result.atPoint2(ROOM) - room.centroid)

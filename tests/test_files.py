@@ -41,15 +41,23 @@ def test_staged_outputs_land_together_or_not_at_all(tmp_path):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs /dev/full and /proc")
 def test_detect_names_the_file_it_cannot_write_and_leaves_nothing_behind(tmp_path):
-    scene = {"format": "f3dsg.scene/1", "planes": [{"id": i, "centroid": [x, y, 1], "normal": n, "length": 4}
-                                                  for i, (x, y, n) in enumerate([(0, 2, [1, 0, 0]), (2, 0, [0, 1, 0]),
-                                                                                 (4, 2, [-1, 0, 0]), (2, 4, [0, -1, 0])])]}
+    scene = {
+        "format": "f3dsg.scene/1",
+        "planes": [
+            {"id": i, "centroid": [x, y, 1], "normal": n, "length": 4}
+            for i, (x, y, n) in enumerate(
+                [(0, 2, [1, 0, 0]), (2, 0, [0, 1, 0]), (4, 2, [-1, 0, 0]), (2, 4, [0, -1, 0])]
+            )
+        ],
+    }
     (tmp_path / "scene.json").write_text(json.dumps(scene))
     full = run_cli("detect", str(tmp_path / "scene.json"), "-o", "/dev/full")
     assert full.returncode == 2 and "cannot write /dev/full: No space left on device" in full.stderr
     (tmp_path / "g.json").write_text("earlier")
     refused = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "g.json"), "--png", "/proc/x.png")
-    assert refused.returncode == 2 and "cannot write /proc/x.png" in refused.stderr and "Traceback" not in refused.stderr
+    assert (
+        refused.returncode == 2 and "cannot write /proc/x.png" in refused.stderr and "Traceback" not in refused.stderr
+    )
     assert (tmp_path / "g.json").read_text() == "earlier" and len(list(tmp_path.iterdir())) == 2
     into_file = run_cli("detect", str(tmp_path / "scene.json"), "-o", str(tmp_path / "scene.json" / "x.json"))
     assert into_file.returncode == 2 and "scene.json is a file" in into_file.stderr

@@ -26,22 +26,44 @@ SQUARE = {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]
 @pytest.mark.parametrize(
     "features, message",
     [
-        ([_feature("wall", {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]]]})], "ring 0 is not closed"),
+        (
+            [_feature("wall", {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]]]})],
+            "ring 0 is not closed",
+        ),
         ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [4, 0]]})], "needs properties.thickness"),
-        ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [4, 0]]}, thickness=-1)], "thickness must be a positive"),
-        ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], ["a", 0]]}, thickness=0.1)], "not \\[x, y\\]"),
+        (
+            [_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [4, 0]]}, thickness=-1)],
+            "thickness must be a positive",
+        ),
+        (
+            [_feature("wall", {"type": "LineString", "coordinates": [[0, 0], ["a", 0]]}, thickness=0.1)],
+            "not \\[x, y\\]",
+        ),
         ([_feature("wall", {"type": "Point", "coordinates": [0, 0]})], "must be a Polygon or LineString"),
         ([_feature("door", SQUARE)], "properties.kind must be"),
         ([_feature("room", SQUARE)], "no wall features"),
-        ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [1e9, 0]]}, thickness=0.1)], "absurd coordinate"),
-        ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [10**400, 0]]}, thickness=0.1)], "absurd coordinate"),
-        ([_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [1, 0]]}, thickness=10**400)], "absurdly large"),
+        (
+            [_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [1e9, 0]]}, thickness=0.1)],
+            "absurd coordinate",
+        ),
+        (
+            [_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [10**400, 0]]}, thickness=0.1)],
+            "absurd coordinate",
+        ),
+        (
+            [_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [1, 0]]}, thickness=10**400)],
+            "absurdly large",
+        ),
         # a bow tie whose two lobes cancel: its trouble is the crossing, not the area
-        ([_feature("wall", {"type": "Polygon", "coordinates": [[[0, 0], [4, 0.2], [4, 0], [0, 0.2], [0, 0]]]})],
-         "polygon is invalid \\(self-intersecting"),
+        (
+            [_feature("wall", {"type": "Polygon", "coordinates": [[[0, 0], [4, 0.2], [4, 0], [0, 0.2], [0, 0]]]})],
+            "polygon is invalid \\(self-intersecting",
+        ),
         # a bow tie: mending it would drop half the wall
-        ([_feature("wall", {"type": "Polygon", "coordinates": [[[0, 0], [4, 0.4], [4, 0], [0, 0.2], [0, 0]]]})],
-         "polygon is invalid \\(self-intersecting: Self-intersection"),
+        (
+            [_feature("wall", {"type": "Polygon", "coordinates": [[[0, 0], [4, 0.4], [4, 0], [0, 0.2], [0, 0]]]})],
+            "polygon is invalid \\(self-intersecting: Self-intersection",
+        ),
     ],
 )
 def test_malformed_features_are_named(tmp_path, features, message):
@@ -51,7 +73,10 @@ def test_malformed_features_are_named(tmp_path, features, message):
 
 
 def test_nan_and_non_geojson(tmp_path):
-    nan = '{"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {"kind": "wall", "thickness": 0.1}, "geometry": {"type": "LineString", "coordinates": [[0, NaN], [1, 0]]}}]}'
+    nan = (
+        '{"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {"kind": "wall", '
+        '"thickness": 0.1}, "geometry": {"type": "LineString", "coordinates": [[0, NaN], [1, 0]]}}]}'
+    )
     with pytest.raises(InvalidInputError, match="NaN"):
         read_floorplan(_write(tmp_path, nan))
     with pytest.raises(InvalidInputError, match="must be a GeoJSON FeatureCollection"):
@@ -75,10 +100,13 @@ def test_polygon_walls_and_rooms_with_labels(tmp_path):
     room = {"type": "Polygon", "coordinates": [[[1, 1], [2, 1], [2, 2], [1, 2], [1, 1]]]}
     path = _write(
         tmp_path,
-        {"type": "FeatureCollection", "features": [
-            _feature("wall", {"type": "Polygon", "coordinates": [outer, inner]}),
-            _feature("room", room, label="kitchen"),
-        ]},
+        {
+            "type": "FeatureCollection",
+            "features": [
+                _feature("wall", {"type": "Polygon", "coordinates": [outer, inner]}),
+                _feature("room", room, label="kitchen"),
+            ],
+        },
     )
     scene = derive_scene(read_floorplan(path))
     assert len(scene.planes) == 4
@@ -88,16 +116,26 @@ def test_polygon_walls_and_rooms_with_labels(tmp_path):
 def test_a_wall_whose_ring_touches_itself_in_a_sliver_is_mended(tmp_path):
     # a drawing slip: the ring runs 1 mm back along an edge; the sliver is dropped, the wall stays whole
     ring = [[0, 0], [4, 0], [4, 0.2], [2, 0.2], [2, 0.199], [2, 0.2], [0, 0.2], [0, 0]]
-    plan = read_floorplan(_write(tmp_path, {"type": "FeatureCollection", "features": [
-        _feature("wall", {"type": "Polygon", "coordinates": [ring]})]}))
+    plan = read_floorplan(
+        _write(
+            tmp_path,
+            {"type": "FeatureCollection", "features": [_feature("wall", {"type": "Polygon", "coordinates": [ring]})]},
+        )
+    )
     assert len(plan.walls) == 1 and abs(plan.walls[0].footprint.area - 0.8) < 1e-9
 
 
 def _box_plan(scale: float = 1.0, side: float = 4.0, thickness: float = 0.2) -> dict:
     """A square room of ``side`` metres with walls ``thickness`` thick, drawn in units of ``1 / scale`` m."""
     ring = [[0, 0], [side, 0], [side, side], [0, side], [0, 0]]
-    walls = [_feature("wall", {"type": "LineString", "coordinates": [[x / scale, y / scale] for x, y in (a, b)]},
-                      thickness=thickness / scale) for a, b in zip(ring, ring[1:])]
+    walls = [
+        _feature(
+            "wall",
+            {"type": "LineString", "coordinates": [[x / scale, y / scale] for x, y in (a, b)]},
+            thickness=thickness / scale,
+        )
+        for a, b in zip(ring, ring[1:])
+    ]
     return {"type": "FeatureCollection", "features": walls}
 
 
@@ -126,11 +164,16 @@ def test_openings_and_rooms_on_no_wall_are_warned_of_by_feature(tmp_path):
 
     plan = _box_plan()
     far = {"type": "Polygon", "coordinates": [[[50, 50], [51, 50], [51, 51], [50, 51], [50, 50]]]}
-    plan["features"] += [_feature("room", far, label="ghost"), _feature("opening", far),
-                         _feature("opening", {"type": "LineString", "coordinates": [[1, 0], [2, 0]]})]
+    plan["features"] += [
+        _feature("room", far, label="ghost"),
+        _feature("opening", far),
+        _feature("opening", {"type": "LineString", "coordinates": [[1, 0], [2, 0]]}),
+    ]
     with pytest.warns(FloorplanWarning) as caught:
         read = read_floorplan(_write(tmp_path, plan))
     messages = sorted(str(w.message) for w in caught)
-    assert messages == ["openings that touch no wall open nothing: features 5",
-                        "rooms in no space that the walls enclose name no room: features 4"]
+    assert messages == [
+        "openings that touch no wall open nothing: features 5",
+        "rooms in no space that the walls enclose name no room: features 4",
+    ]
     assert len(read.openings) == 2 and len(read.rooms) == 1

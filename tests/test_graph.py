@@ -8,8 +8,16 @@ import pytest
 from conftest import centreline_plan
 from f3dsg.corruption import corrupt
 from f3dsg.floorplan import derive_scene
-from f3dsg.graph import (SAME_ROOM, SAME_WALL, build_proximity_graph, graph_recall, knn_pairs, pair_crossings, pair_labels,
-                         unique_pairs)
+from f3dsg.graph import (
+    SAME_ROOM,
+    SAME_WALL,
+    build_proximity_graph,
+    graph_recall,
+    knn_pairs,
+    pair_crossings,
+    pair_labels,
+    unique_pairs,
+)
 from f3dsg.scene import Scene
 
 
@@ -63,10 +71,10 @@ def test_labels_and_recall(office_scene):
 @pytest.mark.parametrize(
     "wall, between, sight",
     [
-        (((2.0, 0.0), 6.0), 1, 1),   # a long plane between the two: every line crosses it
+        (((2.0, 0.0), 6.0), 1, 1),  # a long plane between the two: every line crosses it
         (((2.0, 1.75), 2.5), 0, 0),  # it covers y 0.5..3: the centroid line passes below, and so do some sight lines
-        (((2.0, 1.5), 3.0), 0, 0),   # it ends exactly on the centroid line (y = 0): touching is no crossing
-        (((6.0, 0.0), 6.0), 0, 0),   # behind B: nothing in between
+        (((2.0, 1.5), 3.0), 0, 0),  # it ends exactly on the centroid line (y = 0): touching is no crossing
+        (((6.0, 0.0), 6.0), 0, 0),  # behind B: nothing in between
     ],
 )
 def test_planes_between_and_clearest_sight(wall, between, sight):

@@ -122,8 +122,8 @@ def test_faces_at_a_reflex_corner_of_centreline_walls_have_their_full_length(joi
     are 3.0 m, as on the centrelines (each wall's square cap closes the corner); the faces that end at convex
     corners lose half a thickness at each end (5.8 and 2.8 m)."""
     outline = [(0, 0), (6, 0), (6, 3), (3, 3), (3, 6), (0, 6), (0, 0)]
-    lines = [outline] if joined else [outline[k:k + 2] for k in range(6)]
-    walls = tuple(Wall(wall_footprint(LineString(l), 0.2), LineString(l), 0.2) for l in lines)
+    lines = [outline] if joined else [outline[k : k + 2] for k in range(6)]
+    walls = tuple(Wall(wall_footprint(LineString(line), 0.2), LineString(line), 0.2) for line in lines)
     scene = derive_scene(Floorplan(walls))
     assert sorted(round(p.length, 6) for p in scene.planes) == [2.8, 2.8, 3.0, 3.0, 5.8, 5.8]
     reflex = [p for p in scene.planes if math.isclose(p.length, 3.0)]

@@ -51,8 +51,13 @@ def test_batched_monte_carlo_equals_separate_seeded_passes():
     c, n, length = (np.concatenate([r[i] for r in rooms]) for i in range(3))
     batch = np.repeat(np.arange(3), [4, 7, 3])
     mean, variance = model.predict(c, n, length, batch, 3, passes=6, seed=11)
-    x, reference = plane_features(torch.tensor(c, dtype=torch.float32), torch.tensor(n, dtype=torch.float32),
-                                  torch.tensor(length, dtype=torch.float32), torch.tensor(batch), 3)
+    x, reference = plane_features(
+        torch.tensor(c, dtype=torch.float32),
+        torch.tensor(n, dtype=torch.float32),
+        torch.tensor(length, dtype=torch.float32),
+        torch.tensor(batch),
+        3,
+    )
     samples = []
     for m in range(6):
         model.monte_carlo.start(1, 11 + m)
@@ -104,7 +109,9 @@ def test_a_tiny_model_learns_l_shaped_centroids_better_than_the_mean_of_planes(s
     val = [LabelledScene(s.source, s.scene) for s in synthetic_scenes("val", 1, ["l-shaped"], progress=False)]
     train_sets = community_set(l_rooms * 4, "room")
     val_sets = community_set(val, "room")
-    settings = MetGNNTraining(epochs=40, patience=40, batch_size=32, models={"room": {"plane_hidden": (32, 32), "head_hidden": (32,)}})
+    settings = MetGNNTraining(
+        epochs=40, patience=40, batch_size=32, models={"room": {"plane_hidden": (32, 32), "head_hidden": (32,)}}
+    )
     model, history = train_met_gnn("room", train_sets, val_sets, settings, progress=False)
     members = np.split(np.arange(len(val_sets.batch)), np.cumsum(np.bincount(val_sets.batch))[:-1])
     classic = np.array([val_sets.centroids[m].mean(0) for m in members])
@@ -144,7 +151,10 @@ def test_shipped_models_load_and_refuse_the_wrong_kind(tmp_path):
         load_met_gnn("room", broken)
     crafted = tmp_path / "crafted.pt"
     shipped = torch.load(SEM_GAT_WEIGHTS, weights_only=True)
-    for config, message in (([1, 2], "no config"), ({**shipped["config"], "aggregation": "median"}, "do not fit SemGAT")):
+    for config, message in (
+        ([1, 2], "no config"),
+        ({**shipped["config"], "aggregation": "median"}, "do not fit SemGAT"),
+    ):
         torch.save({**shipped, "config": config}, crafted)
         with pytest.raises(InvalidInputError, match=message):
             load_sem_gat(crafted)
@@ -154,12 +164,24 @@ def test_the_convex_hull_baseline_is_the_area_centroid_of_the_planes_ends():
     from f3dsg.evaluate.met_gnn_report import hull_centroids
 
     # an L-shaped room (a 4 x 4 square without its 2 x 2 corner) and a wall of two faces 0.2 m apart
-    room = [((2, 0), (0, 1), 4), ((4, 1), (-1, 0), 2), ((3, 2), (0, -1), 2), ((2, 3), (-1, 0), 2), ((1, 4), (0, -1), 2),
-            ((0, 2), (1, 0), 4)]
+    room = [
+        ((2, 0), (0, 1), 4),
+        ((4, 1), (-1, 0), 2),
+        ((3, 2), (0, -1), 2),
+        ((2, 3), (-1, 0), 2),
+        ((1, 4), (0, -1), 2),
+        ((0, 2), (1, 0), 4),
+    ]
     wall = [((0, 0), (0, 1), 2), ((0, 0.2), (0, -1), 2)]
     rows = room + wall
-    sets = CommunitySet(np.array([r[0] for r in rows], float), np.array([r[1] for r in rows], float),
-                        np.array([r[2] for r in rows], float), np.array([0] * 6 + [1] * 2), np.zeros((2, 2)),
-                        ("a", "b"), ("l-shaped", "wall"))
+    sets = CommunitySet(
+        np.array([r[0] for r in rows], float),
+        np.array([r[1] for r in rows], float),
+        np.array([r[2] for r in rows], float),
+        np.array([0] * 6 + [1] * 2),
+        np.zeros((2, 2)),
+        ("a", "b"),
+        ("l-shaped", "wall"),
+    )
     # the hull of an L is the square with one corner cut: area 14, centroid pulled off the L's own (5/3, 5/3)
     np.testing.assert_allclose(hull_centroids(sets), [[2 - 4 / 21, 2 - 4 / 21], [0.0, 0.1]], atol=1e-9)

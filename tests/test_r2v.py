@@ -36,8 +36,18 @@ REJECTED_OPEN = {
     "08c0bf2757e0352d22a5baf692a6ee8a/0001",
 }
 KNOWN_REASONS = {
-    "empty file", "malformed line", "malformed file", "missing file", "unknown category", "no walls",
-    "no room labels", "no enclosed rooms", "open to the outside", "leaking rooms", "invalid plan", "implausible extent",
+    "empty file",
+    "malformed line",
+    "malformed file",
+    "missing file",
+    "unknown category",
+    "no walls",
+    "no room labels",
+    "no enclosed rooms",
+    "open to the outside",
+    "leaking rooms",
+    "invalid plan",
+    "implausible extent",
 }
 
 
@@ -278,7 +288,9 @@ def test_scale_fallback_and_override():
 
 def test_a_wall_far_beyond_any_building_is_refused_by_its_line(tmp_path):
     path = _write(tmp_path, BOX_PLAN + "0\t0\t1e12\t0\twall\t1\t1\n")
-    with pytest.raises(R2VPlanError, match=r"plan.txt: line 6: the walls span .* more than a building \(10 km\)") as err:
+    with pytest.raises(
+        R2VPlanError, match=r"plan.txt: line 6: the walls span .* more than a building \(10 km\)"
+    ) as err:
         read_r2v(path, metres_per_pixel=0.01)
     assert err.value.reason == "implausible extent"
 

@@ -27,11 +27,15 @@ def test_the_readme_python_example_runs(tmp_path):
     example = readme.split("## Python example", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
     scene = corrupt(derive_scene(generate_floorplan("rect", seed=2)), "frontend", seed=2)
     write_scene(scene, tmp_path / "f3dsg-demo" / "planes" / "scene.json")
-    check = ("\nconcept_count = len(concepts.rooms) + len(concepts.walls)\n"
-             "assert concept_count > 10\n"
-             "assert graph.size() == concept_count + 1 + len(scene.planes)  # concept factors, the pose prior, planes\n"
-             "print(concept_count, graph.error(values), graph.error(estimate))\n")
-    result = subprocess.run([sys.executable, "-c", example + check], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    check = (
+        "\nconcept_count = len(concepts.rooms) + len(concepts.walls)\n"
+        "assert concept_count > 10\n"
+        "assert graph.size() == concept_count + 1 + len(scene.planes)  # concept factors, the pose prior, planes\n"
+        "print(concept_count, graph.error(values), graph.error(estimate))\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", example + check], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
     assert result.returncode == 0, result.stderr
     concept_count, initial, optimised = map(float, result.stdout.strip().splitlines()[-1].split())
     # the example starts at the measured planes and at the detector's centroids, which the learned factors reproduce

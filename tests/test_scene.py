@@ -14,8 +14,18 @@ from hypothesis import strategies as st
 
 from conftest import run_cli
 from f3dsg.errors import InvalidInputError
-from f3dsg.scene import (Concept, ConceptGraph, Plane, Scene, json_ready, read_graph, read_scene, write_graph, write_json,
-                         write_scene)
+from f3dsg.scene import (
+    Concept,
+    ConceptGraph,
+    Plane,
+    Scene,
+    json_ready,
+    read_graph,
+    read_scene,
+    write_graph,
+    write_json,
+    write_scene,
+)
 
 
 def _plane(pid=0, **kw):
@@ -91,9 +101,13 @@ def test_a_room_needs_planes():
 
 def test_nan_is_refused_where_it_is(tmp_path):
     path = tmp_path / "scene.json"
-    path.write_text('{"format": "f3dsg.scene/1", "planes": [' + json.dumps(_plane(0)) + ', {"id": 7, "centroid": '
-                    '[1, NaN, 0], "normal": [1, 0, 0], "length": 2}]}')
-    with pytest.raises(InvalidInputError, match=r"scene.json: JSON contains NaN at planes\[1\] \(id 7\)\.centroid\[1\]"):
+    path.write_text(
+        '{"format": "f3dsg.scene/1", "planes": [' + json.dumps(_plane(0)) + ', {"id": 7, "centroid": '
+        '[1, NaN, 0], "normal": [1, 0, 0], "length": 2}]}'
+    )
+    with pytest.raises(
+        InvalidInputError, match=r"scene.json: JSON contains NaN at planes\[1\] \(id 7\)\.centroid\[1\]"
+    ):
         read_scene(path)
 
 
@@ -276,4 +290,8 @@ def test_slightly_tilted_normals_work_downstream():
 def test_results_with_non_finite_values_are_written_as_strict_json(tmp_path):
     # a ratio over nothing, an infinite setting: results, written as text that strict JSON can hold
     write_json(json_ready({"ratio": math.nan, "floors": (math.inf, -math.inf, 0.05), "count": 3}), tmp_path / "r.json")
-    assert json.loads((tmp_path / "r.json").read_text()) == {"ratio": "nan", "floors": ["inf", "-inf", 0.05], "count": 3}
+    assert json.loads((tmp_path / "r.json").read_text()) == {
+        "ratio": "nan",
+        "floors": ["inf", "-inf", 0.05],
+        "count": 3,
+    }

@@ -38,8 +38,12 @@ def test_renumbering_planes_does_not_change_predictions():
     scene = _toy_scene()
     g = build_proximity_graph(scene)
     order = np.random.default_rng(1).permutation(len(scene.planes))
-    renumbered = Scene(tuple(Plane(100 + k, **{f: getattr(scene.planes[i], f) for f in ("centroid", "normal", "length")})
-                             for k, i in enumerate(order)))
+    renumbered = Scene(
+        tuple(
+            Plane(100 + k, **{f: getattr(scene.planes[i], f) for f in ("centroid", "normal", "length")})
+            for k, i in enumerate(order)
+        )
+    )
     g2 = build_proximity_graph(renumbered)
     with torch.no_grad():
         p1, p2 = _forward(model, g), _forward(model, g2)
@@ -211,8 +215,15 @@ for _ in range(12):
     faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 print(*faults)
 """
-    faults = {mode: [int(f) for f in subprocess.run([sys.executable, "-c", probe, mode], capture_output=True, text=True,
-                                                    check=True).stdout.split()] for mode in ("plain", "kept")}
+    faults = {
+        mode: [
+            int(f)
+            for f in subprocess.run(
+                [sys.executable, "-c", probe, mode], capture_output=True, text=True, check=True
+            ).stdout.split()
+        ]
+        for mode in ("plain", "kept")
+    }
     assert min(faults["plain"]) > 10_000, faults
     assert min(faults["kept"]) < 100 and sum(faults["kept"]) < 0.6 * sum(faults["plain"]), faults
 
@@ -229,8 +240,10 @@ def test_a_schedule_that_cannot_train_is_refused():
     from f3dsg.errors import InvalidInputError
     from f3dsg.training.met_gnn import MetGNNTraining
 
-    for make, message in ((lambda: SemGATTraining(epochs=0), "epochs must be a positive integer, got 0"),
-                          (lambda: SemGATTraining(patience=2.5), "patience must be"),
-                          (lambda: MetGNNTraining(batch_size=0), "batch_size must be")):
+    for make, message in (
+        (lambda: SemGATTraining(epochs=0), "epochs must be a positive integer, got 0"),
+        (lambda: SemGATTraining(patience=2.5), "patience must be"),
+        (lambda: MetGNNTraining(batch_size=0), "batch_size must be"),
+    ):
         with pytest.raises(InvalidInputError, match=message):
             make()

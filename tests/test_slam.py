@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Point
 
+from f3dsg.concepts.detector import graph_changes
 from f3dsg.errors import InvalidInputError
 from f3dsg.evaluate.slam import aligned, run_metrics
 from f3dsg.factors import ConceptFactors, plane_key, room_key
 from f3dsg.floorplan.model import Floorplan, Opening, Wall, wall_footprint
 from f3dsg.scene import Concept, ConceptGraph
-from f3dsg.concepts.detector import graph_changes
 from f3dsg.slam.backend import Backend, odometry_factor, plane_factor, pose_key, start_prior
 from f3dsg.slam.extraction import extract_segments
-from f3dsg.slam.frontend import MapPlanes, associate, converged_pairs, FrontEndSettings
+from f3dsg.slam.frontend import FrontEndSettings, MapPlanes, associate, converged_pairs
 from f3dsg.slam.lidar import LidarSettings, cast, scan
 from f3dsg.slam.odometry import OdometrySettings, measure_odometry, pose3, relative_motion
 from f3dsg.slam.run import Association, Mapper, RunSettings, record, run_method, run_methods
@@ -24,8 +24,10 @@ from f3dsg.slam.trajectory import TrajectorySettings, plan_trajectory
 from f3dsg.slam.world import NO_FACE, World
 
 EXTERIOR, PARTITION = 0.2, 0.15
-NOISELESS = RunSettings(lidar=LidarSettings(range_noise=0.0, dropout=0.0),
-                        odometry=OdometrySettings(translation=0.0, heading_per_metre=0.0, rotation=0.0, tight=1e-7))
+NOISELESS = RunSettings(
+    lidar=LidarSettings(range_noise=0.0, dropout=0.0),
+    odometry=OdometrySettings(translation=0.0, heading_per_metre=0.0, rotation=0.0, tight=1e-7),
+)
 
 
 def _wall(points, thickness):
@@ -138,8 +140,11 @@ def test_odometry_drifts_as_configured():
     motions = [measure_odometry(poses, settings, rng)[0] for _ in range(4000)]
     errors = np.array([[m.x() - 1.0, m.y(), m.rotation().yaw()] for m in motions])
     np.testing.assert_allclose(errors.std(axis=0), [0.02, 0.02, math.radians(1.0)], rtol=0.06)
-    np.testing.assert_allclose(relative_motion(np.array([1.0, 2.0, math.pi / 2]), np.array([1.0, 3.0, math.pi])),
-                               [1.0, 0.0, math.pi / 2], atol=1e-12)
+    np.testing.assert_allclose(
+        relative_motion(np.array([1.0, 2.0, math.pi / 2]), np.array([1.0, 3.0, math.pi])),
+        [1.0, 0.0, math.pi / 2],
+        atol=1e-12,
+    )
 
 
 def test_the_route_visits_every_reachable_room_with_clearance_and_keyframes_as_configured():
@@ -176,7 +181,10 @@ def _room_graph(backend, planes):
     noise = [0.01, 0.01, 0.02]
     backend.add(("start",), start_prior(gtsam.Pose3(), 1e-4))
     backend.insert(pose_key(0), gtsam.Pose3())
-    backend.add(("odometry", 1), odometry_factor(1, gtsam.Pose3(gtsam.Rot3(), np.array([1.0, 0, 0])), [1e-3, 1e-3, 0.02, 0.02, 0.02, 1e-3]))
+    backend.add(
+        ("odometry", 1),
+        odometry_factor(1, gtsam.Pose3(gtsam.Rot3(), np.array([1.0, 0, 0])), [1e-3, 1e-3, 0.02, 0.02, 0.02, 1e-3]),
+    )
     backend.insert(pose_key(1), gtsam.Pose3(gtsam.Rot3(), np.array([1.05, 0.02, 0])))
     for j, (n, d) in enumerate(planes):
         measurement = np.array([*n, 0.0, d])
@@ -223,8 +231,10 @@ class ScriptedConcepts:
 
     def update(self, scene):
         ids = sorted(p.id for p in scene.planes)
+
         def concept(cid, members):
             return Concept(cid, tuple(members), (0.0, 0.0), ((0.01, 0.0), (0.0, 0.01)), 0.9)
+
         script = [
             ConceptGraph((concept(1, ids[:3]),), (concept(5, ids[:2]),)),
             ConceptGraph((concept(1, ids[:4]), concept(2, ids[-3:])), (concept(5, ids[:2]),)),
@@ -253,7 +263,9 @@ def test_live_concept_factors_always_equal_the_concept_graph(noisy_recording):
         live = mapper.live_concepts()
         graph = mapper.concepts.graph
         expected = {("room", c.id): c.planes for c in graph.rooms} | {("wall", c.id): c.planes for c in graph.walls}
-        assert live == set(expected) and _factor_planes(mapper) == {k: tuple(map(plane_key, v)) for k, v in expected.items()}
+        assert live == set(expected) and _factor_planes(mapper) == {
+            k: tuple(map(plane_key, v)) for k, v in expected.items()
+        }
         seen |= live
     assert mapper.concepts.step >= 5 and {("room", 1), ("room", 2), ("room", 3), ("wall", 5), ("wall", 6)} <= seen
     result = mapper.result()
@@ -290,19 +302,31 @@ def _association(recording):
 
 
 def test_a_segment_joins_the_plane_it_overlaps_not_the_one_it_only_continues():
-    planes = MapPlanes(np.array([0, 1]), np.array([[0.0, -1.0], [0.0, -1.0]]), np.array([3.0, 3.0]),
-                       np.array([-4.0, 0.15]), np.array([-0.15, 4.0]))  # y = 3 seen from below, x < -0.15 and x > 0.15
+    planes = MapPlanes(
+        np.array([0, 1]),
+        np.array([[0.0, -1.0], [0.0, -1.0]]),
+        np.array([3.0, 3.0]),
+        np.array([-4.0, 0.15]),
+        np.array([-0.15, 4.0]),
+    )  # y = 3 seen from below, x < -0.15 and x > 0.15
     from f3dsg.slam.extraction import Segment
 
     def segment(x0, x1):
         ends = np.array([[x0, 3.0], [x1, 3.0]])
         return Segment(ends.mean(0), np.array([0.0, -1.0]), x1 - x0, ends, 0.01, 0.01, np.arange(10))
 
-    found = associate([segment(-2.0, -0.2), segment(0.5, 1.5), segment(-0.1, 0.1), segment(4.02, 5.0)],
-                      np.zeros(3), np.diag([1e-4, 1e-4, 1e-4]), planes, FrontEndSettings())
+    found = associate(
+        [segment(-2.0, -0.2), segment(0.5, 1.5), segment(-0.1, 0.1), segment(4.02, 5.0)],
+        np.zeros(3),
+        np.diag([1e-4, 1e-4, 1e-4]),
+        planes,
+        FrontEndSettings(),
+    )
     assert found == [0, 1, None, None]
     assert converged_pairs(planes, FrontEndSettings()) == []
-    overlapping = MapPlanes(np.array([0, 1]), planes.normals, np.array([3.0, 3.01]), np.array([-4.0, -1.0]), np.array([0.0, 4.0]))
+    overlapping = MapPlanes(
+        np.array([0, 1]), planes.normals, np.array([3.0, 3.01]), np.array([-4.0, -1.0]), np.array([0.0, 4.0])
+    )
     assert converged_pairs(overlapping, FrontEndSettings()) == [(0, 1)]
 
 
@@ -341,15 +365,18 @@ def test_concept_factors_with_free_centroids_leave_the_trajectory_where_the_plan
     np.testing.assert_allclose(oracle.poses, planes.poses, atol=1e-5)
 
 
-@pytest.mark.parametrize("make, message", [
-    (lambda: LidarSettings(range_noise=-0.01), "LidarSettings.range_noise must be a finite number at least 0"),
-    (lambda: LidarSettings(dropout=1.0), "dropout must lie in [0, 1)"),
-    (lambda: TrajectorySettings(speed=float("nan")), "TrajectorySettings.speed must be a finite number above 0"),
-    (lambda: OdometrySettings(translation=True), "OdometrySettings.translation must be a finite number"),
-    (lambda: RunSettings(alpha=0.0), "RunSettings.alpha must be a finite number above 0"),
-    (lambda: RunSettings(detect_every=0), "detect_every must be a positive integer"),
-    (lambda: FrontEndSettings(min_overlap="0.1"), "FrontEndSettings.min_overlap must be a finite number"),
-])
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: LidarSettings(range_noise=-0.01), "LidarSettings.range_noise must be a finite number at least 0"),
+        (lambda: LidarSettings(dropout=1.0), "dropout must lie in [0, 1)"),
+        (lambda: TrajectorySettings(speed=float("nan")), "TrajectorySettings.speed must be a finite number above 0"),
+        (lambda: OdometrySettings(translation=True), "OdometrySettings.translation must be a finite number"),
+        (lambda: RunSettings(alpha=0.0), "RunSettings.alpha must be a finite number above 0"),
+        (lambda: RunSettings(detect_every=0), "detect_every must be a positive integer"),
+        (lambda: FrontEndSettings(min_overlap="0.1"), "FrontEndSettings.min_overlap must be a finite number"),
+    ],
+)
 def test_settings_that_cannot_run_are_refused_by_name(make, message):
     with pytest.raises(InvalidInputError, match=re.escape(message)):
         make()

@@ -15,8 +15,24 @@ from f3dsg.concepts.pairs import confident_classes
 from f3dsg.datasets import synthetic_scenes
 from f3dsg.evaluate.detection import EntityMetrics
 from f3dsg.evaluate.replay import UNSTABILIZED, replay
-from f3dsg.evaluate.tuning import (BETA, CONFIRM_HITS, K, LINKAGE, MAX_MISSES, RESOLUTION, SPREAD_FLOOR, TAU_E, WALL_OVERLAP, TAU_J, TAU_SN, TIE,
-                                   replay_observations, track_replay, tune_detection, tune_tracker)
+from f3dsg.evaluate.tuning import (
+    BETA,
+    CONFIRM_HITS,
+    LINKAGE,
+    MAX_MISSES,
+    RESOLUTION,
+    SPREAD_FLOOR,
+    TAU_E,
+    TAU_J,
+    TAU_SN,
+    TIE,
+    WALL_OVERLAP,
+    K,
+    replay_observations,
+    track_replay,
+    tune_detection,
+    tune_tracker,
+)
 from f3dsg.graph import build_proximity_graph
 
 
@@ -39,12 +55,14 @@ def test_detection_grid_scores_every_setting_and_keeps_the_best(model, scene):
     result = tune_detection(model, [scene], progress=False)
     grid = result["grid"]
     assert result["knobs"] == ["linkage", "spread_floor"]
-    assert [(r["k"], r["tau_e"], r["wall_overlap"], r["linkage"], r["spread_floor"]) for r in grid] == \
-        list(itertools.product(K, TAU_E, WALL_OVERLAP, LINKAGE, SPREAD_FLOOR))
+    assert [(r["k"], r["tau_e"], r["wall_overlap"], r["linkage"], r["spread_floor"]) for r in grid] == list(
+        itertools.product(K, TAU_E, WALL_OVERLAP, LINKAGE, SPREAD_FLOOR)
+    )
     modularity = tune_detection(model, [scene], DetectionSettings(rooms="modularity"), ks=(15,), progress=False)
     assert modularity["knobs"] == ["resolution"]
-    assert [(r["k"], r["tau_e"], r["wall_overlap"], r["resolution"]) for r in modularity["grid"]] == \
-        list(itertools.product((15,), TAU_E, WALL_OVERLAP, RESOLUTION))
+    assert [(r["k"], r["tau_e"], r["wall_overlap"], r["resolution"]) for r in modularity["grid"]] == list(
+        itertools.product((15,), TAU_E, WALL_OVERLAP, RESOLUTION)
+    )
     for row in grid:
         assert 0.0 <= row["rooms_iou"] <= 1.0 and 0.0 <= row["walls_iou"] <= 1.0
         assert row["score"] == pytest.approx(0.5 * (row["rooms_iou"] + row["walls_iou"]))
@@ -82,7 +100,9 @@ def test_cached_replay_reproduces_the_online_replay(model, scene):
     assert len(steps) == online.steps
     rooms, walls = EntityMetrics(), EntityMetrics()
     assert track_replay(steps, TrackerSettings(), rooms, walls, {}) == pytest.approx(online.variance_stabilized)
-    assert track_replay(steps, UNSTABILIZED, EntityMetrics(), EntityMetrics()) == pytest.approx(online.variance_unstabilized)
+    assert track_replay(steps, UNSTABILIZED, EntityMetrics(), EntityMetrics()) == pytest.approx(
+        online.variance_unstabilized
+    )
     # every step is scored against what is known then, so there is something to count
     assert rooms.total.tp > 0 and walls.total.tp > 0
     # memoised counts give the same totals as fresh ones
@@ -113,7 +133,9 @@ def test_tracker_grid_best_is_the_least_variance_among_the_top_admissible(model)
 
 def test_detection_tune_command_plots_and_writes_the_grid(tmp_path):
     png, grid = tmp_path / "grid.png", tmp_path / "grid.json"
-    result = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "rect", "--png", str(png), "--grid", str(grid))
+    result = run_cli(
+        "tune", "--per-environment", "1", "--r2v", "0", "--sets", "rect", "--png", str(png), "--grid", str(grid)
+    )
     assert result.returncode == 0, result.stderr
     assert "best: {'k'" in result.stdout and f"wrote {png}" in result.stdout
     assert png.stat().st_size > 20_000
@@ -126,17 +148,34 @@ def test_detection_tune_command_plots_and_writes_the_grid(tmp_path):
 
 
 def test_tune_command_on_a_tiny_validation_set(tmp_path):
-    result = run_cli("tune", "--what", "tracker", "--per-environment", "1", "--r2v", "0", "--sets", "rect",
-                     "--grid", str(tmp_path / "tracker.json"))
+    result = run_cli(
+        "tune",
+        "--what",
+        "tracker",
+        "--per-environment",
+        "1",
+        "--r2v",
+        "0",
+        "--sets",
+        "rect",
+        "--grid",
+        str(tmp_path / "tracker.json"),
+    )
     assert result.returncode == 0, result.stderr
     assert "1 replays" in result.stdout and "best: {'tau_j'" in result.stdout
     rows = json.loads((tmp_path / "tracker.json").read_text())
-    assert len(rows) == len(TAU_J) * len(CONFIRM_HITS) * len(MAX_MISSES) * len(BETA) * len(TAU_SN) and {"tau_j", "variance", "admissible"} <= set(rows[0])
+    assert len(rows) == len(TAU_J) * len(CONFIRM_HITS) * len(MAX_MISSES) * len(BETA) * len(TAU_SN) and {
+        "tau_j",
+        "variance",
+        "admissible",
+    } <= set(rows[0])
     bad = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "atlantis")
     assert bad.returncode == 2 and "unknown validation set(s) atlantis" in bad.stderr and "valid: rect," in bad.stderr
     blocked = tmp_path / "a-file"
     blocked.write_text("")
-    unwritable = run_cli("tune", "--per-environment", "1", "--r2v", "0", "--sets", "rect", "--grid", str(blocked / "grid.json"))
+    unwritable = run_cli(
+        "tune", "--per-environment", "1", "--r2v", "0", "--sets", "rect", "--grid", str(blocked / "grid.json")
+    )
     # refused before any validation scene is made
     assert unwritable.returncode == 2 and "cannot write" in unwritable.stderr and "validation" not in unwritable.stderr
 

@@ -16,13 +16,19 @@ from f3dsg.memory import keep_freed_memory
 
 REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn"}
 QUICK_FOLDER = Path("f3dsg-train-quick")
-THREADS_HELP = ("CPU threads for the networks (default: 1: their small forwards gain little from more, and more "
-                "threads than free cores made one detection 6x slower on a busy machine)")
-BF16_HELP = "run Sem-GAT in bfloat16: faster on CPUs with bfloat16 units (AVX512-BF16, AMX), nearly the same rooms and walls"
+THREADS_HELP = (
+    "CPU threads for the networks (default: 1: their small forwards gain little from more, and more "
+    "threads than free cores made one detection 6x slower on a busy machine)"
+)
+BF16_HELP = (
+    "run Sem-GAT in bfloat16: faster on CPUs with bfloat16 units (AVX512-BF16, AMX), nearly the same rooms and walls"
+)
 
 
-UNITS_HELP = ("length unit of a GeoJSON plan (m, cm, mm, in, ft) or metres per unit; for an R2V .txt, metres per "
-              "pixel (default: a GeoJSON plan must look like metres, an R2V plan's scale comes from its doors)")
+UNITS_HELP = (
+    "length unit of a GeoJSON plan (m, cm, mm, in, ft) or metres per unit; for an R2V .txt, metres per "
+    "pixel (default: a GeoJSON plan must look like metres, an R2V plan's scale comes from its doors)"
+)
 
 
 def _load_floorplan(path: Path, units: str | None = None):
@@ -91,9 +97,15 @@ def _robot_run(plan, methods, seed: int, out: Path, threads: int = 1):
     _print_summary(world.truth, "floor plan")
     simulation = simulate(world, methods, seed=seed, progress=True)
     trajectory = simulation.recording.trajectory
-    print(f"robot run (seed {seed}): {trajectory.length:.0f} m through {len(trajectory.rooms)} rooms, "
-          f"{len(trajectory.poses)} keyframes" + (f"; {len(trajectory.unreachable)} rooms out of reach (rooms "
-          f"{', '.join(map(str, trajectory.unreachable))})" if trajectory.unreachable else ""))
+    print(
+        f"robot run (seed {seed}): {trajectory.length:.0f} m through {len(trajectory.rooms)} rooms, "
+        f"{len(trajectory.poses)} keyframes"
+        + (
+            f"; {len(trajectory.unreachable)} rooms out of reach (rooms {', '.join(map(str, trajectory.unreachable))})"
+            if trajectory.unreachable
+            else ""
+        )
+    )
     print(format_table(simulation))
     write_simulation(simulation, out)
     return simulation
@@ -108,9 +120,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise InvalidInputError(f"{args.plan}: no such file, nor a reference environment ({', '.join(ENVIRONMENTS)})")
     if args.plan in ENVIRONMENTS and args.units is not None:
         raise InvalidInputError(f"--units applies to a plan file, not to the reference environment {args.plan!r}")
-    plan = generate_floorplan(args.plan) if args.plan in ENVIRONMENTS else _load_floorplan(Path(args.plan), args.units)[0]
+    plan = (
+        generate_floorplan(args.plan) if args.plan in ENVIRONMENTS else _load_floorplan(Path(args.plan), args.units)[0]
+    )
     _robot_run(plan, methods, args.seed, Path(args.out), args.threads)
-    print(f"wrote metrics.json, ate.png and per method trajectory.tum, online.tum, scene.json, graph.json, map.png in {args.out}")
+    print(
+        "wrote metrics.json, ate.png and per method trajectory.tum, online.tum, scene.json, graph.json, map.png "
+        f"in {args.out}"
+    )
     return 0
 
 
@@ -120,7 +137,9 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
     plan = generate_floorplan(args.environment, seed=args.seed)
     write_floorplan(plan, args.output)
-    print(f"wrote {args.output}: {len(plan.walls)} wall features, {len(plan.openings)} openings, {len(plan.rooms)} rooms")
+    print(
+        f"wrote {args.output}: {len(plan.walls)} wall features, {len(plan.openings)} openings, {len(plan.rooms)} rooms"
+    )
     return 0
 
 
@@ -160,8 +179,16 @@ def _refuse_unused(args: argparse.Namespace, target: str, options: dict[str, tup
 def cmd_benchmark(args: argparse.Namespace) -> int:
     from f3dsg.evaluate.benchmark import benchmark_detect, benchmark_factor, benchmark_floorplan, benchmark_sem_gat
 
-    _refuse_unused(args, args.target, {"--weights": ("sem-gat", "detect"), "--bf16": ("sem-gat", "detect"),
-                                       "--png": ("detect", "slam"), "--rooms": ("floorplan",)})
+    _refuse_unused(
+        args,
+        args.target,
+        {
+            "--weights": ("sem-gat", "detect"),
+            "--bf16": ("sem-gat", "detect"),
+            "--png": ("detect", "slam"),
+            "--rooms": ("floorplan",),
+        },
+    )
     if args.target == "floorplan":
         result = benchmark_floorplan(rooms=args.rooms or 200, repeat=args.repeat)
     elif args.target == "sem-gat":
@@ -183,7 +210,10 @@ def _sem_gat(args: argparse.Namespace):
     from f3dsg.models.loading import load_sem_gat, native_bfloat16
 
     if args.bf16 and not native_bfloat16():
-        print("f3dsg: warning: this CPU has no bfloat16 units (AVX512-BF16 or AMX); --bf16 is emulated and slower", file=sys.stderr)
+        print(
+            "f3dsg: warning: this CPU has no bfloat16 units (AVX512-BF16 or AMX); --bf16 is emulated and slower",
+            file=sys.stderr,
+        )
     return load_sem_gat(getattr(args, "weights", None), bfloat16=args.bf16)
 
 
@@ -201,7 +231,14 @@ def cmd_detect(args: argparse.Namespace) -> int:
     _torch_threads(args.threads)
     from f3dsg.concepts import DetectionSettings, detect
 
-    settings = DetectionSettings(seed=args.seed, **{name: getattr(args, name) for name in ("k", "linkage", "spread_floor", "tau_e", "wall_overlap") if getattr(args, name) is not None})
+    settings = DetectionSettings(
+        seed=args.seed,
+        **{
+            name: getattr(args, name)
+            for name in ("k", "linkage", "spread_floor", "tau_e", "wall_overlap")
+            if getattr(args, name) is not None
+        },
+    )
     graph = detect(scene, _sem_gat(args), settings)
     with staged() as output:  # the graph and its picture land together or not at all
         write_graph(graph, output(args.output))
@@ -243,9 +280,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_tune(args: argparse.Namespace) -> int:
     from f3dsg.datasets import scene_sets
     from f3dsg.evaluate.tuning import plot_detection_grid, tune_detection, tune_tracker
-    from f3dsg.models.loading import load_sem_gat
-
     from f3dsg.floorplan.synthetic import ENVIRONMENTS
+    from f3dsg.models.loading import load_sem_gat
 
     _refuse_unused(args, args.what, {"--png": ("detection",), "--jobs": ("slam",)})
     set_names = [*ENVIRONMENTS, "r2v"]
@@ -256,17 +292,26 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.what == "slam":
         return _tune_slam(args, chosen)
     args.per_environment = args.per_environment or 24
-    sets = scene_sets("val", args.per_environment, args.r2v if "r2v" in chosen else 0,
-                      environments=[name for name in ENVIRONMENTS if name in chosen])
+    sets = scene_sets(
+        "val",
+        args.per_environment,
+        args.r2v if "r2v" in chosen else 0,
+        environments=[name for name in ENVIRONMENTS if name in chosen],
+    )
     if args.what == "tracker":
         result = tune_tracker(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
         names = ("tau_j", "confirm_hits", "max_misses", "beta", "tau_sn")
         u = result["unstabilized"]
-        print(f"{result['replays']} replays, {result['steps']} steps; unstabilized: rooms IoU {u['rooms_iou']:.3f}  "
-              f"walls IoU {u['walls_iou']:.3f}  community variance {u['variance']:.2f}")
+        print(
+            f"{result['replays']} replays, {result['steps']} steps; unstabilized: rooms IoU {u['rooms_iou']:.3f}  "
+            f"walls IoU {u['walls_iou']:.3f}  community variance {u['variance']:.2f}"
+        )
         for row in sorted(result["grid"], key=lambda r: (not r["admissible"], -r["score"], r["variance"]))[:10]:
-            print("  ".join(f"{n} {row[n]}" for n in names) + f"  rooms IoU {row['rooms_iou']:.3f}  walls IoU "
-                  f"{row['walls_iou']:.3f}  variance {row['variance']:.2f}" + ("" if row["admissible"] else "  (not admissible)"))
+            print(
+                "  ".join(f"{n} {row[n]}" for n in names) + f"  rooms IoU {row['rooms_iou']:.3f}  walls IoU "
+                f"{row['walls_iou']:.3f}  variance {row['variance']:.2f}"
+                + ("" if row["admissible"] else "  (not admissible)")
+            )
         print(f"best: {result['best']}")
         _write_grid(result["grid"], args.grid)
         return 0
@@ -274,8 +319,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     def line(row: dict) -> str:
         knobs = "  ".join(f"{n} {row[n]:.3f}" for n in result["knobs"])
-        return (f"k {row['k']}  tau_e {row['tau_e']:.2f}  wall_overlap {row['wall_overlap']:g}  {knobs}  "
-                f"rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}")
+        return (
+            f"k {row['k']}  tau_e {row['tau_e']:.2f}  wall_overlap {row['wall_overlap']:g}  {knobs}  "
+            f"rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}"
+        )
 
     for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
         print(line(row))
@@ -336,12 +383,15 @@ def cmd_report(args: argparse.Namespace) -> int:
     sets = scene_sets("test", args.per_environment, args.r2v)
     results = detection_metrics(model, sets, settings)
     replays = replay_metrics(model, sets, per_set=args.replays, settings=settings)
-    command = (f"f3dsg report detection --per-environment {args.per_environment} --replays {args.replays}"
-               + (f" --r2v {args.r2v}" if args.r2v is not None else ""))
+    command = f"f3dsg report detection --per-environment {args.per_environment} --replays {args.replays}" + (
+        f" --r2v {args.r2v}" if args.r2v is not None else ""
+    )
     path = write_detection_report(results, replays, settings, command, args.out)
     for name, m in results.items():
-        print(f"  {name:14s} rooms IoU {m['rooms'].total.iou:.3f} (baseline {m['baseline_rooms'].total.iou:.3f})  "
-              f"walls IoU {m['walls'].total.iou:.3f} (baseline {m['baseline_walls'].total.iou:.3f})")
+        print(
+            f"  {name:14s} rooms IoU {m['rooms'].total.iou:.3f} (baseline {m['baseline_rooms'].total.iou:.3f})  "
+            f"walls IoU {m['walls'].total.iou:.3f} (baseline {m['baseline_walls'].total.iou:.3f})"
+        )
     print(f"wrote {path}")
     return 0
 
@@ -466,7 +516,9 @@ def _image_path(text: str) -> Path:
 
     formats = FigureCanvasBase.get_supported_filetypes()
     if Path(text).suffix.lower().removeprefix(".") not in formats:
-        raise argparse.ArgumentTypeError(f"{text!r} needs an image suffix: {', '.join('.' + f for f in sorted(formats))}")
+        raise argparse.ArgumentTypeError(
+            f"{text!r} needs an image suffix: {', '.join('.' + f for f in sorted(formats))}"
+        )
     return _output_path(text)
 
 
@@ -478,21 +530,37 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="f3dsg", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("demo", help="a robot run through a reference environment with planes, learned and classic factors")
-    p.add_argument("--environment", default=DEMO_ENVIRONMENT, choices=sorted(ENVIRONMENTS), metavar="ENV",
-                   help=f"reference environment (default: {DEMO_ENVIRONMENT})")
+    p = sub.add_parser(
+        "demo", help="a robot run through a reference environment with planes, learned and classic factors"
+    )
+    p.add_argument(
+        "--environment",
+        default=DEMO_ENVIRONMENT,
+        choices=sorted(ENVIRONMENTS),
+        metavar="ENV",
+        help=f"reference environment (default: {DEMO_ENVIRONMENT})",
+    )
     p.add_argument("--seed", type=_seed, default=None, help="fresh plan of the environment (default: its own seed)")
     p.add_argument("--run-seed", type=_seed, default=0, help="seed of the sensor and odometry noise (default: 0)")
     p.add_argument("--out", default="f3dsg-demo", type=_output_folder, help="output folder (default: f3dsg-demo)")
     p.add_argument("--threads", type=_positive_int, default=1, help=THREADS_HELP)
     p.set_defaults(run=cmd_demo)
 
-    p = sub.add_parser("simulate", help="a robot run through a floor plan, mapped by each method: ATE, map, rooms, walls")
-    p.add_argument("plan", metavar="ENV|plan.geojson|plan.txt", help="a reference environment, a GeoJSON plan or an R2V .txt")
-    p.add_argument("--methods", default="all",
-                   help=f"comma-separated methods of {', '.join(METHODS)}, or all (default: all)")
-    p.add_argument("--seed", type=_seed, default=0, help="seed of the sensor and odometry noise and of the MC passes (default: 0)")
-    p.add_argument("--out", default="f3dsg-simulate", type=_output_folder, help="output folder (default: f3dsg-simulate)")
+    p = sub.add_parser(
+        "simulate", help="a robot run through a floor plan, mapped by each method: ATE, map, rooms, walls"
+    )
+    p.add_argument(
+        "plan", metavar="ENV|plan.geojson|plan.txt", help="a reference environment, a GeoJSON plan or an R2V .txt"
+    )
+    p.add_argument(
+        "--methods", default="all", help=f"comma-separated methods of {', '.join(METHODS)}, or all (default: all)"
+    )
+    p.add_argument(
+        "--seed", type=_seed, default=0, help="seed of the sensor and odometry noise and of the MC passes (default: 0)"
+    )
+    p.add_argument(
+        "--out", default="f3dsg-simulate", type=_output_folder, help="output folder (default: f3dsg-simulate)"
+    )
     p.add_argument("--threads", type=_positive_int, default=1, help=THREADS_HELP)
     p.add_argument("--units", default=None, help=UNITS_HELP)
     p.set_defaults(run=cmd_simulate)
@@ -506,7 +574,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("import-floorplan", help="floor plan (GeoJSON or R2V .txt) -> scene.json with ground truth")
     p.add_argument("input", help="plan.geojson or an R2V plan.txt")
     p.add_argument("-o", "--output", required=True, type=_output_path, help="output scene .json")
-    p.add_argument("--corruption", default="none", choices=sorted(PROFILES), help="front-end corruption (default: none)")
+    p.add_argument(
+        "--corruption", default="none", choices=sorted(PROFILES), help="front-end corruption (default: none)"
+    )
     p.add_argument("--seed", type=_seed, default=0, help="seed of the corruption (default: 0)")
     p.add_argument("--units", default=None, help=UNITS_HELP)
     p.set_defaults(run=cmd_import_floorplan)
@@ -525,69 +595,145 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", default=None, type=_image_path, help="also draw the detected graph here")
     p.add_argument("--weights", default=None, help="Sem-GAT weights (default: the shipped ones)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte-Carlo dropout passes")
-    p.add_argument("--k", type=_positive_int, default=None,
-                   help="neighbours per plane of the proximity graph (default: 25; 15 is faster, with fewer rooms right)")
-    p.add_argument("--linkage", type=float, default=None,
-                   help="least weighted mean P(same-room) for two clusters to merge (default: 0.4; 0.45 suits k = 15)")
-    p.add_argument("--spread-floor", type=float, default=None,
-                   help="weigh each pair in the linkage by 1 / (1 + s / this), s the spread of its P(same-room) over the "
-                        "MC passes (default: 0.05; inf weighs all alike)")
-    p.add_argument("--tau-e", type=float, default=None,
-                   help="least edge confidence for a same-wall pair to count (default: 0.5; f3dsg tune chooses it)")
-    p.add_argument("--wall-overlap", type=float, default=None,
-                   help="least overlap (m) of a wall's two faces along it; negative: faces seen in part may be that far apart")
+    p.add_argument(
+        "--k",
+        type=_positive_int,
+        default=None,
+        help="neighbours per plane of the proximity graph (default: 25; 15 is faster, with fewer rooms right)",
+    )
+    p.add_argument(
+        "--linkage",
+        type=float,
+        default=None,
+        help="least weighted mean P(same-room) for two clusters to merge (default: 0.4; 0.45 suits k = 15)",
+    )
+    p.add_argument(
+        "--spread-floor",
+        type=float,
+        default=None,
+        help="weigh each pair in the linkage by 1 / (1 + s / this), s the spread of its P(same-room) over the "
+        "MC passes (default: 0.05; inf weighs all alike)",
+    )
+    p.add_argument(
+        "--tau-e",
+        type=float,
+        default=None,
+        help="least edge confidence for a same-wall pair to count (default: 0.5; f3dsg tune chooses it)",
+    )
+    p.add_argument(
+        "--wall-overlap",
+        type=float,
+        default=None,
+        help="least overlap (m) of a wall's two faces along it; negative: faces seen in part may be that far apart",
+    )
     p.add_argument("--bf16", action="store_true", help=BF16_HELP)
     p.add_argument("--threads", type=_positive_int, default=1, help=THREADS_HELP)
     p.set_defaults(run=cmd_detect)
 
-    p = sub.add_parser("evaluate", help="plane-level precision / recall / IoU of a concept graph against the scene's ground truth")
+    p = sub.add_parser(
+        "evaluate", help="plane-level precision / recall / IoU of a concept graph against the scene's ground truth"
+    )
     p.add_argument("scene", help="scene .json with ground truth")
     p.add_argument("graph", help="concept graph .json")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(run=cmd_evaluate)
 
     p = sub.add_parser("tune", help="choose the detection thresholds on the validation split")
-    p.add_argument("--what", choices=["detection", "tracker", "slam"], default="detection",
-                   help="detection: k x tau_e x the linkage threshold x its spread floor (default); tracker: the tracker "
-                        "settings, on online replays; slam: the learned covariance's alpha and the classic factor's "
-                        "variance, against ATE on validation robot runs")
-    p.add_argument("--per-environment", type=_positive_int, default=None,
-                   help="validation plans per environment (default: 24; slam: 1)")
+    p.add_argument(
+        "--what",
+        choices=["detection", "tracker", "slam"],
+        default="detection",
+        help="detection: k x tau_e x the linkage threshold x its spread floor (default); tracker: the tracker "
+        "settings, on online replays; slam: the learned covariance's alpha and the classic factor's "
+        "variance, against ATE on validation robot runs",
+    )
+    p.add_argument(
+        "--per-environment",
+        type=_positive_int,
+        default=None,
+        help="validation plans per environment (default: 24; slam: 1)",
+    )
     p.add_argument("--r2v", type=_count, default=None, help="R2V validation plans (default: all; slam: 2)")
-    p.add_argument("--jobs", type=_positive_int, default=None, help="slam: validation runs in parallel processes (default: 1)")
-    p.add_argument("--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)")
-    p.add_argument("--png", default=None, type=_image_path, help="detection: also plot room IoU against the linkage threshold for each k here")
-    p.add_argument("--grid", default=None, type=_output_path, help="also write every setting of the grid with its scores here (.json)")
+    p.add_argument(
+        "--jobs", type=_positive_int, default=None, help="slam: validation runs in parallel processes (default: 1)"
+    )
+    p.add_argument(
+        "--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)"
+    )
+    p.add_argument(
+        "--png",
+        default=None,
+        type=_image_path,
+        help="detection: also plot room IoU against the linkage threshold for each k here",
+    )
+    p.add_argument(
+        "--grid",
+        default=None,
+        type=_output_path,
+        help="also write every setting of the grid with its scores here (.json)",
+    )
     p.set_defaults(run=cmd_tune)
 
-    p = sub.add_parser("report", help="test-split reports: detection accuracy against the baseline with the online "
-                                      "replay, or robot runs with every method")
+    p = sub.add_parser(
+        "report",
+        help="test-split reports: detection accuracy against the baseline with the online "
+        "replay, or robot runs with every method",
+    )
     p.add_argument("what", choices=["detection", "slam"], help="which report")
-    p.add_argument("--per-environment", type=_positive_int, default=None,
-                   help="test plans per environment (default: 5 for detection, 3 for slam)")
-    p.add_argument("--r2v", type=_count, default=None, help="R2V test plans (default: the whole split for detection, 10 for slam)")
-    p.add_argument("--replays", type=_positive_int, default=None, help="detection: replayed scenes per test set (default: 2)")
+    p.add_argument(
+        "--per-environment",
+        type=_positive_int,
+        default=None,
+        help="test plans per environment (default: 5 for detection, 3 for slam)",
+    )
+    p.add_argument(
+        "--r2v", type=_count, default=None, help="R2V test plans (default: the whole split for detection, 10 for slam)"
+    )
+    p.add_argument(
+        "--replays", type=_positive_int, default=None, help="detection: replayed scenes per test set (default: 2)"
+    )
     p.add_argument("--jobs", type=_positive_int, default=None, help="slam: runs in parallel processes (default: 1)")
-    p.add_argument("--out", default=None, type=_output_folder, help="report folder (default: reports/detection or reports/slam)")
+    p.add_argument(
+        "--out", default=None, type=_output_folder, help="report folder (default: reports/detection or reports/slam)"
+    )
     p.set_defaults(run=cmd_report)
 
     p = sub.add_parser("train", help="train a model and write its weights and training report")
     p.add_argument("model", choices=sorted(REPORT_FOLDERS), help="which model (met-gnn: the room and the wall model)")
     p.add_argument("--seed", type=_seed, default=0, help="training seed (default: 0, the shipped weights)")
-    p.add_argument("--output", default=None,
-                   help="weights file (sem-gat) or folder (met-gnn) (default: the package's shipped weights)")
-    p.add_argument("--report", default=None, type=_output_folder, help="report folder (default: reports/sem_gat or reports/met_gnn)")
-    p.add_argument("--quick", action="store_true",
-                   help="a seconds-long smoke run on a handful of plans, written to f3dsg-train-quick/")
+    p.add_argument(
+        "--output",
+        default=None,
+        help="weights file (sem-gat) or folder (met-gnn) (default: the package's shipped weights)",
+    )
+    p.add_argument(
+        "--report",
+        default=None,
+        type=_output_folder,
+        help="report folder (default: reports/sem_gat or reports/met_gnn)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a seconds-long smoke run on a handful of plans, written to f3dsg-train-quick/",
+    )
     p.set_defaults(run=cmd_train)
 
-    p = sub.add_parser("benchmark", help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, a factor, or robot runs")
+    p = sub.add_parser(
+        "benchmark", help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, a factor, or robot runs"
+    )
     p.add_argument("target", choices=["floorplan", "sem-gat", "detect", "factor", "slam"], help="what to time")
-    p.add_argument("--png", default=None, type=_image_path,
-                   help="detect: also plot the time per stage against graph order here; slam: the iSAM2 update against map planes")
+    p.add_argument(
+        "--png",
+        default=None,
+        type=_image_path,
+        help="detect: also plot the time per stage against graph order here; slam: the iSAM2 update against map planes",
+    )
     p.add_argument("--rooms", type=_positive_int, default=None, help="floorplan: rooms in the plan (default: 200)")
     p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5; factor: 200× that)")
-    p.add_argument("--weights", default=None, help="sem-gat, detect: Sem-GAT weights to time (default: the shipped ones)")
+    p.add_argument(
+        "--weights", default=None, help="sem-gat, detect: Sem-GAT weights to time (default: the shipped ones)"
+    )
     p.add_argument("--bf16", action="store_true", help="sem-gat, detect: " + BF16_HELP)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(run=cmd_benchmark)

@@ -21,7 +21,6 @@ from f3dsg.floorplan.ground_truth import MIN_FACE_LENGTH, reaches, wall_region
 from f3dsg.geometry import rotation_2d, tangent
 from f3dsg.scene import GroundTruth, GroundTruthRoom, GroundTruthWall, Plane, Scene
 
-
 NORMAL_NOISE_LENGTH = 2.0
 """Plane length (m) up to which the full normal noise applies."""
 
@@ -157,7 +156,9 @@ def corrupt(scene: Scene, profile: CorruptionProfile | str, seed: int | np.rando
         shift = rng.normal(0.0, profile.position_noise, size=2) if profile.position_noise else np.zeros(2)
         centroid = piece.centroid + shift[0] * piece.normal + shift[1] * tangent(piece.normal)
         planes.append(
-            Plane(new_ids[k], (centroid[0], centroid[1], piece.z), (normal[0], normal[1], 0.0), piece.length, piece.height)
+            Plane(
+                new_ids[k], (centroid[0], centroid[1], piece.z), (normal[0], normal[1], 0.0), piece.length, piece.height
+            )
         )
     planes.sort(key=lambda p: p.id)
 
@@ -175,8 +176,9 @@ def corrupt(scene: Scene, profile: CorruptionProfile | str, seed: int | np.rando
     walls = []
     for wall in scene.ground_truth.walls:
         region = wall_region(scene.plane(wall.planes[0]), scene.plane(wall.planes[1]))
-        on_a, on_b = ([k for k in by_source.get(face, []) if reaches(_span(pieces[k], region[0]), region)]
-                      for face in wall.planes)
+        on_a, on_b = (
+            [k for k in by_source.get(face, []) if reaches(_span(pieces[k], region[0]), region)] for face in wall.planes
+        )
         walls += [((new_ids[ka], new_ids[kb]), wall.centroid) for ka in on_a for kb in on_b]
     walls.sort(key=lambda w: w[0])
     gt_walls = tuple(GroundTruthWall(i, pair, c) for i, (pair, c) in enumerate(walls))

@@ -66,7 +66,9 @@ def _checked_split(split: str) -> str:
     return split
 
 
-def synthetic_scenes(split: str, per_environment: int, environments=None, progress: bool = True, first: int = 0) -> list[LabelledScene]:
+def synthetic_scenes(
+    split: str, per_environment: int, environments=None, progress: bool = True, first: int = 0
+) -> list[LabelledScene]:
     """``per_environment`` plans of each environment for ``split`` (the ``first``-th on), derived and corrupted."""
     from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
 
@@ -98,8 +100,11 @@ def training_config(config, seed: int):
     rng = np.random.default_rng([seed, zlib.crc32(b"walls")])
     room = 0.5 * (config.room_size[0] - config.door_width[1]) - DOOR_CLEARANCE - 0.01
     thickest = min(TRAINING_WALLS[1], room)
-    return replace(config, wall_thickness=(TRAINING_WALLS[0], thickest),
-                   exterior_thickness=float(rng.uniform(TRAINING_WALLS[0], TRAINING_WALLS[1])))
+    return replace(
+        config,
+        wall_thickness=(TRAINING_WALLS[0], thickest),
+        exterior_thickness=float(rng.uniform(TRAINING_WALLS[0], TRAINING_WALLS[1])),
+    )
 
 
 def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> list[LabelledScene]:
@@ -119,10 +124,15 @@ def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> l
     ]
 
 
-def train_and_val_scenes(train_per_environment: int, val_per_environment: int, r2v_train: int | None,
-                         r2v_val: int | None, train_extra: dict[str, int] | None = None,
-                         progress: bool = True, robot_runs: "RobotRunData | None" = None
-                         ) -> tuple[list[LabelledScene], list[LabelledScene]]:
+def train_and_val_scenes(
+    train_per_environment: int,
+    val_per_environment: int,
+    r2v_train: int | None,
+    r2v_val: int | None,
+    train_extra: dict[str, int] | None = None,
+    progress: bool = True,
+    robot_runs: "RobotRunData | None" = None,
+) -> tuple[list[LabelledScene], list[LabelledScene]]:
     """Training scenes (``train_per_environment`` plans of every environment, ``train_extra[name]`` more
     of some, then R2V's training plans, then the ``robot_runs``' snapshots) and validation scenes (the same
     kinds); with R2V plans asked for, a missing data set fails at once, not after the synthetic plans are
@@ -176,8 +186,11 @@ def plan_sources(split: str, per_environment: int, r2v: int | None, environments
     from f3dsg.floorplan.synthetic import ENVIRONMENTS
 
     _checked_split(split)
-    sources = [(PlanSource(name, name, SPLIT_SEEDS[split] + i), i)
-               for name in (ENVIRONMENTS if environments is None else environments) for i in range(per_environment)]
+    sources = [
+        (PlanSource(name, name, SPLIT_SEEDS[split] + i), i)
+        for name in (ENVIRONMENTS if environments is None else environments)
+        for i in range(per_environment)
+    ]
     if r2v != 0:
         from f3dsg.floorplan.r2v import find_r2v_root, import_r2v_plan, r2v_plan_ids, r2v_plan_path, r2v_split
 
@@ -210,21 +223,34 @@ class RobotRunData:
     """Folder where each run's scenes are kept (JSON), so that the next training reads them; None: none."""
 
 
-def robot_run_scenes(split: str, per_environment: int, r2v: int | None, data: RobotRunData = RobotRunData(),
-                     progress: bool = True) -> list[LabelledScene]:
+def robot_run_scenes(
+    split: str, per_environment: int, r2v: int | None, data: RobotRunData = RobotRunData(), progress: bool = True
+) -> list[LabelledScene]:
     """Snapshots of the map planes of a robot run through each plan of ``split`` (``plan_sources``), with
     their ground truth through the faces; training snapshots are turned by a random angle about the start."""
     from tqdm import tqdm
 
-    jobs = [(source, seed, split, data.snapshots, data.cache) for source, seed in plan_sources(split, per_environment, r2v)]
+    jobs = [
+        (source, seed, split, data.snapshots, data.cache) for source, seed in plan_sources(split, per_environment, r2v)
+    ]
     if data.jobs <= 1:
         runs = [_robot_run(job) for job in tqdm(jobs, desc=f"robot runs {split}", unit="run", disable=not progress)]
     else:
         with ProcessPoolExecutor(max_workers=data.jobs) as pool:
-            runs = list(tqdm(pool.map(_robot_run, jobs), total=len(jobs), desc=f"robot runs {split}", unit="run",
-                             disable=not progress))
-    return [LabelledScene(source.set_name, Scene.from_dict(scene)) for (source, *_), scenes in zip(jobs, runs)
-            for scene in scenes]
+            runs = list(
+                tqdm(
+                    pool.map(_robot_run, jobs),
+                    total=len(jobs),
+                    desc=f"robot runs {split}",
+                    unit="run",
+                    disable=not progress,
+                )
+            )
+    return [
+        LabelledScene(source.set_name, Scene.from_dict(scene))
+        for (source, *_), scenes in zip(jobs, runs)
+        for scene in scenes
+    ]
 
 
 def _robot_run(job) -> list[dict]:
@@ -269,13 +295,15 @@ def _front_end_view(scene: Scene, split: str, profile: str, seed: int, source: s
     return corrupt(scene, random_profile(rng), seed=rng).transformed(rng.uniform(-math.pi, math.pi), (0.0, 0.0))
 
 
-def scene_sets(split: str, per_environment: int, r2v_limit: int | None = None, progress: bool = True,
-               environments=None) -> dict[str, list[Scene]]:
+def scene_sets(
+    split: str, per_environment: int, r2v_limit: int | None = None, progress: bool = True, environments=None
+) -> dict[str, list[Scene]]:
     """The scenes of ``split`` grouped by source: one list per reference environment (``environments``:
     all by default), and ``r2v``."""
     sets: dict[str, list[Scene]] = {}
-    items = (synthetic_scenes(split, per_environment, environments, progress=progress)
-             + r2v_scenes(split, limit=r2v_limit, progress=progress))
+    items = synthetic_scenes(split, per_environment, environments, progress=progress) + r2v_scenes(
+        split, limit=r2v_limit, progress=progress
+    )
     for item in items:
         sets.setdefault(item.source, []).append(item.scene)
     return sets
@@ -320,15 +348,20 @@ def community_set(scenes: list[LabelledScene], kind: str, fault_rate: float = 0.
     batch = np.repeat(np.arange(len(planes)), [len(p[0]) for p in planes])
     if not planes:
         return CommunitySet(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), batch, np.zeros((0, 2)), (), ())
-    return CommunitySet(*(np.concatenate([p[k] for p in planes]) for k in range(3)), batch,
-                        np.asarray(targets, dtype=float), tuple(sources), tuple(shapes))
+    return CommunitySet(
+        *(np.concatenate([p[k] for p in planes]) for k in range(3)),
+        batch,
+        np.asarray(targets, dtype=float),
+        tuple(sources),
+        tuple(shapes),
+    )
 
 
 def _with_fault(members: list[int], centroids: np.ndarray, rng: np.random.Generator) -> list[int]:
     """The room with one plane missing (if it keeps at least 2) or with one stray neighbouring plane."""
     if rng.random() < 0.5 and len(members) >= 3:
         drop = int(rng.integers(len(members)))
-        return members[:drop] + members[drop + 1:]
+        return members[:drop] + members[drop + 1 :]
     others = np.setdiff1d(np.arange(len(centroids)), members)
     if not len(others):
         return members

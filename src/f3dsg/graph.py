@@ -1,10 +1,11 @@
 """The proximity graph over planes, with features invariant to any rigid motion of the scene.
 
 Every plane is linked to its ``k`` nearest neighbours by centroid distance, and to every plane whose
-segment comes within ``NEAR`` of its own. A pair that either side picked becomes one unordered pair ``(i, j)`` with both directed edges: edge ``e`` is ``i → j`` and edge
-``e + P`` is ``j → i``, each with features measured in its source plane's frame (x along the source
-normal, y along its tangent). Training graphs are built by the same function and then labelled, so no
-positive pair exists that inference would not see.
+segment comes within ``NEAR`` of its own. A pair that either side picked becomes one unordered pair
+``(i, j)`` with both directed edges: edge ``e`` is ``i → j`` and edge ``e + P`` is ``j → i``, each with
+features measured in its source plane's frame (x along the source normal, y along its tangent). Training
+graphs are built by the same function and then labelled, so no positive pair exists that inference would
+not see.
 """
 
 from __future__ import annotations
@@ -94,15 +95,23 @@ def near_pairs(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, 
         return np.zeros((0, 2), dtype=np.int64)
     ends = segment_endpoints(centroids, normals, lengths)
     a, b = ends[:, 0], ends[:, 1]
-    boxes = shapely.box(np.minimum(a[:, 0], b[:, 0]) - distance, np.minimum(a[:, 1], b[:, 1]) - distance,
-                        np.maximum(a[:, 0], b[:, 0]) + distance, np.maximum(a[:, 1], b[:, 1]) + distance)
+    boxes = shapely.box(
+        np.minimum(a[:, 0], b[:, 0]) - distance,
+        np.minimum(a[:, 1], b[:, 1]) - distance,
+        np.maximum(a[:, 0], b[:, 0]) + distance,
+        np.maximum(a[:, 1], b[:, 1]) + distance,
+    )
     i, j = shapely.STRtree(boxes).query(boxes)
     keep = i < j
     i, j = i[keep], j[keep]
-    gap = np.minimum.reduce([
-        _point_segment_distance(a[i], a[j], b[j]), _point_segment_distance(b[i], a[j], b[j]),
-        _point_segment_distance(a[j], a[i], b[i]), _point_segment_distance(b[j], a[i], b[i]),
-    ])
+    gap = np.minimum.reduce(
+        [
+            _point_segment_distance(a[i], a[j], b[j]),
+            _point_segment_distance(b[i], a[j], b[j]),
+            _point_segment_distance(a[j], a[i], b[i]),
+            _point_segment_distance(b[j], a[i], b[i]),
+        ]
+    )
     return np.stack([i[gap <= distance], j[gap <= distance]], axis=1).astype(np.int64)
 
 
@@ -129,7 +138,9 @@ def planes_crossed(p: np.ndarray, q: np.ndarray, ends: np.ndarray, src: np.ndarr
     crossing = (_cross(pe, qe, ap) * _cross(pe, qe, bp) < 0) & (_cross(ap, bp, pe) * _cross(ap, bp, qe) < 0)
     lines = p.shape[1]
     cells = (pair[:, None] * lines + np.arange(lines)).ravel()
-    return np.bincount(cells, weights=crossing.ravel(), minlength=p.shape[0] * lines).reshape(p.shape[:2]).astype(np.int64)
+    return (
+        np.bincount(cells, weights=crossing.ravel(), minlength=p.shape[0] * lines).reshape(p.shape[:2]).astype(np.int64)
+    )
 
 
 def sight_points(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -138,12 +149,16 @@ def sight_points(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray
     line between collinear faces does not run along the wall line through the corners)."""
     t = tangent(normals)
     along = np.array([-0.5 + SIGHT_INSET, 0.0, 0.5 - SIGHT_INSET])
-    return (centroids[:, None, :] + along[None, :, None] * lengths[:, None, None] * t[:, None, :]
-            + SIGHT_OFFSET * normals[:, None, :])
+    return (
+        centroids[:, None, :]
+        + along[None, :, None] * lengths[:, None, None] * t[:, None, :]
+        + SIGHT_OFFSET * normals[:, None, :]
+    )
 
 
-def pair_crossings(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: np.ndarray,
-                   j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def pair_crossings(
+    centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: np.ndarray, j: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """``planes_between`` and ``clearest_sight`` counts ``(P,)`` of pairs ``(i, j)``: planes crossed by the
     centroid-to-centroid line, and the fewest crossed by any of the 3 × 3 lines between their sight points."""
     points = sight_points(centroids, normals, lengths)
@@ -154,7 +169,9 @@ def pair_crossings(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarr
     return crossed[:, 0], crossed[:, 1:].min(axis=1)
 
 
-def edge_features(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+def edge_features(
+    centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, src: np.ndarray, dst: np.ndarray
+) -> np.ndarray:
     """Per-direction features ``(E, len(EDGE_FEATURES) − 2)`` of edges ``src → dst`` (all but the symmetric
     ``planes_between`` and ``clearest_sight``)."""
     n_s, n_d = normals[src], normals[dst]
@@ -208,12 +225,19 @@ def build_proximity_graph(scene: Scene, k: int = DETECTION_K) -> PlaneGraph:
     """
     arrays = scene.arrays()
     centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
-    pairs = unique_pairs(np.concatenate([knn_pairs(centroids, k), near_pairs(centroids, normals, lengths, NEAR)]), len(lengths))
+    pairs = unique_pairs(
+        np.concatenate([knn_pairs(centroids, k), near_pairs(centroids, normals, lengths, NEAR)]), len(lengths)
+    )
     src = np.concatenate([pairs[:, 0], pairs[:, 1]])
     dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
     if len(src):
-        symmetric = np.minimum(np.stack(pair_crossings(centroids, normals, lengths, pairs[:, 0], pairs[:, 1]), axis=1),
-                               MAX_PLANES_BETWEEN) / MAX_PLANES_BETWEEN
+        symmetric = (
+            np.minimum(
+                np.stack(pair_crossings(centroids, normals, lengths, pairs[:, 0], pairs[:, 1]), axis=1),
+                MAX_PLANES_BETWEEN,
+            )
+            / MAX_PLANES_BETWEEN
+        )
         features = np.column_stack([edge_features(centroids, normals, lengths, src, dst), np.tile(symmetric, (2, 1))])
     else:
         features = np.zeros((0, len(EDGE_FEATURES)))

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
-from matplotlib.figure import Figure
 import numpy as np
+from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse, PathPatch
 from matplotlib.path import Path as MplPath
 from shapely.geometry import MultiPolygon, Polygon
@@ -99,18 +99,31 @@ def plot_scene(
             ax.plot([end[0], centroid[0]], [end[1], centroid[1]], color="0.35", linewidth=0.7, linestyle=":", zorder=2)
         ax.plot(*centroid, marker="s", markersize=3, color="0.25", zorder=4)
         if covariance is not None:
-            ax.add_patch(covariance_ellipse(centroid, covariance, fill=False, edgecolor="0.25", linewidth=0.6, zorder=4))
+            ax.add_patch(
+                covariance_ellipse(centroid, covariance, fill=False, edgecolor="0.25", linewidth=0.6, zorder=4)
+            )
 
     for k, (rid, members, centroid, covariance) in enumerate(rooms):
         colour = colours(k % 20)
-        ax.plot(*centroid, marker="*", markersize=11, color=colour, markeredgecolor="black", markeredgewidth=0.5, zorder=5)
+        ax.plot(
+            *centroid, marker="*", markersize=11, color=colour, markeredgecolor="black", markeredgewidth=0.5, zorder=5
+        )
         if covariance is not None:
-            ax.add_patch(covariance_ellipse(centroid, covariance, fill=False, edgecolor=colour, linewidth=1.2, zorder=5))
+            ax.add_patch(
+                covariance_ellipse(centroid, covariance, fill=False, edgecolor=colour, linewidth=1.2, zorder=5)
+            )
 
     for k, (name, positions) in enumerate((trajectories or {}).items()):
         positions = np.asarray(positions)
-        ax.plot(positions[:, 0], positions[:, 1], linestyle="--" if k == 0 else "-", linewidth=0.9 if k == 0 else 0.7,
-                color="0.2" if k == 0 else matplotlib.colormaps["Set1"](k - 1), label=name, zorder=6)
+        ax.plot(
+            positions[:, 0],
+            positions[:, 1],
+            linestyle="--" if k == 0 else "-",
+            linewidth=0.9 if k == 0 else 0.7,
+            color="0.2" if k == 0 else matplotlib.colormaps["Set1"](k - 1),
+            label=name,
+            zorder=6,
+        )
     if trajectories:
         ax.legend(loc="upper right", fontsize=8)
 
@@ -134,9 +147,19 @@ def plot_bars(values: dict[str, dict[str, float]], path, ylabel: str, title: str
     width = 0.8 / max(1, len(names))
     for k, name in enumerate(names):
         heights = [values[g].get(name, np.nan) for g in groups]
-        ax.bar(np.arange(len(groups)) + (k - (len(names) - 1) / 2) * width, heights, width, label=name,
-               color=matplotlib.colormaps["tab10"](k % 10))
-    ax.set_xticks(np.arange(len(groups)), groups, rotation=20 if len(groups) > 3 else 0, ha="right" if len(groups) > 3 else "center")
+        ax.bar(
+            np.arange(len(groups)) + (k - (len(names) - 1) / 2) * width,
+            heights,
+            width,
+            label=name,
+            color=matplotlib.colormaps["tab10"](k % 10),
+        )
+    ax.set_xticks(
+        np.arange(len(groups)),
+        groups,
+        rotation=20 if len(groups) > 3 else 0,
+        ha="right" if len(groups) > 3 else "center",
+    )
     ax.set_ylabel(ylabel)
     if log:
         ax.set_yscale("log")

@@ -322,12 +322,16 @@ class Scene:
             return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
 
         planes = tuple(
-            Plane(p.id, (*point(p.centroid), p.centroid[2]), direction(p.normal), p.length, p.height) for p in self.planes
+            Plane(p.id, (*point(p.centroid), p.centroid[2]), direction(p.normal), p.length, p.height)
+            for p in self.planes
         )
         gt = self.ground_truth
         if gt is not None:
             gt = GroundTruth(
-                tuple(GroundTruthRoom(r.id, r.planes, point(r.centroid), tuple(point(q) for q in r.polygon)) for r in gt.rooms),
+                tuple(
+                    GroundTruthRoom(r.id, r.planes, point(r.centroid), tuple(point(q) for q in r.polygon))
+                    for r in gt.rooms
+                ),
                 tuple(GroundTruthWall(w.id, w.planes, point(w.centroid)) for w in gt.walls),
             )
         return Scene(planes, gt, dict(self.meta))
@@ -468,7 +472,7 @@ class ConceptGraph:
 
 def _check_format(data: Any, expected: str) -> None:
     if not isinstance(data, dict):
-        raise InvalidInputError(f"expected a JSON object with \"format\": \"{expected}\"")
+        raise InvalidInputError(f'expected a JSON object with "format": "{expected}"')
     found = data.get("format")
     if found != expected:
         raise InvalidInputError(f"unsupported format {found!r} (expected {expected!r})")
@@ -517,8 +521,10 @@ def _first_constant(data: Any, at: str = "") -> tuple[str, str] | None:
     if isinstance(data, dict):
         items = [(f"{at}.{key}" if at else str(key), value) for key, value in data.items()]
     elif isinstance(data, list):
-        items = [(f"{at}[{k}]" + (f" (id {value['id']!r})" if isinstance(value, dict) and "id" in value else ""), value)
-                 for k, value in enumerate(data)]
+        items = [
+            (f"{at}[{k}]" + (f" (id {value['id']!r})" if isinstance(value, dict) and "id" in value else ""), value)
+            for k, value in enumerate(data)
+        ]
     for where, value in items:
         found = _first_constant(value, where)
         if found is not None:

@@ -5,5 +5,11 @@ from f3dsg.baselines.geometric import geometric_concepts
 from f3dsg.baselines.hydra import hydra_concepts
 from f3dsg.baselines.sgraphs import sgraphs_concepts, sgraphs_factors, sgraphs_room_factor
 
-__all__ = ["FreeSpace", "geometric_concepts", "hydra_concepts", "sgraphs_concepts", "sgraphs_factors",
-           "sgraphs_room_factor"]
+__all__ = [
+    "FreeSpace",
+    "geometric_concepts",
+    "hydra_concepts",
+    "sgraphs_concepts",
+    "sgraphs_factors",
+    "sgraphs_room_factor",
+]

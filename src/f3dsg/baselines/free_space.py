@@ -147,8 +147,9 @@ def occupancy_log_odds(poses, scans: Sequence, resolution: float = DEFAULT_RESOL
     reach = np.concatenate([poses[:, :2], *hits])
     origin = reach.min(0) - 2 * resolution
     top = reach.max(0) + 2 * resolution
-    shape = _grid_shape(int(math.ceil((top[1] - origin[1]) / resolution)) + 1,
-                        int(math.ceil((top[0] - origin[0]) / resolution)) + 1)
+    shape = _grid_shape(
+        int(math.ceil((top[1] - origin[1]) / resolution)) + 1, int(math.ceil((top[0] - origin[0]) / resolution)) + 1
+    )
     log_odds = np.zeros(shape)
     for pose, (ranges, angles), ends in zip(poses, returns, hits):
         ended = np.unique(_flat_cells(ends, origin, resolution, shape))
@@ -160,16 +161,22 @@ def occupancy_log_odds(poses, scans: Sequence, resolution: float = DEFAULT_RESOL
 
 
 def _checked_resolution(resolution) -> float:
-    if isinstance(resolution, bool) or not isinstance(resolution, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(resolution) or resolution <= 0:
+    if (
+        isinstance(resolution, bool)
+        or not isinstance(resolution, (int, float, np.floating, np.integer))
+        or not math.isfinite(resolution)
+        or resolution <= 0
+    ):
         raise InvalidInputError(f"free space resolution must be a positive number of metres, got {resolution!r}")
     return float(resolution)
 
 
 def _grid_shape(rows: int, columns: int) -> tuple[int, int]:
     if rows * columns > MAX_CELLS:
-        raise InvalidInputError(f"a free-space grid of {rows} x {columns} cells is too large (at most {MAX_CELLS:,}): "
-                                f"coarsen the resolution or check the units")
+        raise InvalidInputError(
+            f"a free-space grid of {rows} x {columns} cells is too large (at most {MAX_CELLS:,}): "
+            f"coarsen the resolution or check the units"
+        )
     return rows, columns
 
 
@@ -195,8 +202,14 @@ def _directions(angles: np.ndarray) -> np.ndarray:
     return np.stack([np.cos(angles), np.sin(angles)], 1)
 
 
-def _passed_cells(sensor: np.ndarray, ranges: np.ndarray, angles: np.ndarray, origin: np.ndarray, resolution: float,
-                  shape: tuple[int, int]) -> np.ndarray:
+def _passed_cells(
+    sensor: np.ndarray,
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    origin: np.ndarray,
+    resolution: float,
+    shape: tuple[int, int],
+) -> np.ndarray:
     """Flat indices of the cells one scan's beams pass through, each once: samples every ``BEAM_STEP`` cell from
     the sensor to each hit."""
     step = BEAM_STEP * resolution
@@ -304,18 +317,22 @@ def _pixel_graph(cells: np.ndarray) -> nx.Graph:
     rows, columns = cells.shape
 
     def shifted(di, dj):
-        return padded[1 + di:1 + di + rows, 1 + dj:1 + dj + columns]
+        return padded[1 + di : 1 + di + rows, 1 + dj : 1 + dj + columns]
 
-    links = [((0, 1), cells & shifted(0, 1)), ((1, 0), cells & shifted(1, 0)),
-             ((1, 1), cells & shifted(1, 1) & ~shifted(0, 1) & ~shifted(1, 0)),
-             ((1, -1), cells & shifted(1, -1) & ~shifted(0, -1) & ~shifted(1, 0))]
+    links = [
+        ((0, 1), cells & shifted(0, 1)),
+        ((1, 0), cells & shifted(1, 0)),
+        ((1, 1), cells & shifted(1, 1) & ~shifted(0, 1) & ~shifted(1, 0)),
+        ((1, -1), cells & shifted(1, -1) & ~shifted(0, -1) & ~shifted(1, 0)),
+    ]
     for (di, dj), joined in links:
         graph.add_edges_from(((int(i), int(j)), (int(i + di), int(j + dj))) for i, j in np.argwhere(joined))
     return graph
 
 
-def skeleton_graph(free: FreeSpace, min_clearance: float, spacing: float,
-                   separation: int = PARENT_SEPARATION) -> nx.Graph:
+def skeleton_graph(
+    free: FreeSpace, min_clearance: float, spacing: float, separation: int = PARENT_SEPARATION
+) -> nx.Graph:
     """The skeleton of ``free`` (``skeleton_cells`` with ``min_clearance``) as a graph of vertices at junctions,
     ends and every ``spacing`` metres along the lines between them (a closed loop gets one vertex where it is
     widest, then samples).
@@ -331,8 +348,13 @@ def skeleton_graph(free: FreeSpace, min_clearance: float, spacing: float,
     group_of = {p: k for k, members in enumerate(groups) for p in members}
     for members in groups:
         widest = max(members, key=lambda p: free.clearance[p])
-        kind = "junction" if len(members) > 1 or pixels.degree(widest) >= 3 else \
-            "end" if pixels.degree(widest) <= 1 else "loop"
+        kind = (
+            "junction"
+            if len(members) > 1 or pixels.degree(widest) >= 3
+            else "end"
+            if pixels.degree(widest) <= 1
+            else "loop"
+        )
         _add_vertex(out, free, widest, kind)
     for path in _chains(pixels, group_of):
         _add_chain(out, path, group_of, free, spacing)
@@ -384,6 +406,6 @@ def _add_chain(out: nx.Graph, path: list, group_of: dict, free: FreeSpace, spaci
     nodes = [group_of[path[0]], *(_add_vertex(out, free, path[c], "sample") for c in cuts[1:-1]), group_of[path[-1]]]
     clearances = np.array([free.clearance[p] for p in path])
     for a, b, u, v in zip(cuts[:-1], cuts[1:], nodes[:-1], nodes[1:]):
-        weight = float(clearances[a:b + 1].min())
+        weight = float(clearances[a : b + 1].min())
         if u != v and (not out.has_edge(u, v) or out.edges[u, v]["weight"] < weight):
             out.add_edge(u, v, weight=weight, length=float(along[b] - along[a]))

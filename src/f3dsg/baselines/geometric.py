@@ -13,9 +13,9 @@ import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
-from f3dsg.concepts.walls import THICKNESS_RANGE, validated_walls, wall_overlaps
 from f3dsg.concepts.detector import MIN_PLANES, make_concept, planes_at_their_mean
 from f3dsg.concepts.location import Location
+from f3dsg.concepts.walls import THICKNESS_RANGE, validated_walls, wall_overlaps
 from f3dsg.geometry import segment_endpoints
 from f3dsg.graph import near_pairs, unique_pairs
 from f3dsg.scene import ConceptGraph, Scene
@@ -41,8 +41,12 @@ def geometric_concepts(scene: Scene) -> ConceptGraph:
     corners.add_nodes_from(range(n))
     corners.add_edges_from(touching[~two_faces].tolist())
     facing = near_pairs(centroids, normals, lengths, THICKNESS_RANGE[1])
-    walls = [make_concept(k, [int(ids[i]) for i in members], 1.0, Location.classic(centroid))
-             for k, (members, _, centroid) in enumerate(validated_walls(facing, np.ones(len(facing)), centroids, normals, lengths))]
+    walls = [
+        make_concept(k, [int(ids[i]) for i in members], 1.0, Location.classic(centroid))
+        for k, (members, _, centroid) in enumerate(
+            validated_walls(facing, np.ones(len(facing)), centroids, normals, lengths)
+        )
+    ]
     rooms = []
     for group in sorted(nx.connected_components(corners), key=min):
         if len(group) >= 2:

@@ -102,7 +102,7 @@ def without_narrow_places(graph: nx.Graph, least: float) -> nx.Graph:
     for v in sorted(v for v, c in graph.nodes(data="clearance") if c < least):
         around = sorted(out[v])
         for a_index, a in enumerate(around):
-            for b in around[a_index + 1:]:
+            for b in around[a_index + 1 :]:
                 weight = min(out.edges[v, a]["weight"], out.edges[v, b]["weight"])
                 length = out.edges[v, a]["length"] + out.edges[v, b]["length"]
                 if not out.has_edge(a, b) or out.edges[a, b]["weight"] < weight:
@@ -155,8 +155,12 @@ def filtration(places: nx.Graph, min_component_size: int = MIN_COMPONENT_SIZE) -
     return entries[::-1]
 
 
-def plateau_threshold(entries: Sequence[tuple[float, int]], low: float = MIN_DILATION, high: float = MAX_DILATION,
-                      ratio: float = PLATEAU_RATIO) -> float | None:
+def plateau_threshold(
+    entries: Sequence[tuple[float, int]],
+    low: float = MIN_DILATION,
+    high: float = MAX_DILATION,
+    ratio: float = PLATEAU_RATIO,
+) -> float | None:
     """δ* of Hydra's PLATEAU mode (``getTrimmedFiltration`` and ``getBestPlateau``, ``src/rooms/graph_filtration.cpp``)
     on a filtration in increasing d: the window runs from the first entry at or above ``low`` to the last below
     ``high`` (that one excluded, as Hydra does); runs of equal count last d_last − d_first; of the runs lasting at
@@ -195,8 +199,11 @@ def grown(places: nx.Graph, seeds: Sequence[set]) -> list[set]:
     """Hydra's NEIGHBORS clustering (``clusterGraphByNeighbors``, ``src/rooms/graph_clustering.cpp``): unlabelled
     places join a seed from a frontier that always takes the widest edge first; unreachable places stay out."""
     label = {v: k for k, seed in enumerate(seeds) for v in seed}
-    frontier = [(-w, u if v in label else v, label[v] if v in label else label[u])
-                for u, v, w in places.edges(data="weight") if (u in label) != (v in label)]
+    frontier = [
+        (-w, u if v in label else v, label[v] if v in label else label[u])
+        for u, v, w in places.edges(data="weight")
+        if (u in label) != (v in label)
+    ]
     heapq.heapify(frontier)
     while frontier:
         _, v, k = heapq.heappop(frontier)

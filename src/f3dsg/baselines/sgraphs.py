@@ -133,10 +133,13 @@ def sgraphs_concepts(scene: Scene, free: FreeSpace) -> ConceptGraph:
     if len(scene.planes) < MIN_PLANES or free.empty:
         return ConceptGraph()
     planes = PlaneSet.of(scene)
-    candidates = [found for cluster in free_space_clusters(free)
-                  if (found := room_or_corridor(cluster, planes)) is not None]
-    rooms = [make_concept(k, [int(planes.ids[r]) for r in c.rows], 1.0, Location.classic(c.centre))
-             for k, c in enumerate(deduplicated(candidates))]
+    candidates = [
+        found for cluster in free_space_clusters(free) if (found := room_or_corridor(cluster, planes)) is not None
+    ]
+    rooms = [
+        make_concept(k, [int(planes.ids[r]) for r in c.rows], 1.0, Location.classic(c.centre))
+        for k, c in enumerate(deduplicated(candidates))
+    ]
     return ConceptGraph(tuple(rooms))
 
 
@@ -182,8 +185,9 @@ def downsampled(points: np.ndarray) -> np.ndarray:
     ``DOWNSAMPLE_ABOVE``, else ``points``."""
     if len(points) <= DOWNSAMPLE_ABOVE:
         return points
-    _, voxel, counts = np.unique(np.floor(points / DOWNSAMPLE_VOXEL).astype(np.int64), axis=0, return_inverse=True,
-                                 return_counts=True)
+    _, voxel, counts = np.unique(
+        np.floor(points / DOWNSAMPLE_VOXEL).astype(np.int64), axis=0, return_inverse=True, return_counts=True
+    )
     sums = np.zeros((len(counts), 2))
     np.add.at(sums, voxel.reshape(-1), points)
     return sums / counts[:, None]
@@ -267,8 +271,12 @@ def aligned(planes: PlaneSet, rows: Sequence[int]) -> bool:
     """S-Graphs' alignment checks on segments: each plane of either pair has ``ALIGNMENT_LENGTH`` of each plane of
     the other pair in front of it."""
     x_pair, y_pair = rows[:2], rows[2:]
-    return all(length_in_front(planes, p, q) >= ALIGNMENT_LENGTH
-               for mine, theirs in ((x_pair, y_pair), (y_pair, x_pair)) for p in mine for q in theirs)
+    return all(
+        length_in_front(planes, p, q) >= ALIGNMENT_LENGTH
+        for mine, theirs in ((x_pair, y_pair), (y_pair, x_pair))
+        for p in mine
+        for q in theirs
+    )
 
 
 def near_cluster(centre: np.ndarray, points: np.ndarray) -> bool:
@@ -349,13 +357,20 @@ def sgraphs_room_factor(room: int, planes: Sequence[int], covariance: np.ndarray
     Jacobians; ``covariance`` (2×2) defaults to the classic ``CLASSIC_VARIANCE``·I."""
     planes = [int(k) for k in planes]
     if len(planes) != ROOM_PLANES or len(set(planes)) != ROOM_PLANES or room in planes:
-        raise InvalidInputError(f"an S-Graphs room factor needs one room key and {ROOM_PLANES} distinct plane keys, "
-                                f"got {len(planes)} plane keys")
+        raise InvalidInputError(
+            f"an S-Graphs room factor needs one room key and {ROOM_PLANES} distinct plane keys, "
+            f"got {len(planes)} plane keys"
+        )
     covariance = CLASSIC_VARIANCE * np.eye(2) if covariance is None else np.asarray(covariance, dtype=float)
-    if covariance.shape != (2, 2) or not np.all(np.isfinite(covariance)) or not np.allclose(covariance, covariance.T) \
-            or np.linalg.eigvalsh(covariance).min() <= 0:
-        raise InvalidInputError(f"a room factor's covariance must be a positive definite 2x2 matrix, "
-                                f"got {covariance.tolist()}")
+    if (
+        covariance.shape != (2, 2)
+        or not np.all(np.isfinite(covariance))
+        or not np.allclose(covariance, covariance.T)
+        or np.linalg.eigvalsh(covariance).min() <= 0
+    ):
+        raise InvalidInputError(
+            f"a room factor's covariance must be a positive definite 2x2 matrix, got {covariance.tolist()}"
+        )
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
         centre, per_plane = sgraphs_room_centre([values.atOrientedPlane3(k) for k in planes])
@@ -372,5 +387,8 @@ def sgraphs_factors(graph: ConceptGraph) -> list[gtsam.CustomFactor]:
     """One S-Graphs room factor per 4-plane room of ``graph`` (keys ``room_key``, ``plane_key``, the room's own
     covariance). Corridors get none here: S-Graphs' corridor factor ties a pair of planes to a point along their
     mid-line, another residual."""
-    return [sgraphs_room_factor(room_key(r.id), [plane_key(p) for p in r.planes], np.array(r.covariance))
-            for r in graph.rooms if len(r.planes) == ROOM_PLANES]
+    return [
+        sgraphs_room_factor(room_key(r.id), [plane_key(p) for p in r.planes], np.array(r.covariance))
+        for r in graph.rooms
+        if len(r.planes) == ROOM_PLANES
+    ]

@@ -4,5 +4,16 @@ from f3dsg.concepts.detector import ConceptDetector, ConceptDiff, DetectionSetti
 from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 
-__all__ = ["CommunityTracker", "ConceptDetector", "ConceptDiff", "DetectionSettings", "Found", "Location", "Locator",
-           "TrackerSettings", "detect", "located", "observe"]
+__all__ = [
+    "CommunityTracker",
+    "ConceptDetector",
+    "ConceptDiff",
+    "DetectionSettings",
+    "Found",
+    "Location",
+    "Locator",
+    "TrackerSettings",
+    "detect",
+    "located",
+    "observe",
+]

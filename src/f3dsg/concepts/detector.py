@@ -21,8 +21,8 @@ from f3dsg.concepts.pairs import PairClasses, confident_classes
 from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, SPREAD_FLOOR, linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import validated_walls
-from f3dsg.floorplan.ground_truth import MIN_OVERLAP
 from f3dsg.errors import InvalidInputError, checked_numbers
+from f3dsg.floorplan.ground_truth import MIN_OVERLAP
 from f3dsg.graph import DETECTION_K, SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
@@ -67,8 +67,10 @@ class DetectionSettings:
     def __post_init__(self) -> None:
         checked_numbers(self, ("alpha", "epsilon"))
         if self.k < 1 or self.passes < 2:
-            raise InvalidInputError(f"k must be at least 1 and passes at least 2 (a Monte-Carlo variance), "
-                                    f"got k={self.k}, passes={self.passes}")
+            raise InvalidInputError(
+                f"k must be at least 1 and passes at least 2 (a Monte-Carlo variance), "
+                f"got k={self.k}, passes={self.passes}"
+            )
         if not 0.0 <= self.tau_e <= 1.0:
             raise InvalidInputError(f"tau_e must lie in [0, 1], got {self.tau_e}")
         if not self.resolution > 0:
@@ -119,8 +121,10 @@ def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings
         found = concepts_from_probabilities(kept, graph.pair_index, probabilities, settings)
     if not duplicates.copies:
         return found
-    return Observation([Found(duplicates.rooms(members), q, where) for members, q, where in found.rooms],
-                       [Found(pair, q, where) for members, q, where in found.walls for pair in duplicates.walls(members)])
+    return Observation(
+        [Found(duplicates.rooms(members), q, where) for members, q, where in found.rooms],
+        [Found(pair, q, where) for members, q, where in found.walls for pair in duplicates.walls(members)],
+    )
 
 
 def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
@@ -129,10 +133,17 @@ def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
     confidence 1; two planes are no room."""
     arrays = scene.arrays()
     ids = arrays["ids"]
-    walls = validated_walls(np.array([[0, 1]]), np.ones(1), arrays["centroids"][:, :2], arrays["normals"],
-                            arrays["lengths"], settings.wall_overlap)
-    return Observation([], [Found(frozenset(int(ids[i]) for i in members), q, Location.classic(c))
-                            for members, q, c in walls])
+    walls = validated_walls(
+        np.array([[0, 1]]),
+        np.ones(1),
+        arrays["centroids"][:, :2],
+        arrays["normals"],
+        arrays["lengths"],
+        settings.wall_overlap,
+    )
+    return Observation(
+        [], [Found(frozenset(int(ids[i]) for i in members), q, Location.classic(c)) for members, q, c in walls]
+    )
 
 
 def concepts_from_probabilities(scene: Scene, pair_index, probabilities, settings: DetectionSettings) -> Observation:
@@ -149,8 +160,12 @@ over the settings need find rooms only once per distinct value of these."""
 def found_rooms(arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:
     """Rooms from the pair classes of the planes ``arrays`` (``Scene.arrays``), at the mean of their planes."""
     if settings.rooms == "linkage":
-        found = linkage_rooms(classes.pairs, classes.mean[:, SAME_ROOM], settings.linkage,
-                              linkage_weights(classes.spread[:, SAME_ROOM], settings.spread_floor))
+        found = linkage_rooms(
+            classes.pairs,
+            classes.mean[:, SAME_ROOM],
+            settings.linkage,
+            linkage_weights(classes.spread[:, SAME_ROOM], settings.spread_floor),
+        )
     else:
         found = room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution)
     ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
@@ -172,8 +187,13 @@ def found_walls(arrays: dict, classes: PairClasses, settings: DetectionSettings 
     ids = arrays["ids"]
     return [
         Found(frozenset(int(ids[i]) for i in members), q, Location.classic(centroid))
-        for members, q, centroid in validated_walls(*classes.of_class(SAME_WALL), arrays["centroids"][:, :2],
-                                                    arrays["normals"], arrays["lengths"], settings.wall_overlap)
+        for members, q, centroid in validated_walls(
+            *classes.of_class(SAME_WALL),
+            arrays["centroids"][:, :2],
+            arrays["normals"],
+            arrays["lengths"],
+            settings.wall_overlap,
+        )
     ]
 
 
@@ -190,17 +210,24 @@ def located(found: Observation, scene: Scene, locator: Locator, seed: int = 0) -
     return Observation(*out)
 
 
-def make_concept(concept_id: int, planes, confidence: float, location: Location, alpha: float = ALPHA,
-                 epsilon: float = EPSILON) -> Concept:
+def make_concept(
+    concept_id: int, planes, confidence: float, location: Location, alpha: float = ALPHA, epsilon: float = EPSILON
+) -> Concept:
     """A concept at ``location``, its confidence clipped to [0, 1] and its covariance following from both."""
     confidence = float(min(max(confidence, 0.0), 1.0))
     cov = location.covariance(confidence, alpha, epsilon)
-    return Concept(concept_id, tuple(sorted(planes)), (float(location.centroid[0]), float(location.centroid[1])),
-                   ((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))), confidence)
+    return Concept(
+        concept_id,
+        tuple(sorted(planes)),
+        (float(location.centroid[0]), float(location.centroid[1])),
+        ((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))),
+        confidence,
+    )
 
 
-def tracked_concepts(tracker: CommunityTracker, planes: frozenset[int],
-                     settings: DetectionSettings = DetectionSettings()) -> tuple[Concept, ...]:
+def tracked_concepts(
+    tracker: CommunityTracker, planes: frozenset[int], settings: DetectionSettings = DetectionSettings()
+) -> tuple[Concept, ...]:
     """A tracker's current nodes as concepts, with their track ids and tracked confidences. A node missed
     this step keeps its last members and location; members that are no longer among ``planes`` (merged or
     removed by the SLAM front end) are left out, and a node left with fewer than two planes is not a
@@ -209,7 +236,9 @@ def tracked_concepts(tracker: CommunityTracker, planes: frozenset[int],
     for track in tracker.nodes():
         members = track.members & planes
         if len(members) >= 2:
-            out.append(make_concept(track.id, members, track.confidence, track.payload, settings.alpha, settings.epsilon))
+            out.append(
+                make_concept(track.id, members, track.confidence, track.payload, settings.alpha, settings.epsilon)
+            )
     return tuple(out)
 
 
@@ -219,8 +248,9 @@ def _shipped_sem_gat():
     return load_sem_gat()
 
 
-def detect(scene: Scene, model=None, settings: DetectionSettings = DetectionSettings(),
-           locator: Locator | None = None) -> ConceptGraph:
+def detect(
+    scene: Scene, model=None, settings: DetectionSettings = DetectionSettings(), locator: Locator | None = None
+) -> ConceptGraph:
     """Rooms and walls of one plane set (batch, no temporal stabilization), located by the Met-GNNs."""
     model = _shipped_sem_gat() if model is None else model
     found = located(observe(model, scene, settings), scene, locator or Locator(passes=settings.passes), settings.seed)
@@ -267,8 +297,10 @@ class ConceptDetector:
         self.wall_tracks.update(found.walls)
         before = self.graph
         present = frozenset(p.id for p in scene.planes)
-        self.graph = ConceptGraph(tracked_concepts(self.room_tracks, present, self.settings),
-                                  tracked_concepts(self.wall_tracks, present, self.settings))
+        self.graph = ConceptGraph(
+            tracked_concepts(self.room_tracks, present, self.settings),
+            tracked_concepts(self.wall_tracks, present, self.settings),
+        )
         return graph_changes(before, self.graph)
 
 

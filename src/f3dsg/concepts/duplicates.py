@@ -43,8 +43,11 @@ class Duplicates:
     def walls(self, pair: frozenset[int]) -> list[frozenset[int]]:
         """A wall of two kept planes, and one more wall for each copy of either with the other kept plane."""
         a, b = sorted(pair)
-        return [frozenset((a, b))] + [frozenset((c, b)) for c in self.copies.get(a, ())] \
+        return (
+            [frozenset((a, b))]
+            + [frozenset((c, b)) for c in self.copies.get(a, ())]
             + [frozenset((a, c)) for c in self.copies.get(b, ())]
+        )
 
 
 def near_duplicates(scene: Scene) -> Duplicates:
@@ -59,10 +62,17 @@ def near_duplicates(scene: Scene) -> Duplicates:
     i, j = i[i < j], j[i < j]
     t = tangent(normals)
     same = np.einsum("ki,ki->k", normals[i], normals[j]) > math.cos(DUPLICATE_ANGLE)
-    close = np.maximum(np.abs(np.einsum("ki,ki->k", centroids[i] - centroids[j], normals[j])),
-                       np.abs(np.einsum("ki,ki->k", centroids[j] - centroids[i], normals[i]))) < DUPLICATE_OFFSET
+    close = (
+        np.maximum(
+            np.abs(np.einsum("ki,ki->k", centroids[i] - centroids[j], normals[j])),
+            np.abs(np.einsum("ki,ki->k", centroids[j] - centroids[i], normals[i])),
+        )
+        < DUPLICATE_OFFSET
+    )
     along = np.einsum("ki,ki->k", centroids[j] - centroids[i], t[i])
-    shared = np.minimum(0.5 * lengths[i], along + 0.5 * lengths[j]) - np.maximum(-0.5 * lengths[i], along - 0.5 * lengths[j])
+    shared = np.minimum(0.5 * lengths[i], along + 0.5 * lengths[j]) - np.maximum(
+        -0.5 * lengths[i], along - 0.5 * lengths[j]
+    )
     covers = shared >= DUPLICATE_SHARE * np.maximum(lengths[i], lengths[j])
     copy = same & close & covers
     if not copy.any():
@@ -79,5 +89,7 @@ def near_duplicates(scene: Scene) -> Duplicates:
         if kept != row:
             copies.setdefault(int(ids[kept]), []).append(int(ids[row]))
     keep = set(representative.values())
-    return Duplicates(Scene(tuple(p for r, p in enumerate(scene.planes) if r in keep), None, scene.meta),
-                      {k: tuple(sorted(v)) for k, v in copies.items()})
+    return Duplicates(
+        Scene(tuple(p for r, p in enumerate(scene.planes) if r in keep), None, scene.meta),
+        {k: tuple(sorted(v)) for k, v in copies.items()},
+    )

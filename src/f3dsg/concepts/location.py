@@ -44,13 +44,21 @@ class Locator:
         self.models = {"room": room_model or load_met_gnn("room"), "wall": wall_model or load_met_gnn("wall")}
         self.passes = passes
 
-    def locate(self, kind: str, communities: list[np.ndarray], centroids: np.ndarray, normals: np.ndarray,
-               lengths: np.ndarray, seed: int = 0) -> list[Location]:
+    def locate(
+        self,
+        kind: str,
+        communities: list[np.ndarray],
+        centroids: np.ndarray,
+        normals: np.ndarray,
+        lengths: np.ndarray,
+        seed: int = 0,
+    ) -> list[Location]:
         """Locations of ``communities`` (row indices into the plane arrays ``(N, 2)``, ``(N, 2)``, ``(N,)``)."""
         if not communities:
             return []
         rows = np.concatenate(communities)
         batch = np.repeat(np.arange(len(communities)), [len(c) for c in communities])
-        mean, variance = self.models[kind].predict(centroids[rows], normals[rows], lengths[rows], batch,
-                                                   len(communities), self.passes, seed)
+        mean, variance = self.models[kind].predict(
+            centroids[rows], normals[rows], lengths[rows], batch, len(communities), self.passes, seed
+        )
         return [Location(m, v, True) for m, v in zip(mean.numpy(), variance.numpy())]

@@ -39,8 +39,9 @@ def linkage_weights(spread: np.ndarray, floor: float) -> np.ndarray:
     return 1.0 / (1.0 + np.asarray(spread, dtype=float) / floor)
 
 
-def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float,
-                  weights: np.ndarray | None = None) -> list[tuple[frozenset[int], float]]:
+def linkage_rooms(
+    pairs: np.ndarray, same_room: np.ndarray, threshold: float, weights: np.ndarray | None = None
+) -> list[tuple[frozenset[int], float]]:
     """Average-linkage clusters of at least two nodes over the proximity-graph ``pairs (P, 2)`` with their
     MC-mean P(same-room) ``same_room (P,)``: merge the two clusters of highest mean P(same-room) over the
     pairs between them while it is at least ``threshold`` (ties: the lowest node ids first; the detector's
@@ -55,14 +56,18 @@ def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float,
     same_room = np.asarray(same_room, dtype=float).reshape(-1)
     weights = np.ones(len(same_room)) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
     if not len(pairs) == len(same_room) == len(weights):
-        raise InvalidInputError(f"linkage needs one P(same-room) and one weight per pair, got {len(pairs)} pairs, "
-                                f"{len(same_room)} probabilities and {len(weights)} weights")
+        raise InvalidInputError(
+            f"linkage needs one P(same-room) and one weight per pair, got {len(pairs)} pairs, "
+            f"{len(same_room)} probabilities and {len(weights)} weights"
+        )
     if not np.all(np.isfinite(weights) & (weights > 0)):
         raise InvalidInputError("linkage weights must be positive and finite")
     if len(pairs):
         strong = same_room >= threshold
         n = int(pairs.max()) + 1
-        _, component = connected_components(coo_matrix((np.ones(strong.sum()), tuple(pairs[strong].T)), shape=(n, n)), directed=False)
+        _, component = connected_components(
+            coo_matrix((np.ones(strong.sum()), tuple(pairs[strong].T)), shape=(n, n)), directed=False
+        )
         inside = component[pairs[:, 0]] == component[pairs[:, 1]]
         pairs, same_room, weights = pairs[inside], same_room[inside], weights[inside]
     links: dict[int, dict[int, list[float]]] = {}  # cluster → neighbour cluster → [sum of w·P, sum of w]
@@ -106,13 +111,14 @@ def linkage_rooms(pairs: np.ndarray, same_room: np.ndarray, threshold: float,
         for c, (sc, nc) in links[a].items():
             lo, hi = min(a, c), max(a, c)
             heapq.heappush(heap, (-sc / nc, lo, hi, version[lo], version[hi]))
-    out = [(frozenset(m), inner[a][0] / inner[a][1] if inner[a][1] else 0.0)
-           for a, m in members.items() if len(m) >= 2]
+    out = [(frozenset(m), inner[a][0] / inner[a][1] if inner[a][1] else 0.0) for a, m in members.items() if len(m) >= 2]
     out.sort(key=lambda c: min(c[0]))
     return out
 
 
-def room_communities(pairs: np.ndarray, confidence: np.ndarray, resolution: float = 1.0) -> list[tuple[frozenset[int], float]]:
+def room_communities(
+    pairs: np.ndarray, confidence: np.ndarray, resolution: float = 1.0
+) -> list[tuple[frozenset[int], float]]:
     """Greedy modularity communities of at least two nodes over same-room pairs weighted by confidence,
     each with its confidence: the mean confidence of the same-room pairs inside it (the former default,
     ``DetectionSettings(rooms="modularity")``)."""

@@ -20,7 +20,8 @@ from f3dsg.errors import InvalidInputError, checked_count
 @dataclass(frozen=True)
 class TrackerSettings:
     """The defaults were chosen by ``f3dsg tune --what tracker --per-environment 3 --r2v 20`` on validation replays
-    (``evaluate.tuning.tune_tracker``): best room + wall plane-IoU over the replay steps, ties to the least community variance."""
+    (``evaluate.tuning.tune_tracker``): best room + wall plane-IoU over the replay steps, ties to the least
+    community variance."""
 
     tau_j: float = 0.2
     """Least IoU between a community and a track to match."""
@@ -37,8 +38,9 @@ class TrackerSettings:
 
     def __post_init__(self) -> None:
         if not 0.0 < self.tau_j <= 1.0:
-            raise InvalidInputError(f"tau_j must lie in (0, 1] (at 0 a community matches a track it shares no plane "
-                                    f"with), got {self.tau_j}")
+            raise InvalidInputError(
+                f"tau_j must lie in (0, 1] (at 0 a community matches a track it shares no plane with), got {self.tau_j}"
+            )
         checked_count(self.confirm_hits, "confirm_hits")
         checked_count(self.max_misses, "max_misses", least=0)
         if not 0.0 <= self.beta < 1.0:

@@ -31,8 +31,14 @@ THICKNESS_RANGE = (MIN_GAP, MAX_WALL_THICKNESS)
 """Accepted gap between the two faces at the middle of their overlap (m); thicker is not one wall."""
 
 
-def wall_overlaps(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: np.ndarray,
-                  j: np.ndarray, min_overlap: float = MIN_OVERLAP) -> tuple[np.ndarray, FacingOverlap]:
+def wall_overlaps(
+    centroids: np.ndarray,
+    normals: np.ndarray,
+    lengths: np.ndarray,
+    i: np.ndarray,
+    j: np.ndarray,
+    min_overlap: float = MIN_OVERLAP,
+) -> tuple[np.ndarray, FacingOverlap]:
     """Which pairs ``(i[k], j[k])`` can be the two faces of one wall ``(K,)``, and how they overlap (a's
     overlap, the gap behind a, and the middle of the shared part halfway between the faces).
 
@@ -44,9 +50,14 @@ def wall_overlaps(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarra
     lo, hi = THICKNESS_RANGE
     with np.errstate(divide="ignore", invalid="ignore"):
         gap, back_gap = _gap_at_overlap(fo, ci, ni, cj, nj, facing), _gap_at_overlap(back, cj, nj, ci, ni, facing)
-        ok = ((facing <= -math.cos(math.radians(MAX_ANTIPARALLEL_DEG)))
-              & (np.minimum(fo.overlap, back.overlap) - np.maximum(fo.separation, back.separation) >= min_overlap)
-              & (lo <= gap) & (gap <= hi) & (lo <= back_gap) & (back_gap <= hi))
+        ok = (
+            (facing <= -math.cos(math.radians(MAX_ANTIPARALLEL_DEG)))
+            & (np.minimum(fo.overlap, back.overlap) - np.maximum(fo.separation, back.separation) >= min_overlap)
+            & (lo <= gap)
+            & (gap <= hi)
+            & (lo <= back_gap)
+            & (back_gap <= hi)
+        )
     return ok, FacingOverlap(fo.overlap, gap, 0.5 * (fo.centroid + back.centroid), fo.separation)
 
 
@@ -58,10 +69,18 @@ def _gap_at_overlap(fo: FacingOverlap, centroid_a, normal_a, centroid_b, normal_
     return np.einsum("ij,ij->i", on_a - centroid_b, normal_b) / facing
 
 
-def validated_walls(pairs: np.ndarray, confidence: np.ndarray, centroids: np.ndarray, normals: np.ndarray,
-                    lengths: np.ndarray, min_overlap: float = MIN_OVERLAP) -> list[tuple[frozenset[int], float, np.ndarray]]:
+def validated_walls(
+    pairs: np.ndarray,
+    confidence: np.ndarray,
+    centroids: np.ndarray,
+    normals: np.ndarray,
+    lengths: np.ndarray,
+    min_overlap: float = MIN_OVERLAP,
+) -> list[tuple[frozenset[int], float, np.ndarray]]:
     """``(planes, confidence, centroid)`` of each same-wall pair that passes the geometric check."""
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     ok, fo = wall_overlaps(centroids, normals, lengths, pairs[:, 0], pairs[:, 1], min_overlap)
-    return [(frozenset((int(i), int(j))), float(q), c)
-            for (i, j), q, c in zip(pairs[ok], np.asarray(confidence)[ok], fo.centroid[ok])]
+    return [
+        (frozenset((int(i), int(j))), float(q), c)
+        for (i, j), q, c in zip(pairs[ok], np.asarray(confidence)[ok], fo.centroid[ok])
+    ]

@@ -64,8 +64,14 @@ def benchmark_floorplan(rooms: int = 200, repeat: int = 5, environment: str = "d
         f"generate {median['generate']:.3f} s, derive planes + ground truth {median['derive']:.3f} s, "
         f"generate + convert {total:.3f} s, corrupt {median['corrupt']:.3f} s"
     )
-    return {"environment": environment, "rooms": rooms_found, "planes": planes, "median_s": median,
-            "generate_and_convert_s": total, "text": text}
+    return {
+        "environment": environment,
+        "rooms": rooms_found,
+        "planes": planes,
+        "median_s": median,
+        "generate_and_convert_s": total,
+        "text": text,
+    }
 
 
 def scene_with_planes(planes: int, seed: int = 0):
@@ -79,7 +85,9 @@ def scene_with_planes(planes: int, seed: int = 0):
 
 
 @_on_one_thread
-def benchmark_sem_gat(sizes=(100, 1000), passes: int | None = None, repeat: int = 30, model=None, k: int | None = None) -> dict[str, Any]:
+def benchmark_sem_gat(
+    sizes=(100, 1000), passes: int | None = None, repeat: int = 30, model=None, k: int | None = None
+) -> dict[str, Any]:
     """Median ms of Sem-GAT's batched Monte-Carlo forward on one CPU thread, as shipped (passes split
     into batches of at most ``MC_BATCH_ROWS`` edge rows) and as one forward over all passes, against a
     loop of single passes, on proximity graphs of ``k`` neighbours per plane (default: detection's,
@@ -103,27 +111,47 @@ def benchmark_sem_gat(sizes=(100, 1000), passes: int | None = None, repeat: int 
         for r in range(repeat):
             times["batched"].append(_timed(lambda: model.monte_carlo_probabilities(graph, passes=passes, seed=r))[1])
             if forwards > 1:
-                times["one_forward"].append(_timed(lambda: model.monte_carlo_probabilities(
-                    graph, passes=passes, seed=r, batch_rows=passes * edges))[1])
-            times["loop"].append(_timed(lambda: [model.monte_carlo_probabilities(graph, passes=1, seed=r + m)
-                                                 for m in range(passes)])[1])
+                times["one_forward"].append(
+                    _timed(
+                        lambda: model.monte_carlo_probabilities(graph, passes=passes, seed=r, batch_rows=passes * edges)
+                    )[1]
+                )
+            times["loop"].append(
+                _timed(lambda: [model.monte_carlo_probabilities(graph, passes=1, seed=r + m) for m in range(passes)])[1]
+            )
         median = {name: statistics.median(v) * 1e3 if v else None for name, v in times.items()}
         one = median["one_forward"] or median["batched"]
-        rows.append({"planes": len(scene.planes), "pairs": int(graph.pair_edges.shape[1]), "forwards": forwards,
-                     "batched_ms": median["batched"], "one_forward_ms": one, "loop_ms": median["loop"],
-                     "speed_up": median["loop"] / median["batched"], "one_forward_speed_up": median["loop"] / one})
+        rows.append(
+            {
+                "planes": len(scene.planes),
+                "pairs": int(graph.pair_edges.shape[1]),
+                "forwards": forwards,
+                "batched_ms": median["batched"],
+                "one_forward_ms": one,
+                "loop_ms": median["loop"],
+                "speed_up": median["loop"] / median["batched"],
+                "one_forward_speed_up": median["loop"] / one,
+            }
+        )
     text = "\n".join(
-        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes at k = {k} ({r['pairs']} pairs), 1 thread: batched {r['batched_ms']:.1f} ms"
-        + (f" in {r['forwards']} forwards (one forward of all passes {r['one_forward_ms']:.1f} ms, "
-           f"{r['one_forward_speed_up']:.1f}x the loop)" if r["forwards"] > 1 else " in one forward")
-        + f", loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)" for r in rows
+        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes at k = {k} ({r['pairs']} pairs), 1 thread: "
+        f"batched {r['batched_ms']:.1f} ms"
+        + (
+            f" in {r['forwards']} forwards (one forward of all passes {r['one_forward_ms']:.1f} ms, "
+            f"{r['one_forward_speed_up']:.1f}x the loop)"
+            if r["forwards"] > 1
+            else " in one forward"
+        )
+        + f", loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)"
+        for r in rows
     )
     return {"passes": passes, "k": k, "dtype": dtype, "rows": rows, "text": text}
 
 
 @_on_one_thread
-def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_png: str | None = None,
-                     model=None) -> dict[str, Any]:
+def benchmark_detect(
+    sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_png: str | None = None, model=None
+) -> dict[str, Any]:
     """Median ms per stage of the online detector (one thread) against the number of planes: proximity
     graph, Sem-GAT's MC passes (``model``, the shipped one by default), rooms and walls, their Met-GNN
     centroids (MC passes), tracking."""
@@ -139,11 +167,21 @@ def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_
     rows = []
     for size in tqdm(sizes, desc="detect", unit="size"):
         scene = scene_with_planes(size)
-        stages: dict[str, list[float]] = {"graph": [], "sem-gat": [], "rooms + walls": [], "met-gnn": [], "tracking": []}
+        stages: dict[str, list[float]] = {
+            "graph": [],
+            "sem-gat": [],
+            "rooms + walls": [],
+            "met-gnn": [],
+            "tracking": [],
+        }
         for r in range(repeat):
             graph, t_graph = _timed(lambda: build_proximity_graph(scene, k=settings.k))
-            probabilities, t_model = _timed(lambda: model.monte_carlo_probabilities(graph, passes=settings.passes, seed=r))
-            found, t_concepts = _timed(lambda: concepts_from_probabilities(scene, graph.pair_index, probabilities, settings))
+            probabilities, t_model = _timed(
+                lambda: model.monte_carlo_probabilities(graph, passes=settings.passes, seed=r)
+            )
+            found, t_concepts = _timed(
+                lambda: concepts_from_probabilities(scene, graph.pair_index, probabilities, settings)
+            )
             found, t_located = _timed(lambda: located(found, scene, locator, seed=r))
             rooms, walls = CommunityTracker(), CommunityTracker()
             rooms.update(found.rooms)  # a second step matches against live tracks, as online
@@ -158,8 +196,10 @@ def benchmark_detect(sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_
     if out_png:
         _plot_stage_times(rows, list(stages), out_png, title=f"detect, Sem-GAT in {dtype}")
     text = "\n".join(
-        f"detect (Sem-GAT {dtype}), {r['planes']:4d} planes, 1 thread: total {r['total']:.1f} ms (" +
-        ", ".join(f"{k} {r[k]:.1f}" for k in stages) + ")" for r in rows
+        f"detect (Sem-GAT {dtype}), {r['planes']:4d} planes, 1 thread: total {r['total']:.1f} ms ("
+        + ", ".join(f"{k} {r[k]:.1f}" for k in stages)
+        + ")"
+        for r in rows
     )
     return {"dtype": dtype, "rows": rows, "text": text}
 
@@ -194,7 +234,14 @@ def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:
     import gtsam
     import numpy as np
 
-    from f3dsg.factors import CentroidFunction, PlaneExtents, centroid_factor, plane_key, plane_variable, project_extents
+    from f3dsg.factors import (
+        CentroidFunction,
+        PlaneExtents,
+        centroid_factor,
+        plane_key,
+        plane_variable,
+        project_extents,
+    )
     from f3dsg.floorplan import derive_scene, generate_floorplan
     from f3dsg.models.loading import load_met_gnn
 
@@ -208,8 +255,11 @@ def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:
         return 1e6 * statistics.median(_timed(fn)[1] for _ in range(repeat))
 
     rows = {}
-    for name, ids, function in (("learned room", room.planes, learned_room), ("classic room", room.planes, CentroidFunction()),
-                                ("learned wall", wall.planes, learned_wall)):
+    for name, ids, function in (
+        ("learned room", room.planes, learned_room),
+        ("classic room", room.planes, CentroidFunction()),
+        ("learned wall", wall.planes, learned_wall),
+    ):
         members = [scene.plane(p) for p in ids]
         estimates, extents = [plane_variable(p) for p in members], PlaneExtents.of(members)
         values = gtsam.Values()
@@ -222,10 +272,16 @@ def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:
             projection = project_extents(estimates, extents)
             return projection.pullback(*function(projection.centroids, projection.normals, extents.lengths)[1:])
 
-        rows[name] = {"planes": len(ids), "linearize_us": median_us(lambda: factor.linearize(values)),
-                      "model_us": median_us(model_only)}
-    text = "\n".join(f"{name} ({r['planes']} planes): linearize {r['linearize_us']:.0f} µs median "
-                     f"(projection + centroid model and Jacobians alone {r['model_us']:.0f} µs)" for name, r in rows.items())
+        rows[name] = {
+            "planes": len(ids),
+            "linearize_us": median_us(lambda: factor.linearize(values)),
+            "model_us": median_us(model_only),
+        }
+    text = "\n".join(
+        f"{name} ({r['planes']} planes): linearize {r['linearize_us']:.0f} µs median "
+        f"(projection + centroid model and Jacobians alone {r['model_us']:.0f} µs)"
+        for name, r in rows.items()
+    )
     return {"factors": rows, "repeat": repeat, "text": text}
 
 
@@ -234,8 +290,12 @@ SLAM_PLANS = {"small": ("rect", 8), "floor": ("dense-office", 200)}
 
 
 @_on_one_thread
-def benchmark_slam(methods=("planes", "learned"), seed: int = 0, out_png: str | None = None,
-                   plans: dict[str, tuple[str, int]] | None = None) -> dict[str, Any]:
+def benchmark_slam(
+    methods=("planes", "learned"),
+    seed: int = 0,
+    out_png: str | None = None,
+    plans: dict[str, tuple[str, int]] | None = None,
+) -> dict[str, Any]:
     """A robot run with ``methods`` through a small plan (~40 planes) and a 200-room floor (~1,000 planes): the
     median of each stage per keyframe (the backend's iSAM2 update, association; the concept layer per step),
     the whole run's time and the process's peak memory after each plan."""
@@ -254,21 +314,32 @@ def benchmark_slam(methods=("planes", "learned"), seed: int = 0, out_png: str | 
         recording, record_s = _timed(lambda: record(world, seed=seed, progress=True))
         runs = run_methods(recording, methods, progress=True)
         rows[name] = {
-            "environment": environment, "rooms": len(world.truth.ground_truth.rooms), "faces": len(world.truth.planes),
-            "keyframes": len(recording.scans), "path_m": recording.trajectory.length, "record_s": record_s,
+            "environment": environment,
+            "rooms": len(world.truth.ground_truth.rooms),
+            "faces": len(world.truth.planes),
+            "keyframes": len(recording.scans),
+            "path_m": recording.trajectory.length,
+            "record_s": record_s,
             "scan_and_extract_ms": 1e3 * record_s / len(recording.scans),
             "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "methods": {m: {"map_planes": int(r.map_planes[-1]) if len(r.map_planes) else 0, "seconds": r.wall_seconds,
-                            **{f"{stage}_ms": 1e3 * float(np.median(v)) for stage, v in r.seconds.items() if len(v)}}
-                        for m, r in runs.items()},
+            "methods": {
+                m: {
+                    "map_planes": int(r.map_planes[-1]) if len(r.map_planes) else 0,
+                    "seconds": r.wall_seconds,
+                    **{f"{stage}_ms": 1e3 * float(np.median(v)) for stage, v in r.seconds.items() if len(v)},
+                }
+                for m, r in runs.items()
+            },
         }
         if out_png and name == list(plans or SLAM_PLANS)[-1]:
             _plot_backend_times(runs, out_png, f"{environment}, {rooms} rooms: iSAM2 update per keyframe")
     lines = []
     for name, r in rows.items():
-        lines.append(f"{name}: {r['environment']}, {r['rooms']} rooms, {r['faces']} faces, {r['keyframes']} keyframes "
-                     f"({r['path_m']:.0f} m); scan + extraction {r['scan_and_extract_ms']:.1f} ms per keyframe; "
-                     f"peak memory {r['peak_memory_mb']:.0f} MB")
+        lines.append(
+            f"{name}: {r['environment']}, {r['rooms']} rooms, {r['faces']} faces, {r['keyframes']} keyframes "
+            f"({r['path_m']:.0f} m); scan + extraction {r['scan_and_extract_ms']:.1f} ms per keyframe; "
+            f"peak memory {r['peak_memory_mb']:.0f} MB"
+        )
         for method, m in r["methods"].items():
             stages = ", ".join(f"{k.removesuffix('_ms')} {v:.1f} ms" for k, v in m.items() if k.endswith("_ms"))
             lines.append(f"  {method}: {m['map_planes']} map planes, {m['seconds']:.1f} s in all; medians: {stages}")

@@ -46,7 +46,12 @@ def classification_metrics(probabilities: np.ndarray, labels: np.ndarray) -> dic
         precision = tp / matrix[:, c].sum() if matrix[:, c].sum() else 0.0
         recall = tp / matrix[c, :].sum() if matrix[c, :].sum() else 0.0
         f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
-        out[name] = {"precision": float(precision), "recall": float(recall), "f1": float(f1), "support": int(matrix[c, :].sum())}
+        out[name] = {
+            "precision": float(precision),
+            "recall": float(recall),
+            "f1": float(f1),
+            "support": int(matrix[c, :].sum()),
+        }
     out["accuracy"] = float(np.trace(matrix) / matrix.sum()) if matrix.sum() else 0.0
     out["ece"] = expected_calibration_error(probabilities, labels)
     out["confusion"] = matrix.tolist()

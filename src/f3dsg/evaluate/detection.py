@@ -42,8 +42,14 @@ class Counts:
         return self.tp / total if total else math.nan
 
     def as_dict(self) -> dict[str, float]:
-        return {"tp": self.tp, "fp": self.fp, "fn": self.fn, "precision": self.precision,
-                "recall": self.recall, "iou": self.iou}
+        return {
+            "tp": self.tp,
+            "fp": self.fp,
+            "fn": self.fn,
+            "precision": self.precision,
+            "recall": self.recall,
+            "iou": self.iou,
+        }
 
 
 @dataclass
@@ -68,7 +74,9 @@ def match_entities(predicted: Sequence[frozenset], truth: Sequence[frozenset]) -
     return [(int(r), int(c)) for r, c in zip(rows, cols) if shared[r, c] > 0]
 
 
-def entity_metrics(predicted: Iterable[Iterable[int]], truth: Iterable[Iterable[int]], into: EntityMetrics | None = None) -> EntityMetrics:
+def entity_metrics(
+    predicted: Iterable[Iterable[int]], truth: Iterable[Iterable[int]], into: EntityMetrics | None = None
+) -> EntityMetrics:
     """Plane-level counts of predicted against ground-truth entities (added to ``into`` when given)."""
     predicted = [frozenset(p) for p in predicted]
     truth = [frozenset(t) for t in truth]
@@ -125,8 +133,10 @@ def format_metrics(metrics: dict) -> str:
         c = metrics[name].total
         lines.append(f"{name:8s} {_ratio(c.precision):>9s} {_ratio(c.recall):>7s} {_ratio(c.iou):>7s}")
     for size, c in sorted(metrics["rooms"].by_size.items()):
-        lines.append(f"  rooms of {size:2d} planes: precision {_ratio(c.precision)} recall {_ratio(c.recall)} "
-                     f"IoU {_ratio(c.iou)}")
+        lines.append(
+            f"  rooms of {size:2d} planes: precision {_ratio(c.precision)} recall {_ratio(c.recall)} "
+            f"IoU {_ratio(c.iou)}"
+        )
     if any("n/a" in line for line in lines):
         lines.append("n/a: nothing to count (no ground truth to recall, or nothing detected to be precise about)")
     return "\n".join(lines)
@@ -153,11 +163,21 @@ def centroid_errors(scene, graph, min_iou: float = 0.8) -> dict[str, dict[str, f
     _check_against_ground_truth(scene, graph)
     position = {p.id: np.array(p.centroid[:2]) for p in scene.planes}
     out = {}
-    for name, found, truth in (("rooms", graph.rooms, scene.ground_truth.rooms), ("walls", graph.walls, scene.ground_truth.walls)):
-        pairs = [(i, j) for i, j in match_entities([frozenset(c.planes) for c in found], [frozenset(t.planes) for t in truth])
-                 if iou(frozenset(found[i].planes), frozenset(truth[j].planes)) >= min_iou]
+    for name, found, truth in (
+        ("rooms", graph.rooms, scene.ground_truth.rooms),
+        ("walls", graph.walls, scene.ground_truth.walls),
+    ):
+        pairs = [
+            (i, j)
+            for i, j in match_entities([frozenset(c.planes) for c in found], [frozenset(t.planes) for t in truth])
+            if iou(frozenset(found[i].planes), frozenset(truth[j].planes)) >= min_iou
+        ]
         detected = np.array([found[i].centroid for i, _ in pairs]).reshape(-1, 2)
         classic = np.array([np.mean([position[p] for p in found[i].planes], axis=0) for i, _ in pairs]).reshape(-1, 2)
         target = np.array([truth[j].centroid for _, j in pairs]).reshape(-1, 2)
-        out[name] = {"matched": len(pairs), "rmse": rmse(detected - target), "mean_of_planes_rmse": rmse(classic - target)}
+        out[name] = {
+            "matched": len(pairs),
+            "rmse": rmse(detected - target),
+            "mean_of_planes_rmse": rmse(classic - target),
+        }
     return out

@@ -14,12 +14,14 @@ from f3dsg.concepts import DetectionSettings, detect
 from f3dsg.concepts.location import Locator
 from f3dsg.evaluate.detection import EntityMetrics, evaluate_graph
 from f3dsg.evaluate.replay import replay
-from f3dsg.plotting import save_figure
 from f3dsg.files import write_text
+from f3dsg.plotting import save_figure
 from f3dsg.scene import json_ready, write_json
 
 
-def detection_metrics(model, sets: dict[str, list], settings: DetectionSettings = DetectionSettings(), progress: bool = True) -> dict:
+def detection_metrics(
+    model, sets: dict[str, list], settings: DetectionSettings = DetectionSettings(), progress: bool = True
+) -> dict:
     """Learned and baseline metrics summed over each named list of scenes."""
     out, locator = {}, Locator(passes=settings.passes)
     for name, scenes in sets.items():
@@ -28,12 +30,19 @@ def detection_metrics(model, sets: dict[str, list], settings: DetectionSettings 
         for scene in tqdm(scenes, desc=f"detect {name}", unit="scene", disable=not progress):
             evaluate_graph(scene, detect(scene, model, settings, locator), *learned)
             evaluate_graph(scene, geometric_concepts(scene), *baseline)
-        out[name] = {"scenes": len(scenes), "rooms": learned[0], "walls": learned[1],
-                     "baseline_rooms": baseline[0], "baseline_walls": baseline[1]}
+        out[name] = {
+            "scenes": len(scenes),
+            "rooms": learned[0],
+            "walls": learned[1],
+            "baseline_rooms": baseline[0],
+            "baseline_walls": baseline[1],
+        }
     return out
 
 
-def replay_metrics(model, sets: dict[str, list], per_set: int = 2, settings: DetectionSettings = DetectionSettings()) -> dict:
+def replay_metrics(
+    model, sets: dict[str, list], per_set: int = 2, settings: DetectionSettings = DetectionSettings()
+) -> dict:
     """Community variance with and without stabilization, and steps for a room to appear, per set."""
     out = {}
     for name, scenes in tqdm(sets.items(), desc="replay", unit="set"):
@@ -64,19 +73,28 @@ def _plot_by_planes(results: dict, path: Path) -> None:
     save_figure(fig, path)
 
 
-def write_detection_report(results: dict, replays: dict, settings: DetectionSettings, command: str, folder: str | Path) -> Path:
+def write_detection_report(
+    results: dict, replays: dict, settings: DetectionSettings, command: str, folder: str | Path
+) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     _plot_by_planes(results, folder / "iou_by_room_planes.png")
-    plain = {name: {k: (v.as_dict() if isinstance(v, EntityMetrics) else v) for k, v in m.items()} for name, m in results.items()}
-    write_json(json_ready({"detection": plain, "replay": replays, "settings": settings.__dict__}), folder / "metrics.json")
+    plain = {
+        name: {k: (v.as_dict() if isinstance(v, EntityMetrics) else v) for k, v in m.items()}
+        for name, m in results.items()
+    }
+    write_json(
+        json_ready({"detection": plain, "replay": replays, "settings": settings.__dict__}), folder / "metrics.json"
+    )
     lines = [
         "# Detection report",
         "",
-        f"Reproduce: `{command}`. Settings: {settings.__dict__}. Test scenes only (synthetic test seeds, R2V test split),",
+        f"Reproduce: `{command}`. Settings: {settings.__dict__}. "
+        "Test scenes only (synthetic test seeds, R2V test split),",
         "corrupted as a front end would see them. Plane-level metrics, one-to-one (Hungarian) matching.",
         "",
-        "| test set | scenes | rooms P / R / **IoU** | walls P / R / **IoU** | baseline rooms IoU | baseline walls IoU |",
+        "| test set | scenes | rooms P / R / **IoU** | walls P / R / **IoU** | baseline rooms IoU "
+        "| baseline walls IoU |",
         "|---|---|---|---|---|---|",
     ]
     for name, m in results.items():
@@ -86,13 +104,21 @@ def write_detection_report(results: dict, replays: dict, settings: DetectionSett
             f"{w.precision:.3f} / {w.recall:.3f} / **{w.iou:.3f}** | {m['baseline_rooms'].total.iou:.3f} | "
             f"{m['baseline_walls'].total.iou:.3f} |"
         )
-    lines += ["", "Room IoU by the ground-truth room's number of planes: ![by planes](iou_by_room_planes.png)", "",
-              "## Online replay (exploration order, a few planes per step)", "",
-              "| set | steps | community variance, stabilized | unstabilized | median steps for a room to appear | rooms never appeared |",
-              "|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "Room IoU by the ground-truth room's number of planes: ![by planes](iou_by_room_planes.png)",
+        "",
+        "## Online replay (exploration order, a few planes per step)",
+        "",
+        "| set | steps | community variance, stabilized | unstabilized | median steps for a room to appear "
+        "| rooms never appeared |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, r in replays.items():
-        lines.append(f"| {name} | {r['steps']:.0f} | {r['variance_stabilized']:.2f} | {r['variance_unstabilized']:.2f} | "
-                     f"{r['median_steps_to_appear']} | {r['rooms_never_appeared']} |")
+        lines.append(
+            f"| {name} | {r['steps']:.0f} | {r['variance_stabilized']:.2f} | {r['variance_unstabilized']:.2f} | "
+            f"{r['median_steps_to_appear']} | {r['rooms_never_appeared']} |"
+        )
     path = folder / "REPORT.md"
     write_text(path, "\n".join(lines) + "\n")
     return path

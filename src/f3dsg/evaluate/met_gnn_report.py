@@ -15,18 +15,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import shapely
 from matplotlib.figure import Figure
 
-import shapely
-
 from f3dsg.datasets import CommunitySet
-from f3dsg.geometry import segment_endpoints
 from f3dsg.evaluate.detection import rmse
+from f3dsg.files import write_text
+from f3dsg.geometry import segment_endpoints
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.plotting import save_figure
-from f3dsg.files import write_text
 from f3dsg.scene import json_ready, write_json
-
 
 
 def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict[str, np.ndarray]:
@@ -36,11 +34,17 @@ def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dic
 
     def weighted_mean(weights: np.ndarray) -> np.ndarray:
         total = np.bincount(sets.batch, weights, len(sets))[:, None]
-        return np.stack([np.bincount(sets.batch, weights * sets.centroids[:, k], len(sets)) for k in range(2)], 1) / total
+        return (
+            np.stack([np.bincount(sets.batch, weights * sets.centroids[:, k], len(sets)) for k in range(2)], 1) / total
+        )
 
-    return {"learned": mean.numpy() - sets.targets, "classic": weighted_mean(np.ones(len(sets.batch))) - sets.targets,
-            "weighted": weighted_mean(sets.lengths) - sets.targets, "hull": hull_centroids(sets) - sets.targets,
-            "variance": variance.numpy()}
+    return {
+        "learned": mean.numpy() - sets.targets,
+        "classic": weighted_mean(np.ones(len(sets.batch))) - sets.targets,
+        "weighted": weighted_mean(sets.lengths) - sets.targets,
+        "hull": hull_centroids(sets) - sets.targets,
+        "variance": variance.numpy(),
+    }
 
 
 ELLIPSES = {0.68: 2.279, 0.95: 5.991, 0.99: 9.210}
@@ -61,11 +65,15 @@ def _summary(errors: dict[str, np.ndarray], index: np.ndarray) -> dict[str, floa
     learned_rmse, classic_rmse, hull_rmse = rmse(learned), rmse(classic), rmse(errors["hull"][index])
     squared = np.sum(z**2, axis=1)
     return {
-        "count": int(len(index)), "rmse": learned_rmse, "classic_rmse": classic_rmse,
-        "weighted_rmse": rmse(errors["weighted"][index]), "hull_rmse": hull_rmse,
+        "count": int(len(index)),
+        "rmse": learned_rmse,
+        "classic_rmse": classic_rmse,
+        "weighted_rmse": rmse(errors["weighted"][index]),
+        "hull_rmse": hull_rmse,
         "ratio": learned_rmse / classic_rmse if classic_rmse > 0 else math.nan,
         "hull_ratio": learned_rmse / hull_rmse if hull_rmse > 0 else math.nan,
-        "within_1sigma": float(np.mean(z <= 1.0)), "within_2sigma": float(np.mean(z <= 2.0)),
+        "within_1sigma": float(np.mean(z <= 1.0)),
+        "within_2sigma": float(np.mean(z <= 2.0)),
         **{f"ellipse_{round(100 * p)}": float(np.mean(squared <= q)) for p, q in ELLIPSES.items()},
         "median_sigma": float(np.median(np.sqrt(errors["variance"][index]))),
     }
@@ -80,20 +88,27 @@ def centroid_metrics(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict
         groups["shape"].setdefault(shape, []).append(i)
     return {
         "all": _summary(errors, np.arange(len(sets))),
-        **{by: {name: _summary(errors, np.array(idx)) for name, idx in sorted(found.items())} for by, found in groups.items()},
+        **{
+            by: {name: _summary(errors, np.array(idx)) for name, idx in sorted(found.items())}
+            for by, found in groups.items()
+        },
         "errors": errors,
     }
 
 
 def _table(rows: dict[str, dict[str, float]]) -> list[str]:
-    lines = ["| group | count | learned RMSE (m) | mean-of-planes RMSE (m) | ratio | length-weighted RMSE (m) | "
-             "convex-hull RMSE (m) | ratio to hull | within 1σ / 2σ | in 68 / 95 / 99 % ellipse | median σ (m) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| group | count | learned RMSE (m) | mean-of-planes RMSE (m) | ratio | length-weighted RMSE (m) | "
+        "convex-hull RMSE (m) | ratio to hull | within 1σ / 2σ | in 68 / 95 / 99 % ellipse | median σ (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, r in rows.items():
-        lines.append(f"| {name} | {r['count']} | {r['rmse']:.3f} | {r['classic_rmse']:.3f} | {r['ratio']:.2f} | "
-                     f"{r['weighted_rmse']:.3f} | {r['hull_rmse']:.3f} | {r['hull_ratio']:.2f} | "
-                     f"{r['within_1sigma']:.2f} / {r['within_2sigma']:.2f} | "
-                     f"{r['ellipse_68']:.2f} / {r['ellipse_95']:.2f} / {r['ellipse_99']:.2f} | {r['median_sigma']:.3f} |")
+        lines.append(
+            f"| {name} | {r['count']} | {r['rmse']:.3f} | {r['classic_rmse']:.3f} | {r['ratio']:.2f} | "
+            f"{r['weighted_rmse']:.3f} | {r['hull_rmse']:.3f} | {r['hull_ratio']:.2f} | "
+            f"{r['within_1sigma']:.2f} / {r['within_2sigma']:.2f} | "
+            f"{r['ellipse_68']:.2f} / {r['ellipse_95']:.2f} / {r['ellipse_99']:.2f} | {r['median_sigma']:.3f} |"
+        )
     return lines
 
 
@@ -140,8 +155,14 @@ def _without_errors(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if k != "errors"}
 
 
-def write_met_gnn_report(results: dict[str, dict[str, Any]], faulted: dict[str, Any], histories: dict[str, dict[str, Any]],
-                         settings: dict[str, Any], command: str, folder: str | Path) -> Path:
+def write_met_gnn_report(
+    results: dict[str, dict[str, Any]],
+    faulted: dict[str, Any],
+    histories: dict[str, dict[str, Any]],
+    settings: dict[str, Any],
+    command: str,
+    folder: str | Path,
+) -> Path:
     """REPORT.md, metrics.json, curves.png and by_shape.png in ``folder``."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -150,19 +171,23 @@ def write_met_gnn_report(results: dict[str, dict[str, Any]], faulted: dict[str, 
     metrics = {kind: _without_errors(r) for kind, r in results.items()} | {"room_with_faults": _without_errors(faulted)}
     write_json(json_ready({"metrics": metrics, "histories": histories, "settings": settings}), folder / "metrics.json")
     lines = [
-        "# Met-GNN training report", "",
+        "# Met-GNN training report",
+        "",
         f"Reproduce: `{command}`. Test communities: the ground-truth rooms and walls of the test split (fresh",
         "synthetic seeds under each environment's corruption profile, and the R2V test split), as the front end",
         "sees them. Learned: MC mean of the Met-GNN; mean of planes: the classic factor's centroid (ratio =",
         "learned / mean of planes); length-weighted: plane midpoints weighted by length; convex hull: area",
         "centroid of the hull of the planes' end points (ratio to hull = learned / hull). σ is the calibrated",
         "MC standard deviation (scale fitted on the validation split); coverage per axis, and of the 68, 95",
-        "and 99 % ellipses of the per-axis variances.", "",
+        "and 99 % ellipses of the per-axis variances.",
+        "",
     ]
     for kind, history in histories.items():
-        lines.append(f"- {kind}: {history['train_sets']} training / {history['val_sets']} validation {kind}s, best epoch "
-                     f"{history['best_epoch'] + 1}, validation RMSE {history['best_val_rmse']:.3f} m, variance scale "
-                     f"{history['variance_scale']:.2f}, {history['total_seconds']:.0f} s")
+        lines.append(
+            f"- {kind}: {history['train_sets']} training / {history['val_sets']} validation {kind}s, best epoch "
+            f"{history['best_epoch'] + 1}, validation RMSE {history['best_val_rmse']:.3f} m, variance scale "
+            f"{history['variance_scale']:.2f}, {history['total_seconds']:.0f} s"
+        )
     for kind, result in results.items():
         lines += ["", f"## {kind.capitalize()}s by source", ""] + _table({"all": result["all"], **result["source"]})
         if kind == "room":

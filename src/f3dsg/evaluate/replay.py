@@ -95,8 +95,13 @@ class ReplayResult:
     rooms_never_appeared: int
 
 
-def replay(model, scene: Scene, seed: int = 0, settings: DetectionSettings = DetectionSettings(),
-           tracking: TrackerSettings = TrackerSettings()) -> ReplayResult:
+def replay(
+    model,
+    scene: Scene,
+    seed: int = 0,
+    settings: DetectionSettings = DetectionSettings(),
+    tracking: TrackerSettings = TrackerSettings(),
+) -> ReplayResult:
     """Feed the scene in exploration order to a stabilized and an unstabilized tracker (one detection per step)."""
     stabilized, raw = CommunityTracker(tracking), CommunityTracker(UNSTABILIZED)
     snapshots_s, snapshots_r = [], []

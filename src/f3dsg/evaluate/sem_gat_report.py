@@ -5,16 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from matplotlib.figure import Figure
 import numpy as np
+from matplotlib.figure import Figure
 
 from f3dsg.evaluate.classification import CALIBRATION_BINS, classification_metrics, monte_carlo_predictions
+from f3dsg.files import write_text
 from f3dsg.graph import CLASS_NAMES, graph_recall
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.plotting import save_figure
-from f3dsg.files import write_text
 from f3dsg.scene import json_ready, write_json
-
 
 
 def evaluate_test_sets(model, test_sets: dict[str, list], passes: int = MC_PASSES) -> dict[str, Any]:
@@ -66,20 +65,29 @@ def _plot_confusions(results: dict[str, Any], path: Path) -> None:
         share = matrix / np.maximum(matrix.sum(axis=1, keepdims=True), 1)
         ax.imshow(share, vmin=0, vmax=1, cmap="Blues")
         for (r, c), value in np.ndenumerate(matrix):
-            ax.text(c, r, f"{int(value)}\n{share[r, c]:.1%}", ha="center", va="center", fontsize=7,
-                    color="white" if share[r, c] > 0.6 else "black")
+            ax.text(
+                c,
+                r,
+                f"{int(value)}\n{share[r, c]:.1%}",
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="white" if share[r, c] > 0.6 else "black",
+            )
         ax.set_xticks(range(3), CLASS_NAMES, fontsize=7)
         ax.set_yticks(range(3), CLASS_NAMES, fontsize=7)
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("predicted", fontsize=7)
         ax.set_ylabel("true", fontsize=7)
-    for ax in list(axes.flat)[len(names):]:
+    for ax in list(axes.flat)[len(names) :]:
         ax.axis("off")
     fig.tight_layout()
     save_figure(fig, path)
 
 
-def write_report(results: dict[str, Any], history: dict[str, Any], settings: dict[str, Any], command: str, folder: str | Path) -> Path:
+def write_report(
+    results: dict[str, Any], history: dict[str, Any], settings: dict[str, Any], command: str, folder: str | Path
+) -> Path:
     """``REPORT.md``, ``metrics.json``, ``curves.png`` and ``confusion.png`` in ``folder``."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -99,7 +107,8 @@ def write_report(results: dict[str, Any], history: dict[str, Any], settings: dic
         f"Test sets (never seen in training or model selection), MC-averaged over "
         f"{next(iter(results.values()))['passes']} dropout passes:",
         "",
-        "| test set | scenes | same-room P / R / F1 | same-wall P / R / F1 | none F1 | accuracy | ECE | graph recall room / wall |",
+        "| test set | scenes | same-room P / R / F1 | same-wall P / R / F1 | none F1 | accuracy | ECE "
+        "| graph recall room / wall |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, m in results.items():
@@ -107,12 +116,15 @@ def write_report(results: dict[str, Any], history: dict[str, Any], settings: dic
         lines.append(
             f"| {name} | {m['scenes']} | {room['precision']:.3f} / {room['recall']:.3f} / **{room['f1']:.3f}** | "
             f"{wall['precision']:.3f} / {wall['recall']:.3f} / **{wall['f1']:.3f}** | {m['none']['f1']:.3f} | "
-            f"{m['accuracy']:.3f} | {m['ece']:.3f} | {m['graph_recall']['same-room']:.3f} / {m['graph_recall']['same-wall']:.3f} |"
+            f"{m['accuracy']:.3f} | {m['ece']:.3f} | "
+            f"{m['graph_recall']['same-room']:.3f} / {m['graph_recall']['same-wall']:.3f} |"
         )
     lines += [
         "",
-        "F1 is measured over the pairs of the proximity graph; the graph recall is the share of ground-truth pairs that",
-        f"the graph contains at all (the ceiling of any pair classifier on it). ECE: {CALIBRATION_BINS} equal-width bins of the",
+        "F1 is measured over the pairs of the proximity graph; the graph recall is the share of ground-truth "
+        "pairs that",
+        "the graph contains at all (the ceiling of any pair classifier on it). "
+        f"ECE: {CALIBRATION_BINS} equal-width bins of the",
         "top-class probability.",
         "",
         "![curves](curves.png)",

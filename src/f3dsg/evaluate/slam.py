@@ -33,7 +33,9 @@ def _evo_trajectory(poses: np.ndarray, times: np.ndarray):
     half = 0.5 * poses[:, 2]
     quaternions = np.stack([np.cos(half), np.zeros_like(half), np.zeros_like(half), np.sin(half)], axis=1)
     positions = np.stack([poses[:, 0], poses[:, 1], np.zeros(len(poses))], axis=1)
-    return PoseTrajectory3D(positions_xyz=positions, orientations_quat_wxyz=quaternions, timestamps=np.asarray(times, dtype=float))
+    return PoseTrajectory3D(
+        positions_xyz=positions, orientations_quat_wxyz=quaternions, timestamps=np.asarray(times, dtype=float)
+    )
 
 
 def aligned(truth: np.ndarray, estimate: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -83,7 +85,9 @@ def map_accuracy(recording: Recording, poses: np.ndarray, rotation: np.ndarray, 
     if not len(points):
         return MapAccuracy(float("nan"), {t: float("nan") for t in MAP_TOLERANCES}, 0.0)
     surfaces = shapely.linestrings(recording.world.surfaces)
-    _, distance = shapely.STRtree(surfaces).query_nearest(shapely.points(points), return_distance=True, all_matches=False)
+    _, distance = shapely.STRtree(surfaces).query_nearest(
+        shapely.points(points), return_distance=True, all_matches=False
+    )
     samples = []
     for plane in recording.world.truth.planes:
         a, b = plane.segment
@@ -91,8 +95,11 @@ def map_accuracy(recording: Recording, poses: np.ndarray, rotation: np.ndarray, 
         samples.append(a + np.linspace(0.0, 1.0, count)[:, None] * (b - a))
     samples = np.concatenate(samples)
     gaps, _ = cKDTree(points).query(samples, distance_upper_bound=MAP_TOLERANCES[-1])
-    return MapAccuracy(float(np.sqrt(np.mean(distance**2))), {t: float(np.mean(distance <= t)) for t in MAP_TOLERANCES},
-                       float(np.mean(np.isfinite(gaps))))
+    return MapAccuracy(
+        float(np.sqrt(np.mean(distance**2))),
+        {t: float(np.mean(distance <= t)) for t in MAP_TOLERANCES},
+        float(np.mean(np.isfinite(gaps))),
+    )
 
 
 @dataclass(frozen=True)
@@ -111,12 +118,18 @@ class RunMetrics:
 
     def as_dict(self) -> dict:
         return {
-            "ate_rmse": self.ate_rmse, "ate_online_rmse": self.ate_online_rmse, "rpe_per_metre": self.rpe_per_metre,
-            "map_rmse": self.map.rmse, "map_within_5cm": self.map.within[0.05], "map_within_10cm": self.map.within[0.10],
+            "ate_rmse": self.ate_rmse,
+            "ate_online_rmse": self.ate_online_rmse,
+            "rpe_per_metre": self.rpe_per_metre,
+            "map_rmse": self.map.rmse,
+            "map_within_5cm": self.map.within[0.05],
+            "map_within_10cm": self.map.within[0.10],
             "map_completeness_10cm": self.map.completeness,
             "rooms_iou": None if self.rooms is None else self.rooms["iou"],
             "walls_iou": None if self.walls is None else self.walls["iou"],
-            "rooms": self.rooms, "walls": self.walls, "seconds": self.seconds["total"],
+            "rooms": self.rooms,
+            "walls": self.walls,
+            "seconds": self.seconds["total"],
             "median_seconds": {k: v for k, v in self.seconds.items() if k != "total"},
         }
 
@@ -128,8 +141,17 @@ def run_metrics(recording: Recording, run: MethodRun) -> RunMetrics:
     _, _, online = aligned(truth, run.online, times)
     concepts = run.concept_steps > 0
     metrics = evaluate_graph(run.scene, run.graph) if concepts else None
-    stages = {name: float(np.median(values)) for name, values in
-              {"extraction": recording.extraction_seconds, **run.seconds}.items() if len(values)}
-    return RunMetrics(ate, online, rpe_per_metre(truth, run.poses, times), map_accuracy(recording, run.poses, rotation, translation),
-                      metrics["rooms"].total.as_dict() if concepts else None,
-                      metrics["walls"].total.as_dict() if concepts else None, {**stages, "total": run.wall_seconds})
+    stages = {
+        name: float(np.median(values))
+        for name, values in {"extraction": recording.extraction_seconds, **run.seconds}.items()
+        if len(values)
+    }
+    return RunMetrics(
+        ate,
+        online,
+        rpe_per_metre(truth, run.poses, times),
+        map_accuracy(recording, run.poses, rotation, translation),
+        metrics["rooms"].total.as_dict() if concepts else None,
+        metrics["walls"].total.as_dict() if concepts else None,
+        {**stages, "total": run.wall_seconds},
+    )

@@ -18,9 +18,14 @@ from f3dsg.scene import json_ready, write_graph, write_json, write_scene
 from f3dsg.slam.run import METHODS, MethodRun, Recording, RunSettings, record, run_methods
 from f3dsg.slam.world import World
 
-TABLE_METRICS = (("ATE (cm)", "ate_rmse", 100.0), ("online ATE (cm)", "ate_online_rmse", 100.0),
-                 ("map RMSE (cm)", "map_rmse", 100.0), ("rooms IoU", "rooms_iou", 1.0), ("walls IoU", "walls_iou", 1.0),
-                 ("time (s)", "seconds", 1.0))
+TABLE_METRICS = (
+    ("ATE (cm)", "ate_rmse", 100.0),
+    ("online ATE (cm)", "ate_online_rmse", 100.0),
+    ("map RMSE (cm)", "map_rmse", 100.0),
+    ("rooms IoU", "rooms_iou", 1.0),
+    ("walls IoU", "walls_iou", 1.0),
+    ("time (s)", "seconds", 1.0),
+)
 
 
 @dataclass(frozen=True)
@@ -34,10 +39,13 @@ class Simulation:
     def as_dict(self) -> dict:
         """``{"keyframes", "planes", "methods": {name: metrics}}``, ``planes`` being the map planes of the run."""
         planes = next((len(r.scene.planes) for r in self.runs.values() if r.scene.planes), 0)
-        return {"keyframes": len(self.recording.trajectory.poses), "planes": planes,
-                "path_length": self.recording.trajectory.length,
-                "unreachable_rooms": list(self.recording.trajectory.unreachable),
-                "methods": {name: m.as_dict() for name, m in self.metrics.items()}}
+        return {
+            "keyframes": len(self.recording.trajectory.poses),
+            "planes": planes,
+            "path_length": self.recording.trajectory.length,
+            "unreachable_rooms": list(self.recording.trajectory.unreachable),
+            "methods": {name: m.as_dict() for name, m in self.metrics.items()},
+        }
 
 
 def checked_methods(methods) -> list[str]:
@@ -47,12 +55,15 @@ def checked_methods(methods) -> list[str]:
     names = list(METHODS) if methods == "all" or methods == ["all"] else list(methods)
     unknown = [m for m in names if m not in METHODS]
     if unknown or not names:
-        raise InvalidInputError(f"unknown method(s) {', '.join(map(repr, unknown)) or '(none given)'}; "
-                                f"valid: {', '.join(METHODS)} or all")
+        raise InvalidInputError(
+            f"unknown method(s) {', '.join(map(repr, unknown)) or '(none given)'}; valid: {', '.join(METHODS)} or all"
+        )
     return [m for m in METHODS if m in names]
 
 
-def simulate(world: World, methods, seed: int = 0, settings: RunSettings = RunSettings(), progress: bool = False) -> Simulation:
+def simulate(
+    world: World, methods, seed: int = 0, settings: RunSettings = RunSettings(), progress: bool = False
+) -> Simulation:
     """Record one run through ``world`` and map it with each of ``methods``."""
     methods = checked_methods(methods)
     recording = record(world, settings, seed, progress=progress)
@@ -66,7 +77,9 @@ def format_table(simulation: Simulation) -> str:
     lines = [header]
     for name, metrics in simulation.metrics.items():
         row = metrics.as_dict()
-        cells = "".join(f"{'—':>17s}" if row[key] is None else f"{row[key] * scale:17.3f}" for _, key, scale in TABLE_METRICS)
+        cells = "".join(
+            f"{'—':>17s}" if row[key] is None else f"{row[key] * scale:17.3f}" for _, key, scale in TABLE_METRICS
+        )
         lines.append(f"{name:14s}{cells}")
     return "\n".join(lines)
 
@@ -94,15 +107,30 @@ def write_simulation(simulation: Simulation, out: Path) -> list[Path]:
         write_scene(run.scene, folder / "scene.json")
         write_graph(run.graph, folder / "graph.json")
         metrics = simulation.metrics[name]
-        title = (f"{name}: ATE {100 * metrics.ate_rmse:.2f} cm"
-                 + ("" if metrics.rooms is None else f", rooms IoU {metrics.rooms['iou']:.3f}, walls IoU {metrics.walls['iou']:.3f}"))
-        plot_scene(run.scene, folder / "map.png", graph=run.graph if run.concept_steps else None,
-                   floorplan=recording.world.plan, title=title,
-                   trajectories={"ground truth": truth, name: run.poses})
+        title = f"{name}: ATE {100 * metrics.ate_rmse:.2f} cm" + (
+            ""
+            if metrics.rooms is None
+            else f", rooms IoU {metrics.rooms['iou']:.3f}, walls IoU {metrics.walls['iou']:.3f}"
+        )
+        plot_scene(
+            run.scene,
+            folder / "map.png",
+            graph=run.graph if run.concept_steps else None,
+            floorplan=recording.world.plan,
+            title=title,
+            trajectories={"ground truth": truth, name: run.poses},
+        )
         written += [folder / f for f in ("trajectory.tum", "online.tum", "scene.json", "graph.json", "map.png")]
-    plot_bars({"ATE": {n: 100 * m.ate_rmse for n, m in simulation.metrics.items()},
-               "online ATE": {n: 100 * m.ate_online_rmse for n, m in simulation.metrics.items()}},
-              written[2], "cm", f"trajectory error, {len(truth)} keyframes", log=True)
+    plot_bars(
+        {
+            "ATE": {n: 100 * m.ate_rmse for n, m in simulation.metrics.items()},
+            "online ATE": {n: 100 * m.ate_online_rmse for n, m in simulation.metrics.items()},
+        },
+        written[2],
+        "cm",
+        f"trajectory error, {len(truth)} keyframes",
+        log=True,
+    )
     return written
 
 
@@ -112,12 +140,16 @@ def _run_source(job: tuple[PlanSource, int, tuple[str, ...], RunSettings]) -> di
 
     torch.set_num_threads(1)
     simulation = simulate(World.of(source.floorplan()), methods, seed, settings)
-    return {"set": source.set_name, "plan": source.name,
-            "seed": seed, **simulation.as_dict()}
+    return {"set": source.set_name, "plan": source.name, "seed": seed, **simulation.as_dict()}
 
 
-def run_report(sources: list[tuple[PlanSource, int]], methods, settings: RunSettings = RunSettings(), jobs: int = 1,
-               progress: bool = True) -> list[dict]:
+def run_report(
+    sources: list[tuple[PlanSource, int]],
+    methods,
+    settings: RunSettings = RunSettings(),
+    jobs: int = 1,
+    progress: bool = True,
+) -> list[dict]:
     """Every plan of ``sources`` simulated with ``methods``, on ``jobs`` processes; one dict per run."""
     from tqdm import tqdm
 
@@ -126,7 +158,9 @@ def run_report(sources: list[tuple[PlanSource, int]], methods, settings: RunSett
     if jobs <= 1:
         return [_run_source(job) for job in tqdm(work, desc="robot runs", unit="run", disable=not progress)]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        return list(tqdm(pool.map(_run_source, work), total=len(work), desc="robot runs", unit="run", disable=not progress))
+        return list(
+            tqdm(pool.map(_run_source, work), total=len(work), desc="robot runs", unit="run", disable=not progress)
+        )
 
 
 def summarise(results: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
@@ -138,7 +172,11 @@ def summarise(results: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
         for method in dict.fromkeys(m for r in rows for m in r["methods"]):
             values = {}
             for _, key, _ in TABLE_METRICS:
-                found = [r["methods"][method][key] for r in rows if method in r["methods"] and r["methods"][method][key] is not None]
+                found = [
+                    r["methods"][method][key]
+                    for r in rows
+                    if method in r["methods"] and r["methods"][method][key] is not None
+                ]
                 if found:
                     values[key] = statistics.fmean(found)
             out[group][method] = values
@@ -153,23 +191,42 @@ def write_slam_report(results: list[dict], command: str, out: str | Path) -> Pat
     out.mkdir(parents=True, exist_ok=True)
     summary = summarise(results)
     write_json(json_ready({"command": command, "summary": summary, "runs": results}), out / "metrics.json")
-    plot_bars({group: {m: 100 * v["ate_rmse"] for m, v in methods.items() if "ate_rmse" in v}
-               for group, methods in summary.items() if group != "all"}, out / "ate.png", "ATE (cm)",
-              "ATE per reference environment and method (mean over runs)", log=True)
+    plot_bars(
+        {
+            group: {m: 100 * v["ate_rmse"] for m, v in methods.items() if "ate_rmse" in v}
+            for group, methods in summary.items()
+            if group != "all"
+        },
+        out / "ate.png",
+        "ATE (cm)",
+        "ATE per reference environment and method (mean over runs)",
+        log=True,
+    )
     methods = list(dict.fromkeys(m for r in results for m in r["methods"]))
-    lines = ["# Robot runs: trajectory, map, rooms and walls", "", f"Reproduce: `{command}`", "",
-             f"{len(results)} runs ({sum(r['keyframes'] for r in results)} keyframes, "
-             f"{sum(r['path_length'] for r in results) / 1000:.1f} km).", ""]
+    lines = [
+        "# Robot runs: trajectory, map, rooms and walls",
+        "",
+        f"Reproduce: `{command}`",
+        "",
+        f"{len(results)} runs ({sum(r['keyframes'] for r in results)} keyframes, "
+        f"{sum(r['path_length'] for r in results) / 1000:.1f} km).",
+        "",
+    ]
     for title, key, scale in TABLE_METRICS:
         lines += [f"## {title}", "", "| set | " + " | ".join(methods) + " |", "|---" * (len(methods) + 1) + "|"]
         for group, by_method in summary.items():
-            cells = [f"{by_method[m][key] * scale:.3f}" if m in by_method and key in by_method[m] else "—" for m in methods]
+            cells = [
+                f"{by_method[m][key] * scale:.3f}" if m in by_method and key in by_method[m] else "—" for m in methods
+            ]
             lines.append(f"| {group} | " + " | ".join(cells) + " |")
         lines.append("")
     for method in (m for m in methods if m not in ("odometry", "planes")):
         change = relative_change(summary, method, "planes")
         if change:
-            lines.append(f"- ATE of `{method}` against `planes`: " + ", ".join(f"{g} {100 * v:+.1f} %" for g, v in change.items()))
+            lines.append(
+                f"- ATE of `{method}` against `planes`: "
+                + ", ".join(f"{g} {100 * v:+.1f} %" for g, v in change.items())
+            )
     lines += ["", "![ATE per set](ate.png)", ""]
     write_text(out / "REPORT.md", "\n".join(lines))
     return out / "REPORT.md"
@@ -177,11 +234,14 @@ def write_slam_report(results: list[dict], command: str, out: str | Path) -> Pat
 
 def relative_change(summary: dict, method: str, reference: str, key: str = "ate_rmse") -> dict[str, float]:
     """``method``'s mean ``key`` over ``reference``'s, minus one, per set (negative: lower)."""
-    return {group: by_method[method][key] / by_method[reference][key] - 1.0
-            for group, by_method in summary.items()
-            if method in by_method and reference in by_method and by_method[reference].get(key)
-            and math.isfinite(by_method[reference][key])}
-
+    return {
+        group: by_method[method][key] / by_method[reference][key] - 1.0
+        for group, by_method in summary.items()
+        if method in by_method
+        and reference in by_method
+        and by_method[reference].get(key)
+        and math.isfinite(by_method[reference][key])
+    }
 
 
 SLAM_GRID = {"alpha": (1e-4, 1e-2, 1.0, 1e2), "classic_variance": (1e-4, 1e-3, 1e-2)}
@@ -207,11 +267,15 @@ def _tune_source(job: tuple[PlanSource, int, dict]) -> list[dict]:
     for method, knob in (("learned", "alpha"), ("classic", "classic_variance")):
         for value in grid[knob]:
             run = run_method(recording, method, replace(RunSettings(), **{knob: value}), association=association)
-            rows.append({"set": source.set_name, "method": method, knob: value, "ate_rmse": aligned(truth, run.poses, times)[2]})
+            rows.append(
+                {"set": source.set_name, "method": method, knob: value, "ate_rmse": aligned(truth, run.poses, times)[2]}
+            )
     return rows
 
 
-def tune_slam(sources: list[tuple[PlanSource, int]], grid: dict | None = None, jobs: int = 1, progress: bool = True) -> dict:
+def tune_slam(
+    sources: list[tuple[PlanSource, int]], grid: dict | None = None, jobs: int = 1, progress: bool = True
+) -> dict:
     """Mean ATE of ``learned`` at each α and of ``classic`` at each classic variance over validation runs,
     beside ``planes``; the best value of each, ties going to the default."""
     from tqdm import tqdm
@@ -221,15 +285,29 @@ def tune_slam(sources: list[tuple[PlanSource, int]], grid: dict | None = None, j
     grid = grid or SLAM_GRID
     work = [(source, seed, grid) for source, seed in sources]
     if jobs <= 1:
-        rows = [r for job in tqdm(work, desc="validation runs", unit="run", disable=not progress) for r in _tune_source(job)]
+        rows = [
+            r for job in tqdm(work, desc="validation runs", unit="run", disable=not progress) for r in _tune_source(job)
+        ]
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            rows = [r for out in tqdm(pool.map(_tune_source, work), total=len(work), desc="validation runs", unit="run",
-                                      disable=not progress) for r in out]
+            rows = [
+                r
+                for out in tqdm(
+                    pool.map(_tune_source, work),
+                    total=len(work),
+                    desc="validation runs",
+                    unit="run",
+                    disable=not progress,
+                )
+                for r in out
+            ]
     planes = statistics.fmean(r["ate_rmse"] for r in rows if r["method"] == "planes")
     out = {"runs": len(sources), "planes_ate_rmse": planes, "rows": rows, "best": {}}
     for method, knob, default in (("learned", "alpha", ALPHA), ("classic", "classic_variance", CLASSIC_VARIANCE)):
-        means = {v: statistics.fmean(r["ate_rmse"] for r in rows if r["method"] == method and r[knob] == v) for v in grid[knob]}
+        means = {
+            v: statistics.fmean(r["ate_rmse"] for r in rows if r["method"] == method and r[knob] == v)
+            for v in grid[knob]
+        }
         out[knob] = means
         best = min(means.values())
         out["best"][knob] = default if means.get(default, math.inf) <= best * (1 + 1e-6) else min(means, key=means.get)

@@ -43,8 +43,14 @@ TIE = 0.002
 fastest) wins, for the tracker the lowest community variance."""
 
 
-def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(), ks: tuple[int, ...] = K,
-                   tie: float = TIE, progress: bool = True) -> dict:
+def tune_detection(
+    model,
+    scenes,
+    base: DetectionSettings = DetectionSettings(),
+    ks: tuple[int, ...] = K,
+    tie: float = TIE,
+    progress: bool = True,
+) -> dict:
     """Grid over the graph order ``k`` × ``tau_e`` × the walls' least overlap × the room knobs of ``base.rooms``
     (the linkage threshold and ε, or the modularity resolution); returns every setting's room / wall IoU and
     the best one: the smallest ``k`` among the settings within ``tie`` of the best score, then its best score."""
@@ -54,8 +60,14 @@ def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(),
         cached = []
         for scene in tqdm(scenes, desc=f"validation MC passes, k = {k}", unit="scene", disable=not progress):
             graph = build_proximity_graph(scene, k=k)
-            cached.append((scene, scene.arrays(), graph.pair_index,
-                           model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed)))
+            cached.append(
+                (
+                    scene,
+                    scene.arrays(),
+                    graph.pair_index,
+                    model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed),
+                )
+            )
         rooms_iou, walls_iou = {}, {}
         grid = list(itertools.product(TAU_E, WALL_OVERLAP, *knobs.values()))
         for tau_e, wall_overlap, *values in tqdm(grid, desc=f"settings, k = {k}", unit="setting", disable=not progress):
@@ -67,8 +79,17 @@ def tune_detection(model, scenes, base: DetectionSettings = DetectionSettings(),
             if (tau_e, wall_overlap) not in walls_iou:
                 walls_iou[tau_e, wall_overlap] = _pooled_iou(cached, settings, "walls")
             rooms, walls = rooms_iou[rooms_key], walls_iou[tau_e, wall_overlap]
-            rows.append({"k": k, "tau_e": tau_e, "wall_overlap": wall_overlap, **room_knobs, "rooms_iou": rooms,
-                         "walls_iou": walls, "score": 0.5 * (rooms + walls)})
+            rows.append(
+                {
+                    "k": k,
+                    "tau_e": tau_e,
+                    "wall_overlap": wall_overlap,
+                    **room_knobs,
+                    "rooms_iou": rooms,
+                    "walls_iou": walls,
+                    "score": 0.5 * (rooms + walls),
+                }
+            )
     best = _tied_best(rows, tie, key=lambda r: (r["k"], -r["score"]))
     return {"grid": rows, "best": best, "knobs": list(knobs)}
 
@@ -107,8 +128,16 @@ def plot_detection_grid(result: dict, path) -> None:
         values = sorted({r[knob] for r in result["grid"] if r["k"] == k})
         rooms = [max(r["rooms_iou"] for r in result["grid"] if r["k"] == k and r[knob] == v) for v in values]
         ax.plot(values, rooms, marker="o", label=f"k = {k}")
-    ax.plot([best[knob]], [best["rooms_iou"]], marker="o", markersize=14, fillstyle="none", color="black",
-            linestyle="none", label=f"chosen: k = {best['k']}, " + ", ".join(f"{n} {best[n]:g}" for n in knobs))
+    ax.plot(
+        [best[knob]],
+        [best["rooms_iou"]],
+        marker="o",
+        markersize=14,
+        fillstyle="none",
+        color="black",
+        linestyle="none",
+        label=f"chosen: k = {best['k']}, " + ", ".join(f"{n} {best[n]:g}" for n in knobs),
+    )
     ax.set_xlabel(f"{knob} threshold" if knob == "linkage" else knob)
     ax.set_ylabel("validation room plane-IoU")
     ax.grid(True, alpha=0.3)
@@ -139,8 +168,9 @@ def replay_observations(model, scene, seed: int = 0, settings: DetectionSettings
     return steps
 
 
-def track_replay(steps: list[tuple], tracking: TrackerSettings, rooms: EntityMetrics, walls: EntityMetrics,
-                 memo: dict | None = None) -> float:
+def track_replay(
+    steps: list[tuple], tracking: TrackerSettings, rooms: EntityMetrics, walls: EntityMetrics, memo: dict | None = None
+) -> float:
     """Run the room and wall trackers over one replay's cached steps; adds every step's node-vs-truth counts
     to ``rooms`` / ``walls`` and returns the room community variance (as ``replay`` measures it). ``memo``
     (one dict per replay) keeps each step's counts, since the same node sets recur across settings."""
@@ -164,8 +194,14 @@ def track_replay(steps: list[tuple], tracking: TrackerSettings, rooms: EntityMet
     return community_variance(snapshots)
 
 
-def tune_tracker(model, scenes, settings: DetectionSettings = DetectionSettings(), grid: dict | None = None,
-                 tie: float = TIE, progress: bool = True) -> dict:
+def tune_tracker(
+    model,
+    scenes,
+    settings: DetectionSettings = DetectionSettings(),
+    grid: dict | None = None,
+    tie: float = TIE,
+    progress: bool = True,
+) -> dict:
     """Grid over the ``TrackerSettings`` on online replays of ``scenes`` (replay seed = the scene's index).
 
     Each scene is replayed in exploration order (``evaluate.replay``) with Sem-GAT run once per step; each
@@ -176,21 +212,39 @@ def tune_tracker(model, scenes, settings: DetectionSettings = DetectionSettings(
     observations. Best: the admissible setting of least variance among those within ``tie`` of the best score.
     ``grid`` maps field names to candidate values (default: ``TAU_J`` … ``TAU_SN``).
     """
-    grid = grid or {"tau_j": TAU_J, "confirm_hits": CONFIRM_HITS, "max_misses": MAX_MISSES, "beta": BETA, "tau_sn": TAU_SN}
-    replays = [replay_observations(model, scene, seed=k, settings=settings)
-               for k, scene in enumerate(tqdm(scenes, desc="validation replays", unit="scene", disable=not progress))]
+    grid = grid or {
+        "tau_j": TAU_J,
+        "confirm_hits": CONFIRM_HITS,
+        "max_misses": MAX_MISSES,
+        "beta": BETA,
+        "tau_sn": TAU_SN,
+    }
+    replays = [
+        replay_observations(model, scene, seed=k, settings=settings)
+        for k, scene in enumerate(tqdm(scenes, desc="validation replays", unit="scene", disable=not progress))
+    ]
     memos = [{} for _ in replays]
 
     def score(tracking: TrackerSettings) -> dict:
         rooms, walls = EntityMetrics(), EntityMetrics()
-        variance = float(np.mean([track_replay(steps, tracking, rooms, walls, memo) for steps, memo in zip(replays, memos)])) if replays else 0.0
-        return {"rooms_iou": rooms.total.iou, "walls_iou": walls.total.iou,
-                "score": 0.5 * (rooms.total.iou + walls.total.iou), "variance": variance}
+        variance = (
+            float(np.mean([track_replay(steps, tracking, rooms, walls, memo) for steps, memo in zip(replays, memos)]))
+            if replays
+            else 0.0
+        )
+        return {
+            "rooms_iou": rooms.total.iou,
+            "walls_iou": walls.total.iou,
+            "score": 0.5 * (rooms.total.iou + walls.total.iou),
+            "variance": variance,
+        }
 
     unstabilized = score(UNSTABILIZED)
     names = list(grid)
     rows = []
-    for values in tqdm(list(itertools.product(*grid.values())), desc="tracker grid", unit="setting", disable=not progress):
+    for values in tqdm(
+        list(itertools.product(*grid.values())), desc="tracker grid", unit="setting", disable=not progress
+    ):
         tracking = TrackerSettings(**dict(zip(names, values)))
         row = {**asdict(tracking), **score(tracking)}
         row["admissible"] = row["variance"] < unstabilized["variance"]
@@ -199,5 +253,10 @@ def tune_tracker(model, scenes, settings: DetectionSettings = DetectionSettings(
     best = None
     if admissible:
         best = _tied_best(admissible, tie, key=lambda r: (r["variance"], -r["score"]))
-    return {"grid": rows, "best": best, "unstabilized": unstabilized, "replays": len(replays),
-            "steps": sum(len(s) for s in replays)}
+    return {
+        "grid": rows,
+        "best": best,
+        "unstabilized": unstabilized,
+        "replays": len(replays),
+        "steps": sum(len(s) for s in replays),
+    }

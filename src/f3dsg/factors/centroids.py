@@ -26,19 +26,29 @@ class CentroidFunction:
         self.learned = model is not None
         if model is not None:
             if model.f_n[0].in_features != len(PLANE_FEATURES):
-                raise InvalidInputError(f"Met-GNN takes {model.f_n[0].in_features} features, the factor computes {len(PLANE_FEATURES)}")
+                raise InvalidInputError(
+                    f"Met-GNN takes {model.f_n[0].in_features} features, the factor computes {len(PLANE_FEATURES)}"
+                )
             plane, head = model.linear_layers()
             as_array = lambda t: np.ascontiguousarray(t.detach().double().numpy())  # noqa: E731
-            self.layers = (tuple(as_array(m.weight.T) for m in plane), tuple(as_array(m.bias) for m in plane),
-                           tuple(as_array(m.weight.T) for m in head), tuple(as_array(m.bias) for m in head))
+            self.layers = (
+                tuple(as_array(m.weight.T) for m in plane),
+                tuple(as_array(m.bias) for m in plane),
+                tuple(as_array(m.weight.T) for m in head),
+                tuple(as_array(m.bias) for m in head),
+            )
 
     def __call__(self, centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, jacobians: bool = True):
         """Centroid ``(2,)`` and its Jacobians ``(N, 2, 2)`` with respect to each plane's centroid and normal
         (None without ``jacobians``: an optimiser's trial steps need the error only)."""
         if self.learned:
             rho, d_centroids, d_normals = _learned_centroid(
-                np.ascontiguousarray(centroids, dtype=float), np.ascontiguousarray(normals, dtype=float),
-                np.ascontiguousarray(lengths, dtype=float), *self.layers, jacobians)
+                np.ascontiguousarray(centroids, dtype=float),
+                np.ascontiguousarray(normals, dtype=float),
+                np.ascontiguousarray(lengths, dtype=float),
+                *self.layers,
+                jacobians,
+            )
             return (rho, d_centroids, d_normals) if jacobians else (rho, None, None)
         count = len(centroids)
         mean = centroids.sum(0) / count

@@ -16,9 +16,9 @@ from typing import Sequence
 import gtsam
 import numpy as np
 
+from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
 from f3dsg.errors import InvalidInputError, checked_numbers
 from f3dsg.factors.centroids import CentroidFunction
-from f3dsg.concepts.covariance import CLASSIC_VARIANCE, factor_covariance
 from f3dsg.factors.planes import PlaneExtents, project_extents
 from f3dsg.scene import MAX_ID, Concept, ConceptGraph, Plane, Scene
 
@@ -45,8 +45,9 @@ def wall_key(wall_id: int) -> int:
     return _key("w", wall_id, "wall")
 
 
-def centroid_factor(centroid: int, planes: Sequence[int], extents: PlaneExtents, function: CentroidFunction,
-                    covariance: np.ndarray) -> gtsam.CustomFactor:
+def centroid_factor(
+    centroid: int, planes: Sequence[int], extents: PlaneExtents, function: CentroidFunction, covariance: np.ndarray
+) -> gtsam.CustomFactor:
     """``κ = ρ' − f(planes)`` on the ``Point2`` key ``centroid`` and the ``OrientedPlane3`` keys ``planes``."""
     planes = [int(k) for k in planes]
     if not planes:
@@ -56,9 +57,15 @@ def centroid_factor(centroid: int, planes: Sequence[int], extents: PlaneExtents,
     if len(set(planes)) != len(planes) or centroid in planes:
         raise InvalidInputError("a concept factor's keys must be distinct")
     covariance = np.asarray(covariance, dtype=float)
-    if covariance.shape != (2, 2) or not np.all(np.isfinite(covariance)) or not np.allclose(covariance, covariance.T) \
-            or np.linalg.eigvalsh(covariance).min() <= 0:
-        raise InvalidInputError(f"a concept factor's covariance must be a positive definite 2x2 matrix, got {covariance.tolist()}")
+    if (
+        covariance.shape != (2, 2)
+        or not np.all(np.isfinite(covariance))
+        or not np.allclose(covariance, covariance.T)
+        or np.linalg.eigvalsh(covariance).min() <= 0
+    ):
+        raise InvalidInputError(
+            f"a concept factor's covariance must be a positive definite 2x2 matrix, got {covariance.tolist()}"
+        )
     lengths = extents.lengths
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
@@ -78,8 +85,9 @@ def centroid_factor(centroid: int, planes: Sequence[int], extents: PlaneExtents,
 class ConceptFactors:
     """Makes the factor of one room or wall in a ``mode`` of ``FACTOR_MODES`` (the Met-GNNs loaded once)."""
 
-    def __init__(self, mode: str = "learned", room_model=None, wall_model=None,
-                 classic_variance: float = CLASSIC_VARIANCE) -> None:
+    def __init__(
+        self, mode: str = "learned", room_model=None, wall_model=None, classic_variance: float = CLASSIC_VARIANCE
+    ) -> None:
         if mode not in FACTOR_MODES:
             raise InvalidInputError(f"unknown factor mode {mode!r} (expected one of {', '.join(FACTOR_MODES)})")
         self.mode, self.classic_variance = mode, classic_variance
@@ -89,8 +97,10 @@ class ConceptFactors:
         else:
             from f3dsg.models.loading import load_met_gnn
 
-            self.functions = {"room": CentroidFunction(room_model or load_met_gnn("room")),
-                              "wall": CentroidFunction(wall_model or load_met_gnn("wall"))}
+            self.functions = {
+                "room": CentroidFunction(room_model or load_met_gnn("room")),
+                "wall": CentroidFunction(wall_model or load_met_gnn("wall")),
+            }
 
     def covariance(self, concept: Concept) -> np.ndarray:
         """Σ of the mode: the concept's own (learned), from its confidence alone (semantic-only), or fixed."""
@@ -103,15 +113,24 @@ class ConceptFactors:
     def factor(self, kind: str, concept: Concept, planes: Sequence[Plane]) -> gtsam.CustomFactor:
         """``κ = ρ' − f(planes)`` of a room or wall (``kind``) on its ``planes``, in the concept's plane order."""
         key = room_key(concept.id) if kind == "room" else wall_key(concept.id)
-        return centroid_factor(key, [plane_key(p.id) for p in planes], PlaneExtents.of(planes),
-                               self.functions[kind], self.covariance(concept))
+        return centroid_factor(
+            key,
+            [plane_key(p.id) for p in planes],
+            PlaneExtents.of(planes),
+            self.functions[kind],
+            self.covariance(concept),
+        )
 
 
-def concept_factors(graph: ConceptGraph, scene: Scene, mode: str = "learned", room_model=None,
-                    wall_model=None) -> list[gtsam.CustomFactor]:
+def concept_factors(
+    graph: ConceptGraph, scene: Scene, mode: str = "learned", room_model=None, wall_model=None
+) -> list[gtsam.CustomFactor]:
     """One factor per room and wall of ``graph`` on the planes of ``scene`` (keys ``room_key``, ``wall_key``,
     ``plane_key``). ``learned`` uses each concept's covariance as the detector set it."""
     maker = ConceptFactors(mode, room_model, wall_model)
     graph.check_planes(scene)
-    return [maker.factor(kind, concept, [scene.plane(p) for p in concept.planes])
-            for kind, concepts in (("room", graph.rooms), ("wall", graph.walls)) for concept in concepts]
+    return [
+        maker.factor(kind, concept, [scene.plane(p) for p in concept.planes])
+        for kind, concepts in (("room", graph.rooms), ("wall", graph.walls))
+        for concept in concepts
+    ]

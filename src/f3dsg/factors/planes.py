@@ -41,8 +41,10 @@ class PlaneExtents:
 
     @classmethod
     def of(cls, planes: Sequence[Plane]) -> "PlaneExtents":
-        return cls(np.array([p.centroid for p in planes], dtype=float).reshape(-1, 3),
-                   np.array([p.length for p in planes], dtype=float))
+        return cls(
+            np.array([p.centroid for p in planes], dtype=float).reshape(-1, 3),
+            np.array([p.length for p in planes], dtype=float),
+        )
 
     def __len__(self) -> int:
         return len(self.lengths)
@@ -96,5 +98,13 @@ def project_extents(planes: Sequence[gtsam.OrientedPlane3], extents: PlaneExtent
     size = np.hypot(horizontal[:, 0], horizontal[:, 1])[:, None]
     m = horizontal / size
     t = m @ QUARTER_TURN
-    return Projection(c[:, :2] - offsets[:, None] * horizontal, m, offsets, horizontal, xy_basis, t,
-                      (t[:, None, :] @ xy_basis)[:, 0] / size, (c[:, None, :] @ basis)[:, 0])
+    return Projection(
+        c[:, :2] - offsets[:, None] * horizontal,
+        m,
+        offsets,
+        horizontal,
+        xy_basis,
+        t,
+        (t[:, None, :] @ xy_basis)[:, 0] / size,
+        (c[:, None, :] @ basis)[:, 0],
+    )

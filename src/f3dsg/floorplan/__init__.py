@@ -1,7 +1,16 @@
 """Floor plans: the model, ground truth derivation, synthetic layouts and real-plan importers."""
 
 from f3dsg.floorplan.ground_truth import derive_scene, door_graph
-from f3dsg.floorplan.model import UNITS, Floorplan, FloorplanWarning, Opening, Room, Wall, read_floorplan, write_floorplan
+from f3dsg.floorplan.model import (
+    UNITS,
+    Floorplan,
+    FloorplanWarning,
+    Opening,
+    Room,
+    Wall,
+    read_floorplan,
+    write_floorplan,
+)
 from f3dsg.floorplan.r2v import (
     R2V_ENV_VAR,
     R2VImportReport,

@@ -188,7 +188,9 @@ def _is_wall_material(fo, normal_a: np.ndarray, wall_material) -> bool:
     """Whether the strip between two overlapping faces lies inside wall material."""
     t = tangent(normal_a)
     half_len, half_gap = 0.5 * fo.overlap, 0.5 * fo.gap
-    corners = [fo.centroid + su * half_len * t + sn * half_gap * normal_a for su, sn in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    corners = [
+        fo.centroid + su * half_len * t + sn * half_gap * normal_a for su, sn in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+    ]
     strip = Polygon(corners)
     if strip.area <= 0:
         return False
@@ -200,8 +202,14 @@ def wall_region(face_a: Plane, face_b: Plane) -> tuple[np.ndarray, float, float]
     """Where the two faces of a ground-truth wall overlap on the plan: face a's tangent t and the interval
     ``(lo, hi)`` of t·x that the overlap covers. Pieces of the faces that a front end saw reach into it or not
     (``reaches``): the overlap is judged on the plan, not on what was seen (docs/method.md §2)."""
-    fo = facing_overlap(np.asarray(face_a.centroid[:2]), face_a.normal_2d, face_a.length,
-                        np.asarray(face_b.centroid[:2]), face_b.normal_2d, face_b.length)
+    fo = facing_overlap(
+        np.asarray(face_a.centroid[:2]),
+        face_a.normal_2d,
+        face_a.length,
+        np.asarray(face_b.centroid[:2]),
+        face_b.normal_2d,
+        face_b.length,
+    )
     t = tangent(face_a.normal_2d)
     middle = float(fo.centroid @ t)
     return t, middle - 0.5 * float(fo.overlap), middle + 0.5 * float(fo.overlap)
@@ -247,7 +255,9 @@ def room_shape(polygon) -> str:
     corners = len(ring)
     if corners == 4:
         edges = np.roll(ring, -1, axis=0) - ring
-        cos = np.abs(np.sum(edges * np.roll(edges, -1, axis=0), 1)) / np.prod(np.linalg.norm([edges, np.roll(edges, -1, axis=0)], axis=2), 0)
+        cos = np.abs(np.sum(edges * np.roll(edges, -1, axis=0), 1)) / np.prod(
+            np.linalg.norm([edges, np.roll(edges, -1, axis=0)], axis=2), 0
+        )
         if np.all(cos < math.sin(RIGHT_ANGLE_TOLERANCE)):
             return "rectangular"
     named = {3: "triangular", 6: "l-shaped", 8: "eight-plane"}

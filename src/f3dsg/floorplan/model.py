@@ -146,8 +146,9 @@ class Floorplan:
 
     def wall_thickness(self) -> float:
         """Median thickness (m) of the wall features: drawn, or twice area over perimeter of a footprint."""
-        return statistics.median(w.thickness if w.thickness is not None else 2.0 * w.footprint.area / w.footprint.length
-                                 for w in self.walls)
+        return statistics.median(
+            w.thickness if w.thickness is not None else 2.0 * w.footprint.area / w.footprint.length for w in self.walls
+        )
 
     def extent(self) -> float:
         """The larger side (m) of the walls' bounding box."""
@@ -163,12 +164,16 @@ def _warn_dropped(plan: Floorplan, openings: dict[int, Opening], rooms: dict[int
     walls = plan.walls_union()
     idle = [i for i, o in openings.items() if not o.region.intersects(walls)]
     if idle:
-        warnings.warn(FloorplanWarning(f"openings that touch no wall open nothing: features {_listed(idle)}"), stacklevel=3)
+        warnings.warn(
+            FloorplanWarning(f"openings that touch no wall open nothing: features {_listed(idle)}"), stacklevel=3
+        )
     enclosed = shapely.union_all(free_space(walls)[0])
     stray = [i for i, r in rooms.items() if r.polygon.intersection(enclosed).area <= 0.0]
     if stray:
-        warnings.warn(FloorplanWarning(f"rooms in no space that the walls enclose name no room: features {_listed(stray)}"),
-                      stacklevel=3)
+        warnings.warn(
+            FloorplanWarning(f"rooms in no space that the walls enclose name no room: features {_listed(stray)}"),
+            stacklevel=3,
+        )
 
 
 def _listed(indices: list[int], most: int = 20) -> str:
@@ -183,13 +188,17 @@ def check_metres(plan: Floorplan) -> None:
         return
     raise InvalidInputError(
         f"the plan is {extent:.3g} units across with walls {thickness:.3g} thick, implausible in metres (a building "
-        f"is {PLAUSIBLE_EXTENT[0]:g} m to {PLAUSIBLE_EXTENT[1] / 1000:g} km across, its walls {PLAUSIBLE_THICKNESS[0] * 100:g} cm "
-        f"to {PLAUSIBLE_THICKNESS[1]:g} m thick): {_unit_guess(plan, extent, thickness)}")
+        f"is {PLAUSIBLE_EXTENT[0]:g} m to {PLAUSIBLE_EXTENT[1] / 1000:g} km across, "
+        f"its walls {PLAUSIBLE_THICKNESS[0] * 100:g} cm "
+        f"to {PLAUSIBLE_THICKNESS[1]:g} m thick): {_unit_guess(plan, extent, thickness)}"
+    )
 
 
 def _plausible(extent: float, thickness: float) -> bool:
-    return (PLAUSIBLE_EXTENT[0] <= extent <= PLAUSIBLE_EXTENT[1]
-            and PLAUSIBLE_THICKNESS[0] <= thickness <= PLAUSIBLE_THICKNESS[1])
+    return (
+        PLAUSIBLE_EXTENT[0] <= extent <= PLAUSIBLE_EXTENT[1]
+        and PLAUSIBLE_THICKNESS[0] <= thickness <= PLAUSIBLE_THICKNESS[1]
+    )
 
 
 def _unit_guess(plan: Floorplan, extent: float, thickness: float) -> str:
@@ -262,7 +271,9 @@ def _polygon(geometry: dict, what: str) -> Polygon:
     polygon = Polygon(parsed[0], parsed[1:])
     if polygon.area <= 0.0:
         if not polygon.is_valid:  # a bow tie's two lobes cancel: its trouble is the crossing, not the area
-            raise InvalidInputError(f"{what}: polygon is invalid (self-intersecting: {shapely.is_valid_reason(polygon)})")
+            raise InvalidInputError(
+                f"{what}: polygon is invalid (self-intersecting: {shapely.is_valid_reason(polygon)})"
+            )
         raise InvalidInputError(f"{what}: polygon has zero area")
     if not polygon.is_valid:
         parts = shapely.get_parts(shapely.make_valid(polygon))
@@ -273,7 +284,9 @@ def _polygon(geometry: dict, what: str) -> Polygon:
         lost = sum(g.area for g in pieces) - (largest.area if largest is not None else 0.0)
         # a drawing's sliver (a ring that touches itself) is mended; a real crossing would lose part of the shape
         if largest is None or lost > NEGLIGIBLE_AREA_SHARE * largest.area:
-            raise InvalidInputError(f"{what}: polygon is invalid (self-intersecting: {shapely.is_valid_reason(polygon)})")
+            raise InvalidInputError(
+                f"{what}: polygon is invalid (self-intersecting: {shapely.is_valid_reason(polygon)})"
+            )
         polygon = largest
     return polygon
 

@@ -75,8 +75,21 @@ R2V_SOURCE = "r2v-lifull"
 
 ROOM_CATEGORIES = frozenset(
     {
-        "bedroom", "living_room", "kitchen", "bathroom", "restroom", "washing_room", "corridor", "closet",
-        "balcony", "entrance", "PS", "stairs", "office", "dining_room", "laundry_room",
+        "bedroom",
+        "living_room",
+        "kitchen",
+        "bathroom",
+        "restroom",
+        "washing_room",
+        "corridor",
+        "closet",
+        "balcony",
+        "entrance",
+        "PS",
+        "stairs",
+        "office",
+        "dining_room",
+        "laundry_room",
     }
 )
 """Categories whose box is a room label (a point inside the room)."""
@@ -182,7 +195,8 @@ def find_r2v_root(required: bool = True) -> Path | None:
     if not required:
         return None
     raise InvalidInputError(
-        "R2V dataset not found; looked in " + "; ".join(tried)
+        "R2V dataset not found; looked in "
+        + "; ".join(tried)
         + f". Set {R2V_ENV_VAR} to the folder that holds {R2V_PLANS_SUBDIR}"
     )
 
@@ -284,7 +298,8 @@ def parse_r2v(path: str | Path) -> list[R2VItem]:
         where = f"{path}: line {number}"
         if not _FIELDS_MIN <= len(fields) <= _FIELDS_MAX:
             raise R2VPlanError(
-                f"{where}: expected {_FIELDS_MIN}–{_FIELDS_MAX} fields 'x_min y_min x_max y_max category [dump1 [dump2]]', "
+                f"{where}: expected {_FIELDS_MIN}–{_FIELDS_MAX} fields "
+                "'x_min y_min x_max y_max category [dump1 [dump2]]', "
                 f"got {len(fields)}",
                 "malformed line",
             )
@@ -363,7 +378,7 @@ def snap_wall_ends(lines: list[LineString], tolerance: float) -> tuple[list[Line
     """
     if tolerance <= 0 or len(lines) < 2:
         return lines, 0
-    coords = [np.asarray(l.coords, dtype=float)[[0, -1]] for l in lines]
+    coords = [np.asarray(line.coords, dtype=float)[[0, -1]] for line in lines]
     tree = shapely.STRtree(lines)
     out = [c.copy() for c in coords]
     moved = 0
@@ -544,7 +559,8 @@ def _check_extent(path: Path, walls: list[R2VItem], scale: float) -> None:
     raise R2VPlanError(
         f"{path}: line {far.line}: the walls span {extent:.3g} m at {scale:.3g} m/px, more than a building "
         f"({PLAUSIBLE_EXTENT[1] / 1000:g} km); this wall lies {offset.max():.3g} px from the plan's middle",
-        "implausible extent")
+        "implausible extent",
+    )
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -27,8 +27,8 @@ from shapely.geometry import LineString, Polygon
 
 from f3dsg.errors import InvalidInputError, checked_seed
 from f3dsg.floorplan.ground_truth import MERGE_GAP, MIN_FACE_LENGTH, derive_scene, door_graph
-from f3dsg.geometry import MAX_WALL_THICKNESS
 from f3dsg.floorplan.model import DEFAULT_HEIGHT, Floorplan, Opening, Room, Wall, opening_region
+from f3dsg.geometry import MAX_WALL_THICKNESS
 
 Range = tuple[float, float]
 Box = tuple[float, float, float, float]
@@ -798,48 +798,68 @@ def generate_floorplan(environment: str, seed: int | None = None, config: Genera
         if plan is not None:
             _check_plan(plan, len(layout.rooms), environment)
             return plan
-    raise InvalidInputError(f"{environment}: no layout in {LAYOUT_ATTEMPTS} draws could link all rooms by doors "
-                            f"(seed {seed}; another seed or config may)")
+    raise InvalidInputError(
+        f"{environment}: no layout in {LAYOUT_ATTEMPTS} draws could link all rooms by doors "
+        f"(seed {seed}; another seed or config may)"
+    )
 
 
 ENVIRONMENTS: dict[str, EnvironmentSpec] = {
     spec.name: spec
     for spec in (
         EnvironmentSpec(
-            "rect", "rect-bands", GeneratorConfig(room_size=(3.0, 5.5), rooms=20), "frontend",
+            "rect",
+            "rect-bands",
+            GeneratorConfig(room_size=(3.0, 5.5), rooms=20),
+            "frontend",
             "rectangular rooms (4 planes) along straight corridors",
         ),
         EnvironmentSpec(
-            "l-shaped", "l-pair-bands", GeneratorConfig(room_size=(2.4, 3.6), rooms=20), "frontend",
+            "l-shaped",
+            "l-pair-bands",
+            GeneratorConfig(room_size=(2.4, 3.6), rooms=20),
+            "frontend",
             "pairs of L-shaped rooms (6 planes) interlocked along corridors",
         ),
         EnvironmentSpec(
-            "eight-plane", "u-t-bands", GeneratorConfig(room_size=(2.4, 3.6), rooms=20), "frontend",
+            "eight-plane",
+            "u-t-bands",
+            GeneratorConfig(room_size=(2.4, 3.6), rooms=20),
+            "frontend",
             "U- and T-shaped rooms (8 planes) with small rectangular rooms in their notches",
         ),
         EnvironmentSpec(
-            "triangular", "tri-bands", GeneratorConfig(room_size=(3.5, 5.5), rooms=24), "frontend",
+            "triangular",
+            "tri-bands",
+            GeneratorConfig(room_size=(3.5, 5.5), rooms=24),
+            "frontend",
             "rectangles cut along a diagonal into triangular rooms (3 planes)",
         ),
         EnvironmentSpec(
-            "large-nonrect", "polyomino",
-            GeneratorConfig(room_size=(2.5, 4.0), rooms=16, wide_opening_probability=0.3), "frontend",
+            "large-nonrect",
+            "polyomino",
+            GeneratorConfig(room_size=(2.5, 4.0), rooms=16, wide_opening_probability=0.3),
+            "frontend",
             "large L/T/Z/U/plus-shaped rooms of 3-6 grid cells, some joined by wide openings",
         ),
         EnvironmentSpec(
-            "non-manhattan", "bsp-angled", GeneratorConfig(room_size=(2.9, 5.5), rooms=20), "frontend",
+            "non-manhattan",
+            "bsp-angled",
+            GeneratorConfig(room_size=(2.9, 5.5), rooms=20),
+            "frontend",
             "convex rooms cut at random angles: walls off the main axes",
         ),
         EnvironmentSpec(
-            "dense-office", "rect-bands",
-            GeneratorConfig(wall_thickness=(0.08, 0.30), room_size=(2.0, 3.5), rooms=48), "frontend",
+            "dense-office",
+            "rect-bands",
+            GeneratorConfig(wall_thickness=(0.08, 0.30), room_size=(2.0, 3.5), rooms=48),
+            "frontend",
             "many small rectangular rooms on several corridors, wall thickness varying per room",
         ),
         EnvironmentSpec(
-            "mixed", "mixed",
-            GeneratorConfig(
-                wall_thickness=(0.10, 0.20), room_size=(2.5, 4.5), rooms=36, wide_opening_probability=0.15
-            ),
+            "mixed",
+            "mixed",
+            GeneratorConfig(wall_thickness=(0.10, 0.20), room_size=(2.5, 4.5), rooms=36, wide_opening_probability=0.15),
             "heavy",
             "every case at once (bands of all room shapes, large polyomino rooms, angled rooms), turned by a "
             "random angle",

@@ -26,8 +26,10 @@ def save_checkpoint(model, path: str | Path, training: dict, history: dict, **ex
     (and ``extra`` entries, such as a Met-GNN's concept kind), as ``load_checkpoint`` reads them."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"config": model.config, "state_dict": model.state_dict(), "training": training, "history": history,
-                **extra}, path)
+    torch.save(
+        {"config": model.config, "state_dict": model.state_dict(), "training": training, "history": history, **extra},
+        path,
+    )
     return path
 
 
@@ -41,7 +43,11 @@ def load_checkpoint(path: str | Path) -> dict:
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types for a corrupt file
         raise InvalidInputError(f"{path}: not a weights file ({type(err).__name__})") from None
-    if not isinstance(checkpoint, dict) or not isinstance(checkpoint.get("config"), dict) or "state_dict" not in checkpoint:
+    if (
+        not isinstance(checkpoint, dict)
+        or not isinstance(checkpoint.get("config"), dict)
+        or "state_dict" not in checkpoint
+    ):
         raise InvalidInputError(f"{path}: not an f3dsg weights file (no config / state_dict)")
     return checkpoint
 
@@ -51,8 +57,15 @@ def _built(model_class, checkpoint: dict, path: str | Path):
     try:
         model = model_class(**checkpoint["config"])
         model.load_state_dict(checkpoint["state_dict"])
-    except (TypeError, ValueError, RuntimeError, AttributeError) as err:  # a config the class refuses, weights that differ
-        raise InvalidInputError(f"{path}: weights do not fit {model_class.__name__} ({str(err).splitlines()[0]})") from None
+    except (
+        TypeError,
+        ValueError,
+        RuntimeError,
+        AttributeError,
+    ) as err:  # a config the class refuses, weights that differ
+        raise InvalidInputError(
+            f"{path}: weights do not fit {model_class.__name__} ({str(err).splitlines()[0]})"
+        ) from None
     return model.eval()
 
 
@@ -69,7 +82,8 @@ def load_sem_gat(path: str | Path | None = None, bfloat16: bool = False) -> SemG
 
 
 def native_bfloat16() -> bool:
-    """Whether this CPU multiplies bfloat16 matrices natively (AVX512-BF16 or AMX); elsewhere it is emulated, and slower."""
+    """Whether this CPU multiplies bfloat16 matrices natively (AVX512-BF16 or AMX); elsewhere it is emulated,
+    and slower."""
     return torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported()
 
 

@@ -16,7 +16,6 @@ from functools import partial
 import torch
 from torch import nn
 
-
 MC_PASSES = 10
 """Monte-Carlo dropout passes at inference (the paper's M), for Sem-GAT and the Met-GNNs alike."""
 
@@ -46,7 +45,8 @@ class MonteCarlo:
 
 
 class MCDropout(nn.Module):
-    """Dropout on the input of a layer we do not own: ordinary in training, one seeded mask per pass under Monte Carlo."""
+    """Dropout on the input of a layer we do not own: ordinary in training, one seeded mask per pass under
+    Monte Carlo."""
 
     def __init__(self, p: float, monte_carlo: MonteCarlo) -> None:
         super().__init__()
@@ -68,8 +68,15 @@ class MCLinear(nn.Linear):
     much larger than the weights, are never masked.
     """
 
-    def __init__(self, in_features: int, out_features: int, p: float, monte_carlo: MonteCarlo, bias: bool = True,
-                 device: torch.device | str | None = None) -> None:
+    def __init__(
+        self,
+        in_features: int,
+        out_features: int,
+        p: float,
+        monte_carlo: MonteCarlo,
+        bias: bool = True,
+        device: torch.device | str | None = None,
+    ) -> None:
         super().__init__(in_features, out_features, bias=bias, device=device)
         self.p = p
         self.monte_carlo = monte_carlo
@@ -78,8 +85,9 @@ class MCLinear(nn.Linear):
     def replacing(cls, linear: nn.Module, p: float, monte_carlo: MonteCarlo) -> "MCLinear":
         """An ``MCLinear`` that owns ``linear``'s parameters (a layer inside a module we do not own, such as
         PyG's), made without drawing random numbers, so seeded training is unchanged by the swap."""
-        layer = nn.utils.skip_init(cls, linear.weight.shape[1], linear.weight.shape[0], p, monte_carlo,
-                                   bias=linear.bias is not None)
+        layer = nn.utils.skip_init(
+            cls, linear.weight.shape[1], linear.weight.shape[0], p, monte_carlo, bias=linear.bias is not None
+        )
         layer.weight, layer.bias = linear.weight, linear.bias
         return layer
 
@@ -96,8 +104,8 @@ class MCLinear(nn.Linear):
         """The layer on each edge's ``[nodes[src], edges, nodes[dst]]``, ``(E, out)``, from nodes ``(N, hv)`` and
         edges ``(E, he)``. Under Monte Carlo a pass's mask is the same for every row, so the node columns
         are multiplied once per node (the bias added there too) and the products gathered, which is exact
-        and never builds the ``(E, 2·hv + he)`` input: Sem-GAT's MC forward in float32 is 1.2–1.3× faster on 100 planes and
-        1.07–1.2× on 1,000. In training, dropout is per element, so the input is built; in bfloat16
+        and never builds the ``(E, 2·hv + he)`` input: Sem-GAT's MC forward in float32 is 1.2–1.3× faster on
+        100 planes and 1.07–1.2× on 1,000. In training, dropout is per element, so the input is built; in bfloat16
         too, where the two extra element-wise adds cost more than the smaller product saves (5–10 %
         slower)."""
         if not self.monte_carlo.samples(self.p) or edges.dtype == torch.bfloat16:
@@ -105,7 +113,8 @@ class MCLinear(nn.Linear):
         copies, width = len(self.monte_carlo.generators), nodes.shape[1]
         masks = self.monte_carlo.scaled_masks(self.in_features, self.p, edges.dtype)
         w_src, w_edge, w_dst = (self.weight.t().unsqueeze(0) * masks.unsqueeze(2)).split(
-            [width, self.in_features - 2 * width, width], dim=1)
+            [width, self.in_features - 2 * width, width], dim=1
+        )
 
         def per_node(w: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
             products = torch.bmm if bias is None else partial(torch.baddbmm, bias)

@@ -7,8 +7,9 @@ scale ``POSITION_SCALE``. Working relative to ``m`` makes the model translation 
 learned from randomly turned training sets. Activations are SiLU so that ``ρ`` is smooth in the planes
 (the factors differentiate it). Dropout sits on the input of every linear layer but the first (the
 output layer's too) — not on the raw geometry, where dropping the x coordinate of every plane in a
-pass is not a thinned network but a different question — and stays on for M Monte-Carlo passes run as one batched forward. ``variance_scale``
-(fitted on the validation split) calibrates the MC variance into the expected squared error.
+pass is not a thinned network but a different question — and stays on for M Monte-Carlo passes run as
+one batched forward. ``variance_scale`` (fitted on the validation split) calibrates the MC variance into
+the expected squared error.
 """
 
 from __future__ import annotations
@@ -28,9 +29,11 @@ PLANE_FEATURES = ("ux", "uy", "nx", "ny", "length", "start_x", "start_y", "end_x
 length) that make corners and the room's extent one linear layer away."""
 
 
-def plane_features(centroids: torch.Tensor, normals: torch.Tensor, lengths: torch.Tensor, batch: torch.Tensor,
-                   sets: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Features ``(N, 10)`` of planes ``(N, 2)``, ``(N, 2)``, ``(N,)`` grouped by ``batch``, and each set's mean centroid ``(B, 2)``."""
+def plane_features(
+    centroids: torch.Tensor, normals: torch.Tensor, lengths: torch.Tensor, batch: torch.Tensor, sets: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Features ``(N, 10)`` of planes ``(N, 2)``, ``(N, 2)``, ``(N,)`` grouped by ``batch``, and each set's mean
+    centroid ``(B, 2)``."""
     reference = global_mean_pool(centroids, batch, sets)
     u = (centroids - reference[batch]) / POSITION_SCALE
     half = 0.5 * lengths[:, None] / POSITION_SCALE * torch.stack([-normals[:, 1], normals[:, 0]], 1)
@@ -45,8 +48,9 @@ class MetGNN(nn.Module):
     Output: offsets ``(B, 2)`` in units of ``POSITION_SCALE``.
     """
 
-    def __init__(self, plane_hidden: tuple[int, ...] = (64, 64), head_hidden: tuple[int, ...] = (128,),
-                 dropout: float = 0.1) -> None:
+    def __init__(
+        self, plane_hidden: tuple[int, ...] = (64, 64), head_hidden: tuple[int, ...] = (128,), dropout: float = 0.1
+    ) -> None:
         super().__init__()
         self.config = {"plane_hidden": list(plane_hidden), "head_hidden": list(head_hidden), "dropout": dropout}
         self.monte_carlo = MonteCarlo()
@@ -73,7 +77,9 @@ class MetGNN(nn.Module):
         return ([m for m in self.f_n if isinstance(m, nn.Linear)], [m for m in self.f_e if isinstance(m, nn.Linear)])
 
     @torch.no_grad()
-    def predict(self, centroids, normals, lengths, batch, sets: int, passes: int = MC_PASSES, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    def predict(
+        self, centroids, normals, lengths, batch, sets: int, passes: int = MC_PASSES, seed: int = 0
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean centroid ``ρ (B, 2)`` (m) and calibrated per-axis variance ``σ² (B, 2)`` (m²) over M passes.
 
         One batched forward over M copies of every set; pass ``m`` uses the dropout masks seeded ``seed + m``.

@@ -41,8 +41,16 @@ class Hop(nn.Module):
     ``aggregation`` pools the attention-weighted messages over a node's neighbours: ``"max"`` (the paper's
     ``max_j``; validation room IoU 0.906 against 0.902 for ``"add"``, GAT's usual sum) or any PyG ``aggr``."""
 
-    def __init__(self, hv: int, he: int, heads: int, head_channels: int, dropout: float, monte_carlo: MonteCarlo,
-                 aggregation: str) -> None:
+    def __init__(
+        self,
+        hv: int,
+        he: int,
+        heads: int,
+        head_channels: int,
+        dropout: float,
+        monte_carlo: MonteCarlo,
+        aggregation: str,
+    ) -> None:
         super().__init__()
         self.drop_nodes = MCDropout(dropout, monte_carlo)
         self.attention = GATv2Conv(hv, head_channels, heads=heads, edge_dim=he, add_self_loops=False, aggr=aggregation)
@@ -100,19 +108,31 @@ class SemGAT(nn.Module):
     ) -> None:
         super().__init__()
         self.config = dict(
-            node_in=node_in, edge_in=edge_in, hidden_nodes=hidden_nodes, hidden_edges=hidden_edges,
-            heads=heads, head_channels=head_channels, hops=hops, decoder=tuple(decoder), dropout=dropout,
-            aggregation=aggregation, input_dropout=input_dropout,
+            node_in=node_in,
+            edge_in=edge_in,
+            hidden_nodes=hidden_nodes,
+            hidden_edges=hidden_edges,
+            heads=heads,
+            head_channels=head_channels,
+            hops=hops,
+            decoder=tuple(decoder),
+            dropout=dropout,
+            aggregation=aggregation,
+            input_dropout=input_dropout,
         )
         self.monte_carlo = MonteCarlo()
         self.encode_nodes = _mlp([node_in, hidden_nodes], input_dropout, self.monte_carlo)
         self.encode_edges = _mlp([edge_in, hidden_edges], input_dropout, self.monte_carlo)
-        self.hops = nn.ModuleList(Hop(hidden_nodes, hidden_edges, heads, head_channels, dropout, self.monte_carlo, aggregation)
-                                  for _ in range(hops))
+        self.hops = nn.ModuleList(
+            Hop(hidden_nodes, hidden_edges, heads, head_channels, dropout, self.monte_carlo, aggregation)
+            for _ in range(hops)
+        )
         sizes = [2 * hidden_nodes + 2 * hidden_edges, *decoder, 3]
         self.decode = _mlp(sizes, dropout, self.monte_carlo, last_activation=False)
 
-    def forward(self, x: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor, pair_edges: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor, pair_edges: torch.Tensor
+    ) -> torch.Tensor:
         v, e = self.encode_nodes(x), self.encode_edges(edge_attr)
         for hop in self.hops:
             v, e = hop(v, e, edge_index)
@@ -127,7 +147,9 @@ class SemGAT(nn.Module):
         """The parameters' dtype, in which the forward runs."""
         return self.decode[0].weight.dtype
 
-    def monte_carlo_probabilities(self, graph, passes: int = MC_PASSES, seed: int = 0, batch_rows: int = MC_BATCH_ROWS) -> torch.Tensor:
+    def monte_carlo_probabilities(
+        self, graph, passes: int = MC_PASSES, seed: int = 0, batch_rows: int = MC_BATCH_ROWS
+    ) -> torch.Tensor:
         """Class probabilities ``(passes, P, 3)``, float32, from ``passes`` dropout samples run as batched
         forwards of at most ``batch_rows`` edge rows (copies × directed edges; one forward where all passes
         fit), computed in the model's dtype (``model.bfloat16()`` is faster on CPUs with bfloat16 units)."""
@@ -147,11 +169,16 @@ class SemGAT(nn.Module):
         return logits.view(passes, p, 3).transpose(1, 2).softmax(dim=1).transpose(1, 2).contiguous()
 
     def _monte_carlo_logits(self, graph, copies: int, seed: int) -> torch.Tensor:
-        """Logits ``(copies · P, 3)`` of passes ``seed, seed + 1, …`` from one forward over stacked copies of the graph."""
+        """Logits ``(copies · P, 3)`` of passes ``seed, seed + 1, …`` from one forward over stacked copies of
+        the graph."""
         n, e = graph.num_nodes, graph.edge_index.shape[1]
         offsets = torch.arange(copies)
         edge_index = (graph.edge_index[:, None, :] + (offsets * n)[None, :, None]).reshape(2, -1)
         pair_edges = (graph.pair_edges[:, None, :] + (offsets * e)[None, :, None]).reshape(2, -1)
         self.monte_carlo.start(copies, seed)
-        return self(graph.x.to(self.dtype).repeat(copies, 1), edge_index, graph.edge_attr.to(self.dtype).repeat(copies, 1),
-                    pair_edges)
+        return self(
+            graph.x.to(self.dtype).repeat(copies, 1),
+            edge_index,
+            graph.edge_attr.to(self.dtype).repeat(copies, 1),
+            pair_edges,
+        )

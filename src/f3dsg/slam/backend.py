@@ -56,7 +56,9 @@ class Backend:
 
     def insert(self, key: int, value) -> None:
         """A new variable's initial value (``Pose3``, ``OrientedPlane3`` or a ``Point2`` as a 2-vector)."""
-        self._values.insert(key, value if isinstance(value, (gtsam.Pose3, gtsam.OrientedPlane3)) else np.asarray(value, dtype=float))
+        self._values.insert(
+            key, value if isinstance(value, (gtsam.Pose3, gtsam.OrientedPlane3)) else np.asarray(value, dtype=float)
+        )
 
     def exists(self, key: int) -> bool:
         return self.isam.valueExists(key) or self._values.exists(key)
@@ -133,19 +135,27 @@ class Backend:
 
 def odometry_factor(keyframe: int, motion: gtsam.Pose3, sigmas: np.ndarray) -> gtsam.BetweenFactorPose3:
     """The measured motion from keyframe − 1 to keyframe, weighted by its drift σ (``OdometrySettings.sigmas``)."""
-    return gtsam.BetweenFactorPose3(pose_key(keyframe - 1), pose_key(keyframe), motion,
-                                    gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float)))
+    return gtsam.BetweenFactorPose3(
+        pose_key(keyframe - 1),
+        pose_key(keyframe),
+        motion,
+        gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float)),
+    )
 
 
 def start_prior(pose: gtsam.Pose3, sigma: float) -> gtsam.PriorFactorPose3:
     return gtsam.PriorFactorPose3(pose_key(0), pose, gtsam.noiseModel.Isotropic.Sigma(6, sigma))
 
 
-def plane_factor(keyframe: int, plane_id: int, measurement: np.ndarray, sigmas: np.ndarray) -> gtsam.OrientedPlane3Factor:
+def plane_factor(
+    keyframe: int, plane_id: int, measurement: np.ndarray, sigmas: np.ndarray
+) -> gtsam.OrientedPlane3Factor:
     """A plane ``measurement`` (n, d) in keyframe's frame, σ (normal, normal, offset): isotropic on the normal,
     since the order of the ``Unit3`` tangent basis depends on the normal."""
     noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
-    return gtsam.OrientedPlane3Factor(np.asarray(measurement, dtype=float), noise, pose_key(keyframe), plane_key(plane_id))
+    return gtsam.OrientedPlane3Factor(
+        np.asarray(measurement, dtype=float), noise, pose_key(keyframe), plane_key(plane_id)
+    )
 
 
 def _plane_prior(key: int, plane: gtsam.OrientedPlane3) -> gtsam.CustomFactor:
@@ -160,4 +170,3 @@ def _plane_prior(key: int, plane: gtsam.OrientedPlane3) -> gtsam.CustomFactor:
         return e
 
     return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, ORPHAN_SIGMA), [key], error)
-

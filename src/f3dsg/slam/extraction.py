@@ -64,9 +64,22 @@ class ExtractionSettings:
     offset_sigma_floor: float = 0.01
 
     def __post_init__(self) -> None:
-        checked_numbers(self, ("split_distance", "merge_distance", "breakpoint_angle", "breakpoint_noise", "min_length",
-                               "max_rms", "bridge_angle", "bridge_offset", "bridge_gap", "normal_sigma_floor",
-                               "offset_sigma_floor"))
+        checked_numbers(
+            self,
+            (
+                "split_distance",
+                "merge_distance",
+                "breakpoint_angle",
+                "breakpoint_noise",
+                "min_length",
+                "max_rms",
+                "bridge_angle",
+                "bridge_offset",
+                "bridge_gap",
+                "normal_sigma_floor",
+                "offset_sigma_floor",
+            ),
+        )
         if not self.breakpoint_angle < math.pi / 2:
             raise InvalidInputError(f"extraction breakpoint_angle must be below 90°, got {self.breakpoint_angle!r}")
         checked_count(self.max_missing_beams, "extraction max_missing_beams", least=0)
@@ -103,8 +116,9 @@ class Segment:
         return np.array([self.normal_sigma, self.normal_sigma, self.offset_sigma])
 
 
-def extract_segments(ranges: np.ndarray, bearings: np.ndarray, range_noise: float,
-                     settings: ExtractionSettings = ExtractionSettings()) -> list[Segment]:
+def extract_segments(
+    ranges: np.ndarray, bearings: np.ndarray, range_noise: float, settings: ExtractionSettings = ExtractionSettings()
+) -> list[Segment]:
     """Segments of one scan: ``ranges (B,)`` m (nan: no return) at evenly spaced ``bearings (B,)`` rad."""
     beams = np.nonzero(np.isfinite(ranges))[0]
     if len(beams) < settings.min_points:
@@ -114,7 +128,9 @@ def extract_segments(ranges: np.ndarray, bearings: np.ndarray, range_noise: floa
     step = (bearings[-1] - bearings[0]) / (len(bearings) - 1)
     full_circle = len(bearings) * step >= math.tau - 1e-9
     runs = _runs(points, r, beams, step, len(bearings), full_circle, settings)
-    pieces = [piece for run in runs for piece in _merged(points, _split(points, run, settings.split_distance), settings)]
+    pieces = [
+        piece for run in runs for piece in _merged(points, _split(points, run, settings.split_distance), settings)
+    ]
     fitted = [(piece, _fit(points[piece], beams[piece], range_noise, settings)) for piece in pieces]
     fitted = [(piece, segment) for piece, segment in fitted if segment is not None]
     return [segment for _, segment in _bridged(points, fitted, ranges, bearings, range_noise, full_circle, settings)]
@@ -148,7 +164,10 @@ def _bridge(points, piece_a, a: "Segment", piece_b, b: "Segment", others, ranges
     makes it a junction of two spaces rather than a door in one wall."""
     if a.normal @ b.normal < math.cos(settings.bridge_angle):
         return None
-    if abs(a.normal @ b.centroid + a.offset) > settings.bridge_offset or abs(b.normal @ a.centroid + b.offset) > settings.bridge_offset:
+    if (
+        abs(a.normal @ b.centroid + a.offset) > settings.bridge_offset
+        or abs(b.normal @ a.centroid + b.offset) > settings.bridge_offset
+    ):
         return None
     direction = np.array([-a.normal[1], a.normal[0]])
     along_a, along_b = a.ends @ direction, b.ends @ direction
@@ -163,11 +182,18 @@ def _bridge(points, piece_a, a: "Segment", piece_b, b: "Segment", others, ranges
     through = ~np.isfinite(ranges[between]) | (ranges[between] > to_line + 3.0 * range_noise)
     if not through.all():
         return None
-    gap_ends = np.array([a.ends[np.argmax(along_a * np.sign(along_b.mean() - along_a.mean()))],
-                         b.ends[np.argmax(along_b * np.sign(along_a.mean() - along_b.mean()))]])
+    gap_ends = np.array(
+        [
+            a.ends[np.argmax(along_a * np.sign(along_b.mean() - along_a.mean()))],
+            b.ends[np.argmax(along_b * np.sign(along_a.mean() - along_b.mean()))],
+        ]
+    )
     for other in others:
         behind = -(other.ends @ a.normal + a.offset)  # how far beyond a's line each end lies
-        near = np.linalg.norm(other.ends[:, None, :] - gap_ends[None, :, :], axis=2).min(axis=1) < 2 * settings.bridge_offset
+        near = (
+            np.linalg.norm(other.ends[:, None, :] - gap_ends[None, :, :], axis=2).min(axis=1)
+            < 2 * settings.bridge_offset
+        )
         if np.any(near & (behind.max() > MAX_WALL_THICKNESS)):
             return None
     joint = np.r_[piece_a, piece_b]
@@ -183,14 +209,14 @@ def _runs(points, ranges, beams, step, count, full_circle, settings) -> list[np.
         gap_beams = np.r_[gap_beams, beams[0] + count - beams[-1]]
         distance = np.r_[distance, np.linalg.norm(points[0] - points[-1])]
     angle = np.minimum(gap_beams * step, settings.breakpoint_angle * 0.99)
-    near = np.minimum(ranges, np.roll(ranges, -1))[:len(angle)]
+    near = np.minimum(ranges, np.roll(ranges, -1))[: len(angle)]
     reach = near * np.sin(angle) / np.sin(settings.breakpoint_angle - angle) + settings.breakpoint_noise
     breaks = (gap_beams > settings.max_missing_beams + 1) | (distance > reach)
     order = np.arange(len(points))
     if full_circle and breaks.any():
         first = int(np.nonzero(breaks)[0][0]) + 1  # start right after a break, so no run wraps unseen
         order, breaks = np.roll(order, -first), np.roll(breaks, -first)
-    cut = np.nonzero(breaks[:len(order) - 1])[0] + 1
+    cut = np.nonzero(breaks[: len(order) - 1])[0] + 1
     return [run for run in np.split(order, cut) if len(run) >= settings.min_points]
 
 
@@ -215,7 +241,7 @@ def _split(points: np.ndarray, run: np.ndarray, threshold: float) -> list[np.nda
         if far[k] <= threshold:
             pieces.append(current)
             continue
-        todo += [current[k:], current[:k + 1]]
+        todo += [current[k:], current[: k + 1]]
     return sorted(pieces, key=lambda piece: int(np.nonzero(run == piece[0])[0][0]))
 
 
@@ -261,6 +287,8 @@ def _fit(points: np.ndarray, beams: np.ndarray, range_noise: float, settings: Ex
     spread = float(np.sum((along - along.mean()) ** 2))
     normal_sigma = max(range_noise / math.sqrt(max(spread, 1e-12)), settings.normal_sigma_floor)
     foot = float(mean @ direction)  # position of the mean along the line from the sensor's foot point
-    offset_sigma = max(math.sqrt(range_noise**2 / len(points) + (foot * normal_sigma) ** 2), settings.offset_sigma_floor)
+    offset_sigma = max(
+        math.sqrt(range_noise**2 / len(points) + (foot * normal_sigma) ** 2), settings.offset_sigma_floor
+    )
     ends = np.stack([mean + lo * direction, mean + hi * direction])
     return Segment(centroid, normal, hi - lo, ends, normal_sigma, offset_sigma, beams)

@@ -45,7 +45,9 @@ class FrontEndSettings:
     merge_offset: float = 0.05
 
     def __post_init__(self) -> None:
-        checked_numbers(self, ("gate", "min_overlap", "map_normal_sigma", "map_offset_sigma", "merge_angle", "merge_offset"))
+        checked_numbers(
+            self, ("gate", "min_overlap", "map_normal_sigma", "map_offset_sigma", "merge_angle", "merge_offset")
+        )
 
 
 class _Rows:
@@ -61,7 +63,7 @@ class _Rows:
         self.count += 1
 
     def view(self) -> np.ndarray:
-        return self.data[:self.count]
+        return self.data[: self.count]
 
 
 @dataclass
@@ -81,8 +83,16 @@ class PlaneMap:
     """Positions of each plane's segments."""
     next_id: int = 0
 
-    def add(self, keyframe: int, index: int, plane: int, segment: Segment, pose: np.ndarray, faces: np.ndarray,
-            hits: np.ndarray) -> None:
+    def add(
+        self,
+        keyframe: int,
+        index: int,
+        plane: int,
+        segment: Segment,
+        pose: np.ndarray,
+        faces: np.ndarray,
+        hits: np.ndarray,
+    ) -> None:
         """Record segment ``index`` of a keyframe at ``pose`` (x, y, yaw) as a measurement of ``plane``."""
         self.keyframe.append(keyframe)
         self.index.append(index)
@@ -101,7 +111,7 @@ class PlaneMap:
     def place(self, poses: np.ndarray) -> None:
         """Place every segment by the keyframe estimates ``poses (K, 3)``."""
         at = poses[np.asarray(self.keyframe, dtype=np.int64)]
-        self.placed.data[:self.placed.count] = placed(self.ends.view(), at)
+        self.placed.data[: self.placed.count] = placed(self.ends.view(), at)
 
     def extents(self, ids: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Extent ``lo, hi (N,)`` of each plane of ``ids (N,)`` (sorted) along t = (−n_y, n_x) of its world
@@ -163,8 +173,9 @@ class MapPlanes:
         return self.hi - self.lo
 
 
-def associate(segments: list[Segment], pose: np.ndarray, covariance: np.ndarray, planes: MapPlanes,
-              settings: FrontEndSettings) -> list[int | None]:
+def associate(
+    segments: list[Segment], pose: np.ndarray, covariance: np.ndarray, planes: MapPlanes, settings: FrontEndSettings
+) -> list[int | None]:
     """The map plane id each segment measured from ``pose`` (x, y, yaw) is, or None for a new plane.
 
     ``covariance (3, 3)``: the pose's marginal covariance in (yaw, x, y), x and y in the robot's frame."""
@@ -178,20 +189,29 @@ def associate(segments: list[Segment], pose: np.ndarray, covariance: np.ndarray,
     t_world = np.stack([-planes.normals[:, 1], planes.normals[:, 0]], axis=1)
     out: list[int | None] = []
     for segment in segments:
-        d_angle = np.remainder(math.atan2(segment.normal[1], segment.normal[0]) - predicted_angles + math.pi, math.tau) - math.pi
+        d_angle = (
+            np.remainder(math.atan2(segment.normal[1], segment.normal[0]) - predicted_angles + math.pi, math.tau)
+            - math.pi
+        )
         d_offset = segment.offset - predicted_offsets
         # S = R + R_map + J P Jᵀ with J = [[-1, 0, 0], [0, n_x, n_y]] in (yaw, x, y)
         s_aa = segment.normal_sigma**2 + settings.map_normal_sigma**2 + covariance[0, 0]
-        s_dd = (segment.offset_sigma**2 + settings.map_offset_sigma**2
-                + np.einsum("ni,ij,nj->n", predicted_normals, covariance[1:, 1:], predicted_normals))
+        s_dd = (
+            segment.offset_sigma**2
+            + settings.map_offset_sigma**2
+            + np.einsum("ni,ij,nj->n", predicted_normals, covariance[1:, 1:], predicted_normals)
+        )
         s_ad = -predicted_normals @ covariance[0, 1:]
         determinant = s_aa * s_dd - s_ad**2
         distance = (d_angle**2 * s_dd - 2 * d_angle * d_offset * s_ad + d_offset**2 * s_aa) / determinant
         ends = segment.ends @ rotation.T + pose[:2]
         along = ends @ t_world.T  # (2, N)
         overlap = np.minimum(along.max(axis=0), planes.hi) - np.maximum(along.min(axis=0), planes.lo)
-        candidates = (distance <= settings.gate) & (np.abs(d_angle) < math.pi / 2) \
+        candidates = (
+            (distance <= settings.gate)
+            & (np.abs(d_angle) < math.pi / 2)
             & (overlap >= min(settings.min_overlap, 0.5 * segment.length))
+        )
         if not candidates.any():
             out.append(None)
             continue
@@ -219,7 +239,12 @@ def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> list[tuple
     along_ji = np.einsum("ki,ki->k", centroids[j], t[i])
     overlap_ij = np.minimum(along_ij + half[i], planes.hi[j]) - np.maximum(along_ij - half[i], planes.lo[j])
     overlap_ji = np.minimum(along_ji + half[j], planes.hi[i]) - np.maximum(along_ji - half[j], planes.lo[i])
-    close = (cos > math.cos(settings.merge_angle)) & (np.maximum(off_ij, off_ji) < settings.merge_offset) \
+    close = (
+        (cos > math.cos(settings.merge_angle))
+        & (np.maximum(off_ij, off_ji) < settings.merge_offset)
         & (np.minimum(overlap_ij, overlap_ji) >= settings.min_overlap)
-    return sorted((int(min(planes.ids[a], planes.ids[b])), int(max(planes.ids[a], planes.ids[b])))
-                  for a, b in zip(i[close], j[close]))
+    )
+    return sorted(
+        (int(min(planes.ids[a], planes.ids[b])), int(max(planes.ids[a], planes.ids[b])))
+        for a, b in zip(i[close], j[close])
+    )

@@ -1,8 +1,8 @@
 """A 2-D scanning LiDAR, ray-cast against the wall surfaces of a floor plan with its openings open.
 
 Each surface in range is intersected with the beams inside the angle it spans from the sensor, all pairs at
-once (the two cross products that solve ``p + t·u = a + s·(b − a)``); the nearest hit is the return. The range gets Gaussian
-noise; a share of the beams is dropped, and so is every beam that hits nothing within ``max_range``.
+once (the two cross products that solve ``p + t·u = a + s·(b − a)``); the nearest hit is the return. The
+range gets Gaussian noise; a share of the beams is dropped, and so is every beam that hits nothing within ``max_range``.
 """
 
 from __future__ import annotations
@@ -90,7 +90,9 @@ def cast(world: World, pose: np.ndarray, bearings: np.ndarray, max_range: float)
     full_circle = count * step >= math.tau - 1e-9
     first = bearings[0] + pose[2]
     start = np.arctan2(a[index, 1] - origin[1], a[index, 0] - origin[0])
-    span = np.remainder(np.arctan2(b[index, 1] - origin[1], b[index, 0] - origin[0]) - start + math.pi, math.tau) - math.pi
+    span = (
+        np.remainder(np.arctan2(b[index, 1] - origin[1], b[index, 0] - origin[0]) - start + math.pi, math.tau) - math.pi
+    )
     low = np.remainder(np.where(span < 0, start + span, start) - first, math.tau)  # angle from the first beam
     lo = np.ceil(low / step - 1e-9).astype(np.int64)
     hi = np.floor((low + np.abs(span)) / step + 1e-9).astype(np.int64)
@@ -130,12 +132,16 @@ def scan(world: World, pose: np.ndarray, settings: LidarSettings, rng: np.random
     """A noisy scan from ``pose`` (x, y, yaw): ranges with noise, dropped beams and misses as nan."""
     bearings = settings.bearings
     true, surface = cast(world, pose, bearings, settings.max_range)
-    noise = rng.normal(0.0, settings.range_noise, size=len(bearings)) if settings.range_noise else np.zeros(len(bearings))
+    noise = (
+        rng.normal(0.0, settings.range_noise, size=len(bearings)) if settings.range_noise else np.zeros(len(bearings))
+    )
     dropped = rng.random(len(bearings)) < settings.dropout
     ranges = true + noise
     ranges[dropped | ~np.isfinite(true) | (ranges < settings.min_range) | (ranges > settings.max_range)] = np.nan
     faces = np.where(surface >= 0, world.surface_faces[np.maximum(surface, 0)], NO_FACE)
     faces[~np.isfinite(ranges)] = NO_FACE
     angles = pose[2] + bearings
-    hits = np.asarray(pose[:2]) + np.where(np.isfinite(true), true, 0.0)[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1)
+    hits = np.asarray(pose[:2]) + np.where(np.isfinite(true), true, 0.0)[:, None] * np.stack(
+        [np.cos(angles), np.sin(angles)], 1
+    )
     return Scan(bearings, ranges, faces, hits)

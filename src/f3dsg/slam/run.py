@@ -91,12 +91,16 @@ def record(world: World, settings: RunSettings = RunSettings(), seed: int = 0, p
     trajectory = plan_trajectory(world, settings.trajectory)
     rng = np.random.default_rng(seed)
     motions = measure_odometry(trajectory.poses, settings.odometry, rng)
-    sigmas = np.array([settings.odometry.sigmas(np.array([m.x(), m.y(), m.rotation().yaw()])) for m in motions]).reshape(-1, 6)
+    sigmas = np.array(
+        [settings.odometry.sigmas(np.array([m.x(), m.y(), m.rotation().yaw()])) for m in motions]
+    ).reshape(-1, 6)
     scans, segments, seconds = [], [], []
     for pose in _progress(trajectory.poses, progress, "scanning"):
         scans.append(scan(world, pose, settings.lidar, rng))
         start = time.perf_counter()
-        segments.append(extract_segments(scans[-1].ranges, scans[-1].bearings, settings.lidar.range_noise, settings.extraction))
+        segments.append(
+            extract_segments(scans[-1].ranges, scans[-1].bearings, settings.lidar.range_noise, settings.extraction)
+        )
         seconds.append(time.perf_counter() - start)
     return Recording(world, trajectory, motions, sigmas, scans, segments, seed, np.array(seconds))
 
@@ -136,8 +140,9 @@ class MethodRun:
     """Planes in the map after each keyframe."""
 
 
-def run_methods(recording: Recording, methods, settings: RunSettings = RunSettings(), detector_factory=None,
-                progress=None) -> dict[str, MethodRun]:
+def run_methods(
+    recording: Recording, methods, settings: RunSettings = RunSettings(), detector_factory=None, progress=None
+) -> dict[str, MethodRun]:
     """Each of ``methods`` on one recording, with one association (the ``planes`` run's, made first)."""
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
@@ -146,13 +151,29 @@ def run_methods(recording: Recording, methods, settings: RunSettings = RunSettin
     planes = run_method(recording, "planes", settings, association=association, progress=progress)
     out = {}
     for method in methods:
-        out[method] = planes if method == "planes" else run_method(
-            recording, method, settings, association=association, detector_factory=detector_factory, progress=progress)
+        out[method] = (
+            planes
+            if method == "planes"
+            else run_method(
+                recording,
+                method,
+                settings,
+                association=association,
+                detector_factory=detector_factory,
+                progress=progress,
+            )
+        )
     return out
 
 
-def run_method(recording: Recording, method: str, settings: RunSettings = RunSettings(),
-               association: Association | None = None, detector_factory=None, progress=None) -> MethodRun:
+def run_method(
+    recording: Recording,
+    method: str,
+    settings: RunSettings = RunSettings(),
+    association: Association | None = None,
+    detector_factory=None,
+    progress=None,
+) -> MethodRun:
     """Map ``recording`` with ``method``. An empty ``association`` is filled by this run's front end; a filled
     one is replayed. ``detector_factory()`` makes the online detector (default: ``ConceptDetector`` with the
     shipped models, seeded by the recording's seed)."""
@@ -183,8 +204,14 @@ class Mapper:
     """The front end, backend and concept layer of one method, stepped keyframe by keyframe (``step``) and read
     at the end (``result``); ``live_concepts`` are the concept factors in the backend at any time."""
 
-    def __init__(self, recording: Recording, method: str, settings: RunSettings, association: Association | None,
-                 detector_factory) -> None:
+    def __init__(
+        self,
+        recording: Recording,
+        method: str,
+        settings: RunSettings,
+        association: Association | None,
+        detector_factory,
+    ) -> None:
         self.recording, self.method, self.settings = recording, method, settings
         self.association = association if association is not None else Association()
         self.replay = bool(self.association.planes)
@@ -200,8 +227,9 @@ class Mapper:
             elif detector_factory is not None:
                 self.concepts = detector_factory()
             else:
-                self.concepts = ConceptDetector(settings=DetectionSettings(alpha=settings.alpha, epsilon=settings.epsilon,
-                                                                           seed=recording.seed))
+                self.concepts = ConceptDetector(
+                    settings=DetectionSettings(alpha=settings.alpha, epsilon=settings.epsilon, seed=recording.seed)
+                )
         self.steps = 0
         self.factored: dict[tuple[str, int], tuple[tuple[int, ...], np.ndarray]] = {}
         """The planes and covariance diagonal of each live concept factor."""
@@ -222,8 +250,11 @@ class Mapper:
     def snapshot(self) -> Scene:
         """The map planes now, with their ground truth through the faces (training data of the models)."""
         planes = self._planes(len(self.online))
-        return Scene(tuple(planes), map_truth(self.recording.world, self.map, planes),
-                     {"method": self.method, "keyframes": len(self.online)})
+        return Scene(
+            tuple(planes),
+            map_truth(self.recording.world, self.map, planes),
+            {"method": self.method, "keyframes": len(self.online)},
+        )
 
     def result(self) -> MethodRun:
         """The final estimate (after a few more relinearising iterations), map planes and concept graph."""
@@ -231,9 +262,16 @@ class Mapper:
         self.backend.update(iterations=3)
         scene = self.snapshot()
         graph = self.concepts.graph if self.concepts is not None else ConceptGraph()
-        return MethodRun(self.method, self.backend.poses(count), np.array(self.online).reshape(-1, 3), scene, graph,
-                         {name: np.array(values) for name, values in self.seconds.items()}, self.steps,
-                         map_planes=np.array(self.map_planes, dtype=np.int64))
+        return MethodRun(
+            self.method,
+            self.backend.poses(count),
+            np.array(self.online).reshape(-1, 3),
+            scene,
+            graph,
+            {name: np.array(values) for name, values in self.seconds.items()},
+            self.steps,
+            map_planes=np.array(self.map_planes, dtype=np.int64),
+        )
 
     def _keyframe(self, k: int) -> None:
         recording, backend = self.recording, self.backend
@@ -264,7 +302,9 @@ class Mapper:
         scan_ = recording.scans[k]
         for m, (segment, plane) in enumerate(zip(segments, ids)):
             if not backend.exists(plane_key(plane)):
-                backend.insert(plane_key(plane), gtsam.OrientedPlane3(segment.measurement).transform(predicted.inverse()))
+                backend.insert(
+                    plane_key(plane), gtsam.OrientedPlane3(segment.measurement).transform(predicted.inverse())
+                )
             backend.add(("plane", k, m), plane_factor(k, plane, segment.measurement, segment.sigmas))
             self.map.add(k, m, plane, segment, planar, scan_.faces, scan_.hits)
         start = time.perf_counter()
@@ -293,8 +333,10 @@ class Mapper:
         self.map.place(self.backend.poses(count))
         planes = self._map_planes()
         z = self.settings.lidar.height
-        return [Plane(int(i), (float(c[0]), float(c[1]), z), (float(n[0]), float(n[1]), 0.0), float(max(length, 1e-3)))
-                for i, c, n, length in zip(planes.ids, planes.centroids, planes.normals, planes.lengths)]
+        return [
+            Plane(int(i), (float(c[0]), float(c[1]), z), (float(n[0]), float(n[1]), 0.0), float(max(length, 1e-3)))
+            for i, c, n, length in zip(planes.ids, planes.centroids, planes.normals, planes.lengths)
+        ]
 
     def _concept_step(self, k: int) -> None:
         """Merges, then the concept layer on the merged map, in one update: a concept factor on a merged plane
@@ -317,8 +359,10 @@ class Mapper:
         planes = self._planes(k + 1)
         diff = self.concepts.update(Scene(tuple(planes)))
         by_id = {p.id: p for p in planes}
-        for kind, removed, updated, added in (("room", diff.removed.rooms, diff.updated.rooms, diff.added.rooms),
-                                              ("wall", diff.removed.walls, diff.updated.walls, diff.added.walls)):
+        for kind, removed, updated, added in (
+            ("room", diff.removed.rooms, diff.updated.rooms, diff.added.rooms),
+            ("wall", diff.removed.walls, diff.updated.walls, diff.added.walls),
+        ):
             updated = [c for c in updated if self._stale(kind, c)]
             for concept in (*removed, *updated):
                 self.backend.remove(("concept", kind, concept.id))
@@ -327,8 +371,10 @@ class Mapper:
                 key = room_key(concept.id) if kind == "room" else wall_key(concept.id)
                 if not self.backend.exists(key):
                     self.backend.insert(key, np.array(concept.centroid))
-                self.backend.add(("concept", kind, concept.id),
-                                 self.factors.factor(kind, concept, [by_id[p] for p in concept.planes]))
+                self.backend.add(
+                    ("concept", kind, concept.id),
+                    self.factors.factor(kind, concept, [by_id[p] for p in concept.planes]),
+                )
                 self.factored[(kind, concept.id)] = (concept.planes, np.diag(concept.covariance))
         self.backend.update()
         self.steps += 1
@@ -339,8 +385,9 @@ class Mapper:
         than ``refresh_ratio`` (its centroid alone never matters: the factor's centroid variable is free)."""
         planes, variances = self.factored[(kind, concept.id)]
         ratio = np.diag(concept.covariance) / variances
-        return concept.planes != planes or bool(np.any((ratio > self.settings.refresh_ratio)
-                                                       | (ratio < 1.0 / self.settings.refresh_ratio)))
+        return concept.planes != planes or bool(
+            np.any((ratio > self.settings.refresh_ratio) | (ratio < 1.0 / self.settings.refresh_ratio))
+        )
 
     def _merge(self, into: int, other: int) -> None:
         """Plane ``other`` becomes ``into``: its measurement factors move to ``into``'s variable, and its own
@@ -371,4 +418,3 @@ def _merge_order(pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
         if ra != rb:
             root[max(ra, rb)] = min(ra, rb)
     return sorted((find(i), i) for i in root)
-

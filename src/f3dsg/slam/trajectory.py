@@ -52,8 +52,9 @@ class TrajectorySettings:
     def __post_init__(self) -> None:
         checked_numbers(self, ("clearance", "resolution", "speed", "turn_rate", "keyframe_distance", "keyframe_angle"))
         if self.resolution > self.clearance:
-            raise InvalidInputError(f"trajectory resolution ({self.resolution} m) must not exceed the clearance "
-                                    f"({self.clearance} m)")
+            raise InvalidInputError(
+                f"trajectory resolution ({self.resolution} m) must not exceed the clearance ({self.clearance} m)"
+            )
         checked_count(self.revisit, "trajectory revisit", least=0)
 
 
@@ -200,7 +201,7 @@ def _tour(start: int, poles: dict, doors: dict, revisit: int) -> tuple[list[tupl
         order.append(child)
         parent[child] = room
         stack.append((child, door, poles[child]))
-    for child in order[1:1 + revisit]:
+    for child in order[1 : 1 + revisit]:
         waypoints += [(parent[child], doors[frozenset((parent[child], child))]), (child, poles[child])]
     return waypoints, order
 
@@ -226,7 +227,9 @@ class _LegPlanner:
             cells[door] = True
         region = ndimage.binary_dilation(cells, np.ones((5, 5))) & self.reached
         region[start] = region[target] = True
-        path = self._shortest(region, start, target) or self._shortest(self.reached | _at(self.reached.shape, start, target), start, target)
+        path = self._shortest(region, start, target) or self._shortest(
+            self.reached | _at(self.reached.shape, start, target), start, target
+        )
         if path is None:
             raise InvalidInputError(f"no drivable route inside room {room} between cells {start} and {target}")
         return self._shortened(path)
@@ -234,10 +237,10 @@ class _LegPlanner:
     def _shortest(self, region: np.ndarray, start, target) -> list[tuple[int, int]] | None:
         rows, cols = np.nonzero(region)
         i0, j0 = rows.min(), cols.min()
-        window = region[i0:rows.max() + 1, j0:cols.max() + 1]
+        window = region[i0 : rows.max() + 1, j0 : cols.max() + 1]
         index = np.full(window.shape, -1, dtype=np.int64)
         index[window] = np.arange(int(window.sum()))
-        cost = self.cost[i0:i0 + window.shape[0], j0:j0 + window.shape[1]]
+        cost = self.cost[i0 : i0 + window.shape[0], j0 : j0 + window.shape[1]]
         sources, targets, weights = [], [], []
         for di, dj in NEIGHBOURS:
             here, there = _shifted(window.shape, di, dj)
@@ -246,7 +249,9 @@ class _LegPlanner:
             targets.append(index[there][both])
             weights.append(0.5 * (cost[here][both] + cost[there][both]) * math.hypot(di, dj))
         n = int(window.sum())
-        graph = coo_matrix((np.concatenate(weights), (np.concatenate(sources), np.concatenate(targets))), shape=(n, n)).tocsr()
+        graph = coo_matrix(
+            (np.concatenate(weights), (np.concatenate(sources), np.concatenate(targets))), shape=(n, n)
+        ).tocsr()
         s, t = index[start[0] - i0, start[1] - j0], index[target[0] - i0, target[1] - j0]
         _, predecessors = dijkstra(graph, indices=s, return_predecessors=True)
         if predecessors[t] < 0:
@@ -281,8 +286,10 @@ class _LegPlanner:
 def _shifted(shape, di: int, dj: int) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
     """Slices of the cells that have a neighbour at offset (di, dj) inside ``shape``, and of those neighbours."""
     rows, cols = shape
-    return ((slice(max(0, -di), rows - max(0, di)), slice(max(0, -dj), cols - max(0, dj))),
-            (slice(max(0, di), rows - max(0, -di)), slice(max(0, dj), cols - max(0, -dj))))
+    return (
+        (slice(max(0, -di), rows - max(0, di)), slice(max(0, -dj), cols - max(0, dj))),
+        (slice(max(0, di), rows - max(0, -di)), slice(max(0, dj), cols - max(0, -dj))),
+    )
 
 
 def _at(shape, *cells) -> np.ndarray:

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from f3dsg.concepts.detector import ConceptDiff, graph_changes
 from f3dsg.concepts.covariance import CLASSIC_VARIANCE
+from f3dsg.concepts.detector import ConceptDiff, graph_changes
 from f3dsg.floorplan.ground_truth import reaches, wall_region
 from f3dsg.scene import Concept, ConceptGraph, GroundTruth, GroundTruthRoom, GroundTruthWall, Plane, Scene
 from f3dsg.slam.frontend import PlaneMap
@@ -35,8 +35,10 @@ def map_truth(world: World, plane_map: PlaneMap, planes: list[Plane]) -> GroundT
     for wall in world.truth.ground_truth.walls:
         face_a, face_b = wall.planes
         region = wall_region(world.truth.plane(face_a), world.truth.plane(face_b))
-        on_a, on_b = ([p for p in on_face.get(face, ()) if reaches(_true_span(plane_map, p, region[0]), region)]
-                      for face in wall.planes)
+        on_a, on_b = (
+            [p for p in on_face.get(face, ()) if reaches(_true_span(plane_map, p, region[0]), region)]
+            for face in wall.planes
+        )
         walls += [(tuple(sorted((a, b))), wall.centroid) for a in on_a for b in on_b]
     walls.sort()
     return GroundTruth(tuple(rooms), tuple(GroundTruthWall(k, pair, c) for k, (pair, c) in enumerate(walls)))
@@ -77,4 +79,3 @@ def _wall_id(pair: tuple[int, int]) -> int:
     """A wall's id from its two plane ids, so that it stays the same from step to step."""
     a, b = sorted(pair)
     return (a + b) * (a + b + 1) // 2 + b
-

@@ -1,4 +1,5 @@
-"""Training entry points: ``f3dsg train sem-gat`` and ``f3dsg train met-gnn`` reproduce the shipped weights from a seed."""
+"""Training: ``f3dsg train sem-gat`` and ``f3dsg train met-gnn`` reproduce the shipped weights from a seed
+(``training.reproduce``)."""
 
 from __future__ import annotations
 

@@ -24,9 +24,9 @@ from tqdm import tqdm
 
 from f3dsg.datasets import CommunitySet, LabelledScene, RobotRunData, train_and_val_scenes
 from f3dsg.errors import InvalidInputError
-from f3dsg.training import check_schedule
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
+from f3dsg.training import check_schedule
 
 ONE_SIGMA_SHARE = math.erf(1.0 / math.sqrt(2.0))
 """Share of a normal variable's values within one standard deviation (0.683)."""
@@ -64,8 +64,14 @@ class MetGNNTraining:
 
 def met_gnn_scenes(settings: MetGNNTraining, progress: bool = True) -> tuple[list[LabelledScene], list[LabelledScene]]:
     """Training and validation scenes: synthetic plans of every environment and R2V plans."""
-    return train_and_val_scenes(settings.synthetic_train_per_environment, settings.synthetic_val_per_environment,
-                                settings.r2v_train, settings.r2v_val, progress=progress, robot_runs=settings.robot_runs)
+    return train_and_val_scenes(
+        settings.synthetic_train_per_environment,
+        settings.synthetic_val_per_environment,
+        settings.r2v_train,
+        settings.r2v_val,
+        progress=progress,
+        robot_runs=settings.robot_runs,
+    )
 
 
 def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:
@@ -110,11 +116,18 @@ def _rmse(model: MetGNN, data: dict[str, torch.Tensor], sets: int) -> float:
     return float(error.pow(2).sum(1).mean().sqrt())
 
 
-def train_met_gnn(kind: str, train: CommunitySet, val: CommunitySet, settings: MetGNNTraining = MetGNNTraining(),
-                  progress: bool = True) -> tuple[MetGNN, dict[str, Any]]:
+def train_met_gnn(
+    kind: str,
+    train: CommunitySet,
+    val: CommunitySet,
+    settings: MetGNNTraining = MetGNNTraining(),
+    progress: bool = True,
+) -> tuple[MetGNN, dict[str, Any]]:
     """Train the Met-GNN of one concept type, early-stopped on the validation RMSE, then calibrate σ."""
     if not len(train) or not len(val):
-        raise InvalidInputError(f"nothing to train the {kind} Met-GNN on: {len(train)} training and {len(val)} validation {kind}s")
+        raise InvalidInputError(
+            f"nothing to train the {kind} Met-GNN on: {len(train)} training and {len(val)} validation {kind}s"
+        )
     torch.manual_seed(settings.seed)
     torch.set_num_threads(settings.threads)
     start = time.perf_counter()
@@ -149,8 +162,14 @@ def train_met_gnn(kind: str, train: CommunitySet, val: CommunitySet, settings: M
                 break
     model.load_state_dict(best_state)
     model.variance_scale.fill_(calibrated_variance_scale(model, val))
-    history.update(best_epoch=best_epoch, best_val_rmse=best_rmse, variance_scale=float(model.variance_scale),
-                   total_seconds=time.perf_counter() - start, train_sets=len(train), val_sets=len(val))
+    history.update(
+        best_epoch=best_epoch,
+        best_val_rmse=best_rmse,
+        variance_scale=float(model.variance_scale),
+        total_seconds=time.perf_counter() - start,
+        train_sets=len(train),
+        val_sets=len(val),
+    )
     return model.eval(), history
 
 

@@ -19,18 +19,36 @@ SEM_GAT_TEST_PLANS = 10
 
 def quick_sem_gat(seed: int = 0) -> SemGATTraining:
     """A smoke run: two plans per environment, no R2V, no robot runs, two epochs."""
-    return SemGATTraining(seed=seed, synthetic_train_per_environment=2, synthetic_train_extra={},
-                          synthetic_val_per_environment=1, r2v_train=0, r2v_val=0, robot_runs=None, epochs=2, patience=2)
+    return SemGATTraining(
+        seed=seed,
+        synthetic_train_per_environment=2,
+        synthetic_train_extra={},
+        synthetic_val_per_environment=1,
+        r2v_train=0,
+        r2v_val=0,
+        robot_runs=None,
+        epochs=2,
+        patience=2,
+    )
 
 
 def quick_met_gnn(seed: int = 0) -> MetGNNTraining:
     """A smoke run: two plans per environment, no R2V, no robot runs, three epochs."""
-    return MetGNNTraining(seed=seed, synthetic_train_per_environment=2, synthetic_val_per_environment=1, r2v_train=0,
-                          r2v_val=0, robot_runs=None, epochs=3, patience=3)
+    return MetGNNTraining(
+        seed=seed,
+        synthetic_train_per_environment=2,
+        synthetic_val_per_environment=1,
+        r2v_train=0,
+        r2v_val=0,
+        robot_runs=None,
+        epochs=3,
+        patience=3,
+    )
 
 
-def reproduce_sem_gat(settings: SemGATTraining, weights: str | Path, report: str | Path, command: str,
-                      quick: bool = False) -> Path:
+def reproduce_sem_gat(
+    settings: SemGATTraining, weights: str | Path, report: str | Path, command: str, quick: bool = False
+) -> Path:
     """Train Sem-GAT, write its weights at ``weights`` and its test report in ``report`` (``command``: the line that
     reproduces it); ``quick`` tests on one plan per environment and no R2V. Returns the report's path."""
     from f3dsg.evaluate.sem_gat_report import evaluate_test_sets, write_report
@@ -43,13 +61,16 @@ def reproduce_sem_gat(settings: SemGATTraining, weights: str | Path, report: str
     test_sets = sem_gat_test_sets(1 if quick else SEM_GAT_TEST_PLANS, settings.k, r2v_limit=0 if quick else None)
     results = evaluate_test_sets(model, test_sets)
     for name, m in results.items():
-        print(f"  {name:14s} F1 same-room {m['same-room']['f1']:.3f}  same-wall {m['same-wall']['f1']:.3f}  "
-              f"ECE {m['ece']:.3f}")
+        print(
+            f"  {name:14s} F1 same-room {m['same-room']['f1']:.3f}  same-wall {m['same-wall']['f1']:.3f}  "
+            f"ECE {m['ece']:.3f}"
+        )
     return write_report(results, history, asdict(settings), command, report)
 
 
-def reproduce_met_gnn(settings: MetGNNTraining, folder: str | Path, report: str | Path, command: str,
-                      quick: bool = False) -> Path:
+def reproduce_met_gnn(
+    settings: MetGNNTraining, folder: str | Path, report: str | Path, command: str, quick: bool = False
+) -> Path:
     """Train the room and the wall Met-GNN, write ``met_gnn_{kind}.pt`` in ``folder`` and the test report in
     ``report``; ``quick`` tests on one plan per environment and no R2V. Returns the report's path."""
     from f3dsg.datasets import community_set, r2v_scenes, synthetic_scenes
@@ -59,18 +80,26 @@ def reproduce_met_gnn(settings: MetGNNTraining, folder: str | Path, report: str 
     from f3dsg.training.met_gnn import met_gnn_scenes, train_met_gnn
 
     train, val = met_gnn_scenes(settings)
-    test = (synthetic_scenes("test", 1 if quick else SEM_GAT_TEST_PLANS)
-            + r2v_scenes("test", limit=0 if quick else None))
+    test = synthetic_scenes("test", 1 if quick else SEM_GAT_TEST_PLANS) + r2v_scenes("test", limit=0 if quick else None)
     results, histories, models = {}, {}, {}
     for kind in CONCEPT_KINDS:
-        model, history = train_met_gnn(kind, community_set(train, kind, settings.fault_rate, settings.seed),
-                                       community_set(val, kind), settings)
+        model, history = train_met_gnn(
+            kind, community_set(train, kind, settings.fault_rate, settings.seed), community_set(val, kind), settings
+        )
         print(f"{kind}: best epoch {history['best_epoch'] + 1}, validation RMSE {history['best_val_rmse']:.3f} m")
-        print(f"wrote {save_checkpoint(model, Path(folder) / f'met_gnn_{kind}.pt', asdict(settings), history, kind=kind)}")
-        results[kind], histories[kind], models[kind] = centroid_metrics(model, community_set(test, kind)), history, model
+        print(
+            f"wrote {save_checkpoint(model, Path(folder) / f'met_gnn_{kind}.pt', asdict(settings), history, kind=kind)}"
+        )
+        results[kind], histories[kind], models[kind] = (
+            centroid_metrics(model, community_set(test, kind)),
+            history,
+            model,
+        )
     faulted = centroid_metrics(models["room"], community_set(test, "room", fault_rate=1.0, seed=settings.seed))
     for kind, result in results.items():
         for name, r in result["source"].items():
-            print(f"  {kind} {name:14s} RMSE {r['rmse']:.3f} m (mean of planes {r['classic_rmse']:.3f} m)  "
-                  f"within 1σ {r['within_1sigma']:.2f}")
+            print(
+                f"  {kind} {name:14s} RMSE {r['rmse']:.3f} m (mean of planes {r['classic_rmse']:.3f} m)  "
+                f"within 1σ {r['within_1sigma']:.2f}"
+            )
     return write_met_gnn_report(results, faulted, histories, asdict(settings), command, report)

@@ -13,10 +13,10 @@ from tqdm import tqdm
 
 from f3dsg.datasets import LabelledScene, RobotRunData, scene_sets, train_and_val_scenes
 from f3dsg.errors import InvalidInputError
-from f3dsg.training import check_schedule
 from f3dsg.evaluate.classification import classification_metrics
-from f3dsg.graph import TRAINING_K, SAME_ROOM, SAME_WALL, build_proximity_graph, pair_labels
+from f3dsg.graph import SAME_ROOM, SAME_WALL, TRAINING_K, build_proximity_graph, pair_labels
 from f3dsg.models.sem_gat import SemGAT
+from f3dsg.training import check_schedule
 
 
 @dataclass(frozen=True)
@@ -100,12 +100,20 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     torch.set_num_threads(settings.threads)
     start = time.perf_counter()
     train_scenes, val_scenes = train_and_val_scenes(
-        settings.synthetic_train_per_environment, settings.synthetic_val_per_environment, settings.r2v_train,
-        settings.r2v_val, settings.synthetic_train_extra, progress, settings.robot_runs)
+        settings.synthetic_train_per_environment,
+        settings.synthetic_val_per_environment,
+        settings.r2v_train,
+        settings.r2v_val,
+        settings.synthetic_train_extra,
+        progress,
+        settings.robot_runs,
+    )
     train_graphs = [g for g in labelled_graphs(train_scenes, settings.k) if g.y.numel()]
     val_graphs = [g for g in labelled_graphs(val_scenes, settings.k) if g.y.numel()]
     if not train_graphs or not val_graphs:
-        raise InvalidInputError(f"nothing to train on: {len(train_graphs)} training and {len(val_graphs)} validation graphs")
+        raise InvalidInputError(
+            f"nothing to train on: {len(train_graphs)} training and {len(val_graphs)} validation graphs"
+        )
     data_seconds = time.perf_counter() - start
 
     weights = class_weights(train_graphs, settings.class_weight_power)
@@ -113,7 +121,9 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     optimiser = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=settings.epochs)
     loader = DataLoader(
-        train_graphs, batch_size=settings.batch_size, shuffle=True,
+        train_graphs,
+        batch_size=settings.batch_size,
+        shuffle=True,
         generator=torch.Generator().manual_seed(settings.seed),
     )
     history: dict[str, Any] = {"train_loss": [], "val_loss": [], "val_score": [], "epoch_seconds": []}
@@ -145,17 +155,25 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
                 break
     model.load_state_dict(best_state)
     history.update(
-        best_epoch=best_epoch, best_val_score=best_score, data_seconds=data_seconds,
-        total_seconds=time.perf_counter() - start, class_weights=weights.tolist(),
-        train_graphs=len(train_graphs), val_graphs=len(val_graphs),
+        best_epoch=best_epoch,
+        best_val_score=best_score,
+        data_seconds=data_seconds,
+        total_seconds=time.perf_counter() - start,
+        class_weights=weights.tolist(),
+        train_graphs=len(train_graphs),
+        val_graphs=len(val_graphs),
         train_pairs=int(sum(g.y.numel() for g in train_graphs)),
-        train_pairs_by_class={name: int(sum((g.y == c).sum() for g in train_graphs)) for c, name in
-                              ((0, "none"), (SAME_ROOM, "same-room"), (SAME_WALL, "same-wall"))},
+        train_pairs_by_class={
+            name: int(sum((g.y == c).sum() for g in train_graphs))
+            for c, name in ((0, "none"), (SAME_ROOM, "same-room"), (SAME_WALL, "same-wall"))
+        },
     )
     return model, history
 
 
-def sem_gat_test_sets(per_environment: int, k: int = TRAINING_K, r2v_limit: int | None = None, progress: bool = True) -> dict[str, list]:
+def sem_gat_test_sets(
+    per_environment: int, k: int = TRAINING_K, r2v_limit: int | None = None, progress: bool = True
+) -> dict[str, list]:
     """Labelled ``(graph, scene)`` test sets: one per reference environment, and the R2V test split."""
     sets = scene_sets("test", per_environment, r2v_limit, progress)
     return {
