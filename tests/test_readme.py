@@ -43,3 +43,12 @@ def test_the_readme_python_example_runs(tmp_path):
     # error = ½Σχ² < the number of concept factors (E[χ²₂] = 2); the plane measurements add nothing at the start
     assert 0.0 < initial < concept_count
     assert optimised <= initial
+
+
+def test_the_help_lists_the_commands_in_the_readme_order():
+    from f3dsg.cli import build_parser
+
+    table = (ROOT / "README.md").read_text().split("## Command line", 1)[1].split("\n\n", 2)[1]
+    in_readme = list(dict.fromkeys(row.split("`f3dsg ", 1)[1].split()[0].rstrip("`") for row in table.splitlines()[2:]))
+    subcommands = next(a for a in build_parser()._actions if a.dest == "command")
+    assert in_readme == list(subcommands.choices)
