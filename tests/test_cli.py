@@ -40,7 +40,7 @@ def test_detect_help_states_the_detection_defaults():
 
     defaults = DetectionSettings()
     text = " ".join(run_cli("detect", "--help").stdout.split())
-    for default in (defaults.k, defaults.linkage, defaults.spread_floor):
+    for default in (defaults.k, defaults.linkage, defaults.spread_floor, defaults.tau_e, defaults.wall_overlap):
         assert f"(default: {default:g};" in text
 
 

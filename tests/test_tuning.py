@@ -26,7 +26,7 @@ from f3dsg.evaluate.tuning import (
     TAU_J,
     TAU_SN,
     TIE,
-    WALL_OVERLAP,
+    WALL_OVERLAPS,
     K,
     replay_observations,
     track_replay,
@@ -56,12 +56,12 @@ def test_detection_grid_scores_every_setting_and_keeps_the_best(model, scene):
     grid = result["grid"]
     assert result["knobs"] == ["linkage", "spread_floor"]
     assert [(r["k"], r["tau_e"], r["wall_overlap"], r["linkage"], r["spread_floor"]) for r in grid] == list(
-        itertools.product(K, TAU_E, WALL_OVERLAP, LINKAGE, SPREAD_FLOOR)
+        itertools.product(K, TAU_E, WALL_OVERLAPS, LINKAGE, SPREAD_FLOOR)
     )
     modularity = tune_detection(model, [scene], DetectionSettings(rooms="modularity"), ks=(15,), progress=False)
     assert modularity["knobs"] == ["resolution"]
     assert [(r["k"], r["tau_e"], r["wall_overlap"], r["resolution"]) for r in modularity["grid"]] == list(
-        itertools.product((15,), TAU_E, WALL_OVERLAP, RESOLUTION)
+        itertools.product((15,), TAU_E, WALL_OVERLAPS, RESOLUTION)
     )
     for row in grid:
         assert 0.0 <= row["rooms_iou"] <= 1.0 and 0.0 <= row["walls_iou"] <= 1.0

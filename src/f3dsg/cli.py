@@ -605,26 +605,27 @@ def build_parser() -> argparse.ArgumentParser:
         "--linkage",
         type=float,
         default=None,
-        help="least weighted mean P(same-room) for two clusters to merge (default: 0.4; 0.45 suits k = 15)",
+        help="least weighted mean P(same-room) for two clusters to merge (default: 0.125; f3dsg tune chooses it)",
     )
     p.add_argument(
         "--spread-floor",
         type=float,
         default=None,
         help="weigh each pair in the linkage by 1 / (1 + s / this), s the spread of its P(same-room) over the "
-        "MC passes (default: 0.05; inf weighs all alike)",
+        "MC passes (default: 0.001; inf weighs all alike)",
     )
     p.add_argument(
         "--tau-e",
         type=float,
         default=None,
-        help="least edge confidence for a same-wall pair to count (default: 0.5; f3dsg tune chooses it)",
+        help="least edge confidence for a same-wall pair to count (default: 0.55; f3dsg tune chooses it)",
     )
     p.add_argument(
         "--wall-overlap",
         type=float,
         default=None,
-        help="least overlap (m) of a wall's two faces along it; negative: faces seen in part may be that far apart",
+        help="least overlap (m) of a wall's two faces along it (default: -1; negative: faces seen in part may be "
+        "that far apart)",
     )
     p.add_argument("--bf16", action="store_true", help=BF16_HELP)
     p.add_argument("--threads", type=_positive_int, default=1, help=THREADS_HELP)

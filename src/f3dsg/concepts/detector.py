@@ -20,9 +20,8 @@ from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.pairs import PairClasses, confident_classes
 from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, SPREAD_FLOOR, linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
-from f3dsg.concepts.walls import validated_walls
+from f3dsg.concepts.walls import WALL_OVERLAP, validated_walls
 from f3dsg.errors import InvalidInputError, checked_numbers
-from f3dsg.floorplan.ground_truth import MIN_OVERLAP
 from f3dsg.graph import DETECTION_K, SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
@@ -41,7 +40,7 @@ class DetectionSettings:
     passes: int = MC_PASSES
     """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (batched forwards; a ``Locator`` handed to
     ``detect`` or ``ConceptDetector`` keeps its own number of passes)."""
-    tau_e: float = 0.5
+    tau_e: float = 0.55
     """Least edge confidence for a same-wall pair to count (and a same-room pair, for ``rooms="modularity"``;
     the default linkage weighs every pair by its spread instead)."""
     resolution: float = 2.5
@@ -55,7 +54,7 @@ class DetectionSettings:
     spread_floor: float = SPREAD_FLOOR
     """ε of the linkage's pair weights ``1 / (1 + σ/ε)``, σ the spread of the pair's P(same-room) over the
     MC passes (``concepts.rooms.linkage_weights``); ``math.inf`` weighs every pair alike."""
-    wall_overlap: float = MIN_OVERLAP
+    wall_overlap: float = WALL_OVERLAP
     """Least signed overlap (m) along the wall of a same-wall pair's two faces (``concepts.walls``): negative,
     faces seen each only in part may be that far apart and still be one wall."""
     alpha: float = ALPHA
