@@ -39,6 +39,7 @@ from f3dsg.concepts.detector import MIN_PLANES, make_concept
 from f3dsg.concepts.location import Location
 from f3dsg.errors import InvalidInputError
 from f3dsg.factors import plane_key, room_key
+from f3dsg.factors.concept import checked_covariance
 from f3dsg.geometry import segment_endpoints
 from f3dsg.scene import ConceptGraph, Scene
 
@@ -361,16 +362,7 @@ def sgraphs_room_factor(room: int, planes: Sequence[int], covariance: np.ndarray
             f"an S-Graphs room factor needs one room key and {ROOM_PLANES} distinct plane keys, "
             f"got {len(planes)} plane keys"
         )
-    covariance = CLASSIC_VARIANCE * np.eye(2) if covariance is None else np.asarray(covariance, dtype=float)
-    if (
-        covariance.shape != (2, 2)
-        or not np.all(np.isfinite(covariance))
-        or not np.allclose(covariance, covariance.T)
-        or np.linalg.eigvalsh(covariance).min() <= 0
-    ):
-        raise InvalidInputError(
-            f"a room factor's covariance must be a positive definite 2x2 matrix, got {covariance.tolist()}"
-        )
+    covariance = checked_covariance(CLASSIC_VARIANCE * np.eye(2) if covariance is None else covariance, "a room factor")
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
         centre, per_plane = sgraphs_room_centre([values.atOrientedPlane3(k) for k in planes])

@@ -45,6 +45,21 @@ def wall_key(wall_id: int) -> int:
     return _key("w", wall_id, "wall")
 
 
+def checked_covariance(covariance, what: str) -> np.ndarray:
+    """``covariance`` as a float array, refused unless it is a finite, symmetric, positive definite 2×2 matrix."""
+    covariance = np.asarray(covariance, dtype=float)
+    if (
+        covariance.shape != (2, 2)
+        or not np.all(np.isfinite(covariance))
+        or not np.allclose(covariance, covariance.T)
+        or np.linalg.eigvalsh(covariance).min() <= 0
+    ):
+        raise InvalidInputError(
+            f"{what}'s covariance must be a positive definite 2x2 matrix, got {covariance.tolist()}"
+        )
+    return covariance
+
+
 def centroid_factor(
     centroid: int, planes: Sequence[int], extents: PlaneExtents, function: CentroidFunction, covariance: np.ndarray
 ) -> gtsam.CustomFactor:
@@ -56,16 +71,7 @@ def centroid_factor(
         raise InvalidInputError(f"{len(planes)} plane keys but {len(extents)} plane extents")
     if len(set(planes)) != len(planes) or centroid in planes:
         raise InvalidInputError("a concept factor's keys must be distinct")
-    covariance = np.asarray(covariance, dtype=float)
-    if (
-        covariance.shape != (2, 2)
-        or not np.all(np.isfinite(covariance))
-        or not np.allclose(covariance, covariance.T)
-        or np.linalg.eigvalsh(covariance).min() <= 0
-    ):
-        raise InvalidInputError(
-            f"a concept factor's covariance must be a positive definite 2x2 matrix, got {covariance.tolist()}"
-        )
+    covariance = checked_covariance(covariance, "a concept factor")
     lengths = extents.lengths
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
