@@ -1,5 +1,7 @@
 """Detection metrics on hand-made cases, values worked out by hand."""
 
+import math
+
 import pytest
 
 from f3dsg.evaluate.detection import community_variance, entity_metrics, match_entities
@@ -31,8 +33,10 @@ def test_unmatched_truth_counts_as_false_negatives_and_empty_cases():
     m = entity_metrics([], [{1, 2}, {3, 4, 5}])
     assert (m.total.tp, m.total.fp, m.total.fn) == (0, 0, 5)
     assert m.total.iou == 0.0
-    assert entity_metrics([], []).total.iou == 1.0
+    nothing = entity_metrics([], []).total  # nothing to count: undefined, not perfect
+    assert math.isnan(nothing.iou) and math.isnan(nothing.recall) and math.isnan(nothing.precision)
     assert entity_metrics([{1, 2}], []).total.precision == 0.0
+    assert math.isnan(entity_metrics([{1, 2}], []).total.recall)
 
 
 def test_metrics_accumulate_over_scenes():

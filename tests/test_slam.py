@@ -409,3 +409,15 @@ def test_merging_the_planes_of_a_concept_keeps_the_run_going(noisy_recording):
         if k >= step:
             assert mapper.live_concepts() == set() and plane_key(pair[1]) in mapper.backend.held
     assert np.all(np.isfinite(mapper.result().poses))
+
+
+def test_a_run_with_no_wall_to_count_leaves_the_mean_wall_iou_defined():
+    from f3dsg.evaluate.slam_report import TABLE_METRICS, summarise
+
+    def run(walls_iou):
+        metrics = {key: 1.0 for _, key, _ in TABLE_METRICS}
+        return {"set": "r2v", "methods": {"learned": {**metrics, "walls_iou": walls_iou}}}
+
+    summary = summarise([run(0.5), run(float("nan")), run(0.7)])
+    assert summary["r2v"]["learned"]["walls_iou"] == pytest.approx(0.6)
+    assert summary["all"]["learned"]["rooms_iou"] == 1.0

@@ -90,8 +90,10 @@ def test_rooms_read_only_the_settings_the_grid_keys_them_by(model, scene):
         for name in sorted(set(values) - set(read)):
             first, second = (rooms(DetectionSettings(rooms=method, **{name: v})) for v in values[name])
             assert first == second, (method, name)
-    # and the linkage threshold does matter on this corrupted plan
-    assert rooms(DetectionSettings(linkage=0.05)) != rooms(DetectionSettings(linkage=0.9))
+    # and the linkage threshold does matter on this corrupted plan (with every pair weighed alike: at the shipped
+    # ε, the pairs the passes agree on are near 0 or 1 and few means fall between the two thresholds)
+    loose, tight = (DetectionSettings(linkage=t, spread_floor=math.inf) for t in (0.05, 0.9))
+    assert rooms(loose) != rooms(tight)
 
 
 def test_cached_replay_reproduces_the_online_replay(model, scene):

@@ -164,7 +164,8 @@ def run_report(
 
 
 def summarise(results: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
-    """Mean of each metric per set and method (``None`` metrics left out), and over all runs as ``all``."""
+    """Mean of each metric per set and method, and over all runs as ``all``; a run's metric that is ``None`` or
+    undefined (nan: a map with no ground-truth wall and no wall found has no wall IoU) is left out."""
     out: dict[str, dict[str, dict[str, float]]] = {}
     for group in [*dict.fromkeys(r["set"] for r in results), "all"]:
         rows = [r for r in results if group in ("all", r["set"])]
@@ -175,12 +176,16 @@ def summarise(results: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
                 found = [
                     r["methods"][method][key]
                     for r in rows
-                    if method in r["methods"] and r["methods"][method][key] is not None
+                    if method in r["methods"] and _defined(r["methods"][method][key])
                 ]
                 if found:
                     values[key] = statistics.fmean(found)
             out[group][method] = values
     return out
+
+
+def _defined(value) -> bool:
+    return value is not None and math.isfinite(value)
 
 
 def write_slam_report(results: list[dict], command: str, out: str | Path) -> Path:
