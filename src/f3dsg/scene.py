@@ -491,8 +491,14 @@ def read_json(path: str | Path) -> Any:
         raise InvalidInputError(f"{path}: not a UTF-8 text file") from None
     if not text.strip():
         raise InvalidInputError(f"{path}: file is empty")
+    constants = []  # NaN and infinities seen: only then is the data walked to say where they are
+
+    def constant(name: str) -> _NotANumber:
+        constants.append(name)
+        return _NotANumber(name)
+
     try:
-        data = json.loads(text, parse_constant=_NotANumber, parse_int=_parse_int, object_pairs_hook=_unique_keys)
+        data = json.loads(text, parse_constant=constant, parse_int=_parse_int, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as err:
         raise InvalidInputError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
     except InvalidInputError as err:
@@ -500,7 +506,7 @@ def read_json(path: str | Path) -> Any:
     except RecursionError:
         raise InvalidInputError(f"{path}: JSON is nested too deeply to read") from None
     try:
-        where = _first_constant(data)
+        where = _first_constant(data) if constants else None
     except RecursionError:
         raise InvalidInputError(f"{path}: JSON is nested too deeply to read") from None
     if where is not None:

@@ -130,19 +130,7 @@ def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
     """Two planes alone: Sem-GAT, trained on whole floors, has no context to judge them (it scores a lone
     back-to-back pair 0.3–0.4 same-wall), so the wall rule alone decides (``walls.validated_walls``), with
     confidence 1; two planes are no room."""
-    arrays = scene.arrays()
-    ids = arrays["ids"]
-    walls = validated_walls(
-        np.array([[0, 1]]),
-        np.ones(1),
-        arrays["centroids"][:, :2],
-        arrays["normals"],
-        arrays["lengths"],
-        settings.wall_overlap,
-    )
-    return Observation(
-        [], [Found(frozenset(int(ids[i]) for i in members), q, Location.classic(c)) for members, q, c in walls]
-    )
+    return Observation([], validated_pairs(scene.arrays(), np.array([[0, 1]]), np.ones(1), settings))
 
 
 def concepts_from_probabilities(scene: Scene, pair_index, probabilities, settings: DetectionSettings) -> Observation:
@@ -183,15 +171,18 @@ def planes_at_their_mean(ids, centroids: np.ndarray, rows) -> tuple[list[int], L
 
 def found_walls(arrays: dict, classes: PairClasses, settings: DetectionSettings = DetectionSettings()) -> list[Found]:
     """Walls: the confident same-wall pairs that pass the geometric check, at the middle of their overlap."""
+    return validated_pairs(arrays, *classes.of_class(SAME_WALL), settings)
+
+
+def validated_pairs(
+    arrays: dict, pairs: np.ndarray, confidence: np.ndarray, settings: DetectionSettings
+) -> list[Found]:
+    """The pairs of plane rows ``(P, 2)`` of ``arrays`` that pass the wall check, as walls of plane ids."""
     ids = arrays["ids"]
     return [
         Found(frozenset(int(ids[i]) for i in members), q, Location.classic(centroid))
         for members, q, centroid in validated_walls(
-            *classes.of_class(SAME_WALL),
-            arrays["centroids"][:, :2],
-            arrays["normals"],
-            arrays["lengths"],
-            settings.wall_overlap,
+            pairs, confidence, arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"], settings.wall_overlap
         )
     ]
 

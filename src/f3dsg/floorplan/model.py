@@ -6,6 +6,7 @@ import math
 import statistics
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -96,6 +97,11 @@ class Floorplan:
 
     def walls_union(self):
         """All wall material, openings closed (the definition that rooms and faces come from)."""
+        return self._walls_union
+
+    @cached_property
+    def _walls_union(self):
+        """Made once: reading a plan, checking its units and deriving its scene all need it."""
         return shapely.union_all([w.footprint for w in self.walls])
 
     def to_geojson(self) -> dict[str, Any]:
@@ -167,7 +173,7 @@ def _warn_dropped(plan: Floorplan, openings: dict[int, Opening], rooms: dict[int
         warnings.warn(
             FloorplanWarning(f"openings that touch no wall open nothing: features {_listed(idle)}"), stacklevel=3
         )
-    enclosed = shapely.union_all(free_space(walls)[0])
+    enclosed = shapely.union_all(free_space(walls)[0]) if rooms else None
     stray = [i for i, r in rooms.items() if r.polygon.intersection(enclosed).area <= 0.0]
     if stray:
         warnings.warn(
