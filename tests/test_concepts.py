@@ -244,7 +244,7 @@ def model_seeds():
             seeds.append(seed)
             return self.model.monte_carlo_probabilities(graph, passes=passes, seed=seed)
 
-    return ConceptDetector(SeedSpy(load_sem_gat())), seeds
+    return ConceptDetector(SeedSpy(load_sem_gat()), incremental=False), seeds
 
 
 def test_a_miss_decays_the_confidence_by_beta():
@@ -254,13 +254,13 @@ def test_a_miss_decays_the_confidence_by_beta():
     assert tracker.tracks[0].confidence == pytest.approx(0.25 * 0.8)
 
 
-def test_online_steps_never_share_a_dropout_seed(model_seeds):
+def test_online_steps_share_one_set_of_dropout_masks(model_seeds):
+    # every step draws the passes of the settings' seed: an unchanged plane set is detected alike at every step,
+    # and the incremental detector's cached probabilities are those of a full forward
     detector, seeds = model_seeds
-    for _ in range(3):
-        detector.update(PLANES_OF_A_ROOM)
-    passes = detector.settings.passes
-    drawn = [set(range(seed, seed + passes)) for seed in seeds]
-    assert len(drawn) == 3 and all(not (a & b) for k, a in enumerate(drawn) for b in drawn[k + 1 :])
+    graphs = [detector.update(PLANES_OF_A_ROOM) and detector.graph for _ in range(3)]
+    assert seeds == [detector.settings.seed] * 3
+    assert graphs[1] == graphs[2]
 
 
 def test_a_community_seen_once_never_becomes_a_node():

@@ -76,7 +76,7 @@ def test_mc_linear_masks_weight_columns_exactly_like_inputs():
     layer = MCLinear(6, 4, 0.5, monte_carlo)
     x = torch.randn(3 * 5, 6)  # 3 copies of 5 rows
     monte_carlo.start(3, seed=11)
-    masks = monte_carlo.scaled_masks(6, 0.5, x.dtype)
+    masks = monte_carlo.scaled_masks(layer, 6, 0.5, x.dtype)
     monte_carlo.start(3, seed=11)
     out = layer(x)
     monte_carlo.stop()
@@ -98,7 +98,7 @@ def test_replacing_a_library_linear_keeps_its_weight_and_the_random_stream():
     assert layer.weight is inner.weight and layer.bias is None
     x = torch.randn(3 * 5, 6)
     monte_carlo.start(3, seed=2)
-    masks = monte_carlo.scaled_masks(6, 0.5, x.dtype)
+    masks = monte_carlo.scaled_masks(layer, 6, 0.5, x.dtype)
     monte_carlo.start(3, seed=2)
     out = layer(x)
     monte_carlo.stop()
@@ -130,9 +130,9 @@ def test_gathered_edge_layer_equals_the_layer_on_the_built_edge_input():
 def test_bfloat16_drops_the_same_units_and_agrees_with_float32():
     monte_carlo = MonteCarlo()
     monte_carlo.start(4, seed=3)
-    full = monte_carlo.scaled_masks(48, 0.1, torch.float32)
+    full = monte_carlo.scaled_masks(None, 48, 0.1, torch.float32)
     monte_carlo.start(4, seed=3)
-    half = monte_carlo.scaled_masks(48, 0.1, torch.bfloat16)
+    half = monte_carlo.scaled_masks(None, 48, 0.1, torch.bfloat16)
     assert half.dtype == torch.bfloat16 and torch.equal(half.float() == 0, full == 0)
     g = build_proximity_graph(_toy_scene())
     p32 = load_sem_gat().monte_carlo_probabilities(g, passes=10, seed=5)

@@ -65,9 +65,15 @@ def knn_pairs(centroids: np.ndarray, k: int) -> np.ndarray:
     n = len(centroids)
     if n < 2 or k < 1:
         return np.zeros((0, 2), dtype=np.int64)
-    k = min(k, n - 1)
-    _, neighbours = cKDTree(centroids).query(centroids, k=k + 1)
-    src = np.repeat(np.arange(n), k + 1)
+    _, neighbours = cKDTree(centroids).query(centroids, k=min(k, n - 1) + 1)
+    return neighbour_pairs(neighbours)
+
+
+def neighbour_pairs(neighbours: np.ndarray) -> np.ndarray:
+    """Unordered pairs ``(P, 2)``, ``i < j``, of each row i with the rows of its nearest neighbours ``(N, K)``
+    (a k-NN query of the points themselves: each row's own index among them is skipped)."""
+    n, count = neighbours.shape
+    src = np.repeat(np.arange(n), count)
     dst = neighbours.reshape(-1)
     keep = src != dst
     return unique_pairs(np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1), n)
@@ -86,11 +92,14 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
 
 
-def near_pairs(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, distance: float) -> np.ndarray:
+def near_pairs(
+    centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, distance: float, rows: np.ndarray | None = None
+) -> np.ndarray:
     """Unordered pairs ``(P, 2)``, ``i < j``, where an end of one segment comes within ``distance`` of the
-    other. Two segments that cross with every end farther away are not found (walls meet at their ends,
-    and the k-NN pairs hold such crossings); counting them would change the graphs the shipped Sem-GAT
-    was trained on."""
+    other (only the pairs that have one of ``rows`` in them, if given: an incremental update asks for the
+    planes that changed). Two segments that cross with every end farther away are not found (walls meet at
+    their ends, and the k-NN pairs hold such crossings); counting them would change the graphs the shipped
+    Sem-GAT was trained on."""
     if len(centroids) < 2:
         return np.zeros((0, 2), dtype=np.int64)
     ends = segment_endpoints(centroids, normals, lengths)
@@ -101,7 +110,13 @@ def near_pairs(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, 
         np.maximum(a[:, 0], b[:, 0]) + distance,
         np.maximum(a[:, 1], b[:, 1]) + distance,
     )
-    i, j = shapely.STRtree(boxes).query(boxes)
+    if rows is None:
+        i, j = shapely.STRtree(boxes).query(boxes)
+    else:
+        rows = np.asarray(rows, dtype=np.int64)
+        query, j = shapely.STRtree(boxes).query(boxes[rows])
+        i = rows[query]
+        i, j = np.minimum(i, j), np.maximum(i, j)
     keep = i < j
     i, j = i[keep], j[keep]
     gap = np.minimum.reduce(
@@ -112,7 +127,8 @@ def near_pairs(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, 
             _point_segment_distance(b[j], a[i], b[i]),
         ]
     )
-    return np.stack([i[gap <= distance], j[gap <= distance]], axis=1).astype(np.int64)
+    near = np.stack([i[gap <= distance], j[gap <= distance]], axis=1).astype(np.int64)
+    return near if rows is None else unique_pairs(near, len(centroids))
 
 
 def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -216,6 +232,29 @@ class PlaneGraph(Data):
         return super().__cat_dim__(key, value, *args, **kwargs)
 
 
+def pair_features(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Features ``(2P, len(EDGE_FEATURES))`` of both directions of the pairs ``(P, 2)``: the forward edges
+    ``i → j`` first, then the backward ones."""
+    if not len(pairs):
+        return np.zeros((0, len(EDGE_FEATURES)))
+    src = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    symmetric = (
+        np.minimum(
+            np.stack(pair_crossings(centroids, normals, lengths, pairs[:, 0], pairs[:, 1]), axis=1), MAX_PLANES_BETWEEN
+        )
+        / MAX_PLANES_BETWEEN
+    )
+    return np.column_stack([edge_features(centroids, normals, lengths, src, dst), np.tile(symmetric, (2, 1))])
+
+
+def proximity_pairs(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, k: int) -> np.ndarray:
+    """The graph's unordered pairs ``(P, 2)`` in lexicographic order: k-NN or within ``NEAR``."""
+    return unique_pairs(
+        np.concatenate([knn_pairs(centroids, k), near_pairs(centroids, normals, lengths, NEAR)]), len(lengths)
+    )
+
+
 def build_proximity_graph(scene: Scene, k: int = DETECTION_K) -> PlaneGraph:
     """The k-NN graph of a scene.
 
@@ -225,30 +264,21 @@ def build_proximity_graph(scene: Scene, k: int = DETECTION_K) -> PlaneGraph:
     """
     arrays = scene.arrays()
     centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
-    pairs = unique_pairs(
-        np.concatenate([knn_pairs(centroids, k), near_pairs(centroids, normals, lengths, NEAR)]), len(lengths)
-    )
-    src = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    if len(src):
-        symmetric = (
-            np.minimum(
-                np.stack(pair_crossings(centroids, normals, lengths, pairs[:, 0], pairs[:, 1]), axis=1),
-                MAX_PLANES_BETWEEN,
-            )
-            / MAX_PLANES_BETWEEN
-        )
-        features = np.column_stack([edge_features(centroids, normals, lengths, src, dst), np.tile(symmetric, (2, 1))])
-    else:
-        features = np.zeros((0, len(EDGE_FEATURES)))
+    pairs = proximity_pairs(centroids, normals, lengths, k)
+    return plane_graph(arrays["ids"], lengths, pairs, pair_features(centroids, normals, lengths, pairs))
+
+
+def plane_graph(ids: np.ndarray, lengths: np.ndarray, pairs: np.ndarray, features: np.ndarray) -> PlaneGraph:
+    """The ``PlaneGraph`` of planes ``ids (N,)`` with ``lengths (N,)``, pairs ``(P, 2)`` and their features
+    ``(2P, F)`` (``pair_features``)."""
     forward = np.arange(len(pairs))
     return PlaneGraph(
         x=torch.tensor(lengths / LENGTH_SCALE, dtype=torch.float32).view(-1, 1),
-        edge_index=torch.tensor(np.stack([src, dst]), dtype=torch.long).view(2, -1),
-        edge_attr=torch.tensor(features, dtype=torch.float32),
+        edge_index=torch.tensor(np.concatenate([pairs, pairs[:, ::-1]]).T, dtype=torch.long).view(2, -1),
+        edge_attr=torch.tensor(features, dtype=torch.float32).view(-1, len(EDGE_FEATURES)),
         pair_index=torch.tensor(pairs.T, dtype=torch.long).view(2, -1),
         pair_edges=torch.tensor(np.stack([forward, forward + len(pairs)]), dtype=torch.long).view(2, -1),
-        plane_ids=torch.tensor(arrays["ids"], dtype=torch.long),
+        plane_ids=torch.tensor(ids, dtype=torch.long),
         num_nodes=len(lengths),
     )
 

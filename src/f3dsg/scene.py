@@ -394,10 +394,10 @@ class Concept:
         if not isinstance(self.covariance, (list, tuple)) or len(self.covariance) != 2:
             raise InvalidInputError(f"{what} covariance must be a 2x2 matrix")
         cov = tuple(_vector(row, 2, f"{what} covariance row") for row in self.covariance)
-        matrix = np.array(cov)
-        if abs(matrix[0, 1] - matrix[1, 0]) > 1e-9 * max(1.0, np.abs(matrix).max()):
+        (a, b), (c, d) = cov
+        if abs(b - c) > 1e-9 * max(1.0, abs(a), abs(b), abs(c), abs(d)):
             raise InvalidInputError(f"{what} covariance is not symmetric")
-        if np.linalg.eigvalsh(matrix).min() < -1e-12:
+        if 0.5 * (a + d) - math.hypot(0.5 * (a - d), b) < -1e-12:  # the least eigenvalue of a 2x2 matrix
             raise InvalidInputError(f"{what} covariance is not positive semi-definite")
         object.__setattr__(self, "covariance", cov)
         conf = _number(self.confidence, f"{what} confidence")

@@ -2,17 +2,21 @@
 
 ``detect(scene)`` is the one-shot batch form (no temporal stabilization); ``ConceptDetector.update``
 is the online form: call it each time the plane layer changes and it returns what was added, updated
-and removed, with ids that stay stable. Both locate every room and wall with the Met-GNNs (centroid
+and removed, with ids that stay stable. It keeps the proximity graph and Sem-GAT's Monte-Carlo states
+from one step to the next and recomputes only what a change reaches (``graph_update``,
+``models.sem_gat_states``), with the same dropout masks at every step: each step finds what ``detect``
+finds on that plane set with the same seed. Both locate every room and wall with the Met-GNNs (centroid
 and variance, ``concepts.location``); a concept's covariance is ``α·σ²/max(q, ε)`` with q its
 (tracked) confidence.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+import torch
 
 from f3dsg.concepts.covariance import ALPHA, EPSILON
 from f3dsg.concepts.duplicates import near_duplicates
@@ -23,7 +27,9 @@ from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import WALL_OVERLAP, validated_walls
 from f3dsg.errors import InvalidInputError, checked_numbers
 from f3dsg.graph import DETECTION_K, SAME_ROOM, SAME_WALL, build_proximity_graph
+from f3dsg.graph_update import IncrementalGraph
 from f3dsg.models.mc_dropout import MC_PASSES
+from f3dsg.models.sem_gat_states import SemGATStates
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
 ROOM_METHODS = ("linkage", "modularity")
@@ -81,13 +87,6 @@ class DetectionSettings:
         if not self.spread_floor > 0:
             raise InvalidInputError(f"spread_floor must be positive (math.inf: unweighted), got {self.spread_floor}")
 
-    def at_step(self, step: int) -> "DetectionSettings":
-        """The settings of step ``step`` of an online run, whose Monte-Carlo passes take seeds that no other
-        step uses (``seed + step · passes`` on): steps seeded ``seed + step`` would share M − 1 of their
-        dropout masks, and their detections would look steadier than independent ones. (A ``Locator`` with
-        more passes than ``passes`` reuses some Met-GNN masks across steps.)"""
-        return replace(self, seed=self.seed + step * self.passes)
-
 
 class Found(NamedTuple):
     """A room or wall that one detection step found, before tracking."""
@@ -105,9 +104,12 @@ class Observation:
     walls: list[Found]
 
 
-def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings()) -> Observation:
+def observe(
+    model, scene: Scene, settings: DetectionSettings = DetectionSettings(), pairs: "IncrementalPairs | None" = None
+) -> Observation:
     """One pass of the pipeline over a plane set, before tracking: on one plane of each group of copies
-    (``concepts.duplicates``), the others given the same rooms and walls."""
+    (``concepts.duplicates``), the others given the same rooms and walls. Sem-GAT scores a freshly built
+    graph, or the pairs that ``pairs`` keeps up to date."""
     duplicates = near_duplicates(scene)
     kept = duplicates.kept
     if len(kept.planes) < MIN_PLANES:
@@ -115,9 +117,13 @@ def observe(model, scene: Scene, settings: DetectionSettings = DetectionSettings
     if len(kept.planes) == 2:
         found = lone_pair(kept, settings)
     else:
-        graph = build_proximity_graph(kept, k=settings.k)
-        probabilities = model.monte_carlo_probabilities(graph, passes=settings.passes, seed=settings.seed)
-        found = concepts_from_probabilities(kept, graph.pair_index, probabilities, settings)
+        if pairs is None:
+            graph = build_proximity_graph(kept, k=settings.k)
+            pair_index = graph.pair_index
+            probabilities = model.monte_carlo_probabilities(graph, passes=settings.passes, seed=settings.seed)
+        else:
+            pair_index, probabilities = pairs.scored(kept)
+        found = concepts_from_probabilities(kept, pair_index, probabilities, settings)
     if not duplicates.copies:
         return found
     return Observation(
@@ -187,16 +193,44 @@ def validated_pairs(
     ]
 
 
-def located(found: Observation, scene: Scene, locator: Locator, seed: int = 0) -> Observation:
-    """The same rooms and walls with Met-GNN locations (one batched MC forward per concept type)."""
+class IncrementalPairs:
+    """Sem-GAT's MC probabilities of a plane set that changes from call to call, recomputed where a change
+    reaches: equal to a full forward on a freshly built graph with the same seed."""
+
+    def __init__(self, model, settings: DetectionSettings) -> None:
+        self.graph = IncrementalGraph(settings.k)
+        self.states = SemGATStates(model, settings.passes, settings.seed)
+
+    def scored(self, scene: Scene) -> tuple[torch.Tensor, torch.Tensor]:
+        """The graph's ``pair_index (2, P)`` and the probabilities ``(M, P, 3)`` of the planes of ``scene``."""
+        arrays = scene.arrays()
+        change = self.graph.update(arrays["ids"], arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"])
+        return change.graph.pair_index, self.states.update(change)
+
+
+def located(
+    found: Observation, scene: Scene, locator: Locator, seed: int = 0, known: dict | None = None
+) -> Observation:
+    """The same rooms and walls with Met-GNN locations (one batched MC forward per concept type). ``known``
+    keeps each concept's location with its planes' geometry from call to call: a concept whose planes did not
+    change keeps its location (the same numbers: a concept's passes do not depend on the others')."""
     arrays = scene.arrays()
     row_of = {int(i): r for r, i in enumerate(arrays["ids"])}
     planes = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
+    geometry = np.column_stack(planes)
+    known = {} if known is None else known
+    used = set()
     out = []
     for kind, concepts in (("room", found.rooms), ("wall", found.walls)):
         rows = [np.array([row_of[p] for p in sorted(members)]) for members, _, _ in concepts]
-        locations = locator.locate(kind, rows, *planes, seed=seed)
-        out.append([Found(members, q, where) for (members, q, _), where in zip(concepts, locations)])
+        keys = [(kind, members, geometry[r].tobytes()) for (members, _, _), r in zip(concepts, rows)]
+        missing = [k for k, key in enumerate(keys) if key not in known]
+        for k, where in zip(missing, locator.locate(kind, [rows[k] for k in missing], *planes, seed=seed)):
+            known[keys[k]] = where
+        out.append([Found(members, q, known[key]) for (members, q, _), key in zip(concepts, keys)])
+        used.update(keys)
+    for key in known.keys() - used:
+        del known[key]
     return Observation(*out)
 
 
@@ -267,6 +301,9 @@ class ConceptDetector:
     settings: DetectionSettings = field(default_factory=DetectionSettings)
     tracking: TrackerSettings = field(default_factory=TrackerSettings)
     locator: Locator | None = None
+    incremental: bool = True
+    """Keep the graph, Sem-GAT's states and the concepts' locations from step to step (the same detections
+    as ``False``, a full re-detect at every step, in a fraction of the time)."""
 
     def __post_init__(self) -> None:
         self.model = _shipped_sem_gat() if self.model is None else self.model
@@ -275,14 +312,16 @@ class ConceptDetector:
         self.room_tracks = CommunityTracker(self.tracking)
         self.wall_tracks = CommunityTracker(self.tracking)
         self.graph = ConceptGraph()
-        self.steps = 0
+        self.pairs = IncrementalPairs(self.model, self.settings) if self.incremental else None
+        self.locations: dict | None = {} if self.incremental else None
 
     def update(self, planes: Scene | list[Plane]) -> ConceptDiff:
         """Detect on the current plane set, track, and return what changed since the last update."""
         scene = planes if isinstance(planes, Scene) else Scene(tuple(planes))
-        settings = self.settings.at_step(self.steps)
-        found = located(observe(self.model, scene, settings), scene, self.locator, settings.seed)
-        self.steps += 1
+        settings = self.settings
+        found = located(
+            observe(self.model, scene, settings, self.pairs), scene, self.locator, settings.seed, self.locations
+        )
         self.room_tracks.update(found.rooms)
         self.wall_tracks.update(found.walls)
         before = self.graph

@@ -17,6 +17,7 @@ import networkx as nx
 import numpy as np
 
 from f3dsg.concepts import CommunityTracker, DetectionSettings, TrackerSettings, observe
+from f3dsg.concepts.detector import IncrementalPairs
 from f3dsg.concepts.tracker import iou
 from f3dsg.evaluate.detection import community_variance
 from f3dsg.scene import Scene
@@ -63,13 +64,14 @@ def exploration_order(scene: Scene, seed: int = 0, per_step: tuple[int, int] = (
 
 
 def revealed_steps(model, scene: Scene, seed: int = 0, settings: DetectionSettings = DetectionSettings()):
-    """Each step of the replay: the ids of the planes known so far, and one detection over them
-    (seeded as the online detector's step, ``DetectionSettings.at_step``)."""
+    """Each step of the replay: the ids of the planes known so far, and one detection over them, as the
+    online detector makes it (the graph and Sem-GAT's states carried from step to step, the same masks)."""
     planes = {p.id: p for p in scene.planes}
+    pairs = IncrementalPairs(model, settings)
     known: list[int] = []
-    for step, revealed in enumerate(exploration_order(scene, seed)):
+    for revealed in exploration_order(scene, seed):
         known += revealed
-        yield frozenset(known), observe(model, Scene(tuple(planes[i] for i in known)), settings.at_step(step))
+        yield frozenset(known), observe(model, Scene(tuple(planes[i] for i in known)), settings, pairs)
 
 
 def known_truth(scene: Scene, known: frozenset[int]) -> tuple[dict[int, frozenset[int]], list[frozenset[int]]]:

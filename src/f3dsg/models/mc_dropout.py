@@ -6,7 +6,8 @@ of that pass, which is the weight-space reading of dropout (Gal & Ghahramani) an
 layer instead of one per row. Every row still sees each unit dropped with probability p, as in
 training. Copy ``m`` draws its masks from its own generator seeded with ``seed + m``, so one batched
 forward over M copies gives exactly the results of M separate single-copy forwards seeded
-``seed, seed + 1, …``.
+``seed, seed + 1, …``. A run may also keep each layer's masks (``start(…, kept=…)``) so that a forward computed
+in pieces over several calls (``models.sem_gat_states``) uses the masks of one whole forward.
 """
 
 from __future__ import annotations
@@ -25,22 +26,37 @@ class MonteCarlo:
 
     def __init__(self) -> None:
         self.generators: list[torch.Generator] | None = None
+        self.kept: dict | None = None
 
-    def start(self, copies: int, seed: int) -> None:
+    def start(self, copies: int, seed: int, kept: dict | None = None) -> None:
+        """M = ``copies`` passes from here on. ``kept``: each layer's draw is stored there the first time and
+        read back after, so every later call of that layer (in this run or in a later one given the same
+        dict) drops the same units."""
         self.generators = [torch.Generator().manual_seed(seed + m) for m in range(copies)]
+        self.kept = kept
 
     def stop(self) -> None:
         self.generators = None
+        self.kept = None
+
+    @property
+    def copies(self) -> int:
+        return len(self.generators)
 
     def samples(self, p: float) -> bool:
         """Whether a layer with dropout ``p`` draws per-pass masks now (outside Monte Carlo, or at p = 0, it
         is an ordinary layer)."""
         return self.generators is not None and p > 0.0
 
-    def scaled_masks(self, units: int, p: float, dtype: torch.dtype) -> torch.Tensor:
-        """One kept-unit mask per copy, ``(M, units)``, scaled by ``1 / (1 − p)``, in ``dtype``. The draws are
-        float32 whatever ``dtype``, so a bfloat16 model drops the same units as its float32 original."""
-        uniform = torch.stack([torch.rand(units, generator=g) for g in self.generators])
+    def scaled_masks(self, layer: nn.Module, units: int, p: float, dtype: torch.dtype) -> torch.Tensor:
+        """One kept-unit mask per copy of ``layer``'s input, ``(M, units)``, scaled by ``1 / (1 − p)``, in
+        ``dtype``. The draws are float32 whatever ``dtype``, so a bfloat16 model drops the same units as its
+        float32 original."""
+        uniform = None if self.kept is None else self.kept.get(layer)
+        if uniform is None:
+            uniform = torch.stack([torch.rand(units, generator=g) for g in self.generators])
+            if self.kept is not None:
+                self.kept[layer] = uniform
         return ((uniform >= p) / (1.0 - p)).to(dtype)
 
 
@@ -56,7 +72,7 @@ class MCDropout(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.monte_carlo.samples(self.p):
             return nn.functional.dropout(x, self.p, training=self.training)
-        masks = self.monte_carlo.scaled_masks(x.shape[1], self.p, x.dtype)
+        masks = self.monte_carlo.scaled_masks(self, x.shape[1], self.p, x.dtype)
         return (x.view(len(masks), -1, x.shape[1]) * masks.unsqueeze(1)).view_as(x)
 
 
@@ -94,7 +110,7 @@ class MCLinear(nn.Linear):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.monte_carlo.samples(self.p):
             return super().forward(nn.functional.dropout(x, self.p, training=self.training))
-        masks = self.monte_carlo.scaled_masks(self.in_features, self.p, x.dtype)
+        masks = self.monte_carlo.scaled_masks(self, self.in_features, self.p, x.dtype)
         weights = self.weight.t().unsqueeze(0) * masks.unsqueeze(2)
         x = x.view(len(masks), -1, self.in_features)
         out = torch.bmm(x, weights) if self.bias is None else torch.baddbmm(self.bias, x, weights)
@@ -110,8 +126,8 @@ class MCLinear(nn.Linear):
         slower)."""
         if not self.monte_carlo.samples(self.p) or edges.dtype == torch.bfloat16:
             return self(torch.cat([nodes.index_select(0, src), edges, nodes.index_select(0, dst)], dim=1))
-        copies, width = len(self.monte_carlo.generators), nodes.shape[1]
-        masks = self.monte_carlo.scaled_masks(self.in_features, self.p, edges.dtype)
+        copies, width = self.monte_carlo.copies, nodes.shape[1]
+        masks = self.monte_carlo.scaled_masks(self, self.in_features, self.p, edges.dtype)
         w_src, w_edge, w_dst = (self.weight.t().unsqueeze(0) * masks.unsqueeze(2)).split(
             [width, self.in_features - 2 * width, width], dim=1
         )

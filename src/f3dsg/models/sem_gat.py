@@ -61,11 +61,21 @@ class Hop(nn.Module):
         self.g_e = _mlp([2 * hv + he, he, he], dropout, monte_carlo)
 
     def forward(self, v: torch.Tensor, e: torch.Tensor, edge_index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        messages = self.attention(self.drop_nodes(v), edge_index, e)
-        src, dst = edge_index
-        new_v = self.g_v(torch.cat([v, messages], dim=1))
-        new_e = self.g_e[1:](self.g_e[0].gathered(v, e, src, dst))
-        return new_v, new_e
+        dropped = self.drop_nodes(v)
+        return self.new_nodes(dropped, dropped, v, e, edge_index), self.new_edges(v, e, *edge_index)
+
+    def new_nodes(
+        self, sources: torch.Tensor, dropped: torch.Tensor, targets: torch.Tensor, e: torch.Tensor, edge_index
+    ) -> torch.Tensor:
+        """New states ``(T, hv)`` of target nodes ``targets (T, hv)`` (``dropped``: through ``drop_nodes``) from
+        the dropped source states ``(S, hv)`` along edges ``edge_index (2, E)`` (source row, target row) with
+        states ``e (E, he)``: the whole graph when sources and targets are all nodes, or a part of it."""
+        messages = self.attention((sources, dropped), edge_index, e)
+        return self.g_v(torch.cat([targets, messages], dim=1))
+
+    def new_edges(self, v: torch.Tensor, e: torch.Tensor, src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
+        """New states ``(E, he)`` of edges ``e (E, he)`` from ``src → dst`` (rows of the nodes ``v``)."""
+        return self.g_e[1:](self.g_e[0].gathered(v, e, src, dst))
 
 
 MC_BATCH_ROWS = 24_000
@@ -80,6 +90,12 @@ def pass_batches(passes: int, edges: int, batch_rows: int = MC_BATCH_ROWS) -> tu
     """The pass numbers ``0 … passes − 1`` split into as few, as even batches as keep each within ``batch_rows``
     edge rows (a batch holds at least one pass)."""
     return torch.arange(passes).tensor_split(math.ceil(passes / max(1, batch_rows // max(1, edges))))
+
+
+def pass_probabilities(logits: torch.Tensor, passes: int) -> torch.Tensor:
+    """Probabilities ``(passes, P, 3)`` from pass-major logits ``(passes · P, 3)``."""
+    # softmax over a trailing axis of 3 is ~10x slower on a CPU than over a long middle one
+    return logits.view(passes, -1, 3).transpose(1, 2).softmax(dim=1).transpose(1, 2).contiguous()
 
 
 class SemGAT(nn.Module):
@@ -139,7 +155,10 @@ class SemGAT(nn.Module):
         forward, backward = pair_edges
         # index_select: a row gather several times faster than advanced indexing on a CPU
         vi, vj = v.index_select(0, edge_index[0, forward]), v.index_select(0, edge_index[1, forward])
-        eij, eji = e.index_select(0, forward), e.index_select(0, backward)
+        return self.decode_pairs(vi, vj, e.index_select(0, forward), e.index_select(0, backward))
+
+    def decode_pairs(self, vi: torch.Tensor, vj: torch.Tensor, eij: torch.Tensor, eji: torch.Tensor) -> torch.Tensor:
+        """Logits ``(P, 3)`` of pairs from their end nodes' last states ``(P, hv)`` and their two edges' ``(P, he)``."""
         return self.decode(torch.cat([vi + vj, vi * vj, eij + eji, eij * eji], dim=1))
 
     @property
@@ -165,17 +184,16 @@ class SemGAT(nn.Module):
         finally:
             self.monte_carlo.stop()
             self.train(was_training)
-        # softmax over a trailing axis of 3 is ~10x slower on a CPU than over a long middle one
-        return logits.view(passes, p, 3).transpose(1, 2).softmax(dim=1).transpose(1, 2).contiguous()
+        return pass_probabilities(logits, passes)
 
-    def _monte_carlo_logits(self, graph, copies: int, seed: int) -> torch.Tensor:
+    def _monte_carlo_logits(self, graph, copies: int, seed: int, kept: dict | None = None) -> torch.Tensor:
         """Logits ``(copies · P, 3)`` of passes ``seed, seed + 1, …`` from one forward over stacked copies of
-        the graph."""
+        the graph (``kept``: ``MonteCarlo.start``'s)."""
         n, e = graph.num_nodes, graph.edge_index.shape[1]
         offsets = torch.arange(copies)
         edge_index = (graph.edge_index[:, None, :] + (offsets * n)[None, :, None]).reshape(2, -1)
         pair_edges = (graph.pair_edges[:, None, :] + (offsets * e)[None, :, None]).reshape(2, -1)
-        self.monte_carlo.start(copies, seed)
+        self.monte_carlo.start(copies, seed, kept)
         return self(
             graph.x.to(self.dtype).repeat(copies, 1),
             edge_index,

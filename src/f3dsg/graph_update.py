@@ -1,0 +1,220 @@
+"""The proximity graph kept up to date while planes are inserted, moved and removed: equal to a rebuild.
+
+A step re-queries the k nearest neighbours only of the planes whose neighbourhood can have changed (a changed
+plane among them or now within their reach, or a tie at their k-th neighbour, which a rebuilt tree may break
+otherwise), the near pairs only of the changed planes, and the features only of the pairs that read a changed
+plane: one of their own two, or one whose segment lies in the box of their sight lines (``graph.planes_crossed``
+counts the segments there). ``GraphChange`` says what changed, so that Sem-GAT redoes only the states that read it
+(``models.sem_gat_states``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from f3dsg.geometry import segment_endpoints
+from f3dsg.graph import (
+    DETECTION_K,
+    NEAR,
+    PlaneGraph,
+    near_pairs,
+    neighbour_pairs,
+    pair_features,
+    plane_graph,
+    proximity_pairs,
+    sight_points,
+    unique_pairs,
+)
+
+
+@dataclass(frozen=True)
+class GraphChange:
+    """A graph and how it differs from the one before: ``node_from (N,)`` and ``pair_from (P,)`` give each node's
+    row and each pair's index in the previous graph (−1: new, or, for a pair, its features changed);
+    ``new_lengths (N,)`` marks the nodes whose input feature (the length) is new, ``touched (N,)`` those with
+    an edge that is new, gone or changed."""
+
+    graph: PlaneGraph
+    node_from: np.ndarray
+    pair_from: np.ndarray
+    new_lengths: np.ndarray
+    touched: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Planes:
+    """One step's plane arrays with what the next step needs: each row's k + 1 nearest rows (itself among
+    them), the distance of the farthest of them, whether the next one is as far, the near pairs, the pairs
+    and their features."""
+
+    ids: np.ndarray
+    centroids: np.ndarray
+    normals: np.ndarray
+    lengths: np.ndarray
+    neighbours: np.ndarray
+    reach: np.ndarray
+    tied: np.ndarray
+    near: np.ndarray
+    pairs: np.ndarray
+    features: np.ndarray
+
+
+class IncrementalGraph:
+    """The proximity graph of ``k`` neighbours per plane over a sequence of plane sets."""
+
+    def __init__(self, k: int = DETECTION_K) -> None:
+        self.k = k
+        self.last: _Planes | None = None
+
+    def update(self, ids: np.ndarray, centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray) -> GraphChange:
+        """The graph of planes ``ids (N,)`` with 2-D ``centroids (N, 2)``, ``normals (N, 2)`` and ``lengths (N,)``."""
+        ids = np.asarray(ids, dtype=np.int64)
+        n, old = len(ids), self.last
+        if old is None or min(n, len(old.ids)) < self.k + 3:
+            return self._rebuild(ids, centroids, normals, lengths)
+        order = np.argsort(old.ids)
+        at = np.minimum(np.searchsorted(old.ids, ids, sorter=order), len(order) - 1)
+        node_from = np.where(old.ids[order[at]] == ids, order[at], -1)
+        known = node_from >= 0
+        same = known.copy()
+        same[known] = (
+            np.all(old.centroids[node_from[known]] == centroids[known], axis=1)
+            & np.all(old.normals[node_from[known]] == normals[known], axis=1)
+            & (old.lengths[node_from[known]] == lengths[known])
+        )
+        moved = np.flatnonzero(~same)
+        to_new = np.full(len(old.ids), -1)
+        to_new[node_from[known]] = np.flatnonzero(known)
+        kept_old = np.full(len(old.ids), -1)
+        kept_old[node_from[same]] = np.flatnonzero(same)
+
+        neighbours, reach, tied = self._neighbours(old, node_from, same, kept_old, moved, centroids)
+        near = kept_old[old.near]
+        near = near[np.all(near >= 0, axis=1)]
+        near = unique_pairs(
+            np.concatenate([np.sort(near, axis=1), near_pairs(centroids, normals, lengths, NEAR, rows=moved)]), n
+        )
+        pairs = unique_pairs(np.concatenate([neighbour_pairs(neighbours), near]), n)
+
+        previous = kept_old[old.pairs]
+        valid = np.flatnonzero(np.all(previous >= 0, axis=1))
+        previous = np.sort(previous[valid], axis=1)
+        codes = previous[:, 0] * n + previous[:, 1]
+        by_code = np.argsort(codes)
+        wanted = pairs[:, 0] * n + pairs[:, 1]
+        hit = np.minimum(np.searchsorted(codes, wanted, sorter=by_code), max(len(codes) - 1, 0))
+        pair_from = np.full(len(pairs), -1)
+        if len(codes):
+            pair_from = np.where(codes[by_code[hit]] == wanted, valid[by_code[hit]], -1)
+        changed_segments = np.concatenate(
+            [
+                segment_endpoints(centroids[moved], normals[moved], lengths[moved]),
+                _old_segments(old, np.flatnonzero(kept_old < 0)),
+            ]
+        )
+        p = len(old.pairs)
+        features = np.empty((2 * len(pairs), old.features.shape[1]))
+        fresh = np.flatnonzero((pair_from < 0) | _in_sight_of(pairs, centroids, normals, lengths, changed_segments))
+        computed = pair_features(centroids, normals, lengths, pairs[fresh])
+        features[fresh] = computed[: len(fresh)]
+        features[fresh + len(pairs)] = computed[len(fresh) :]
+        # a sight line that the changed planes' boxes meet but that no changed plane crosses keeps its features
+        was = pair_from[fresh]
+        unchanged = (was >= 0) & np.all(old.features[np.maximum(was, 0)] == computed[: len(fresh)], axis=1)
+        unchanged &= np.all(old.features[np.maximum(was, 0) + p] == computed[len(fresh) :], axis=1)
+        pair_from[fresh[~unchanged]] = -1
+        reused = np.flatnonzero(pair_from >= 0)
+        features[reused] = old.features[pair_from[reused]]
+        features[reused + len(pairs)] = old.features[pair_from[reused] + p]
+        fresh = fresh[~unchanged]
+
+        touched = np.zeros(n, dtype=bool)
+        touched[pairs[fresh].ravel()] = True
+        gone = np.setdiff1d(np.arange(p), pair_from[reused])
+        ends = to_new[old.pairs[gone]].ravel()
+        touched[ends[ends >= 0]] = True
+        new_lengths = ~known
+        new_lengths[known] = old.lengths[node_from[known]] != lengths[known]
+        self.last = _Planes(ids, centroids, normals, lengths, neighbours, reach, tied, near, pairs, features)
+        return GraphChange(plane_graph(ids, lengths, pairs, features), node_from, pair_from, new_lengths, touched)
+
+    def _neighbours(self, old: _Planes, node_from, same, kept_old, moved, centroids):
+        """Each row's k + 1 nearest rows, re-queried where the previous answer may no longer hold."""
+        n = len(centroids)
+        neighbours = np.zeros((n, self.k + 1), dtype=np.int64)
+        reach, tied = np.zeros(n), np.ones(n, dtype=bool)
+        rows = np.flatnonzero(same)
+        carried = kept_old[old.neighbours[node_from[rows]]]
+        neighbours[rows] = carried
+        reach[rows] = old.reach[node_from[rows]]
+        tied[rows] = old.tied[node_from[rows]] | np.any(carried < 0, axis=1)
+        stale = tied | ~same
+        if len(moved):
+            nearest, _ = cKDTree(centroids[moved]).query(centroids, k=1)
+            stale |= nearest <= reach
+        stale = np.flatnonzero(stale)
+        neighbours[stale], reach[stale], tied[stale] = _nearest(cKDTree(centroids), centroids[stale], self.k)
+        return neighbours, reach, tied
+
+    def _rebuild(self, ids, centroids, normals, lengths) -> GraphChange:
+        n = len(ids)
+        pairs = proximity_pairs(centroids, normals, lengths, self.k)
+        features = pair_features(centroids, normals, lengths, pairs)
+        if n >= self.k + 3:
+            neighbours, reach, tied = _nearest(cKDTree(centroids), centroids, self.k)
+            self.last = _Planes(
+                ids,
+                centroids,
+                normals,
+                lengths,
+                neighbours,
+                reach,
+                tied,
+                near_pairs(centroids, normals, lengths, NEAR),
+                pairs,
+                features,
+            )
+        else:
+            self.last = None
+        everything = np.ones(n, dtype=bool)
+        return GraphChange(
+            plane_graph(ids, lengths, pairs, features), np.full(n, -1), np.full(len(pairs), -1), everything, everything
+        )
+
+
+def _nearest(tree: cKDTree, points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The k + 1 nearest rows of ``points`` as ``graph.knn_pairs`` asks the tree, the farthest one's distance,
+    and whether the next row is as far (a tie that the tree could break either way)."""
+    distances, neighbours = tree.query(points, k=k + 1)
+    further, _ = tree.query(points, k=k + 2)
+    return neighbours.reshape(-1, k + 1), distances.reshape(-1, k + 1)[:, -1], further[:, -1] == further[:, -2]
+
+
+def _old_segments(old: _Planes, rows: np.ndarray) -> np.ndarray:
+    return segment_endpoints(old.centroids[rows], old.normals[rows], old.lengths[rows])
+
+
+def _in_sight_of(pairs, centroids, normals, lengths, segments: np.ndarray) -> np.ndarray:
+    """Which pairs ``(P, 2)`` have one of ``segments (S, 2, 2)`` meeting the box of their sight lines (the box
+    ``graph.planes_crossed`` queries), ``(P,)``."""
+    if not len(segments) or not len(pairs):
+        return np.zeros(len(pairs), dtype=bool)
+    points = np.concatenate([centroids[:, None], sight_points(centroids, normals, lengths)], axis=1)
+    low, high = points.min(axis=1), points.max(axis=1)
+    pair_low = np.minimum(low[pairs[:, 0]], low[pairs[:, 1]])
+    pair_high = np.maximum(high[pairs[:, 0]], high[pairs[:, 1]])
+    seg_low, seg_high = segments.min(axis=1), segments.max(axis=1)
+    candidates = np.flatnonzero(
+        np.all(pair_high >= seg_low.min(0), axis=1) & np.all(pair_low <= seg_high.max(0), axis=1)
+    )
+    hit = np.zeros(len(pairs), dtype=bool)
+    for start in range(0, len(segments), 64):
+        lo, hi = seg_low[start : start + 64], seg_high[start : start + 64]
+        meets = np.all(pair_high[candidates, None] >= lo[None], axis=2) & np.all(
+            pair_low[candidates, None] <= hi[None], axis=2
+        )
+        hit[candidates[meets.any(axis=1)]] = True
+    return hit

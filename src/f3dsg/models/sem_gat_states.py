@@ -1,0 +1,144 @@
+"""Sem-GAT's Monte-Carlo states kept across updates of the proximity graph: a step redoes only what a change reaches.
+
+A pass drops the same units for every node and edge (``models.mc_dropout``), so its dropout masks do not depend on
+the graph: recorded once, they let a forward run in pieces give the numbers of a whole one. Hop ``l`` renews the
+state of node i when the state of i or of a neighbour changed at hop ``l − 1`` or an edge into i is new, gone or
+has new features; so with ``D_1`` the changed lengths, their neighbours and the touched nodes, and ``D_l`` the
+nodes within one hop of ``D_{l−1}``, only the pairs with an end in ``D_L`` get new probabilities. Node states of
+every hop are kept (``(M, N, hv)`` each); edge states are recomputed along the edges of those pairs, which hold
+every edge that the renewed nodes read.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from f3dsg.graph import PlaneGraph
+from f3dsg.graph_update import GraphChange
+from f3dsg.models.mc_dropout import MC_PASSES
+from f3dsg.models.sem_gat import SemGAT, pass_batches, pass_probabilities
+
+
+class SemGATStates:
+    """The Monte-Carlo probabilities ``(M, P, 3)`` of a proximity graph that changes step by step, with the masks
+    of passes ``seed … seed + M − 1``: each step equals ``model.monte_carlo_probabilities(graph, M, seed)``."""
+
+    def __init__(self, model: SemGAT, passes: int = MC_PASSES, seed: int = 0) -> None:
+        self.model, self.passes, self.seed = model, passes, seed
+        self.masks: dict = {}
+        self.nodes: list[torch.Tensor] = []
+        self.probabilities = torch.zeros((passes, 0, 3))
+        self._record_masks()
+
+    def _record_masks(self) -> None:
+        """Every layer's masks, drawn in the order of a whole forward (on a graph of two planes)."""
+        graph = PlaneGraph(
+            x=torch.ones(2, self.model.config["node_in"]),
+            edge_index=torch.tensor([[0, 1], [1, 0]]),
+            edge_attr=torch.zeros(2, self.model.config["edge_in"]),
+            pair_edges=torch.tensor([[0], [1]]),
+            num_nodes=2,
+        )
+        with torch.no_grad():
+            try:
+                self.model._monte_carlo_logits(graph, self.passes, self.seed, kept=self.masks)
+            finally:
+                self.model.monte_carlo.stop()
+
+    def update(self, change: GraphChange) -> torch.Tensor:
+        """The probabilities ``(M, P, 3)`` of ``change.graph``, recomputing the pairs that the change reaches."""
+        graph, hops = change.graph, len(self.model.hops)
+        n, p = graph.num_nodes, graph.pair_edges.shape[1]
+        known = torch.as_tensor(change.node_from >= 0)
+        nodes = []
+        for states in self.nodes or [None] * hops:
+            renewed = torch.zeros((self.passes, n, self.model.config["hidden_nodes"]), dtype=self.model.dtype)
+            if states is not None:
+                renewed[:, known] = states[:, torch.as_tensor(change.node_from[change.node_from >= 0])]
+            nodes.append(renewed)
+        self.nodes = nodes
+        probabilities = torch.zeros((self.passes, p, 3))
+        carried = change.pair_from >= 0
+        if self.probabilities.shape[1]:
+            probabilities[:, torch.as_tensor(carried)] = self.probabilities[
+                :, torch.as_tensor(change.pair_from[carried])
+            ]
+        reached = self._reached(graph, change, hops)
+        pairs = torch.as_tensor(np.flatnonzero(reached[-1][graph.pair_index[0]] | reached[-1][graph.pair_index[1]]))
+        if len(pairs):
+            probabilities[:, pairs] = self._recomputed(graph, reached, pairs)
+        self.probabilities = probabilities
+        return probabilities
+
+    @staticmethod
+    def _reached(graph: PlaneGraph, change: GraphChange, hops: int) -> list[torch.Tensor]:
+        """``D_1 … D_L``: per hop, the nodes ``(N,)`` whose state changes."""
+        src, dst = graph.edge_index
+        changed = torch.as_tensor(change.new_lengths)
+        reached = changed.clone()
+        reached[dst[changed[src]]] = True
+        reached |= torch.as_tensor(change.touched)
+        out = [reached]
+        for _ in range(hops - 1):
+            grown = out[-1].clone()
+            grown[dst[out[-1][src]]] = True
+            out.append(grown)
+        return out
+
+    def _recomputed(self, graph: PlaneGraph, reached: list[torch.Tensor], pairs: torch.Tensor) -> torch.Tensor:
+        """Probabilities ``(M, len(pairs), 3)`` of ``pairs``, renewing the node states of ``reached`` on the way."""
+        model, count = self.model, len(pairs)
+        edges = torch.cat([graph.pair_edges[0, pairs], graph.pair_edges[1, pairs]])
+        rows = [torch.nonzero(r).view(-1) for r in reached]
+        local, ends = torch.unique(torch.cat([graph.edge_index[:, edges].reshape(-1), *rows]), return_inverse=True)
+        src, dst = ends[: len(edges)], ends[len(edges) : 2 * len(edges)]
+        targets = [torch.searchsorted(local, r) for r in rows]
+        into = [torch.nonzero(torch.isin(dst, t)).view(-1) for t in targets]
+        x, edge_attr = graph.x[local].to(model.dtype), graph.edge_attr[edges].to(model.dtype)
+        out = torch.empty((self.passes, count, 3))
+        was_training = model.training
+        model.eval()
+        try:
+            with torch.no_grad():
+                for batch in pass_batches(self.passes, len(edges)):
+                    first, copies = int(batch[0]), len(batch)
+                    kept = {layer: masks[first : first + copies] for layer, masks in self.masks.items()}
+                    model.monte_carlo.start(copies, self.seed + first, kept=kept)
+                    logits = self._forward(x, edge_attr, src, dst, targets, into, local, batch, count)
+                    out[first : first + copies] = pass_probabilities(logits.float(), copies)
+        finally:
+            model.monte_carlo.stop()
+            model.train(was_training)
+        return out
+
+    def _forward(self, x, edge_attr, src, dst, targets, into, local, batch, count) -> torch.Tensor:
+        """Logits ``(copies · count, 3)`` of the pairs whose forward and backward edges ``src → dst`` (rows of
+        ``local``, the nodes read) are given, for the passes ``batch``; the node states of each hop's ``targets``
+        are renewed in ``self.nodes``."""
+        model, copies, width = self.model, len(batch), len(local)
+        offsets = torch.arange(copies)[:, None]
+
+        def stacked(rows: torch.Tensor, size: int) -> torch.Tensor:
+            return (rows[None, :] + offsets * size).reshape(-1)
+
+        v = model.encode_nodes(x.repeat(copies, 1))
+        e = model.encode_edges(edge_attr.repeat(copies, 1))
+        every_src, every_dst = stacked(src, width), stacked(dst, width)
+        for hop, states, target, incoming in zip(model.hops, self.nodes, targets, into):
+            dropped = hop.drop_nodes(v)
+            rows = stacked(target, width)
+            position = torch.searchsorted(target, dst[incoming])
+            edge_index = torch.stack([stacked(src[incoming], width), stacked(position, len(target))])
+            along = e.view(copies, -1, e.shape[1])[:, incoming].reshape(-1, e.shape[1])
+            renewed = hop.new_nodes(dropped, dropped[rows], v[rows], along, edge_index)
+            e = hop.new_edges(v, e, every_src, every_dst)
+            states[batch[:, None], local[target][None, :]] = renewed.view(copies, len(target), -1)
+            v = states[batch][:, local].reshape(-1, states.shape[2])
+        forward = torch.arange(count)
+        e = e.view(copies, -1, e.shape[1])
+        vi = v.view(copies, width, -1)[:, src[forward]].reshape(-1, v.shape[1])
+        vj = v.view(copies, width, -1)[:, dst[forward]].reshape(-1, v.shape[1])
+        return model.decode_pairs(
+            vi, vj, e[:, forward].reshape(-1, e.shape[2]), e[:, forward + count].reshape(-1, e.shape[2])
+        )

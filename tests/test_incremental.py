@@ -1,0 +1,170 @@
+"""Incremental detection: the graph, Sem-GAT's states and the online detector equal a full re-detect after any edit."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from f3dsg.concepts import ConceptDetector
+from f3dsg.concepts.location import Locator
+from f3dsg.corruption import corrupt
+from f3dsg.floorplan import derive_scene
+from f3dsg.floorplan.synthetic import generate_floorplan
+from f3dsg.graph import build_proximity_graph
+from f3dsg.graph_update import IncrementalGraph
+from f3dsg.models.loading import load_sem_gat
+from f3dsg.models.sem_gat_states import SemGATStates
+from f3dsg.scene import Scene
+
+GRAPH_TENSORS = ("x", "edge_index", "edge_attr", "pair_index", "pair_edges", "plane_ids")
+
+
+def _scene(environment: str, seed: int, corrupted: bool = True) -> Scene:
+    scene = derive_scene(generate_floorplan(environment, seed=seed))
+    return corrupt(scene, "frontend", seed=seed) if corrupted else scene
+
+
+CLEAN = _scene("rect", 0, corrupted=False)  # a clean plan: many exactly equal distances (k-NN ties)
+NOISY = _scene("l-shaped", 1)
+
+
+def _arrays(planes) -> tuple[np.ndarray, ...]:
+    arrays = Scene(tuple(planes)).arrays()
+    return arrays["ids"], arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
+
+
+def _edited(planes: list, edit: tuple, new_id: int) -> list:
+    """One edit as a robot's map makes it: a plane moved along its normal, grown, removed, or a new one."""
+    kind, index, amount = edit
+    planes = list(planes)
+    index %= len(planes)
+    plane = planes[index]
+    if kind == "move":
+        shift = amount * np.asarray(plane.normal[:2])
+        planes[index] = dataclasses.replace(
+            plane, centroid=(plane.centroid[0] + shift[0], plane.centroid[1] + shift[1], plane.centroid[2])
+        )
+    elif kind == "grow":
+        planes[index] = dataclasses.replace(plane, length=plane.length + abs(amount))
+    elif kind == "remove" and len(planes) > 3:
+        planes.pop(index)
+    elif kind == "insert":
+        copy = dataclasses.replace(
+            plane, id=new_id, centroid=(plane.centroid[0] + amount, plane.centroid[1] - amount, plane.centroid[2])
+        )
+        planes.insert(index, copy)
+    return planes
+
+
+EDITS = st.lists(
+    st.lists(
+        st.tuples(
+            st.sampled_from(["move", "grow", "remove", "insert"]),
+            st.integers(0, 10_000),
+            st.sampled_from([0.0, 0.03, -0.2, 0.5, 1.5]),
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    min_size=1,
+    max_size=4,
+)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(steps=EDITS, clean=st.booleans(), k=st.sampled_from([4, 8]))
+def test_incremental_graph_equals_a_rebuild_after_any_edits(steps, clean, k):
+    planes = list((CLEAN if clean else NOISY).planes)
+    graph, new_id = IncrementalGraph(k), 10_000
+    graph.update(*_arrays(planes))
+    for edits in steps:
+        for edit in edits:
+            planes, new_id = _edited(planes, edit, new_id), new_id + 1
+        change = graph.update(*_arrays(planes))
+        rebuilt = build_proximity_graph(Scene(tuple(planes)), k=k)
+        for name in GRAPH_TENSORS:
+            assert torch.equal(getattr(change.graph, name), getattr(rebuilt, name)), name
+
+
+def test_incremental_graph_reports_what_changed():
+    planes = list(NOISY.planes)
+    graph = IncrementalGraph(8)
+    first = graph.update(*_arrays(planes))
+    assert (first.node_from == -1).all() and first.new_lengths.all()
+    same = graph.update(*_arrays(planes))
+    assert (same.node_from == np.arange(len(planes))).all()
+    assert (same.pair_from == np.arange(len(same.pair_from))).all()
+    assert not same.new_lengths.any() and not same.touched.any()
+    grown = graph.update(*_arrays(_edited(planes, ("grow", 3, 0.2), 0)))
+    assert np.flatnonzero(grown.new_lengths).tolist() == [3]
+    assert grown.touched[3] and 0 < (grown.pair_from < 0).sum() < len(grown.pair_from) / 2
+
+
+@pytest.fixture(scope="module")
+def sem_gat():
+    return load_sem_gat()
+
+
+def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat):
+    rng = np.random.default_rng(3)
+    planes = list(_scene("eight-plane", 2).planes)
+    states, graph, new_id = SemGATStates(sem_gat, passes=10, seed=7), IncrementalGraph(), 10_000
+    for step in range(5):
+        if step:
+            # a keyframe's worth of change around one spot: the planes nearest to a random plane
+            centroids = np.array([p.centroid[:2] for p in planes])
+            spot = centroids[rng.integers(len(planes))]
+            nearest = np.argsort(np.hypot(*(centroids - spot).T))[:6]
+            for index in sorted(nearest, reverse=True):
+                edit = (str(rng.choice(["move", "grow", "remove", "insert"])), int(index), float(rng.normal(0, 0.1)))
+                planes, new_id = _edited(planes, edit, new_id), new_id + 1
+        change = graph.update(*_arrays(planes))
+        probabilities = states.update(change)
+        full = sem_gat.monte_carlo_probabilities(build_proximity_graph(Scene(tuple(planes))), passes=10, seed=7)
+        assert probabilities.shape == full.shape
+        assert (probabilities - full).abs().max() <= 1e-6
+        if step:
+            assert (change.pair_from >= 0).any()  # most pairs were carried, not recomputed
+
+
+class CountingLocator(Locator):
+    """The shipped Met-GNNs, counting the concepts they are asked to locate."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.located = 0
+
+    def locate(self, kind, communities, *planes, seed=0):
+        self.located += len(communities)
+        return super().locate(kind, communities, *planes, seed=seed)
+
+
+def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
+    scene = _scene("l-shaped", 4)
+    rng = np.random.default_rng(5)
+    order = rng.permutation(len(scene.planes))
+    locator = CountingLocator()
+    incremental = ConceptDetector(sem_gat, locator=locator)
+    full = ConceptDetector(sem_gat, incremental=False)
+    planes = list(scene.planes)
+    for step, known in enumerate((12, 20, 30, len(planes), len(planes))):
+        if step == 4:
+            planes = _edited(planes, ("move", int(order[0]), 0.05), 0)
+        subset = [planes[i] for i in sorted(order[:known])]
+        before = locator.located
+        incremental.update(subset)
+        full.update(subset)
+        a, b = incremental.graph, full.graph
+        for mine, theirs in ((a.rooms, b.rooms), (a.walls, b.walls)):
+            assert [(c.id, c.planes) for c in mine] == [(c.id, c.planes) for c in theirs]
+            assert np.allclose([c.centroid for c in mine], [c.centroid for c in theirs], atol=1e-6)
+            assert np.allclose([c.confidence for c in mine], [c.confidence for c in theirs], atol=1e-6)
+        if step == 4:  # one plane moved: only the concepts it belongs to are located again
+            assert 0 < locator.located - before < len(a.rooms) + len(a.walls)
+    # pruned to the last step's: one geometry per concept, the moved plane's former one gone
+    assert len(incremental.locations) == len({(kind, members) for kind, members, _ in incremental.locations})
