@@ -180,13 +180,18 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
             "a-file is a file",
         ),
         (["tune", "--sets", "rect", "--per-environment", "1", "--r2v", "0", "--grid", str(tmp_path)], "is a folder"),
-        (["benchmark", "sem-gat", "--png", str(tmp_path / "new" / "t.png")], "--png applies to detect and slam only"),
+        (
+            ["benchmark", "sem-gat", "--png", str(tmp_path / "new" / "t.png")],
+            "--png applies to detect, slam and online only",
+        ),
         (["tune", "--what", "detection", "--jobs", "2"], "--jobs applies to slam only"),
         (["tune", "--what", "slam", "--sets", "atlantis"], "unknown validation set(s) atlantis"),
         (["report", "detection", "--jobs", "2"], "--jobs applies to slam only"),
         (["report", "slam", "--replays", "2"], "--replays applies to detection only"),
-        (["benchmark", "factor", "--bf16"], "--bf16 applies to sem-gat and detect only, not to factor"),
+        (["benchmark", "factor", "--bf16"], "--bf16 applies to sem-gat, detect and online only, not to factor"),
         (["benchmark", "detect", "--rooms", "3"], "--rooms applies to floorplan only"),
+        (["benchmark", "online", "--sampled", "hops"], "sampled must be one of all, decoder, got 'hops'"),
+        (["benchmark", "slam", "--sampled", "decoder"], "--sampled applies to detect and online only"),
         (["tune", "--what", "tracker", "--png", str(tmp_path / "t.png")], "--png applies to detection only"),
     ):
         result = run_cli(*args)

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from f3dsg.concepts import ConceptDetector
 from f3dsg.concepts.location import Locator
 from f3dsg.corruption import corrupt
+from f3dsg.evaluate.benchmark import benchmark_online
 from f3dsg.floorplan import derive_scene
 from f3dsg.floorplan.synthetic import generate_floorplan
 from f3dsg.graph import build_proximity_graph
@@ -110,10 +111,11 @@ def sem_gat():
     return load_sem_gat()
 
 
-def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat):
+@pytest.mark.parametrize("sampled", ["all", "decoder"])
+def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat, sampled):
     rng = np.random.default_rng(3)
     planes = list(_scene("eight-plane", 2).planes)
-    states, graph, new_id = SemGATStates(sem_gat, passes=10, seed=7), IncrementalGraph(), 10_000
+    states, graph, new_id = SemGATStates(sem_gat, passes=10, seed=7, sampled=sampled), IncrementalGraph(), 10_000
     for step in range(5):
         if step:
             # a keyframe's worth of change around one spot: the planes nearest to a random plane
@@ -125,7 +127,9 @@ def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat):
                 planes, new_id = _edited(planes, edit, new_id), new_id + 1
         change = graph.update(*_arrays(planes))
         probabilities = states.update(change)
-        full = sem_gat.monte_carlo_probabilities(build_proximity_graph(Scene(tuple(planes))), passes=10, seed=7)
+        full = sem_gat.monte_carlo_probabilities(
+            build_proximity_graph(Scene(tuple(planes))), passes=10, seed=7, sampled=sampled
+        )
         assert probabilities.shape == full.shape
         assert (probabilities - full).abs().max() <= 1e-6
         if step:
@@ -167,4 +171,14 @@ def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
         if step == 4:  # one plane moved: only the concepts it belongs to are located again
             assert 0 < locator.located - before < len(a.rooms) + len(a.walls)
     # pruned to the last step's: one geometry per concept, the moved plane's former one gone
-    assert len(incremental.locations) == len({(kind, members) for kind, members, _ in incremental.locations})
+    assert len(incremental.carried.locations) == len(
+        {(kind, members) for kind, members, _ in incremental.carried.locations}
+    )
+
+
+def test_the_online_benchmark_times_both_detectors_on_the_same_steps(tmp_path):
+    result = benchmark_online(sizes=(60,), changes=(1, 8), repeat=2, out_png=str(tmp_path / "online.png"))
+    assert [s["changed"] for s in result["steps"]] == [1, 8]
+    for step in result["steps"]:
+        assert step["equal"] and step["map_planes"] >= 50 and step["incremental_s"] > 0 and step["full_s"] > 0
+    assert (tmp_path / "online.png").stat().st_size > 0 and "full re-detect" in result["text"]

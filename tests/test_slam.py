@@ -13,6 +13,7 @@ from f3dsg.errors import InvalidInputError
 from f3dsg.evaluate.slam import aligned, run_metrics
 from f3dsg.factors import ConceptFactors, plane_key, room_key
 from f3dsg.floorplan.model import Floorplan, Opening, Wall, wall_footprint
+from f3dsg.geometry import segment_endpoints
 from f3dsg.scene import Concept, ConceptGraph
 from f3dsg.slam.backend import Backend, odometry_factor, plane_factor, pose_key, start_prior
 from f3dsg.slam.extraction import extract_segments
@@ -288,6 +289,39 @@ def test_the_learned_run_keeps_its_factors_equal_to_its_detections(noisy_recordi
     assert metrics.ate_rmse < 0.05
 
 
+class ScenesSeen:
+    """A concept layer that keeps the plane sets it is given and finds nothing."""
+
+    def __init__(self):
+        self.scenes, self.graph = [], ConceptGraph()
+
+    def update(self, scene):
+        self.scenes.append(scene)
+        return graph_changes(self.graph, self.graph)
+
+
+def test_the_concept_layer_is_given_a_plane_anew_only_once_it_has_moved(noisy_recording):
+    # every backend update moves every plane by a hair; the concept layer sees a plane again as it was until it has
+    # moved more than the tolerance, so that an incremental detector redoes only what really changed
+    mapper = Mapper(noisy_recording, "classic", RunSettings(), _association(noisy_recording), ScenesSeen)
+    for k in range(len(noisy_recording.trajectory.poses)):
+        mapper.step(k)
+    kept = moved = 0
+    for before, after in zip(mapper.concepts.scenes, mapper.concepts.scenes[1:]):
+        old = {p.id: p for p in before.planes}
+        for plane in after.planes:
+            if plane.id in old and plane == old[plane.id]:
+                kept += 1
+            elif plane.id in old:
+                ends = [
+                    segment_endpoints(np.array([p.centroid[:2]]), np.array([p.normal[:2]]), np.array([p.length]))[0]
+                    for p in (plane, old[plane.id])
+                ]
+                assert np.linalg.norm(ends[0] - ends[1], axis=1).max() > RunSettings().report_tolerance
+                moved += 1
+    assert kept > moved > 0
+
+
 def test_the_oracle_finds_the_ground_truth_of_the_map(noisy_recording):
     run = run_method(noisy_recording, "oracle", association=_association(noisy_recording))
     metrics = run_metrics(noisy_recording, run)
@@ -374,6 +408,10 @@ def test_concept_factors_with_free_centroids_leave_the_trajectory_where_the_plan
         (lambda: OdometrySettings(translation=True), "OdometrySettings.translation must be a finite number"),
         (lambda: RunSettings(alpha=0.0), "RunSettings.alpha must be a finite number above 0"),
         (lambda: RunSettings(detect_every=0), "detect_every must be a positive integer"),
+        (
+            lambda: RunSettings(report_tolerance=-0.01),
+            "RunSettings.report_tolerance must be a finite number at least 0",
+        ),
         (lambda: FrontEndSettings(min_overlap="0.1"), "FrontEndSettings.min_overlap must be a finite number"),
     ],
 )

@@ -25,6 +25,10 @@ BF16_HELP = (
 )
 
 
+SAMPLED_HELP = (
+    "which Sem-GAT layers a Monte-Carlo pass samples: decoder (the default: the hops run once) or all (the paper's "
+    "MC dropout, 3.4x slower)"
+)
 UNITS_HELP = (
     "length unit of a GeoJSON plan (m, cm, mm, in, ft) or metres per unit; for an R2V .txt, metres per "
     "pixel (default: a GeoJSON plan must look like metres, an R2V plan's scale comes from its doors)"
@@ -173,7 +177,8 @@ def _refuse_unused(args: argparse.Namespace, target: str, options: dict[str, tup
     """An option given for a target that does not use it is an error, not silently ignored."""
     for option, targets in options.items():
         if getattr(args, option.removeprefix("--").replace("-", "_")) not in (None, False) and target not in targets:
-            raise InvalidInputError(f"{option} applies to {' and '.join(targets)} only, not to {target}")
+            names = targets[0] if len(targets) == 1 else f"{', '.join(targets[:-1])} and {targets[-1]}"
+            raise InvalidInputError(f"{option} applies to {names} only, not to {target}")
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
@@ -183,9 +188,10 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         args,
         args.target,
         {
-            "--weights": ("sem-gat", "detect"),
-            "--bf16": ("sem-gat", "detect"),
-            "--png": ("detect", "slam"),
+            "--weights": ("sem-gat", "detect", "online"),
+            "--bf16": ("sem-gat", "detect", "online"),
+            "--png": ("detect", "slam", "online"),
+            "--sampled": ("detect", "online"),
             "--rooms": ("floorplan",),
         },
     )
@@ -199,8 +205,14 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         from f3dsg.evaluate.benchmark import benchmark_slam
 
         result = benchmark_slam(out_png=args.png)
+    elif args.target == "online":
+        from f3dsg.evaluate.benchmark import benchmark_online
+
+        result = benchmark_online(repeat=args.repeat, out_png=args.png, model=_sem_gat(args), sampled=args.sampled)
+        if args.json:
+            result = {"steps": result["steps"]}
     else:
-        result = benchmark_detect(repeat=args.repeat, out_png=args.png, model=_sem_gat(args))
+        result = benchmark_detect(repeat=args.repeat, out_png=args.png, model=_sem_gat(args), sampled=args.sampled)
     print(json.dumps(result, indent=1) if args.json else result["text"])
     return 0
 
@@ -235,7 +247,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
         seed=args.seed,
         **{
             name: getattr(args, name)
-            for name in ("k", "linkage", "spread_floor", "tau_e", "wall_overlap")
+            for name in ("k", "linkage", "spread_floor", "tau_e", "wall_overlap", "sampled")
             if getattr(args, name) is not None
         },
     )
@@ -605,20 +617,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--linkage",
         type=float,
         default=None,
-        help="least weighted mean P(same-room) for two clusters to merge (default: 0.125; f3dsg tune chooses it)",
+        help="least weighted mean P(same-room) for two clusters to merge (default: 0.175; f3dsg tune chooses it)",
     )
     p.add_argument(
         "--spread-floor",
         type=float,
         default=None,
         help="weigh each pair in the linkage by 1 / (1 + s / this), s the spread of its P(same-room) over the "
-        "MC passes (default: 0.001; inf weighs all alike)",
+        "MC passes (default: 0.002; inf weighs all alike)",
     )
     p.add_argument(
         "--tau-e",
         type=float,
         default=None,
-        help="least edge confidence for a same-wall pair to count (default: 0.55; f3dsg tune chooses it)",
+        help="least edge confidence for a same-wall pair to count (default: 0.65; f3dsg tune chooses it)",
     )
     p.add_argument(
         "--wall-overlap",
@@ -627,6 +639,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="least overlap (m) of a wall's two faces along it (default: -1; negative: faces seen in part may be "
         "that far apart)",
     )
+    p.add_argument("--sampled", default=None, metavar="LAYERS", help=SAMPLED_HELP)
     p.add_argument("--bf16", action="store_true", help=BF16_HELP)
     p.add_argument("--threads", type=_positive_int, default=1, help=THREADS_HELP)
     p.set_defaults(run=cmd_detect)
@@ -721,21 +734,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_train)
 
     p = sub.add_parser(
-        "benchmark", help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, a factor, or robot runs"
+        "benchmark",
+        help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, an online step, a factor, or a robot "
+        "run",
     )
-    p.add_argument("target", choices=["floorplan", "sem-gat", "detect", "factor", "slam"], help="what to time")
+    p.add_argument(
+        "target", choices=["floorplan", "sem-gat", "detect", "online", "factor", "slam"], help="what to time"
+    )
     p.add_argument(
         "--png",
         default=None,
         type=_image_path,
-        help="detect: also plot the time per stage against graph order here; slam: the iSAM2 update against map planes",
+        help="detect: also plot the time per stage against graph order here; slam: the iSAM2 update against map "
+        "planes; online: the step time against map planes",
     )
     p.add_argument("--rooms", type=_positive_int, default=None, help="floorplan: rooms in the plan (default: 200)")
     p.add_argument("--repeat", type=_positive_int, default=5, help="repetitions (default: 5; factor: 200× that)")
     p.add_argument(
-        "--weights", default=None, help="sem-gat, detect: Sem-GAT weights to time (default: the shipped ones)"
+        "--weights", default=None, help="sem-gat, detect, online: Sem-GAT weights to time (default: the shipped ones)"
     )
-    p.add_argument("--bf16", action="store_true", help="sem-gat, detect: " + BF16_HELP)
+    p.add_argument("--bf16", action="store_true", help="sem-gat, detect, online: " + BF16_HELP)
+    p.add_argument("--sampled", default=None, metavar="LAYERS", help="detect, online: " + SAMPLED_HELP)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(run=cmd_benchmark)
     return parser

@@ -29,6 +29,7 @@ from f3dsg.errors import InvalidInputError, checked_numbers
 from f3dsg.graph import DETECTION_K, SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.graph_update import IncrementalGraph
 from f3dsg.models.mc_dropout import MC_PASSES
+from f3dsg.models.sem_gat import SAMPLED
 from f3dsg.models.sem_gat_states import SemGATStates
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
@@ -46,7 +47,7 @@ class DetectionSettings:
     passes: int = MC_PASSES
     """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (batched forwards; a ``Locator`` handed to
     ``detect`` or ``ConceptDetector`` keeps its own number of passes)."""
-    tau_e: float = 0.55
+    tau_e: float = 0.65
     """Least edge confidence for a same-wall pair to count (and a same-room pair, for ``rooms="modularity"``;
     the default linkage weighs every pair by its spread instead)."""
     resolution: float = 2.5
@@ -67,6 +68,10 @@ class DetectionSettings:
     """α of a concept's covariance ``α·σ²/max(q, ε)`` (``concepts.covariance``)."""
     epsilon: float = EPSILON
     """ε of that covariance: the most a doubtful concept is weakened is 1/ε."""
+    sampled: str = "decoder"
+    """Which of Sem-GAT's layers a Monte-Carlo pass samples (``models.sem_gat.SAMPLED``): the decoder alone
+    over hops run once (chosen on validation: score 0.950 against 0.948 with every layer sampled, ECE 0.001
+    against 0.005, Sem-GAT 3.4× faster), or ``"all"``, the paper's MC dropout."""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -80,6 +85,8 @@ class DetectionSettings:
             raise InvalidInputError(f"tau_e must lie in [0, 1], got {self.tau_e}")
         if not self.resolution > 0:
             raise InvalidInputError(f"resolution must be positive, got {self.resolution}")
+        if self.sampled not in SAMPLED:
+            raise InvalidInputError(f"sampled must be one of {', '.join(SAMPLED)}, got {self.sampled!r}")
         if self.rooms not in ROOM_METHODS:
             raise InvalidInputError(f"rooms must be one of {', '.join(ROOM_METHODS)}, got {self.rooms!r}")
         if not 0.0 < self.linkage <= 1.0:
@@ -105,11 +112,11 @@ class Observation:
 
 
 def observe(
-    model, scene: Scene, settings: DetectionSettings = DetectionSettings(), pairs: "IncrementalPairs | None" = None
+    model, scene: Scene, settings: DetectionSettings = DetectionSettings(), carried: "IncrementalState | None" = None
 ) -> Observation:
     """One pass of the pipeline over a plane set, before tracking: on one plane of each group of copies
     (``concepts.duplicates``), the others given the same rooms and walls. Sem-GAT scores a freshly built
-    graph, or the pairs that ``pairs`` keeps up to date."""
+    graph, or the pairs that ``carried`` keeps up to date from the step before."""
     duplicates = near_duplicates(scene)
     kept = duplicates.kept
     if len(kept.planes) < MIN_PLANES:
@@ -117,13 +124,16 @@ def observe(
     if len(kept.planes) == 2:
         found = lone_pair(kept, settings)
     else:
-        if pairs is None:
+        if carried is None:
             graph = build_proximity_graph(kept, k=settings.k)
             pair_index = graph.pair_index
-            probabilities = model.monte_carlo_probabilities(graph, passes=settings.passes, seed=settings.seed)
+            probabilities = model.monte_carlo_probabilities(
+                graph, passes=settings.passes, seed=settings.seed, sampled=settings.sampled
+            )
         else:
-            pair_index, probabilities = pairs.scored(kept)
-        found = concepts_from_probabilities(kept, pair_index, probabilities, settings)
+            pair_index, probabilities = carried.scored(kept)
+        components = None if carried is None else carried.components
+        found = concepts_from_probabilities(kept, pair_index, probabilities, settings, components)
     if not duplicates.copies:
         return found
     return Observation(
@@ -139,10 +149,13 @@ def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
     return Observation([], validated_pairs(scene.arrays(), np.array([[0, 1]]), np.ones(1), settings))
 
 
-def concepts_from_probabilities(scene: Scene, pair_index, probabilities, settings: DetectionSettings) -> Observation:
-    """Rooms and walls from Sem-GAT's MC probabilities ``(M, P, 3)`` over the graph's pairs."""
+def concepts_from_probabilities(
+    scene: Scene, pair_index, probabilities, settings: DetectionSettings, components: dict | None = None
+) -> Observation:
+    """Rooms and walls from Sem-GAT's MC probabilities ``(M, P, 3)`` over the graph's pairs (``components``:
+    the rooms of each linkage component of the step before, ``concepts.rooms.linkage_rooms``' ``known``)."""
     classes, arrays = confident_classes(probabilities, pair_index, settings.tau_e), scene.arrays()
-    return Observation(found_rooms(arrays, classes, settings), found_walls(arrays, classes, settings))
+    return Observation(found_rooms(arrays, classes, settings, components), found_walls(arrays, classes, settings))
 
 
 ROOM_SETTINGS = {"linkage": ("linkage", "spread_floor"), "modularity": ("tau_e", "resolution")}
@@ -150,14 +163,19 @@ ROOM_SETTINGS = {"linkage": ("linkage", "spread_floor"), "modularity": ("tau_e",
 over the settings need find rooms only once per distinct value of these."""
 
 
-def found_rooms(arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:
-    """Rooms from the pair classes of the planes ``arrays`` (``Scene.arrays``), at the mean of their planes."""
+def found_rooms(
+    arrays: dict, classes: PairClasses, settings: DetectionSettings, known: dict | None = None
+) -> list[Found]:
+    """Rooms from the pair classes of the planes ``arrays`` (``Scene.arrays``), at the mean of their planes
+    (``known``: ``linkage_rooms``')."""
     if settings.rooms == "linkage":
         found = linkage_rooms(
             classes.pairs,
             classes.mean[:, SAME_ROOM],
             settings.linkage,
             linkage_weights(classes.spread[:, SAME_ROOM], settings.spread_floor),
+            known,
+            arrays["ids"],
         )
     else:
         found = room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution)
@@ -193,13 +211,19 @@ def validated_pairs(
     ]
 
 
-class IncrementalPairs:
-    """Sem-GAT's MC probabilities of a plane set that changes from call to call, recomputed where a change
-    reaches: equal to a full forward on a freshly built graph with the same seed."""
+class IncrementalState:
+    """What an online detector carries from one step to the next so that a step redoes only what its change
+    reaches, with the results of a full re-detect: the proximity graph (``graph_update``), Sem-GAT's states
+    (``models.sem_gat_states``), the rooms of each linkage component, the location of each concept and the
+    concepts made from the tracks."""
 
     def __init__(self, model, settings: DetectionSettings) -> None:
         self.graph = IncrementalGraph(settings.k)
-        self.states = SemGATStates(model, settings.passes, settings.seed)
+        self.states = SemGATStates(model, settings.passes, settings.seed, settings.sampled)
+        self.components: dict = {}
+        self.locations: dict = {}
+        self.rooms: dict = {}
+        self.walls: dict = {}
 
     def scored(self, scene: Scene) -> tuple[torch.Tensor, torch.Tensor]:
         """The graph's ``pair_index (2, P)`` and the probabilities ``(M, P, 3)`` of the planes of ``scene``."""
@@ -250,19 +274,31 @@ def make_concept(
 
 
 def tracked_concepts(
-    tracker: CommunityTracker, planes: frozenset[int], settings: DetectionSettings = DetectionSettings()
+    tracker: CommunityTracker,
+    planes: frozenset[int],
+    settings: DetectionSettings = DetectionSettings(),
+    known: dict | None = None,
 ) -> tuple[Concept, ...]:
     """A tracker's current nodes as concepts, with their track ids and tracked confidences. A node missed
     this step keeps its last members and location; members that are no longer among ``planes`` (merged or
     removed by the SLAM front end) are left out, and a node left with fewer than two planes is not a
-    concept. Its centroid stays the one located from its last observed planes until it is seen again."""
-    out = []
+    concept. Its centroid stays the one located from its last observed planes until it is seen again.
+    ``known`` keeps the concepts made from call to call: a node whose members, confidence and location are
+    as they were is the same concept, not made (and checked) again."""
+    out, used = [], {}
     for track in tracker.nodes():
         members = track.members & planes
         if len(members) >= 2:
-            out.append(
-                make_concept(track.id, members, track.confidence, track.payload, settings.alpha, settings.epsilon)
-            )
+            where = track.payload
+            key = (track.id, members, track.confidence, where.centroid.tobytes(), where.variance.tobytes())
+            concept = None if known is None else known.get(key)
+            if concept is None:
+                concept = make_concept(track.id, members, track.confidence, where, settings.alpha, settings.epsilon)
+            used[key] = concept
+            out.append(concept)
+    if known is not None:
+        known.clear()
+        known.update(used)
     return tuple(out)
 
 
@@ -312,23 +348,21 @@ class ConceptDetector:
         self.room_tracks = CommunityTracker(self.tracking)
         self.wall_tracks = CommunityTracker(self.tracking)
         self.graph = ConceptGraph()
-        self.pairs = IncrementalPairs(self.model, self.settings) if self.incremental else None
-        self.locations: dict | None = {} if self.incremental else None
+        self.carried = IncrementalState(self.model, self.settings) if self.incremental else None
 
     def update(self, planes: Scene | list[Plane]) -> ConceptDiff:
         """Detect on the current plane set, track, and return what changed since the last update."""
         scene = planes if isinstance(planes, Scene) else Scene(tuple(planes))
-        settings = self.settings
-        found = located(
-            observe(self.model, scene, settings, self.pairs), scene, self.locator, settings.seed, self.locations
-        )
+        settings, carried = self.settings, self.carried
+        locations, rooms, walls = (None,) * 3 if carried is None else (carried.locations, carried.rooms, carried.walls)
+        found = located(observe(self.model, scene, settings, carried), scene, self.locator, settings.seed, locations)
         self.room_tracks.update(found.rooms)
         self.wall_tracks.update(found.walls)
         before = self.graph
         present = frozenset(p.id for p in scene.planes)
         self.graph = ConceptGraph(
-            tracked_concepts(self.room_tracks, present, self.settings),
-            tracked_concepts(self.wall_tracks, present, self.settings),
+            tracked_concepts(self.room_tracks, present, settings, rooms),
+            tracked_concepts(self.wall_tracks, present, settings, walls),
         )
         return graph_changes(before, self.graph)
 

@@ -24,10 +24,10 @@ from scipy.sparse.csgraph import connected_components
 
 from f3dsg.errors import InvalidInputError
 
-LINKAGE_THRESHOLD = 0.125
+LINKAGE_THRESHOLD = 0.175
 """Least weighted mean P(same-room) over the proximity-graph pairs between two clusters for them to
 merge, with the pairs weighted at ``SPREAD_FLOOR`` (chosen by ``f3dsg tune`` on validation)."""
-SPREAD_FLOOR = 0.001
+SPREAD_FLOOR = 0.002
 """ε of ``linkage_weights``, chosen with ``LINKAGE_THRESHOLD`` on validation."""
 
 
@@ -40,7 +40,12 @@ def linkage_weights(spread: np.ndarray, floor: float) -> np.ndarray:
 
 
 def linkage_rooms(
-    pairs: np.ndarray, same_room: np.ndarray, threshold: float, weights: np.ndarray | None = None
+    pairs: np.ndarray,
+    same_room: np.ndarray,
+    threshold: float,
+    weights: np.ndarray | None = None,
+    known: dict | None = None,
+    names: np.ndarray | None = None,
 ) -> list[tuple[frozenset[int], float]]:
     """Average-linkage clusters of at least two nodes over the proximity-graph ``pairs (P, 2)`` with their
     MC-mean P(same-room) ``same_room (P,)``: merge the two clusters of highest mean P(same-room) over the
@@ -51,7 +56,10 @@ def linkage_rooms(
 
     Two clusters can only merge if some pair between them reaches ``threshold`` (a mean is at most its
     largest term), so clusters never grow beyond the connected components of those pairs: the pairs
-    between components, most of a building's, are dropped before the heap sees them."""
+    between components, most of a building's, are dropped before the heap sees them, and each component is
+    clustered on its own. ``known`` keeps each component's rooms from call to call, by its nodes' ``names
+    (N,)`` (plane ids) and its pairs' numbers: a component that an online step left as it was is not
+    clustered again (the dict is left holding this call's components)."""
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     same_room = np.asarray(same_room, dtype=float).reshape(-1)
     weights = np.ones(len(same_room)) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
@@ -70,6 +78,46 @@ def linkage_rooms(
         )
         inside = component[pairs[:, 0]] == component[pairs[:, 1]]
         pairs, same_room, weights = pairs[inside], same_room[inside], weights[inside]
+    if known is None or not len(pairs):
+        out = _agglomerated(pairs, same_room, weights, threshold)
+    else:
+        out = _agglomerated_by_component(pairs, same_room, weights, threshold, component, known, names)
+    out.sort(key=lambda c: min(c[0]))
+    return out
+
+
+def _agglomerated_by_component(pairs, same_room, weights, threshold, component, known: dict, names) -> list:
+    """``_agglomerated`` per connected component, reusing the rooms of a component seen before."""
+    of_pair = component[pairs[:, 0]]
+    order = np.argsort(of_pair, kind="stable")
+    groups = np.split(order, np.flatnonzero(np.diff(of_pair[order])) + 1)
+    found, missing, used = [], [], {}
+    for group in groups:
+        nodes = np.unique(pairs[group])
+        local = np.searchsorted(nodes, pairs[group])
+        key = (names[nodes].tobytes(), local.tobytes(), same_room[group].tobytes(), weights[group].tobytes())
+        if key in known:
+            found += [(frozenset(nodes[list(rooms)].tolist()), q) for rooms, q in known[key]]
+            used[key] = known[key]
+        else:
+            missing.append((key, group, nodes))
+    if missing:
+        rows = np.concatenate([group for _, group, _ in missing])
+        fresh = _agglomerated(pairs[rows], same_room[rows], weights[rows], threshold)
+        found += fresh
+        for key, _, nodes in missing:
+            used[key] = []
+        of_component = {int(component[nodes[0]]): (key, nodes) for key, _, nodes in missing}
+        for members, q in fresh:
+            key, nodes = of_component[int(component[min(members)])]
+            used[key].append((tuple(np.searchsorted(nodes, sorted(members)).tolist()), q))
+    known.clear()
+    known.update(used)
+    return found
+
+
+def _agglomerated(pairs, same_room, weights, threshold) -> list[tuple[frozenset[int], float]]:
+    """The average-linkage clusters of at least two nodes over ``pairs``, unordered."""
     links: dict[int, dict[int, list[float]]] = {}  # cluster → neighbour cluster → [sum of w·P, sum of w]
     inner: dict[int, list[float]] = {}
     members: dict[int, set[int]] = {}
@@ -111,9 +159,9 @@ def linkage_rooms(
         for c, (sc, nc) in links[a].items():
             lo, hi = min(a, c), max(a, c)
             heapq.heappush(heap, (-sc / nc, lo, hi, version[lo], version[hi]))
-    out = [(frozenset(m), inner[a][0] / inner[a][1] if inner[a][1] else 0.0) for a, m in members.items() if len(m) >= 2]
-    out.sort(key=lambda c: min(c[0]))
-    return out
+    return [
+        (frozenset(m), inner[a][0] / inner[a][1] if inner[a][1] else 0.0) for a, m in members.items() if len(m) >= 2
+    ]
 
 
 def room_communities(

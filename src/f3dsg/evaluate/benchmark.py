@@ -11,6 +11,13 @@ from typing import Any, Callable
 from tqdm import tqdm
 
 
+def _sampling(sampled: str | None):
+    """Detection's settings with Sem-GAT sampling ``sampled`` layers (its default if None)."""
+    from f3dsg.concepts import DetectionSettings
+
+    return DetectionSettings() if sampled is None else DetectionSettings(sampled=sampled)
+
+
 def _timed(fn: Callable[[], Any]) -> tuple[Any, float]:
     start = time.perf_counter()
     out = fn()
@@ -150,19 +157,22 @@ def benchmark_sem_gat(
 
 @_on_one_thread
 def benchmark_detect(
-    sizes=(25, 50, 100, 200, 500, 1000), repeat: int = 15, out_png: str | None = None, model=None
+    sizes=(25, 50, 100, 200, 500, 1000),
+    repeat: int = 15,
+    out_png: str | None = None,
+    model=None,
+    sampled: str | None = None,
 ) -> dict[str, Any]:
-    """Median ms per stage of the online detector (one thread) against the number of planes: proximity
-    graph, Sem-GAT's MC passes (``model``, the shipped one by default), rooms and walls, their Met-GNN
-    centroids (MC passes), tracking."""
-    from f3dsg.concepts import DetectionSettings
+    """Median ms per stage of one full detection (one thread) against the number of planes: proximity
+    graph, Sem-GAT's MC passes (``model``, the shipped one by default, sampling ``sampled`` layers), rooms and
+    walls, their Met-GNN centroids (MC passes), tracking (``sampled``: detection's default if None)."""
     from f3dsg.concepts.detector import concepts_from_probabilities, located
     from f3dsg.concepts.location import Locator
     from f3dsg.concepts.tracker import CommunityTracker
     from f3dsg.graph import build_proximity_graph
     from f3dsg.models.loading import load_sem_gat
 
-    settings = DetectionSettings()
+    settings = _sampling(sampled)
     model, locator = load_sem_gat() if model is None else model, Locator(passes=settings.passes)
     rows = []
     for size in tqdm(sizes, desc="detect", unit="size"):
@@ -177,7 +187,7 @@ def benchmark_detect(
         for r in range(repeat):
             graph, t_graph = _timed(lambda: build_proximity_graph(scene, k=settings.k))
             probabilities, t_model = _timed(
-                lambda: model.monte_carlo_probabilities(graph, passes=settings.passes, seed=r)
+                lambda: model.monte_carlo_probabilities(graph, passes=settings.passes, seed=r, sampled=settings.sampled)
             )
             found, t_concepts = _timed(
                 lambda: concepts_from_probabilities(scene, graph.pair_index, probabilities, settings)
@@ -196,9 +206,8 @@ def benchmark_detect(
     if out_png:
         _plot_stage_times(rows, list(stages), out_png, title=f"detect, Sem-GAT in {dtype}")
     text = "\n".join(
-        f"detect (Sem-GAT {dtype}), {r['planes']:4d} planes, 1 thread: total {r['total']:.1f} ms ("
-        + ", ".join(f"{k} {r[k]:.1f}" for k in stages)
-        + ")"
+        f"detect (Sem-GAT {dtype}, {settings.sampled} sampled), {r['planes']:4d} planes, 1 thread: "
+        f"total {r['total']:.1f} ms (" + ", ".join(f"{k} {r[k]:.1f}" for k in stages) + ")"
         for r in rows
     )
     return {"dtype": dtype, "rows": rows, "text": text}
@@ -221,6 +230,134 @@ def _plot_stage_times(rows, stages, path, title: str) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.set_title(title)
     ax.legend()
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+ONLINE_MAPS = (100, 1000, 5000)
+ONLINE_CHANGES = (1, 10, 100)
+PRIMING_STEPS = 3
+"""Steps on the unchanged map before the timed ones: the tracker has confirmed its nodes by then, as in a run."""
+
+
+def edited_locally(scene, changed: int, rng) -> Any:
+    """``scene`` after one keyframe's worth of change around a random spot: the ``changed`` planes nearest to a
+    random plane moved along their normals (σ 2 cm, as the backend re-estimates them) and grown by up to 10 cm
+    (as the front end extends them)."""
+    import numpy as np
+
+    from f3dsg.scene import Scene
+
+    planes = list(scene.planes)
+    centroids = np.array([p.centroid[:2] for p in planes])
+    spot = centroids[rng.integers(len(planes))]
+    for index in np.argsort(np.hypot(*(centroids - spot).T))[:changed]:
+        plane = planes[index]
+        shift = rng.normal(0.0, 0.02) * np.asarray(plane.normal[:2])
+        planes[index] = dataclasses.replace(
+            plane,
+            centroid=(plane.centroid[0] + shift[0], plane.centroid[1] + shift[1], plane.centroid[2]),
+            length=plane.length + rng.uniform(0.0, 0.1),
+        )
+    return Scene(tuple(planes))
+
+
+@_on_one_thread
+def benchmark_online(
+    sizes=ONLINE_MAPS,
+    changes=ONLINE_CHANGES,
+    repeat: int = 5,
+    seed: int = 0,
+    out_png: str | None = None,
+    model=None,
+    sampled: str | None = None,
+) -> dict[str, Any]:
+    """One online step (``ConceptDetector.update``) after ``c`` changed planes (``edited_locally``) on maps of
+    ``n`` planes: the incremental detector against a full re-detect (``incremental=False``) fed the same plane
+    sets in the same run, both on one thread and sampling Sem-GAT's ``sampled`` layers (detection's default if
+    None); the median of ``repeat``
+    steps, whether every step found the same rooms and walls, and the process's peak memory after the
+    incremental steps (before the full re-detects)."""
+    import resource
+
+    import numpy as np
+
+    from f3dsg.concepts import ConceptDetector
+    from f3dsg.concepts.location import Locator
+    from f3dsg.models.loading import load_sem_gat
+
+    settings = _sampling(sampled)
+    model, locator, rng = load_sem_gat() if model is None else model, Locator(), np.random.default_rng(seed)
+    steps = []
+    for size in sizes:
+        scene = scene_with_planes(size, seed)
+        plan = [(c, edited_locally(scene, c, rng)) for c in changes if c <= len(scene.planes) for _ in range(repeat)]
+        timings: dict[str, list[float]] = {"incremental": [], "full": []}
+        graphs: dict[str, list] = {"incremental": [], "full": []}
+        for name in timings:
+            detector = ConceptDetector(model, settings, locator=locator, incremental=name == "incremental")
+            for _ in range(PRIMING_STEPS):
+                detector.update(scene)
+            for _, edited in tqdm(plan, desc=f"{name}, {len(scene.planes)} planes", unit="step"):
+                timings[name].append(_timed(lambda: detector.update(edited))[1])
+                graphs[name].append(_membership(detector.graph))
+            if name == "incremental":
+                peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        for c in dict.fromkeys(c for c, _ in plan):
+            at = [k for k, (changed, _) in enumerate(plan) if changed == c]
+            steps.append(
+                {
+                    "map_planes": len(scene.planes),
+                    "changed": c,
+                    "incremental_s": statistics.median(timings["incremental"][k] for k in at),
+                    "full_s": statistics.median(timings["full"][k] for k in at),
+                    "equal": all(graphs["incremental"][k] == graphs["full"][k] for k in at),
+                    "peak_memory_mb": peak,
+                }
+            )
+    if out_png:
+        _plot_online_steps(steps, out_png)
+    text = "\n".join(
+        f"online step ({settings.sampled} sampled), {s['map_planes']:5d} planes, {s['changed']:3d} changed, 1 thread: "
+        f"incremental {1e3 * s['incremental_s']:.1f} ms, full re-detect {1e3 * s['full_s']:.1f} ms "
+        f"({s['full_s'] / s['incremental_s']:.1f}x){'' if s['equal'] else ', NOT the same concepts'}; "
+        f"peak memory {s['peak_memory_mb']:.0f} MB"
+        for s in steps
+    )
+    return {"steps": steps, "text": text}
+
+
+def _membership(graph) -> tuple:
+    """A concept graph's rooms and walls as ids and planes (the numbers within them agree to float rounding)."""
+    return tuple((c.id, c.planes) for c in graph.rooms), tuple((c.id, c.planes) for c in graph.walls)
+
+
+def _plot_online_steps(steps, path) -> None:
+    from matplotlib.figure import Figure
+
+    from f3dsg.plotting import save_figure
+
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
+    for c in sorted({s["changed"] for s in steps}):
+        rows = [s for s in steps if s["changed"] == c]
+        planes = [s["map_planes"] for s in rows]
+        line = ax.plot(planes, [1e3 * s["incremental_s"] for s in rows], marker="o", label=f"incremental, {c} changed")
+        ax.plot(
+            planes,
+            [1e3 * s["full_s"] for s in rows],
+            marker="x",
+            linestyle="--",
+            color=line[0].get_color(),
+            label=f"full re-detect, {c} changed",
+        )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("map planes")
+    ax.set_ylabel("median time of one online step (ms), one CPU thread")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title("ConceptDetector.update: incremental against a full re-detect")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path)
 

@@ -17,7 +17,7 @@ import networkx as nx
 import numpy as np
 
 from f3dsg.concepts import CommunityTracker, DetectionSettings, TrackerSettings, observe
-from f3dsg.concepts.detector import IncrementalPairs
+from f3dsg.concepts.detector import IncrementalState
 from f3dsg.concepts.tracker import iou
 from f3dsg.evaluate.detection import community_variance
 from f3dsg.scene import Scene
@@ -67,11 +67,11 @@ def revealed_steps(model, scene: Scene, seed: int = 0, settings: DetectionSettin
     """Each step of the replay: the ids of the planes known so far, and one detection over them, as the
     online detector makes it (the graph and Sem-GAT's states carried from step to step, the same masks)."""
     planes = {p.id: p for p in scene.planes}
-    pairs = IncrementalPairs(model, settings)
+    carried = IncrementalState(model, settings)
     known: list[int] = []
     for revealed in exploration_order(scene, seed):
         known += revealed
-        yield frozenset(known), observe(model, Scene(tuple(planes[i] for i in known)), settings, pairs)
+        yield frozenset(known), observe(model, Scene(tuple(planes[i] for i in known)), settings, carried)
 
 
 def known_truth(scene: Scene, known: frozenset[int]) -> tuple[dict[int, frozenset[int]], list[frozenset[int]]]:

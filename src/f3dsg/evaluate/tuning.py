@@ -65,7 +65,7 @@ def tune_detection(
                     scene,
                     scene.arrays(),
                     graph.pair_index,
-                    model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed),
+                    model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed, sampled=base.sampled),
                 )
             )
         rooms_iou, walls_iou = {}, {}

@@ -22,6 +22,7 @@ import torch
 from torch import nn
 from torch_geometric.nn import GATv2Conv
 
+from f3dsg.errors import InvalidInputError
 from f3dsg.graph import EDGE_FEATURES
 from f3dsg.models.mc_dropout import MC_PASSES, MCDropout, MCLinear, MonteCarlo
 
@@ -92,6 +93,18 @@ def pass_batches(passes: int, edges: int, batch_rows: int = MC_BATCH_ROWS) -> tu
     return torch.arange(passes).tensor_split(math.ceil(passes / max(1, batch_rows // max(1, edges))))
 
 
+SAMPLED = ("all", "decoder")
+"""Which layers a Monte-Carlo pass samples: ``"all"`` (the paper's MC dropout: every pass runs the whole network
+with its own masks) or ``"decoder"`` (the encoders and hops run once, without dropout, and only the decoder is
+sampled: a pass costs a decoder forward; validation numbers in ``docs/experiments.md``, Sem-GAT speed)."""
+
+
+def pair_input(vi: torch.Tensor, vj: torch.Tensor, eij: torch.Tensor, eji: torch.Tensor) -> torch.Tensor:
+    """The decoder's input ``(P, 2·hv + 2·he)`` from a pair's end nodes ``(P, hv)`` and its two edges ``(P, he)``:
+    symmetric in the two ends and the two directions."""
+    return torch.cat([vi + vj, vi * vj, eij + eji, eij * eji], dim=1)
+
+
 def pass_probabilities(logits: torch.Tensor, passes: int) -> torch.Tensor:
     """Probabilities ``(passes, P, 3)`` from pass-major logits ``(passes · P, 3)``."""
     # softmax over a trailing axis of 3 is ~10x slower on a CPU than over a long middle one
@@ -149,17 +162,19 @@ class SemGAT(nn.Module):
     def forward(
         self, x: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor, pair_edges: torch.Tensor
     ) -> torch.Tensor:
+        return self.decode(self.pair_states(x, edge_index, edge_attr, pair_edges))
+
+    def pair_states(
+        self, x: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor, pair_edges: torch.Tensor
+    ) -> torch.Tensor:
+        """The decoder's input ``(P, 2·hv + 2·he)`` of each pair, after the encoders and the hops."""
         v, e = self.encode_nodes(x), self.encode_edges(edge_attr)
         for hop in self.hops:
             v, e = hop(v, e, edge_index)
         forward, backward = pair_edges
         # index_select: a row gather several times faster than advanced indexing on a CPU
         vi, vj = v.index_select(0, edge_index[0, forward]), v.index_select(0, edge_index[1, forward])
-        return self.decode_pairs(vi, vj, e.index_select(0, forward), e.index_select(0, backward))
-
-    def decode_pairs(self, vi: torch.Tensor, vj: torch.Tensor, eij: torch.Tensor, eji: torch.Tensor) -> torch.Tensor:
-        """Logits ``(P, 3)`` of pairs from their end nodes' last states ``(P, hv)`` and their two edges' ``(P, he)``."""
-        return self.decode(torch.cat([vi + vj, vi * vj, eij + eji, eij * eji], dim=1))
+        return pair_input(vi, vj, e.index_select(0, forward), e.index_select(0, backward))
 
     @property
     def dtype(self) -> torch.dtype:
@@ -167,24 +182,49 @@ class SemGAT(nn.Module):
         return self.decode[0].weight.dtype
 
     def monte_carlo_probabilities(
-        self, graph, passes: int = MC_PASSES, seed: int = 0, batch_rows: int = MC_BATCH_ROWS
+        self,
+        graph,
+        passes: int = MC_PASSES,
+        seed: int = 0,
+        batch_rows: int = MC_BATCH_ROWS,
+        sampled: str = "all",
     ) -> torch.Tensor:
-        """Class probabilities ``(passes, P, 3)``, float32, from ``passes`` dropout samples run as batched
-        forwards of at most ``batch_rows`` edge rows (copies × directed edges; one forward where all passes
-        fit), computed in the model's dtype (``model.bfloat16()`` is faster on CPUs with bfloat16 units)."""
+        """Class probabilities ``(passes, P, 3)``, float32, from ``passes`` dropout samples of the ``sampled``
+        layers (``SAMPLED``) run as batched forwards of at most ``batch_rows`` rows (copies × directed edges, or
+        for the decoder alone copies × pairs; one forward where all passes fit), computed in the model's dtype
+        (``model.bfloat16()`` is faster on CPUs with bfloat16 units)."""
+        if sampled not in SAMPLED:
+            raise InvalidInputError(f"sampled must be one of {', '.join(SAMPLED)}, got {sampled!r}")
         e, p = graph.edge_index.shape[1], graph.pair_edges.shape[1]
         if p == 0:
             return torch.zeros((passes, 0, 3))
-        batches = pass_batches(passes, e, batch_rows)
         was_training = self.training
         self.eval()
         try:
             with torch.no_grad():
-                logits = torch.cat([self._monte_carlo_logits(graph, len(b), seed + int(b[0])) for b in batches]).float()
+                if sampled == "all":
+                    logits = [
+                        self._monte_carlo_logits(graph, len(b), seed + int(b[0]))
+                        for b in pass_batches(passes, e, batch_rows)
+                    ]
+                else:
+                    states = self.pair_states(
+                        graph.x.to(self.dtype), graph.edge_index, graph.edge_attr.to(self.dtype), graph.pair_edges
+                    )
+                    logits = [
+                        self.sampled_decode(states, len(b), seed + int(b[0]))
+                        for b in pass_batches(passes, p, batch_rows)
+                    ]
         finally:
             self.monte_carlo.stop()
             self.train(was_training)
-        return pass_probabilities(logits, passes)
+        return pass_probabilities(torch.cat(logits).float(), passes)
+
+    def sampled_decode(self, states: torch.Tensor, copies: int, seed: int, kept: dict | None = None) -> torch.Tensor:
+        """Logits ``(copies · P, 3)`` of decoder passes ``seed, seed + 1, …`` over the pairs' ``states (P, F)``
+        (``pair_states``; ``kept``: ``MonteCarlo.start``'s)."""
+        self.monte_carlo.start(copies, seed, kept)
+        return self.decode(states.repeat(copies, 1))
 
     def _monte_carlo_logits(self, graph, copies: int, seed: int, kept: dict | None = None) -> torch.Tensor:
         """Logits ``(copies · P, 3)`` of passes ``seed, seed + 1, …`` from one forward over stacked copies of

@@ -5,11 +5,13 @@ the graph: recorded once, they let a forward run in pieces give the numbers of a
 state of node i when the state of i or of a neighbour changed at hop ``l − 1`` or an edge into i is new, gone or
 has new features; so with ``D_1`` the changed lengths, their neighbours and the touched nodes, and ``D_l`` the
 nodes within one hop of ``D_{l−1}``, only the pairs with an end in ``D_L`` get new probabilities. Node states of
-every hop are kept (``(M, N, hv)`` each); edge states are recomputed along the edges of those pairs, which hold
-every edge that the renewed nodes read.
+every hop are kept (``(M, N, hv)`` each, or ``(1, N, hv)`` when only the decoder is sampled); edge states are
+recomputed along the edges of those pairs, which hold every edge that the renewed nodes read.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -17,32 +19,43 @@ import torch
 from f3dsg.graph import PlaneGraph
 from f3dsg.graph_update import GraphChange
 from f3dsg.models.mc_dropout import MC_PASSES
-from f3dsg.models.sem_gat import SemGAT, pass_batches, pass_probabilities
+from f3dsg.models.sem_gat import SemGAT, pair_input, pass_batches, pass_probabilities
 
 
 class SemGATStates:
     """The Monte-Carlo probabilities ``(M, P, 3)`` of a proximity graph that changes step by step, with the masks
-    of passes ``seed … seed + M − 1``: each step equals ``model.monte_carlo_probabilities(graph, M, seed)``."""
+    of passes ``seed … seed + M − 1`` over the ``sampled`` layers (``models.sem_gat.SAMPLED``): each step equals
+    ``model.monte_carlo_probabilities(graph, M, seed, sampled=sampled)``."""
 
-    def __init__(self, model: SemGAT, passes: int = MC_PASSES, seed: int = 0) -> None:
-        self.model, self.passes, self.seed = model, passes, seed
+    def __init__(self, model: SemGAT, passes: int = MC_PASSES, seed: int = 0, sampled: str = "all") -> None:
+        self.model, self.passes, self.seed, self.sampled = model, passes, seed, sampled
         self.masks: dict = {}
         self.nodes: list[torch.Tensor] = []
         self.probabilities = torch.zeros((passes, 0, 3))
         self._record_masks()
 
+    @property
+    def copies(self) -> int:
+        """Copies of the node and edge states: one per pass, or one for all when only the decoder is sampled."""
+        return self.passes if self.sampled == "all" else 1
+
     def _record_masks(self) -> None:
-        """Every layer's masks, drawn in the order of a whole forward (on a graph of two planes)."""
+        """Every sampled layer's masks, drawn in the order of a whole forward (on a graph of two planes)."""
+        config = self.model.config
         graph = PlaneGraph(
-            x=torch.ones(2, self.model.config["node_in"]),
+            x=torch.ones(2, config["node_in"]),
             edge_index=torch.tensor([[0, 1], [1, 0]]),
-            edge_attr=torch.zeros(2, self.model.config["edge_in"]),
+            edge_attr=torch.zeros(2, config["edge_in"]),
             pair_edges=torch.tensor([[0], [1]]),
             num_nodes=2,
         )
         with torch.no_grad():
             try:
-                self.model._monte_carlo_logits(graph, self.passes, self.seed, kept=self.masks)
+                if self.sampled == "all":
+                    self.model._monte_carlo_logits(graph, self.passes, self.seed, kept=self.masks)
+                else:
+                    states = torch.zeros(1, 2 * config["hidden_nodes"] + 2 * config["hidden_edges"])
+                    self.model.sampled_decode(states, self.passes, self.seed, kept=self.masks)
             finally:
                 self.model.monte_carlo.stop()
 
@@ -53,7 +66,7 @@ class SemGATStates:
         known = torch.as_tensor(change.node_from >= 0)
         nodes = []
         for states in self.nodes or [None] * hops:
-            renewed = torch.zeros((self.passes, n, self.model.config["hidden_nodes"]), dtype=self.model.dtype)
+            renewed = torch.zeros((self.copies, n, self.model.config["hidden_nodes"]), dtype=self.model.dtype)
             if states is not None:
                 renewed[:, known] = states[:, torch.as_tensor(change.node_from[change.node_from >= 0])]
             nodes.append(renewed)
@@ -92,53 +105,86 @@ class SemGATStates:
         edges = torch.cat([graph.pair_edges[0, pairs], graph.pair_edges[1, pairs]])
         rows = [torch.nonzero(r).view(-1) for r in reached]
         local, ends = torch.unique(torch.cat([graph.edge_index[:, edges].reshape(-1), *rows]), return_inverse=True)
-        src, dst = ends[: len(edges)], ends[len(edges) : 2 * len(edges)]
-        targets = [torch.searchsorted(local, r) for r in rows]
-        into = [torch.nonzero(torch.isin(dst, t)).view(-1) for t in targets]
-        x, edge_attr = graph.x[local].to(model.dtype), graph.edge_attr[edges].to(model.dtype)
+        part = _Part(
+            local,
+            ends[: len(edges)],
+            ends[len(edges) : 2 * len(edges)],
+            graph.x[local].to(model.dtype),
+            graph.edge_attr[edges].to(model.dtype),
+            [torch.searchsorted(local, r) for r in rows],
+            count,
+        )
         out = torch.empty((self.passes, count, 3))
         was_training = model.training
         model.eval()
         try:
             with torch.no_grad():
-                for batch in pass_batches(self.passes, len(edges)):
-                    first, copies = int(batch[0]), len(batch)
-                    kept = {layer: masks[first : first + copies] for layer, masks in self.masks.items()}
-                    model.monte_carlo.start(copies, self.seed + first, kept=kept)
-                    logits = self._forward(x, edge_attr, src, dst, targets, into, local, batch, count)
-                    out[first : first + copies] = pass_probabilities(logits.float(), copies)
+                if self.sampled == "all":
+                    for batch in pass_batches(self.passes, len(edges)):
+                        model.monte_carlo.start(len(batch), self.seed + int(batch[0]), kept=self._masks_of(batch))
+                        logits = model.decode(self._pair_states(part, batch))
+                        out[batch] = pass_probabilities(logits.float(), len(batch))
+                else:
+                    states = self._pair_states(part, torch.arange(1))
+                    for batch in pass_batches(self.passes, count):
+                        logits = model.sampled_decode(
+                            states, len(batch), self.seed + int(batch[0]), self._masks_of(batch)
+                        )
+                        out[batch] = pass_probabilities(logits.float(), len(batch))
         finally:
             model.monte_carlo.stop()
             model.train(was_training)
         return out
 
-    def _forward(self, x, edge_attr, src, dst, targets, into, local, batch, count) -> torch.Tensor:
-        """Logits ``(copies · count, 3)`` of the pairs whose forward and backward edges ``src → dst`` (rows of
-        ``local``, the nodes read) are given, for the passes ``batch``; the node states of each hop's ``targets``
-        are renewed in ``self.nodes``."""
-        model, copies, width = self.model, len(batch), len(local)
+    def _masks_of(self, batch: torch.Tensor) -> dict:
+        """The recorded masks of the passes ``batch`` (consecutive)."""
+        first = int(batch[0])
+        return {layer: masks[first : first + len(batch)] for layer, masks in self.masks.items()}
+
+    def _pair_states(self, part: "_Part", copies_of: torch.Tensor) -> torch.Tensor:
+        """The decoder's input ``(copies · count, F)`` of the part's pairs, for the state copies ``copies_of`` (the
+        passes of a batch, or the one copy of unsampled hops); the node states of each hop's targets are renewed
+        in ``self.nodes`` on the way."""
+        model, copies, width = self.model, len(copies_of), len(part.local)
         offsets = torch.arange(copies)[:, None]
 
         def stacked(rows: torch.Tensor, size: int) -> torch.Tensor:
             return (rows[None, :] + offsets * size).reshape(-1)
 
-        v = model.encode_nodes(x.repeat(copies, 1))
-        e = model.encode_edges(edge_attr.repeat(copies, 1))
-        every_src, every_dst = stacked(src, width), stacked(dst, width)
-        for hop, states, target, incoming in zip(model.hops, self.nodes, targets, into):
+        v = model.encode_nodes(part.x.repeat(copies, 1))
+        e = model.encode_edges(part.edge_attr.repeat(copies, 1))
+        every_src, every_dst = stacked(part.src, width), stacked(part.dst, width)
+        for hop, states, target in zip(model.hops, self.nodes, part.targets):
+            incoming = torch.nonzero(torch.isin(part.dst, target)).view(-1)
             dropped = hop.drop_nodes(v)
             rows = stacked(target, width)
-            position = torch.searchsorted(target, dst[incoming])
-            edge_index = torch.stack([stacked(src[incoming], width), stacked(position, len(target))])
+            position = torch.searchsorted(target, part.dst[incoming])
+            edge_index = torch.stack([stacked(part.src[incoming], width), stacked(position, len(target))])
             along = e.view(copies, -1, e.shape[1])[:, incoming].reshape(-1, e.shape[1])
             renewed = hop.new_nodes(dropped, dropped[rows], v[rows], along, edge_index)
             e = hop.new_edges(v, e, every_src, every_dst)
-            states[batch[:, None], local[target][None, :]] = renewed.view(copies, len(target), -1)
-            v = states[batch][:, local].reshape(-1, states.shape[2])
-        forward = torch.arange(count)
+            states[copies_of[:, None], part.local[target][None, :]] = renewed.view(copies, len(target), -1)
+            v = states[copies_of][:, part.local].reshape(-1, states.shape[2])
+        forward, count = torch.arange(part.count), part.count
         e = e.view(copies, -1, e.shape[1])
-        vi = v.view(copies, width, -1)[:, src[forward]].reshape(-1, v.shape[1])
-        vj = v.view(copies, width, -1)[:, dst[forward]].reshape(-1, v.shape[1])
-        return model.decode_pairs(
-            vi, vj, e[:, forward].reshape(-1, e.shape[2]), e[:, forward + count].reshape(-1, e.shape[2])
+        v = v.view(copies, width, -1)
+        return pair_input(
+            v[:, part.src[forward]].reshape(-1, v.shape[2]),
+            v[:, part.dst[forward]].reshape(-1, v.shape[2]),
+            e[:, forward].reshape(-1, e.shape[2]),
+            e[:, forward + count].reshape(-1, e.shape[2]),
         )
+
+
+class _Part(NamedTuple):
+    """The part of a graph that a step recomputes: the nodes it reads (``local``, graph rows), the forward and then
+    the backward edges of its ``count`` pairs as rows of ``local`` (``src``, ``dst``), their inputs, and each
+    hop's renewed nodes (``targets``, rows of ``local``)."""
+
+    local: torch.Tensor
+    src: torch.Tensor
+    dst: torch.Tensor
+    x: torch.Tensor
+    edge_attr: torch.Tensor
+    targets: list[torch.Tensor]
+    count: int

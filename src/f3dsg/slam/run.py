@@ -27,6 +27,7 @@ from f3dsg.concepts import ConceptDetector, DetectionSettings
 from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON
 from f3dsg.errors import InvalidInputError, checked_count, checked_numbers, checked_seed
 from f3dsg.factors import ConceptFactors, plane_key, room_key, wall_key
+from f3dsg.geometry import segment_endpoints
 from f3dsg.scene import ConceptGraph, Plane, Scene
 from f3dsg.slam import METHODS
 from f3dsg.slam.backend import Backend, BackendSettings, odometry_factor, plane_factor, pose_key, start_prior
@@ -59,6 +60,11 @@ class RunSettings:
     epsilon: float = EPSILON
     classic_variance: float = CLASSIC_VARIANCE
     """Variance (m²) per axis of the classic factor."""
+    report_tolerance: float = 0.01
+    """A map plane is handed to the concept layer anew only once either end of its segment has moved more than
+    this (m) since it was last handed on; below, the concept layer is given the version it saw before. Every
+    backend update moves every plane estimate by a hair, and the incremental detector redoes what a moved plane
+    reaches; a centimetre is well within the front-end noise that the detector was trained on. 0: every change."""
     refresh_ratio: float = 1.5
     """An updated concept whose planes are the same keeps its factor unless a variance of its covariance has
     changed by more than this factor: each step's Monte-Carlo passes move every learned covariance a little,
@@ -68,6 +74,7 @@ class RunSettings:
         checked_count(self.detect_every, "detect_every")
         checked_numbers(self, ("alpha", "epsilon", "classic_variance"))
         checked_numbers(self, ("refresh_ratio",), least=1.0, strict=False)
+        checked_numbers(self, ("report_tolerance",), strict=False)
 
 
 @dataclass(frozen=True)
@@ -235,6 +242,8 @@ class Mapper:
         """The planes and covariance diagonal of each live concept factor."""
         self.online: list[tuple[float, float, float]] = []
         self.map_planes: list[int] = []
+        self.reported: dict[int, Plane] = {}
+        """The map planes as the concept layer was last given them."""
 
     def step(self, k: int) -> None:
         """Keyframe ``k`` (in order from 0): its odometry and plane measurements, then merges and the concept
@@ -338,6 +347,28 @@ class Mapper:
             for i, c, n, length in zip(planes.ids, planes.centroids, planes.normals, planes.lengths)
         ]
 
+    def _reported_planes(self, planes: list[Plane]) -> list[Plane]:
+        """``planes`` as the concept layer is given them: each as it was last given unless it moved more than
+        ``report_tolerance`` since (``RunSettings``); the factors take the current estimates."""
+        planes = list(planes)
+        before = [self.reported.get(p.id) for p in planes]
+        seen = [k for k, old in enumerate(before) if old is not None]
+        if seen:
+            ends = [
+                segment_endpoints(
+                    np.array([p.centroid[:2] for p in group]),
+                    np.array([p.normal[:2] for p in group]),
+                    np.array([p.length for p in group]),
+                )
+                for group in ([planes[k] for k in seen], [before[k] for k in seen])
+            ]
+            moved = np.linalg.norm(ends[0] - ends[1], axis=2).max(axis=1)
+            for k, shift in zip(seen, moved):
+                if shift <= self.settings.report_tolerance:
+                    planes[k] = before[k]
+        self.reported = {p.id: p for p in planes}
+        return planes
+
     def _concept_step(self, k: int) -> None:
         """Merges, then the concept layer on the merged map, in one update: a concept factor on a merged plane
         goes out with the merge (updating in between left such a plane held only by a weak prior against a
@@ -357,7 +388,7 @@ class Mapper:
             return
         start = time.perf_counter()
         planes = self._planes(k + 1)
-        diff = self.concepts.update(Scene(tuple(planes)))
+        diff = self.concepts.update(Scene(tuple(self._reported_planes(planes))))
         by_id = {p.id: p for p in planes}
         for kind, removed, updated, added in (
             ("room", diff.removed.rooms, diff.updated.rooms, diff.added.rooms),
