@@ -133,7 +133,8 @@ class IncrementalGraph:
 
         touched = np.zeros(n, dtype=bool)
         touched[pairs[fresh].ravel()] = True
-        gone = np.setdiff1d(np.arange(p), pair_from[reused])
+        gone = np.ones(p, dtype=bool)
+        gone[pair_from[reused]] = False
         ends = to_new[old.pairs[gone]].ravel()
         touched[ends[ends >= 0]] = True
         new_lengths = ~known
