@@ -272,13 +272,18 @@ def plane_graph(ids: np.ndarray, lengths: np.ndarray, pairs: np.ndarray, feature
     """The ``PlaneGraph`` of planes ``ids (N,)`` with ``lengths (N,)``, pairs ``(P, 2)`` and their features
     ``(2P, F)`` (``pair_features``)."""
     forward = np.arange(len(pairs))
+
+    def tensor(values, dtype) -> torch.Tensor:
+        # from a numpy copy (writable, contiguous): the same values as torch.tensor(values, dtype), several times faster
+        return torch.from_numpy(np.array(values, dtype=dtype, order="C"))
+
     return PlaneGraph(
-        x=torch.tensor(lengths / LENGTH_SCALE, dtype=torch.float32).view(-1, 1),
-        edge_index=torch.tensor(np.concatenate([pairs, pairs[:, ::-1]]).T, dtype=torch.long).view(2, -1),
-        edge_attr=torch.tensor(features, dtype=torch.float32).view(-1, len(EDGE_FEATURES)),
-        pair_index=torch.tensor(pairs.T, dtype=torch.long).view(2, -1),
-        pair_edges=torch.tensor(np.stack([forward, forward + len(pairs)]), dtype=torch.long).view(2, -1),
-        plane_ids=torch.tensor(ids, dtype=torch.long),
+        x=tensor(lengths / LENGTH_SCALE, np.float32).view(-1, 1),
+        edge_index=tensor(np.concatenate([pairs, pairs[:, ::-1]]).T, np.int64).view(2, -1),
+        edge_attr=tensor(features, np.float32).view(-1, len(EDGE_FEATURES)),
+        pair_index=tensor(pairs.T, np.int64).view(2, -1),
+        pair_edges=tensor(np.stack([forward, forward + len(pairs)]), np.int64).view(2, -1),
+        plane_ids=tensor(ids, np.int64),
         num_nodes=len(lengths),
     )
 
