@@ -27,7 +27,7 @@ BF16_HELP = (
 
 SAMPLED_HELP = (
     "which Sem-GAT layers a Monte-Carlo pass samples: decoder (the default: the hops run once) or all (the paper's "
-    "MC dropout, 3.4x slower)"
+    "MC dropout, 2-4x slower)"
 )
 UNITS_HELP = (
     "length unit of a GeoJSON plan (m, cm, mm, in, ft) or metres per unit; for an R2V .txt, metres per "

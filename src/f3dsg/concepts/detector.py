@@ -70,8 +70,8 @@ class DetectionSettings:
     """ε of that covariance: the most a doubtful concept is weakened is 1/ε."""
     sampled: str = "decoder"
     """Which of Sem-GAT's layers a Monte-Carlo pass samples (``models.sem_gat.SAMPLED``): the decoder alone
-    over hops run once (chosen on validation: score 0.950 against 0.948 with every layer sampled, ECE 0.001
-    against 0.005, Sem-GAT 3.4× faster), or ``"all"``, the paper's MC dropout."""
+    over hops run once (chosen on validation: score 0.950 against 0.948 with every layer sampled, ECE 0.002
+    against 0.006, Sem-GAT 2–4× faster), or ``"all"``, the paper's MC dropout."""
     seed: int = 0
 
     def __post_init__(self) -> None:
