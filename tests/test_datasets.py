@@ -1,6 +1,7 @@
 """Training data: the corruption streams of training plans, their wall thicknesses, and robot-run snapshots."""
 
 import json
+import math
 
 import numpy as np
 
@@ -35,6 +36,10 @@ def test_a_robot_run_becomes_labelled_snapshots_and_is_read_back_from_its_cache(
     assert len(first.planes) <= len(last.planes) and min(len(r.planes) for r in last.ground_truth.rooms) >= 4
     assert last.ground_truth.walls  # the partition's two faces
     assert _robot_run((source, 3, "val", (0.5, 1.0), str(cache))) == json.loads(json.dumps(scenes))
+    # a training snapshot of the same run is turned as a whole about the start, by an angle far from none (the map's
+    # own orientation error, a degree or two, is the same in both and cancels)
     turned = Scene.from_dict(_robot_run((source, 3, "train", (1.0,), None))[0])
-    normals = np.array([p.normal_2d for p in turned.planes])
-    assert np.abs(normals).min(axis=1).max() > 0.05  # a training snapshot is turned off the plan's axes
+    unturned = {p.id: p.normal_2d for p in last.planes}
+    pairs = [(unturned[p.id], p.normal_2d) for p in turned.planes if p.id in unturned]
+    turns = np.degrees([math.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1]) for a, b in pairs])
+    assert len(turns) >= 4 and np.ptp(turns) < 1.0 and np.abs(turns).min() > 10.0
