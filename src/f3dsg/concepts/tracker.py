@@ -23,18 +23,18 @@ class TrackerSettings:
     (``evaluate.tuning.tune_tracker``): best room + wall plane-IoU over the replay steps, ties to the least
     community variance."""
 
-    tau_j: float = 0.2
+    tau_j: float = 0.1
     """Least IoU between a community and a track to match."""
     confirm_hits: int = 2
     """Hits before a tentative track can become a node (from 2 on, a community seen once never does)."""
-    max_misses: int = 1
+    max_misses: int = 2
     """Misses in a row that a track survives; one more retires it (0 retires it at its first miss, as the
     unstabilized baseline does; the tuning grid starts at 1, so that a room missed for one step keeps its id)."""
-    beta: float = 0.25
+    beta: float = 0.75
     """Weight of the past in the confidence EMA."""
-    tau_sn: float = 0.0
-    """Least EMA confidence for a confirmed track to be a node (on validation replays no gate raises the
-    IoU, and none lowers the variance at these settings)."""
+    tau_sn: float = 0.3
+    """Least EMA confidence for a confirmed track to be a node (on validation replays the gates 0–0.3 tie on
+    IoU, and 0.3 has the least variance)."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.tau_j <= 1.0:
