@@ -97,7 +97,7 @@ class IncrementalGraph:
         near = unique_pairs(
             np.concatenate([np.sort(near, axis=1), near_pairs(centroids, normals, lengths, NEAR, rows=moved)]), n
         )
-        pairs = unique_pairs(np.concatenate([neighbour_pairs(neighbours), near]), n)
+        pairs = _pairs_of(neighbours, near)
 
         previous = kept_old[old.pairs]
         valid = np.flatnonzero(np.all(previous >= 0, axis=1))
@@ -161,29 +161,29 @@ class IncrementalGraph:
         return neighbours, reach, tied
 
     def _rebuild(self, ids, centroids, normals, lengths) -> GraphChange:
+        """The graph built whole (``graph.proximity_pairs``), with what the next step needs when there are enough
+        planes to update it."""
         n = len(ids)
-        pairs = proximity_pairs(centroids, normals, lengths, self.k)
-        features = pair_features(centroids, normals, lengths, pairs)
         if n >= self.k + 3:
             neighbours, reach, tied = _nearest(cKDTree(centroids), centroids, self.k)
-            self.last = _Planes(
-                ids,
-                centroids,
-                normals,
-                lengths,
-                neighbours,
-                reach,
-                tied,
-                near_pairs(centroids, normals, lengths, NEAR),
-                pairs,
-                features,
-            )
+            near = near_pairs(centroids, normals, lengths, NEAR)
+            pairs = _pairs_of(neighbours, near)
+            features = pair_features(centroids, normals, lengths, pairs)
+            self.last = _Planes(ids, centroids, normals, lengths, neighbours, reach, tied, near, pairs, features)
         else:
+            pairs = proximity_pairs(centroids, normals, lengths, self.k)
+            features = pair_features(centroids, normals, lengths, pairs)
             self.last = None
         everything = np.ones(n, dtype=bool)
         return GraphChange(
             plane_graph(ids, lengths, pairs, features), np.full(n, -1), np.full(len(pairs), -1), everything, everything
         )
+
+
+def _pairs_of(neighbours: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """The graph's pairs from each row's k + 1 nearest rows and the near pairs, as ``graph.proximity_pairs``
+    makes them."""
+    return unique_pairs(np.concatenate([neighbour_pairs(neighbours), near]), len(neighbours))
 
 
 def _nearest(tree: cKDTree, points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -29,7 +29,7 @@ from f3dsg.errors import InvalidInputError, checked_numbers
 from f3dsg.graph import DETECTION_K, SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.graph_update import IncrementalGraph
 from f3dsg.models.mc_dropout import MC_PASSES
-from f3dsg.models.sem_gat import SAMPLED
+from f3dsg.models.sem_gat import checked_sampled
 from f3dsg.models.sem_gat_states import SemGATStates
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
@@ -85,8 +85,7 @@ class DetectionSettings:
             raise InvalidInputError(f"tau_e must lie in [0, 1], got {self.tau_e}")
         if not self.resolution > 0:
             raise InvalidInputError(f"resolution must be positive, got {self.resolution}")
-        if self.sampled not in SAMPLED:
-            raise InvalidInputError(f"sampled must be one of {', '.join(SAMPLED)}, got {self.sampled!r}")
+        checked_sampled(self.sampled)
         if self.rooms not in ROOM_METHODS:
             raise InvalidInputError(f"rooms must be one of {', '.join(ROOM_METHODS)}, got {self.rooms!r}")
         if not 0.0 < self.linkage <= 1.0:
@@ -243,7 +242,7 @@ def located(
     planes = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
     geometry = np.column_stack(planes)
     known = {} if known is None else known
-    used = set()
+    used = {}
     out = []
     for kind, concepts in (("room", found.rooms), ("wall", found.walls)):
         rows = [np.array([row_of[p] for p in sorted(members)]) for members, _, _ in concepts]
@@ -252,9 +251,9 @@ def located(
         for k, where in zip(missing, locator.locate(kind, [rows[k] for k in missing], *planes, seed=seed)):
             known[keys[k]] = where
         out.append([Found(members, q, known[key]) for (members, q, _), key in zip(concepts, keys)])
-        used.update(keys)
-    for key in known.keys() - used:
-        del known[key]
+        used.update((key, known[key]) for key in keys)
+    known.clear()
+    known.update(used)
     return Observation(*out)
 
 

@@ -275,9 +275,8 @@ def benchmark_online(
     """One online step (``ConceptDetector.update``) after ``c`` changed planes (``edited_locally``) on maps of
     ``n`` planes: the incremental detector against a full re-detect (``incremental=False``) fed the same plane
     sets in the same run, both on one thread and sampling Sem-GAT's ``sampled`` layers (detection's default if
-    None); the median of ``repeat``
-    steps, whether every step found the same rooms and walls, and the process's peak memory after the
-    incremental steps (before the full re-detects)."""
+    None); the median of ``repeat`` steps, whether every step found the same rooms and walls, and the process's
+    peak memory after the incremental steps (before the full re-detects)."""
     import resource
 
     import numpy as np

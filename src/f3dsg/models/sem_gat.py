@@ -17,6 +17,7 @@ and dropout choices with their validation scores: ``docs/experiments.md`` (Sem-G
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 import torch
 from torch import nn
@@ -97,6 +98,13 @@ SAMPLED = ("all", "decoder")
 """Which layers a Monte-Carlo pass samples: ``"all"`` (the paper's MC dropout: every pass runs the whole network
 with its own masks) or ``"decoder"`` (the encoders and hops run once, without dropout, and only the decoder is
 sampled: a pass costs a decoder forward; validation numbers in ``docs/experiments.md``, Sem-GAT speed)."""
+
+
+def checked_sampled(sampled: str) -> str:
+    """``sampled`` if it names one of ``SAMPLED``, else an ``InvalidInputError`` that lists them."""
+    if sampled not in SAMPLED:
+        raise InvalidInputError(f"sampled must be one of {', '.join(SAMPLED)}, got {sampled!r}")
+    return sampled
 
 
 def pair_input(vi: torch.Tensor, vj: torch.Tensor, eij: torch.Tensor, eji: torch.Tensor) -> torch.Tensor:
@@ -193,32 +201,37 @@ class SemGAT(nn.Module):
         layers (``SAMPLED``) run as batched forwards of at most ``batch_rows`` rows (copies × directed edges, or
         for the decoder alone copies × pairs; one forward where all passes fit), computed in the model's dtype
         (``model.bfloat16()`` is faster on CPUs with bfloat16 units)."""
-        if sampled not in SAMPLED:
-            raise InvalidInputError(f"sampled must be one of {', '.join(SAMPLED)}, got {sampled!r}")
+        checked_sampled(sampled)
         e, p = graph.edge_index.shape[1], graph.pair_edges.shape[1]
         if p == 0:
             return torch.zeros((passes, 0, 3))
+        with self.sampling():
+            if sampled == "all":
+                logits = [
+                    self._monte_carlo_logits(graph, len(b), seed + int(b[0]))
+                    for b in pass_batches(passes, e, batch_rows)
+                ]
+            else:
+                states = self.pair_states(
+                    graph.x.to(self.dtype), graph.edge_index, graph.edge_attr.to(self.dtype), graph.pair_edges
+                )
+                logits = [
+                    self.sampled_decode(states, len(b), seed + int(b[0])) for b in pass_batches(passes, p, batch_rows)
+                ]
+        return pass_probabilities(torch.cat(logits).float(), passes)
+
+    @contextmanager
+    def sampling(self):
+        """The frame of Monte-Carlo forwards: evaluation mode without gradients, and afterwards the passes
+        stopped and the former training mode back."""
         was_training = self.training
         self.eval()
         try:
             with torch.no_grad():
-                if sampled == "all":
-                    logits = [
-                        self._monte_carlo_logits(graph, len(b), seed + int(b[0]))
-                        for b in pass_batches(passes, e, batch_rows)
-                    ]
-                else:
-                    states = self.pair_states(
-                        graph.x.to(self.dtype), graph.edge_index, graph.edge_attr.to(self.dtype), graph.pair_edges
-                    )
-                    logits = [
-                        self.sampled_decode(states, len(b), seed + int(b[0]))
-                        for b in pass_batches(passes, p, batch_rows)
-                    ]
+                yield
         finally:
             self.monte_carlo.stop()
             self.train(was_training)
-        return pass_probabilities(torch.cat(logits).float(), passes)
 
     def sampled_decode(self, states: torch.Tensor, copies: int, seed: int, kept: dict | None = None) -> torch.Tensor:
         """Logits ``(copies · P, 3)`` of decoder passes ``seed, seed + 1, …`` over the pairs' ``states (P, F)``

@@ -49,26 +49,24 @@ class SemGATStates:
             pair_edges=torch.tensor([[0], [1]]),
             num_nodes=2,
         )
-        with torch.no_grad():
-            try:
-                if self.sampled == "all":
-                    self.model._monte_carlo_logits(graph, self.passes, self.seed, kept=self.masks)
-                else:
-                    states = torch.zeros(1, 2 * config["hidden_nodes"] + 2 * config["hidden_edges"])
-                    self.model.sampled_decode(states, self.passes, self.seed, kept=self.masks)
-            finally:
-                self.model.monte_carlo.stop()
+        with self.model.sampling():
+            if self.sampled == "all":
+                self.model._monte_carlo_logits(graph, self.passes, self.seed, kept=self.masks)
+            else:
+                states = torch.zeros(1, 2 * config["hidden_nodes"] + 2 * config["hidden_edges"])
+                self.model.sampled_decode(states, self.passes, self.seed, kept=self.masks)
 
     def update(self, change: GraphChange) -> torch.Tensor:
         """The probabilities ``(M, P, 3)`` of ``change.graph``, recomputing the pairs that the change reaches."""
         graph, hops = change.graph, len(self.model.hops)
         n, p = graph.num_nodes, graph.pair_edges.shape[1]
-        known = torch.as_tensor(change.node_from >= 0)
+        known = change.node_from >= 0
+        rows, was = torch.as_tensor(np.flatnonzero(known)), torch.as_tensor(change.node_from[known])
         nodes = []
         for states in self.nodes or [None] * hops:
             renewed = torch.zeros((self.copies, n, self.model.config["hidden_nodes"]), dtype=self.model.dtype)
             if states is not None:
-                renewed[:, known] = states[:, torch.as_tensor(change.node_from[change.node_from >= 0])]
+                renewed[:, rows] = states[:, was]
             nodes.append(renewed)
         self.nodes = nodes
         probabilities = torch.zeros((self.passes, p, 3))
@@ -115,25 +113,17 @@ class SemGATStates:
             count,
         )
         out = torch.empty((self.passes, count, 3))
-        was_training = model.training
-        model.eval()
-        try:
-            with torch.no_grad():
-                if self.sampled == "all":
-                    for batch in pass_batches(self.passes, len(edges)):
-                        model.monte_carlo.start(len(batch), self.seed + int(batch[0]), kept=self._masks_of(batch))
-                        logits = model.decode(self._pair_states(part, batch))
-                        out[batch] = pass_probabilities(logits.float(), len(batch))
-                else:
-                    states = self._pair_states(part, torch.arange(1))
-                    for batch in pass_batches(self.passes, count):
-                        logits = model.sampled_decode(
-                            states, len(batch), self.seed + int(batch[0]), self._masks_of(batch)
-                        )
-                        out[batch] = pass_probabilities(logits.float(), len(batch))
-        finally:
-            model.monte_carlo.stop()
-            model.train(was_training)
+        with model.sampling():
+            if self.sampled == "all":
+                for batch in pass_batches(self.passes, len(edges)):
+                    model.monte_carlo.start(len(batch), self.seed + int(batch[0]), kept=self._masks_of(batch))
+                    logits = model.decode(self._pair_states(part, batch))
+                    out[batch] = pass_probabilities(logits.float(), len(batch))
+            else:
+                states = self._pair_states(part, torch.arange(1))
+                for batch in pass_batches(self.passes, count):
+                    logits = model.sampled_decode(states, len(batch), self.seed + int(batch[0]), self._masks_of(batch))
+                    out[batch] = pass_probabilities(logits.float(), len(batch))
         return out
 
     def _masks_of(self, batch: torch.Tensor) -> dict:
