@@ -9,6 +9,7 @@ import torch
 from f3dsg.errors import InvalidInputError
 from f3dsg.models.met_gnn import MetGNN
 from f3dsg.models.sem_gat import SemGAT
+from f3dsg.models.sghsgnn import SghsGnn
 from f3dsg.scene import checked_kind
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
@@ -19,6 +20,12 @@ def met_gnn_weights(kind: str) -> Path:
     """Where the shipped Met-GNN of a concept type lives."""
     checked_kind(kind)
     return WEIGHTS_DIR / f"met_gnn_{kind}.pt"
+
+
+def sghsgnn_weights(kind: str) -> Path:
+    """Where the shipped SghsGnn pair classifier of a concept type lives."""
+    checked_kind(kind)
+    return WEIGHTS_DIR / f"sghsgnn_{kind}.pt"
 
 
 def save_checkpoint(model, path: str | Path, training: dict, history: dict, **extra) -> Path:
@@ -89,8 +96,27 @@ def native_bfloat16() -> bool:
 
 def load_met_gnn(kind: str, path: str | Path | None = None) -> MetGNN:
     """The shipped Met-GNN of ``kind`` (``room`` or ``wall``), or the one at ``path``, in eval mode."""
-    path = met_gnn_weights(kind) if path is None else path
+    return _built_of_kind(MetGNN, kind, met_gnn_weights(kind) if path is None else path)
+
+
+def load_sghsgnn(kind: str, path: str | Path | None = None) -> SghsGnn:
+    """The shipped SghsGnn classifier of ``kind`` (same-``room`` or same-``wall``), or the one at ``path``, in eval
+    mode; loaded once per process (the baseline runs it at every concept step of a robot run)."""
+    if path is None:
+        if kind not in _SHIPPED_SGHSGNN:
+            _SHIPPED_SGHSGNN[kind] = _built_of_kind(SghsGnn, kind, sghsgnn_weights(kind))
+        return _SHIPPED_SGHSGNN[kind]
+    return _built_of_kind(SghsGnn, kind, path)
+
+
+_SHIPPED_SGHSGNN: dict[str, SghsGnn] = {}
+
+
+def _built_of_kind(model_class, kind: str, path: str | Path):
+    """A per-concept model (Met-GNN, SghsGnn) whose checkpoint must say it is for ``kind``."""
     checkpoint = load_checkpoint(path)
     if checkpoint.get("kind") != kind:
-        raise InvalidInputError(f"{path}: holds a Met-GNN for {checkpoint.get('kind')!r}, not for {kind!r}")
-    return _built(MetGNN, checkpoint, path)
+        raise InvalidInputError(
+            f"{path}: holds a {model_class.__name__} for {checkpoint.get('kind')!r}, not for {kind!r}"
+        )
+    return _built(model_class, checkpoint, path)

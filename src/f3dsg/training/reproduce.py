@@ -12,6 +12,7 @@ from pathlib import Path
 
 from f3dsg.training.met_gnn import MetGNNTraining
 from f3dsg.training.sem_gat import SemGATTraining
+from f3dsg.training.sghsgnn import SghsGnnTraining
 
 SEM_GAT_TEST_PLANS = 10
 """Test plans per environment of the Sem-GAT and Met-GNN reports (with the whole R2V test split)."""
@@ -43,6 +44,20 @@ def quick_met_gnn(seed: int = 0) -> MetGNNTraining:
         robot_runs=None,
         epochs=3,
         patience=3,
+    )
+
+
+def quick_sghsgnn(seed: int = 0) -> SghsGnnTraining:
+    """A smoke run: two plans per environment, no R2V, no robot runs, two epochs."""
+    return SghsGnnTraining(
+        seed=seed,
+        synthetic_train_per_environment=2,
+        synthetic_val_per_environment=1,
+        r2v_train=0,
+        r2v_val=0,
+        robot_runs=None,
+        epochs=2,
+        patience=2,
     )
 
 
@@ -103,3 +118,30 @@ def reproduce_met_gnn(
                 f"within 1σ {r['within_1sigma']:.2f}"
             )
     return write_met_gnn_report(results, faulted, histories, asdict(settings), command, report)
+
+
+def reproduce_sghsgnn(
+    settings: SghsGnnTraining, folder: str | Path, report: str | Path, command: str, quick: bool = False
+) -> Path:
+    """Train SghsGnn's same-room and same-wall classifiers, write ``sghsgnn_{kind}.pt`` in ``folder`` and the test
+    report in ``report``; ``quick`` tests on one plan per environment and no R2V. Returns the report's path."""
+    from f3dsg.datasets import LabelledScene, scene_sets
+    from f3dsg.evaluate.sghsgnn_report import write_sghsgnn_report
+    from f3dsg.models.loading import save_checkpoint
+    from f3dsg.training.sghsgnn import pair_f1, sghsgnn_graphs, train_sghsgnn
+
+    trained = train_sghsgnn(settings)
+    histories = {}
+    for kind, (model, history) in trained.items():
+        histories[kind] = history
+        path = save_checkpoint(model, Path(folder) / f"sghsgnn_{kind}.pt", asdict(settings), history, kind=kind)
+        print(f"same-{kind}: best epoch {history['best_epoch'] + 1}, validation F1 {history['best_val_f1']:.3f}")
+        print(f"wrote {path}")
+    results = {}
+    for name, scenes in scene_sets(
+        "test", 1 if quick else SEM_GAT_TEST_PLANS, r2v_limit=0 if quick else None, progress=False
+    ).items():
+        graphs = sghsgnn_graphs([LabelledScene(name, s) for s in scenes])
+        results[name] = {kind: pair_f1(model, graphs, kind) for kind, (model, _) in trained.items()}
+        print(f"  {name:14s} " + "  ".join(f"same-{k} F1 {r['f1']:.3f}" for k, r in results[name].items()))
+    return write_sghsgnn_report(results, histories, asdict(settings), command, report)
