@@ -363,3 +363,50 @@ def test_sgraphs_room_factor_refuses_bad_keys():
         sgraphs_room_factor(room_key(0), [plane_key(k) for k in range(3)])
     with pytest.raises(InvalidInputError, match="positive definite"):
         sgraphs_room_factor(room_key(0), [plane_key(k) for k in range(4)], -np.eye(2))
+
+
+# --- the baselines in a robot run -------------------------------------------------------------------------------
+
+
+def test_a_growing_occupancy_grid_keeps_its_cells_where_they_were():
+    """Scans put in one at a time, the grid growing as they reach further, give the same log-odds as a grid
+    sized for all of them from the start on the same lattice."""
+    from f3dsg.baselines.free_space import OccupancyGrid
+
+    poses = np.array([[1.0, 1.0, 0.0], [3.0, 2.0, 1.0], [2.0, 1.5, -2.0], [0.5, 2.5, 0.5]])
+    scans = [_box_scan(p, width=4.0, depth=3.0) for p in poses]
+    grown, sized = OccupancyGrid(0.1), OccupancyGrid(0.1)
+    first = grown.reach(poses[0], scans[0])
+    everything = np.concatenate([grown.reach(p, s) for p, s in zip(poses, scans)])
+    sized.cover(first.min(0), first.max(0), OccupancyGrid.GROWTH)
+    sized.cover(everything.min(0) - 10.0, everything.max(0) + 10.0, 0.0)
+    for pose, scan in zip(poses, scans):
+        grown.insert(pose, scan)
+        sized.insert(pose, scan)
+    j, i = np.rint((grown.origin - sized.origin) / 0.1).astype(int)
+    h, w = grown.log_odds.shape
+    assert np.array_equal(sized.log_odds[i : i + h, j : j + w], grown.log_odds)
+    assert np.abs(sized.log_odds).sum() == pytest.approx(np.abs(grown.log_odds).sum())
+    assert grown.free_space().free.sum() > 0.8 * (4.0 * 3.0) / 0.01
+
+
+@pytest.mark.parametrize("method", ["sgraphs", "hydra", "sghsgnn"])
+def test_a_baseline_run_keeps_its_factors_equal_to_its_rooms_and_walls(method, two_room_run):
+    """At every keyframe the baseline's live factors are its current concepts, on their planes; S-Graphs+ and
+    Hydra find both rooms of the final map from the run's own scans (S-Graphs 4 of each room's 5 map planes: the
+    door's side face is a fifth)."""
+    from f3dsg.slam.run import Association, Mapper, RunSettings, run_method
+
+    association = Association()
+    run_method(two_room_run, "planes", association=association)
+    mapper = Mapper(two_room_run, method, RunSettings(), association, None)
+    for k in range(len(two_room_run.trajectory.poses)):
+        mapper.step(k)
+        graph = mapper.concepts.graph
+        expected = {("room", c.id): c.planes for c in graph.rooms} | {("wall", c.id): c.planes for c in graph.walls}
+        live = {(tag[1], tag[2]): mapper.backend.keys_of[tag][1:] for tag in mapper.backend.tags("concept")}
+        assert live == {key: tuple(plane_key(p) for p in planes) for key, planes in expected.items()}
+    result = mapper.result()
+    assert result.concept_steps > 0 and np.all(np.isfinite(result.poses))
+    if method != "sghsgnn":
+        assert _room_iou(result.scene, result.graph) >= {"sgraphs": 0.8, "hydra": 0.9}[method]

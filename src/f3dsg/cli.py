@@ -14,7 +14,7 @@ from f3dsg.errors import InvalidInputError, checked_seed
 from f3dsg.files import staged
 from f3dsg.memory import keep_freed_memory
 
-REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn"}
+REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn", "sghsgnn": "reports/sghsgnn"}
 QUICK_FOLDER = Path("f3dsg-train-quick")
 THREADS_HELP = (
     "CPU threads for the networks (default: 1: their small forwards gain little from more, and more "
@@ -193,8 +193,11 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
             "--png": ("detect", "slam", "online"),
             "--sampled": ("detect", "online"),
             "--rooms": ("floorplan",),
+            **{option: ("paper",) for option in PAPER_OPTIONS},
         },
     )
+    if args.target == "paper":
+        return _paper_benchmark(args)
     if args.target == "floorplan":
         result = benchmark_floorplan(rooms=args.rooms or 200, repeat=args.repeat)
     elif args.target == "sem-gat":
@@ -217,6 +220,39 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+PAPER_OPTIONS = ("--envs", "--r2v", "--seeds", "--jobs", "--out", "--quick", "--scheduler")
+PAPER_OUT = Path("reports/paper")
+PAPER_QUICK_OUT = Path("f3dsg-paper-quick")
+
+
+def _paper_benchmark(args: argparse.Namespace) -> int:
+    from f3dsg.evaluate.paper_benchmark import QUICK_SUITE, PaperSuite, run_paper_benchmark, write_paper_benchmark
+
+    if args.quick and any(getattr(args, name) is not None for name in ("envs", "r2v", "seeds")):
+        raise InvalidInputError("--quick is one fixed run: leave out --envs, --r2v and --seeds")
+    default = PaperSuite()
+    suite = (
+        QUICK_SUITE
+        if args.quick
+        else PaperSuite(
+            tuple(e for e in args.envs.split(",") if e) if args.envs is not None else default.environments,
+            args.seeds or default.per_environment,
+            default.r2v if args.r2v is None else args.r2v,
+        )
+    )
+    out = args.out or (PAPER_QUICK_OUT if args.quick else PAPER_OUT)
+    command = "f3dsg benchmark paper" + (
+        " --quick"
+        if args.quick
+        else f" --envs {','.join(suite.environments)} --seeds {suite.per_environment} --r2v {suite.r2v}"
+    )
+    rows = run_paper_benchmark(suite, jobs=args.jobs or 1, scheduler=args.scheduler)
+    path = write_paper_benchmark(rows, command, out)
+    print(path.read_text(encoding="utf-8"))
+    print(f"wrote {path}")
+    return 0
+
+
 def _sem_gat(args: argparse.Namespace):
     """The Sem-GAT that ``--weights`` and ``--bf16`` ask for, with a warning where bfloat16 is emulated."""
     from f3dsg.models.loading import load_sem_gat, native_bfloat16
@@ -236,22 +272,32 @@ def _torch_threads(threads: int) -> None:
     torch.set_num_threads(threads)
 
 
+DETECT_METHODS = ("learned", "geometric", "sghsgnn", "sgraphs", "hydra")
+LEARNED_OPTIONS = (
+    "--weights",
+    "--k",
+    "--linkage",
+    "--spread-floor",
+    "--tau-e",
+    "--wall-overlap",
+    "--sampled",
+    "--bf16",
+)
+
+
 def cmd_detect(args: argparse.Namespace) -> int:
     from f3dsg.scene import read_scene, write_graph
 
+    _refuse_unused(
+        args,
+        args.method,
+        {"--floorplan": ("sgraphs", "hydra"), **{option: ("learned",) for option in LEARNED_OPTIONS}},
+    )
+    if args.method in ("sgraphs", "hydra") and args.floorplan is None:
+        raise InvalidInputError(f"--method {args.method} reads the free space: give the scene's plan with --floorplan")
     scene = read_scene(args.scene)
     _torch_threads(args.threads)
-    from f3dsg.concepts import DetectionSettings, detect
-
-    settings = DetectionSettings(
-        seed=args.seed,
-        **{
-            name: getattr(args, name)
-            for name in ("k", "linkage", "spread_floor", "tau_e", "wall_overlap", "sampled")
-            if getattr(args, name) is not None
-        },
-    )
-    graph = detect(scene, _sem_gat(args), settings)
+    graph = _detected(scene, args)
     with staged() as output:  # the graph and its picture land together or not at all
         write_graph(graph, output(args.output))
         if args.png:
@@ -262,6 +308,30 @@ def cmd_detect(args: argparse.Namespace) -> int:
     if args.png:
         print(f"wrote {args.png}")
     return 0
+
+
+def _detected(scene, args: argparse.Namespace):
+    """The concept graph of ``scene`` by ``args.method``: the learned detector with its options, or a baseline."""
+    from f3dsg import baselines
+
+    if args.method == "learned":
+        from f3dsg.concepts import DetectionSettings, detect
+
+        settings = DetectionSettings(
+            seed=args.seed,
+            **{
+                name: getattr(args, name)
+                for name in ("k", "linkage", "spread_floor", "tau_e", "wall_overlap", "sampled")
+                if getattr(args, name) is not None
+            },
+        )
+        return detect(scene, _sem_gat(args), settings)
+    if args.method == "geometric":
+        return baselines.geometric_concepts(scene)
+    if args.method == "sghsgnn":
+        return baselines.sghsgnn_concepts(scene)
+    free = baselines.FreeSpace.of_floorplan(_load_floorplan(Path(args.floorplan), args.units)[0])
+    return (baselines.sgraphs_concepts if args.method == "sgraphs" else baselines.hydra_concepts)(scene, free)
 
 
 def _graph_of(path: str, scene, scene_path: str):
@@ -411,12 +481,13 @@ def cmd_report(args: argparse.Namespace) -> int:
 def _slam_report(args: argparse.Namespace) -> int:
     from f3dsg.datasets import plan_sources
     from f3dsg.evaluate.slam_report import run_report, write_slam_report
+    from f3dsg.slam import F3DSG_METHODS
 
     per_environment = args.per_environment or SLAM_REPORT["per_environment"]
     r2v = SLAM_REPORT["r2v"] if args.r2v is None else args.r2v
     out = args.out or Path(SLAM_REPORT["out"])
     command = f"f3dsg report slam --per-environment {per_environment} --r2v {r2v}"
-    results = run_report(plan_sources("test", per_environment, r2v), "all", jobs=args.jobs or 1)
+    results = run_report(plan_sources("test", per_environment, r2v), F3DSG_METHODS, jobs=args.jobs or 1)
     path = write_slam_report(results, command, out)
     print(path.read_text(encoding="utf-8"))
     print(f"wrote {path}")
@@ -426,23 +497,37 @@ def _slam_report(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     from f3dsg.models.loading import SEM_GAT_WEIGHTS, WEIGHTS_DIR
     from f3dsg.training.met_gnn import MetGNNTraining
-    from f3dsg.training.reproduce import quick_met_gnn, quick_sem_gat, reproduce_met_gnn, reproduce_sem_gat
+    from f3dsg.training.reproduce import (
+        quick_met_gnn,
+        quick_sem_gat,
+        quick_sghsgnn,
+        reproduce_met_gnn,
+        reproduce_sem_gat,
+        reproduce_sghsgnn,
+    )
     from f3dsg.training.sem_gat import SemGATTraining
+    from f3dsg.training.sghsgnn import SghsGnnTraining
 
     sem_gat = args.model == "sem-gat"
     problem = args.output and _writable(Path(args.output), folder=not sem_gat)
     if problem:
         raise InvalidInputError(f"cannot write {args.output!r}: {problem}")
     own = _own_folder(args)
-    report = args.report or (own / ("" if sem_gat else "met_gnn") if own else REPORT_FOLDERS[args.model])
+    report = args.report or (
+        own / ("" if sem_gat else args.model.replace("-", "_")) if own else REPORT_FOLDERS[args.model]
+    )
     if sem_gat:
         settings = quick_sem_gat(args.seed) if args.quick else SemGATTraining(seed=args.seed)
         weights = args.output or (own / "sem_gat.pt" if own else SEM_GAT_WEIGHTS)
         written = reproduce_sem_gat(settings, weights, report, _train_command(args), quick=args.quick)
     else:
-        settings = quick_met_gnn(args.seed) if args.quick else MetGNNTraining(seed=args.seed)
+        quick, full, reproduce = {
+            "met-gnn": (quick_met_gnn, MetGNNTraining, reproduce_met_gnn),
+            "sghsgnn": (quick_sghsgnn, SghsGnnTraining, reproduce_sghsgnn),
+        }[args.model]
+        settings = quick(args.seed) if args.quick else full(seed=args.seed)
         folder = args.output or own or WEIGHTS_DIR
-        written = reproduce_met_gnn(settings, folder, report, _train_command(args), quick=args.quick)
+        written = reproduce(settings, folder, report, _train_command(args), quick=args.quick)
     print(f"wrote {written}")
     return 0
 
@@ -605,6 +690,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scene", help="scene .json")
     p.add_argument("-o", "--output", required=True, type=_output_path, help="output concept graph .json")
     p.add_argument("--png", default=None, type=_image_path, help="also draw the detected graph here")
+    p.add_argument(
+        "--method",
+        choices=DETECT_METHODS,
+        default="learned",
+        help="f3dsg's learned detector (default) or a baseline: the geometric rule, SghsGnn, S-Graphs+ or Hydra",
+    )
+    p.add_argument(
+        "--floorplan",
+        default=None,
+        help="sgraphs, hydra: the scene's floor plan, whose drivable space they read (rasterised at 0.1 m)",
+    )
+    p.add_argument("--units", default=None, help="--floorplan's units: " + UNITS_HELP)
     p.add_argument("--weights", default=None, help="Sem-GAT weights (default: the shipped ones)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte-Carlo dropout passes")
     p.add_argument(
@@ -713,18 +810,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_report)
 
     p = sub.add_parser("train", help="train a model and write its weights and training report")
-    p.add_argument("model", choices=sorted(REPORT_FOLDERS), help="which model (met-gnn: the room and the wall model)")
+    p.add_argument(
+        "model", choices=sorted(REPORT_FOLDERS), help="which model (met-gnn, sghsgnn: the room and the wall model)"
+    )
     p.add_argument("--seed", type=_seed, default=0, help="training seed (default: 0, the shipped weights)")
     p.add_argument(
         "--output",
         default=None,
-        help="weights file (sem-gat) or folder (met-gnn) (default: the package's shipped weights)",
+        help="weights file (sem-gat) or folder (met-gnn, sghsgnn) (default: the package's shipped weights)",
     )
     p.add_argument(
         "--report",
         default=None,
         type=_output_folder,
-        help="report folder (default: reports/sem_gat or reports/met_gnn)",
+        help="report folder (default: reports/sem_gat, reports/met_gnn or reports/sghsgnn)",
     )
     p.add_argument(
         "--quick",
@@ -736,10 +835,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "benchmark",
         help="time a stage: floor-plan generation + conversion, Sem-GAT, detect, an online step, a factor, or a robot "
-        "run",
+        "run; or the paper's comparison of every method and baseline on the same robot runs",
     )
     p.add_argument(
-        "target", choices=["floorplan", "sem-gat", "detect", "online", "factor", "slam"], help="what to time"
+        "target",
+        choices=["floorplan", "sem-gat", "detect", "online", "factor", "slam", "paper"],
+        help="what to time (paper: rooms, walls, ATE, tracker variance and time of every method on robot runs)",
     )
     p.add_argument(
         "--png",
@@ -756,6 +857,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bf16", action="store_true", help="sem-gat, detect, online: " + BF16_HELP)
     p.add_argument("--sampled", default=None, metavar="LAYERS", help="detect, online: " + SAMPLED_HELP)
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument(
+        "--envs", default=None, metavar="A,B", help="paper: reference environments (default: all; '' for none)"
+    )
+    p.add_argument("--r2v", type=_count, default=None, help="paper: R2V test plans (default: 10)")
+    p.add_argument("--seeds", type=_positive_int, default=None, help="paper: runs per environment (default: 3)")
+    p.add_argument("--jobs", type=_positive_int, default=None, help="paper: runs in parallel processes (default: 1)")
+    p.add_argument("--out", type=_output_folder, default=None, help="paper: report folder (default: reports/paper)")
+    p.add_argument(
+        "--quick", action="store_true", help="paper: one run with every method (a smoke test, under 3 minutes)"
+    )
+    p.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="paper: run on the Dask cluster at this address"
+    )
     p.set_defaults(run=cmd_benchmark)
     return parser
 

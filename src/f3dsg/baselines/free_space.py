@@ -126,11 +126,7 @@ def occupancy_log_odds(poses, scans: Sequence, resolution: float = DEFAULT_RESOL
     """A log-odds occupancy grid ``(H, W)`` and the centre ``(2,)`` of its cell (0, 0) from ``scans`` (each with
     ``bearings (B,)`` rad in the sensor frame and ``ranges (B,)`` m, nan for no return, as ``slam.lidar.Scan``)
     taken at ``poses (K, 3)`` (x, y, yaw in the map frame, the sensor at the pose); the grid spans the poses and
-    the hits.
-
-    Each scan updates each cell once (OctoMap's scan insertion): cells a beam passes through get
-    ``LOG_ODDS_MISS``, cells a beam ends in ``LOG_ODDS_HIT`` (a hit wins over a pass in one scan), clamped to
-    ``LOG_ODDS_RANGE``; cells never seen stay at 0. A beam without a return says nothing, its length unknown."""
+    the hits (``OccupancyGrid``, sized once)."""
     resolution = _checked_resolution(resolution)
     try:
         poses = np.asarray(poses, dtype=float)
@@ -142,22 +138,74 @@ def occupancy_log_odds(poses, scans: Sequence, resolution: float = DEFAULT_RESOL
         raise InvalidInputError(f"{len(poses)} poses but {len(scans)} scans: one scan per pose")
     if not len(poses):
         raise InvalidInputError("no scans to build an occupancy grid from")
-    returns = [_returns(pose, scan, k) for k, (pose, scan) in enumerate(zip(poses, scans))]
-    hits = [pose[:2] + ranges[:, None] * _directions(angles) for pose, (ranges, angles) in zip(poses, returns)]
-    reach = np.concatenate([poses[:, :2], *hits])
-    origin = reach.min(0) - 2 * resolution
-    top = reach.max(0) + 2 * resolution
-    shape = _grid_shape(
-        int(math.ceil((top[1] - origin[1]) / resolution)) + 1, int(math.ceil((top[0] - origin[0]) / resolution)) + 1
-    )
-    log_odds = np.zeros(shape)
-    for pose, (ranges, angles), ends in zip(poses, returns, hits):
-        ended = np.unique(_flat_cells(ends, origin, resolution, shape))
-        passed = _passed_cells(pose[:2], ranges, angles, origin, resolution, shape)
-        passed = np.setdiff1d(passed, ended, assume_unique=True)
-        log_odds.flat[passed] = np.clip(log_odds.flat[passed] + LOG_ODDS_MISS, *LOG_ODDS_RANGE)
-        log_odds.flat[ended] = np.clip(log_odds.flat[ended] + LOG_ODDS_HIT, *LOG_ODDS_RANGE)
-    return log_odds, origin
+    grid = OccupancyGrid(resolution)
+    reach = np.concatenate([grid.reach(pose, scan, k) for k, (pose, scan) in enumerate(zip(poses, scans))])
+    grid.cover(reach.min(0), reach.max(0), 2 * resolution)
+    for pose, scan in zip(poses, scans):
+        grid.insert(pose, scan)
+    return grid.log_odds, grid.origin
+
+
+class OccupancyGrid:
+    """A log-odds occupancy grid that scans go into one at a time, each once, at the pose it is given then (as
+    voxblox and OctoMap integrate a robot's scans), growing by whole cells to hold what they reach.
+
+    Each scan updates each cell once (OctoMap's scan insertion): cells a beam passes through get
+    ``LOG_ODDS_MISS``, cells a beam ends in ``LOG_ODDS_HIT`` (a hit wins over a pass in one scan), clamped to
+    ``LOG_ODDS_RANGE``; cells never seen stay at 0. A beam without a return says nothing, its length unknown."""
+
+    GROWTH = 5.0
+    """Margin (m) added around what a scan reaches when the grid must grow, so that it grows seldom."""
+
+    def __init__(self, resolution: float = DEFAULT_RESOLUTION) -> None:
+        self.resolution = _checked_resolution(resolution)
+        self.log_odds = np.zeros((0, 0))
+        self.origin: np.ndarray | None = None
+        self.scans = 0
+
+    def reach(self, pose: np.ndarray, scan, index: int | None = None) -> np.ndarray:
+        """The sensor's position and the hits ``(1 + R, 2)`` of one scan at ``pose``."""
+        ranges, angles = _returns(pose, scan, self.scans if index is None else index)
+        return np.concatenate([pose[None, :2], pose[:2] + ranges[:, None] * _directions(angles)])
+
+    def cover(self, low: np.ndarray, high: np.ndarray, margin: float) -> None:
+        """Grow the grid (keeping its cells where they are) until it holds the box ``low``–``high`` (m)."""
+        res = self.resolution
+        if self.origin is None:
+            origin, top = low - margin, high + margin
+        else:
+            top_now = self.origin + res * (np.array(self.log_odds.shape[::-1]) - 1)
+            if np.all(low >= self.origin) and np.all(high <= top_now):
+                return
+            shift = np.ceil(np.maximum(self.origin - (low - margin), 0.0) * (low < self.origin) / res)
+            origin = self.origin - res * shift
+            top = np.where(high > top_now, high + margin, top_now)
+        size = np.ceil((top - origin) / res).astype(np.int64) + 1
+        grown = np.zeros(_grid_shape(int(size[1]), int(size[0])))
+        if self.origin is not None:
+            j, i = np.rint((self.origin - origin) / res).astype(np.int64)
+            grown[i : i + self.log_odds.shape[0], j : j + self.log_odds.shape[1]] = self.log_odds
+        self.log_odds, self.origin = grown, origin
+
+    def insert(self, pose, scan) -> None:
+        """One scan ``scan`` taken at ``pose (3,)`` (x, y, yaw)."""
+        pose = np.asarray(pose, dtype=float)
+        reach = self.reach(pose, scan)
+        self.cover(reach.min(0), reach.max(0), self.GROWTH)
+        ranges, angles = _returns(pose, scan, self.scans)
+        res, shape = self.resolution, self.log_odds.shape
+        ended = np.unique(_flat_cells(reach[1:], self.origin, res, shape))
+        passed = np.setdiff1d(_passed_cells(pose[:2], ranges, angles, self.origin, res, shape), ended, True)
+        cells = self.log_odds.reshape(-1)
+        cells[passed] = np.clip(cells[passed] + LOG_ODDS_MISS, *LOG_ODDS_RANGE)
+        cells[ended] = np.clip(cells[ended] + LOG_ODDS_HIT, *LOG_ODDS_RANGE)
+        self.scans += 1
+
+    def free_space(self) -> FreeSpace:
+        """The cells below ``FREE_BELOW``; no scan yet: no free cell."""
+        if self.origin is None:
+            return FreeSpace(np.zeros((1, 1), dtype=bool), np.zeros(2), self.resolution)
+        return FreeSpace(self.log_odds < FREE_BELOW, self.origin, self.resolution)
 
 
 def _checked_resolution(resolution) -> float:

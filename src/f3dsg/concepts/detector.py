@@ -347,6 +347,8 @@ class ConceptDetector:
         self.room_tracks = CommunityTracker(self.tracking)
         self.wall_tracks = CommunityTracker(self.tracking)
         self.graph = ConceptGraph()
+        self.found = ConceptGraph()
+        """The last update's rooms and walls as detected, before tracking."""
         self.carried = IncrementalState(self.model, self.settings) if self.incremental else None
 
     def update(self, planes: Scene | list[Plane]) -> ConceptDiff:
@@ -355,6 +357,7 @@ class ConceptDetector:
         settings, carried = self.settings, self.carried
         locations, rooms, walls = (None,) * 3 if carried is None else (carried.locations, carried.rooms, carried.walls)
         found = located(observe(self.model, scene, settings, carried), scene, self.locator, settings.seed, locations)
+        self.found = found
         self.room_tracks.update(found.rooms)
         self.wall_tracks.update(found.walls)
         before = self.graph

@@ -151,7 +151,7 @@ def run_metrics(recording: Recording, run: MethodRun) -> RunMetrics:
         online,
         rpe_per_metre(truth, run.poses, times),
         map_accuracy(recording, run.poses, rotation, translation),
-        metrics["rooms"].total.as_dict() if concepts else None,
-        metrics["walls"].total.as_dict() if concepts else None,
+        metrics["rooms"].as_dict() if concepts else None,
+        metrics["walls"].as_dict() if concepts else None,
         {**stages, "total": run.wall_seconds},
     )

@@ -11,6 +11,8 @@ segment is and when planes merge; the others replay those decisions, so they dif
   walls of the online ``ConceptDetector``, run every ``detect_every`` keyframes and at the end on the current
   map planes, as factors of that mode; its ``ConceptDiff`` adds, replaces and removes them, so the live
   concept factors always equal the concept graph;
+* ``sgraphs``, ``hydra``, ``sghsgnn``: planes plus the baselines' rooms and walls, re-detected at each concept
+  step, with their own factors (``slam.baseline_layer``);
 * ``oracle``: planes plus the ground-truth rooms and walls of the map (``truth.TrueConcepts``) with the classic
   factor, the ceiling of what rooms and walls can give, not a method.
 """
@@ -23,14 +25,16 @@ from dataclasses import dataclass, field, replace
 import gtsam
 import numpy as np
 
+from f3dsg.baselines.free_space import OccupancyGrid
 from f3dsg.concepts import ConceptDetector, DetectionSettings
 from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON
 from f3dsg.errors import InvalidInputError, checked_count, checked_numbers, checked_seed
 from f3dsg.factors import ConceptFactors, plane_key, room_key, wall_key
 from f3dsg.geometry import segment_endpoints
 from f3dsg.scene import ConceptGraph, Plane, Scene
-from f3dsg.slam import METHODS
+from f3dsg.slam import BASELINE_METHODS, FREE_SPACE_METHODS, METHODS
 from f3dsg.slam.backend import Backend, BackendSettings, odometry_factor, plane_factor, pose_key, start_prior
+from f3dsg.slam.baseline_layer import BaselineConcepts, BaselineFactors
 from f3dsg.slam.extraction import ExtractionSettings, Segment, extract_segments
 from f3dsg.slam.frontend import FrontEndSettings, MapPlanes, PlaneMap, associate, converged_pairs
 from f3dsg.slam.lidar import LidarSettings, Scan, scan
@@ -237,6 +241,12 @@ class Mapper:
                 self.concepts = ConceptDetector(
                     settings=DetectionSettings(alpha=settings.alpha, epsilon=settings.epsilon, seed=recording.seed)
                 )
+        self.occupancy = OccupancyGrid() if method in FREE_SPACE_METHODS else None
+        """The scans so far, each at its keyframe's estimate just after that keyframe's update (S-Graphs+ and
+        Hydra read its free space)."""
+        if method in BASELINE_METHODS:
+            self.factors = BaselineFactors(method, settings.classic_variance)
+            self.concepts = BaselineConcepts(method, self.occupancy.free_space if self.occupancy else None)
         self.steps = 0
         self.factored: dict[tuple[str, int], tuple[tuple[int, ...], np.ndarray]] = {}
         """The planes and covariance diagonal of each live concept factor."""
@@ -319,6 +329,9 @@ class Mapper:
         start = time.perf_counter()
         backend.update()
         self.seconds["backend"].append(time.perf_counter() - start)
+        if self.occupancy is not None:
+            p = backend.pose(k)
+            self.occupancy.insert((p.x(), p.y(), p.rotation().yaw()), scan_)
 
     def _predicted_covariance(self, k: int, motion: gtsam.Pose3) -> np.ndarray:
         """(yaw, x, y) block of keyframe k's covariance: k − 1's marginal carried by the motion, plus its noise."""
