@@ -347,8 +347,8 @@ class ConceptDetector:
         self.room_tracks = CommunityTracker(self.tracking)
         self.wall_tracks = CommunityTracker(self.tracking)
         self.graph = ConceptGraph()
-        self.found = ConceptGraph()
-        """The last update's rooms and walls as detected, before tracking."""
+        self.found: Observation | None = None
+        """The last update's rooms and walls as detected, before tracking (None before the first)."""
         self.carried = IncrementalState(self.model, self.settings) if self.incremental else None
 
     def update(self, planes: Scene | list[Plane]) -> ConceptDiff:
