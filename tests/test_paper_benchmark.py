@@ -27,7 +27,7 @@ def test_the_quick_benchmark_runs_every_method_on_a_dask_cluster(tmp_path):
     assert all(0 < run["methods"][m]["ate_rmse"] < 0.1 for m in PAPER_METHODS)
     report = (out / "REPORT.md").read_text()
     assert "Reproduce: `f3dsg benchmark paper --quick`" in report and "| pooled |" in report
-    for png in ("rooms_by_planes.png", "ate.png", "concept_time.png"):
+    for png in ("rooms_by_planes.png", "ate.png", "stage_times.png"):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
     assert "paper benchmark" in result.stderr  # the progress bar
 

@@ -246,7 +246,7 @@ def _paper_benchmark(args: argparse.Namespace) -> int:
         if args.quick
         else f" --envs {','.join(suite.environments)} --seeds {suite.per_environment} --r2v {suite.r2v}"
     )
-    rows = run_paper_benchmark(suite, jobs=args.jobs or 1, scheduler=args.scheduler)
+    rows = run_paper_benchmark(suite, jobs=args.jobs or os.cpu_count() or 1, scheduler=args.scheduler)
     path = write_paper_benchmark(rows, command, out)
     print(path.read_text(encoding="utf-8"))
     print(f"wrote {path}")
@@ -862,7 +862,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--r2v", type=_count, default=None, help="paper: R2V test plans (default: 10)")
     p.add_argument("--seeds", type=_positive_int, default=None, help="paper: runs per environment (default: 3)")
-    p.add_argument("--jobs", type=_positive_int, default=None, help="paper: runs in parallel processes (default: 1)")
+    p.add_argument(
+        "--jobs", type=_positive_int, default=None, help="paper: runs in parallel processes (default: one per CPU)"
+    )
     p.add_argument("--out", type=_output_folder, default=None, help="paper: report folder (default: reports/paper)")
     p.add_argument(
         "--quick", action="store_true", help="paper: one run with every method (a smoke test, under 3 minutes)"

@@ -257,7 +257,7 @@ def _cell(counts: dict) -> str:
 
 
 def write_paper_benchmark(rows: list[dict], command: str, out: str | Path) -> Path:
-    """``REPORT.md``, ``results.json`` and the plots ``rooms_by_planes.png``, ``ate.png``, ``concept_time.png``."""
+    """``REPORT.md``, ``results.json`` and the plots ``rooms_by_planes.png``, ``ate.png``, ``stage_times.png``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = summary(rows)
@@ -311,7 +311,7 @@ def write_paper_benchmark(rows: list[dict], command: str, out: str | Path) -> Pa
         "",
         "![ATE per set](ate.png)",
         "",
-        "![concept step against map size](concept_time.png)",
+        "![concept step and iSAM2 update against map size](stage_times.png)",
         "",
     ]
     _plot_by_planes(rows, concept_methods, out / "rooms_by_planes.png")
@@ -321,7 +321,7 @@ def write_paper_benchmark(rows: list[dict], command: str, out: str | Path) -> Pa
         "ATE (cm)",
         "ATE per set and method (mean over runs)",
     )
-    _plot_concept_time(rows, concept_methods, out / "concept_time.png")
+    _plot_stage_times(rows, methods, out / "stage_times.png")
     write_text(out / "REPORT.md", "\n".join(lines))
     return out / "REPORT.md"
 
@@ -341,22 +341,24 @@ def _plot_by_planes(rows: list[dict], methods: list[str], path: Path) -> None:
     save_figure(fig, path)
 
 
-def _plot_concept_time(rows: list[dict], methods: list[str], path: Path) -> None:
-    fig = Figure(figsize=(8, 4.5))
-    ax = fig.subplots()
-    for m in methods:
-        points = np.array(
-            [
-                (r["planes"], 1000 * r["methods"][m]["median_seconds"]["concepts"])
-                for r in rows
-                if m in r["methods"] and "concepts" in r["methods"][m]["median_seconds"]
-            ]
-        ).reshape(-1, 2)
-        ax.scatter(points[:, 0], points[:, 1], s=14, label=m)
-    ax.set_xlabel("map planes at the end of the run")
-    ax.set_ylabel("median concept step (ms)")
-    ax.set_yscale("log")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+def _plot_stage_times(rows: list[dict], methods: list[str], path: Path) -> None:
+    """Median concept step and iSAM2 update of each run against its final map size, per method."""
+    fig = Figure(figsize=(12, 4.5))
+    for ax, stage, title in zip(fig.subplots(1, 2), ("concepts", "backend"), ("concept step", "iSAM2 update")):
+        for k, m in enumerate(methods):
+            points = np.array(
+                [
+                    (r["planes"], 1000 * r["methods"][m]["median_seconds"][stage])
+                    for r in rows
+                    if m in r["methods"] and stage in r["methods"][m]["median_seconds"]
+                ]
+            ).reshape(-1, 2)
+            if len(points):
+                ax.scatter(points[:, 0], points[:, 1], s=14, color=f"C{k}", label=m)
+        ax.set_xlabel("map planes at the end of the run")
+        ax.set_ylabel(f"median {title} (ms)")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path)
