@@ -32,7 +32,6 @@ from f3dsg.slam.world import World
 
 PAPER_METHODS = ("planes", "learned", "semantic-only", "classic", "sgraphs", "hydra", "sghsgnn")
 """The paper's table: planes only for reference, Ours, Ours-SF, Ours-CF, S-Graphs+, Hydra and SghsGnn."""
-CONCEPT_METHODS = PAPER_METHODS[1:]
 STAGES = ("extraction", "association", "backend", "concepts")
 """Stages timed per keyframe (``concepts``: per concept step)."""
 
