@@ -6,6 +6,23 @@ from __future__ import annotations
 from f3dsg.errors import checked_count
 
 
+def training_scenes(settings, progress: bool = True):
+    """The training and validation scenes a recipe names (``datasets.train_and_val_scenes``): its
+    ``synthetic_train_per_environment``, ``synthetic_val_per_environment``, ``r2v_train``, ``r2v_val``, ``robot_runs``
+    and, where it has one, ``synthetic_train_extra``."""
+    from f3dsg.datasets import train_and_val_scenes
+
+    return train_and_val_scenes(
+        settings.synthetic_train_per_environment,
+        settings.synthetic_val_per_environment,
+        settings.r2v_train,
+        settings.r2v_val,
+        getattr(settings, "synthetic_train_extra", None),
+        progress,
+        settings.robot_runs,
+    )
+
+
 def check_schedule(settings) -> None:
     """Refuse a schedule that cannot train: no epoch (and so no best weights), no patience, empty batches, no thread."""
     for name in ("epochs", "patience", "batch_size", "threads"):

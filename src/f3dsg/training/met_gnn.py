@@ -22,7 +22,7 @@ import torch
 from torch_geometric.nn import global_mean_pool
 from tqdm import tqdm
 
-from f3dsg.datasets import CommunitySet, LabelledScene, RobotRunData, train_and_val_scenes
+from f3dsg.datasets import CommunitySet, RobotRunData
 from f3dsg.errors import InvalidInputError
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
@@ -60,18 +60,6 @@ class MetGNNTraining:
 
     def __post_init__(self) -> None:
         check_schedule(self)
-
-
-def met_gnn_scenes(settings: MetGNNTraining, progress: bool = True) -> tuple[list[LabelledScene], list[LabelledScene]]:
-    """Training and validation scenes: synthetic plans of every environment and R2V plans."""
-    return train_and_val_scenes(
-        settings.synthetic_train_per_environment,
-        settings.synthetic_val_per_environment,
-        settings.r2v_train,
-        settings.r2v_val,
-        progress=progress,
-        robot_runs=settings.robot_runs,
-    )
 
 
 def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:

@@ -18,47 +18,35 @@ SEM_GAT_TEST_PLANS = 10
 """Test plans per environment of the Sem-GAT and Met-GNN reports (with the whole R2V test split)."""
 
 
-def quick_sem_gat(seed: int = 0) -> SemGATTraining:
-    """A smoke run: two plans per environment, no R2V, no robot runs, two epochs."""
-    return SemGATTraining(
+def _smoke_run(recipe, seed: int, epochs: int, **extra):
+    """A recipe cut to a smoke run: two plans per environment, one for validation, no R2V, no robot runs, and
+    ``epochs`` epochs of patience as many."""
+    return recipe(
         seed=seed,
         synthetic_train_per_environment=2,
-        synthetic_train_extra={},
         synthetic_val_per_environment=1,
         r2v_train=0,
         r2v_val=0,
         robot_runs=None,
-        epochs=2,
-        patience=2,
+        epochs=epochs,
+        patience=epochs,
+        **extra,
     )
+
+
+def quick_sem_gat(seed: int = 0) -> SemGATTraining:
+    """A smoke run of Sem-GAT: two epochs, no extra plans of the hard environments."""
+    return _smoke_run(SemGATTraining, seed, 2, synthetic_train_extra={})
 
 
 def quick_met_gnn(seed: int = 0) -> MetGNNTraining:
-    """A smoke run: two plans per environment, no R2V, no robot runs, three epochs."""
-    return MetGNNTraining(
-        seed=seed,
-        synthetic_train_per_environment=2,
-        synthetic_val_per_environment=1,
-        r2v_train=0,
-        r2v_val=0,
-        robot_runs=None,
-        epochs=3,
-        patience=3,
-    )
+    """A smoke run of the Met-GNNs: three epochs."""
+    return _smoke_run(MetGNNTraining, seed, 3)
 
 
 def quick_sghsgnn(seed: int = 0) -> SghsGnnTraining:
-    """A smoke run: two plans per environment, no R2V, no robot runs, two epochs."""
-    return SghsGnnTraining(
-        seed=seed,
-        synthetic_train_per_environment=2,
-        synthetic_val_per_environment=1,
-        r2v_train=0,
-        r2v_val=0,
-        robot_runs=None,
-        epochs=2,
-        patience=2,
-    )
+    """A smoke run of SghsGnn's classifiers: two epochs."""
+    return _smoke_run(SghsGnnTraining, seed, 2)
 
 
 def reproduce_sem_gat(
@@ -92,9 +80,10 @@ def reproduce_met_gnn(
     from f3dsg.evaluate.met_gnn_report import centroid_metrics, write_met_gnn_report
     from f3dsg.models.loading import save_checkpoint
     from f3dsg.scene import CONCEPT_KINDS
-    from f3dsg.training.met_gnn import met_gnn_scenes, train_met_gnn
+    from f3dsg.training import training_scenes
+    from f3dsg.training.met_gnn import train_met_gnn
 
-    train, val = met_gnn_scenes(settings)
+    train, val = training_scenes(settings)
     test = synthetic_scenes("test", 1 if quick else SEM_GAT_TEST_PLANS) + r2v_scenes("test", limit=0 if quick else None)
     results, histories, models = {}, {}, {}
     for kind in CONCEPT_KINDS:

@@ -11,12 +11,12 @@ import torch
 from torch_geometric.loader import DataLoader
 from tqdm import tqdm
 
-from f3dsg.datasets import LabelledScene, RobotRunData, scene_sets, train_and_val_scenes
+from f3dsg.datasets import LabelledScene, RobotRunData, scene_sets
 from f3dsg.errors import InvalidInputError
 from f3dsg.evaluate.classification import classification_metrics
 from f3dsg.graph import SAME_ROOM, SAME_WALL, TRAINING_K, build_proximity_graph, pair_labels
 from f3dsg.models.sem_gat import SemGAT
-from f3dsg.training import check_schedule
+from f3dsg.training import check_schedule, training_scenes
 
 
 @dataclass(frozen=True)
@@ -99,15 +99,7 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     torch.manual_seed(settings.seed)
     torch.set_num_threads(settings.threads)
     start = time.perf_counter()
-    train_scenes, val_scenes = train_and_val_scenes(
-        settings.synthetic_train_per_environment,
-        settings.synthetic_val_per_environment,
-        settings.r2v_train,
-        settings.r2v_val,
-        settings.synthetic_train_extra,
-        progress,
-        settings.robot_runs,
-    )
+    train_scenes, val_scenes = training_scenes(settings, progress)
     train_graphs = [g for g in labelled_graphs(train_scenes, settings.k) if g.y.numel()]
     val_graphs = [g for g in labelled_graphs(val_scenes, settings.k) if g.y.numel()]
     if not train_graphs or not val_graphs:

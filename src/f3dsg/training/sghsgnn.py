@@ -16,12 +16,12 @@ from torch_geometric.loader import DataLoader
 from tqdm import tqdm
 
 from f3dsg.baselines.sghsgnn import ROOM_LOGIT, WALL_LOGIT, sghsgnn_graph
-from f3dsg.datasets import LabelledScene, RobotRunData, train_and_val_scenes
+from f3dsg.datasets import LabelledScene, RobotRunData
 from f3dsg.errors import InvalidInputError
 from f3dsg.graph import SAME_ROOM, SAME_WALL, pair_labels
 from f3dsg.models.sghsgnn import SghsGnn
 from f3dsg.scene import CONCEPT_KINDS
-from f3dsg.training import check_schedule
+from f3dsg.training import check_schedule, training_scenes
 
 LABEL = {"room": SAME_ROOM, "wall": SAME_WALL}
 THRESHOLD = {"room": ROOM_LOGIT, "wall": WALL_LOGIT}
@@ -131,14 +131,7 @@ def train_sghsgnn(settings: SghsGnnTraining = SghsGnnTraining(), progress: bool 
     """Both classifiers: ``{kind: (model, history)}``."""
     torch.set_num_threads(settings.threads)
     start = time.perf_counter()
-    train_scenes, val_scenes = train_and_val_scenes(
-        settings.synthetic_train_per_environment,
-        settings.synthetic_val_per_environment,
-        settings.r2v_train,
-        settings.r2v_val,
-        progress=progress,
-        robot_runs=settings.robot_runs,
-    )
+    train_scenes, val_scenes = training_scenes(settings, progress)
     train, val = sghsgnn_graphs(train_scenes), sghsgnn_graphs(val_scenes)
     if not train or not val:
         raise InvalidInputError(f"nothing to train on: {len(train)} training and {len(val)} validation graphs")
