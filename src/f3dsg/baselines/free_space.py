@@ -165,8 +165,7 @@ class OccupancyGrid:
 
     def reach(self, pose: np.ndarray, scan, index: int | None = None) -> np.ndarray:
         """The sensor's position and the hits ``(1 + R, 2)`` of one scan at ``pose``."""
-        ranges, angles = _returns(pose, scan, self.scans if index is None else index)
-        return np.concatenate([pose[None, :2], pose[:2] + ranges[:, None] * _directions(angles)])
+        return _reach(pose, *_returns(pose, scan, self.scans if index is None else index))
 
     def cover(self, low: np.ndarray, high: np.ndarray, margin: float) -> None:
         """Grow the grid (keeping its cells where they are) until it holds the box ``low``–``high`` (m)."""
@@ -190,9 +189,9 @@ class OccupancyGrid:
     def insert(self, pose, scan) -> None:
         """One scan ``scan`` taken at ``pose (3,)`` (x, y, yaw)."""
         pose = np.asarray(pose, dtype=float)
-        reach = self.reach(pose, scan)
-        self.cover(reach.min(0), reach.max(0), self.GROWTH)
         ranges, angles = _returns(pose, scan, self.scans)
+        reach = _reach(pose, ranges, angles)
+        self.cover(reach.min(0), reach.max(0), self.GROWTH)
         res, shape = self.resolution, self.log_odds.shape
         ended = np.unique(_flat_cells(reach[1:], self.origin, res, shape))
         passed = np.setdiff1d(_passed_cells(pose[:2], ranges, angles, self.origin, res, shape), ended, True)
@@ -244,6 +243,12 @@ def _returns(pose: np.ndarray, scan, index: int) -> tuple[np.ndarray, np.ndarray
         raise InvalidInputError(f"scan {index} has {len(bearings)} bearings but {len(ranges)} ranges")
     keep = np.isfinite(ranges) & np.isfinite(bearings) & (ranges > 0)
     return ranges[keep], pose[2] + bearings[keep]
+
+
+def _reach(pose: np.ndarray, ranges: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """The sensor's position at ``pose`` and where its beams of ``ranges`` at map-frame ``angles`` end,
+    ``(1 + R, 2)``."""
+    return np.concatenate([pose[None, :2], pose[:2] + ranges[:, None] * _directions(angles)])
 
 
 def _directions(angles: np.ndarray) -> np.ndarray:

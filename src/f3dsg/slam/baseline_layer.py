@@ -18,7 +18,7 @@ import numpy as np
 
 from f3dsg.baselines import FreeSpace, hydra_concepts, sghsgnn_concepts, sgraphs_concepts, sgraphs_room_factor
 from f3dsg.baselines.sgraphs import ROOM_PLANES
-from f3dsg.concepts.detector import ConceptDiff, graph_changes
+from f3dsg.concepts.detector import MIN_PLANES, ConceptDiff, graph_changes
 from f3dsg.factors import ConceptFactors, plane_key, room_key
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
 
@@ -39,7 +39,7 @@ class BaselineConcepts:
     def detect(self, scene: Scene) -> ConceptGraph:
         if self.method == "sghsgnn":
             return sghsgnn_concepts(scene)
-        if len(scene.planes) < 2:
+        if len(scene.planes) < MIN_PLANES:  # no free space to build for what cannot hold a room
             return ConceptGraph()
         find = sgraphs_concepts if self.method == "sgraphs" else hydra_concepts
         return find(scene, self.free_space())
