@@ -271,6 +271,12 @@ def build_proximity_graph(scene: Scene, k: int = DETECTION_K) -> PlaneGraph:
 def plane_graph(ids: np.ndarray, lengths: np.ndarray, pairs: np.ndarray, features: np.ndarray) -> PlaneGraph:
     """The ``PlaneGraph`` of planes ``ids (N,)`` with ``lengths (N,)``, pairs ``(P, 2)`` and their features
     ``(2P, F)`` (``pair_features``)."""
+    return pair_graph(ids, (lengths / LENGTH_SCALE).reshape(-1, 1), pairs, features.reshape(-1, len(EDGE_FEATURES)))
+
+
+def pair_graph(ids: np.ndarray, nodes: np.ndarray, pairs: np.ndarray, features: np.ndarray) -> PlaneGraph:
+    """The ``PlaneGraph`` layout of any pair graph: nodes ``ids (N,)`` with features ``nodes (N, Fv)``, unordered
+    pairs ``(P, 2)`` and the features ``(2P, Fe)`` of their forward edges, then of their backward ones."""
     forward = np.arange(len(pairs))
 
     def tensor(values, dtype) -> torch.Tensor:
@@ -278,13 +284,13 @@ def plane_graph(ids: np.ndarray, lengths: np.ndarray, pairs: np.ndarray, feature
         return torch.from_numpy(np.array(values, dtype=dtype, order="C"))
 
     return PlaneGraph(
-        x=tensor(lengths / LENGTH_SCALE, np.float32).view(-1, 1),
+        x=tensor(nodes, np.float32).view(-1, nodes.shape[1]),
         edge_index=tensor(np.concatenate([pairs, pairs[:, ::-1]]).T, np.int64).view(2, -1),
-        edge_attr=tensor(features, np.float32).view(-1, len(EDGE_FEATURES)),
+        edge_attr=tensor(features, np.float32).view(-1, features.shape[1]),
         pair_index=tensor(pairs.T, np.int64).view(2, -1),
         pair_edges=tensor(np.stack([forward, forward + len(pairs)]), np.int64).view(2, -1),
         plane_ids=tensor(ids, np.int64),
-        num_nodes=len(lengths),
+        num_nodes=len(nodes),
     )
 
 

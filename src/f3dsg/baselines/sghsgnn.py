@@ -37,7 +37,8 @@ from f3dsg.baselines.sgraphs import PlaneSet, room_center
 from f3dsg.concepts.detector import MIN_PLANES, make_concept
 from f3dsg.concepts.location import Location
 from f3dsg.geometry import segment_endpoints
-from f3dsg.graph import PlaneGraph, knn_pairs
+from f3dsg.graph import PlaneGraph, knn_pairs, pair_graph
+from f3dsg.models.sghsgnn import EDGE_FEATURES, NODE_FEATURES
 from f3dsg.scene import ConceptGraph, Scene
 
 KNN_NEIGHBOURS = 15
@@ -76,16 +77,8 @@ def sghsgnn_graph(scene: Scene) -> PlaneGraph:
     edges = np.column_stack(
         [_scaled(np.tile(gaps, 2), DISTANCE_RANGE), _scaled(centroids[dst] - centroids[src], POSITION_RANGE)]
     )
-    forward = np.arange(len(pairs))
-    return PlaneGraph(
-        x=torch.tensor(np.column_stack([_scaled(lengths, LENGTH_RANGE), normals]), dtype=torch.float32).view(-1, 3),
-        edge_index=torch.tensor(np.stack([src, dst]), dtype=torch.int64).view(2, -1),
-        edge_attr=torch.tensor(edges, dtype=torch.float32).view(-1, 3),
-        pair_index=torch.tensor(pairs.T, dtype=torch.int64).view(2, -1),
-        pair_edges=torch.tensor(np.stack([forward, forward + len(pairs)]), dtype=torch.int64).view(2, -1),
-        plane_ids=torch.tensor(ids, dtype=torch.int64),
-        num_nodes=len(ids),
-    )
+    nodes = np.column_stack([_scaled(lengths, LENGTH_RANGE), normals]).reshape(-1, NODE_FEATURES)
+    return pair_graph(ids, nodes, pairs, edges.reshape(-1, EDGE_FEATURES))
 
 
 def pair_logits(model, graph: PlaneGraph) -> np.ndarray:
