@@ -157,10 +157,11 @@ def test_detected_concepts_carry_learned_centroids_and_covariances(model):
     locator = Locator()
     graph = detect(scene, model, locator=locator)
     errors = centroid_errors(scene, graph)
-    assert errors["rooms"]["matched"] >= 10 and errors["walls"]["matched"] >= 20
-    assert errors["rooms"]["rmse"] < 0.6 * errors["rooms"]["mean_of_planes_rmse"]
+    assert errors.rooms.matched >= 10 and errors.walls.matched >= 20
+    assert errors.rooms.rmse < 0.6 * errors.rooms.mean_of_planes_rmse
     # a wall is centred on the plan's overlap, which a face seen in part hides (l-shaped test walls: ratio 0.44)
-    assert errors["walls"]["rmse"] < 0.5 * errors["walls"]["mean_of_planes_rmse"]
+    assert errors.walls.rmse < 0.5 * errors.walls.mean_of_planes_rmse
+    assert errors.as_dict()["walls"]["matched"] == errors.walls.matched
     found = located(observe(model, scene), scene, locator)
     for (members, q, where), room in zip(found.rooms, graph.rooms):
         assert tuple(sorted(members)) == room.planes and where.learned

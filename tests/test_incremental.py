@@ -178,7 +178,8 @@ def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
 
 def test_the_online_benchmark_times_both_detectors_on_the_same_steps(tmp_path):
     result = benchmark_online(sizes=(60,), changes=(1, 8), repeat=2, out_png=str(tmp_path / "online.png"))
-    assert [s["changed"] for s in result["steps"]] == [1, 8]
-    for step in result["steps"]:
-        assert step["equal"] and step["map_planes"] >= 50 and step["incremental_s"] > 0 and step["full_s"] > 0
-    assert (tmp_path / "online.png").stat().st_size > 0 and "full re-detect" in result["text"]
+    assert [s.changed for s in result.steps] == [1, 8]
+    for step in result.steps:
+        assert step.equal and step.map_planes >= 50 and step.incremental_s > 0 and step.full_s > 0
+    assert (tmp_path / "online.png").stat().st_size > 0 and "full re-detect" in str(result)
+    assert result.as_dict()["steps"][1]["changed"] == 8

@@ -142,11 +142,11 @@ def test_bfloat16_drops_the_same_units_and_agrees_with_float32():
     assert (mean32 - mean16).abs().max() < 0.05
     assert (mean32.argmax(1) == mean16.argmax(1)).float().mean() > 0.99
     timed = benchmark_sem_gat(sizes=(30, 200), repeat=1, model=load_sem_gat(bfloat16=True))
-    small, large = timed["rows"]
-    assert timed["dtype"] == "bfloat16" and "Sem-GAT (bfloat16)" in timed["text"] and small["batched_ms"] > 0
-    assert small["forwards"] == 1 and small["one_forward_ms"] == small["batched_ms"]
-    assert large["forwards"] > 1 and large["one_forward_ms"] > 0
-    assert f"in {large['forwards']} forwards (one forward of all passes" in timed["text"]
+    small, large = timed.rows
+    assert timed.dtype == "bfloat16" and "Sem-GAT (bfloat16)" in str(timed) and small.batched_ms > 0
+    assert small.forwards == 1 and small.one_forward_ms == small.batched_ms
+    assert large.forwards > 1 and large.one_forward_ms > 0
+    assert f"in {large.forwards} forwards (one forward of all passes" in str(timed)
 
 
 def test_weights_from_before_the_pooling_and_input_dropout_settings_load_as_trained(tmp_path):

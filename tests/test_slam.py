@@ -383,10 +383,12 @@ def test_tuning_the_factor_covariances_runs_every_setting_on_the_same_recordings
     write_floorplan(two_rooms(), tmp_path / "plan.geojson")
     grid = {"alpha": (1e-4, 1.0), "classic_variance": (1e-3, 1e-1)}
     result = tune_slam([(PlanSource("two rooms", path=str(tmp_path / "plan.geojson")), 4)], grid, progress=False)
-    assert [r["method"] for r in result["rows"]] == ["planes", "learned", "learned", "classic", "classic"]
-    assert set(result["alpha"]) == {1e-4, 1.0} and set(result["classic_variance"]) == {1e-3, 1e-1}
-    assert result["best"]["alpha"] in grid["alpha"] and result["best"]["classic_variance"] in grid["classic_variance"]
-    assert all(0 < r["ate_rmse"] < 0.05 for r in result["rows"])
+    assert [r.method for r in result.rows] == ["planes", "learned", "learned", "classic", "classic"]
+    assert result.mean_ate["alpha"] == {v: r.ate_rmse for r in result.rows if r.knob == "alpha" for v in [r.value]}
+    assert set(result.mean_ate["classic_variance"]) == {1e-3, 1e-1}
+    assert result.best["alpha"] in grid["alpha"] and result.best["classic_variance"] in grid["classic_variance"]
+    assert all(0 < r.ate_rmse < 0.05 for r in result.rows)
+    assert "best classic_variance:" in str(result) and result.as_dict()["rows"][0]["method"] == "planes"
 
 
 def test_concept_factors_with_free_centroids_leave_the_trajectory_where_the_planes_put_it(noisy_recording):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -53,26 +54,28 @@ def scene():
 
 def test_detection_grid_scores_every_setting_and_keeps_the_best(model, scene):
     result = tune_detection(model, [scene], progress=False)
-    grid = result["grid"]
-    assert result["knobs"] == ["linkage", "spread_floor"]
-    assert [(r["k"], r["tau_e"], r["wall_overlap"], r["linkage"], r["spread_floor"]) for r in grid] == list(
+    grid = result.grid
+    assert result.knobs == ("linkage", "spread_floor")
+    assert [tuple(p.values.values()) for p in grid] == list(
         itertools.product(K, TAU_E, WALL_OVERLAPS, LINKAGE, SPREAD_FLOOR)
     )
+    assert list(grid[0].values) == ["k", "tau_e", "wall_overlap", "linkage", "spread_floor"]
     modularity = tune_detection(model, [scene], DetectionSettings(rooms="modularity"), ks=(15,), progress=False)
-    assert modularity["knobs"] == ["resolution"]
-    assert [(r["k"], r["tau_e"], r["wall_overlap"], r["resolution"]) for r in modularity["grid"]] == list(
+    assert modularity.knobs == ("resolution",)
+    assert [tuple(p.values.values()) for p in modularity.grid] == list(
         itertools.product((15,), TAU_E, WALL_OVERLAPS, RESOLUTION)
     )
-    for row in grid:
-        assert 0.0 <= row["rooms_iou"] <= 1.0 and 0.0 <= row["walls_iou"] <= 1.0
-        assert row["score"] == pytest.approx(0.5 * (row["rooms_iou"] + row["walls_iou"]))
+    for point in grid:
+        assert 0.0 <= point.rooms_iou <= 1.0 and 0.0 <= point.walls_iou <= 1.0
+        assert point.row()["score"] == pytest.approx(0.5 * (point.rooms_iou + point.walls_iou))
     # the best is the smallest k that ties the top score, at its own best setting
-    top = max(r["score"] for r in grid)
-    best = result["best"]
-    assert best["score"] >= top - TIE and all(r["score"] < top - TIE for r in grid if r["k"] < best["k"])
-    assert best["score"] == max(r["score"] for r in grid if r["k"] == best["k"])
+    top = max(p.score for p in grid)
+    best, k = result.best, result.best.values["k"]
+    assert best.score >= top - TIE and all(p.score < top - TIE for p in grid if p.values["k"] < k)
+    assert best.score == max(p.score for p in grid if p.values["k"] == k)
+    assert result.settings == replace(DetectionSettings(), **best.values)
     # the grid is not flat on a corrupted plan: the threshold matters
-    assert max(r["score"] for r in grid) > min(r["score"] for r in grid)
+    assert max(p.score for p in grid) > min(p.score for p in grid)
 
 
 def test_rooms_read_only_the_settings_the_grid_keys_them_by(model, scene):
@@ -121,16 +124,18 @@ def test_tracker_grid_best_is_the_least_variance_among_the_top_admissible(model)
     office = synthetic_scenes("val", 1, environments=["dense-office"], progress=False)[0].scene
     grid = {"tau_j": (0.3, 0.6), "confirm_hits": (1, 2), "max_misses": (0, 2), "beta": (0.0, 0.5)}
     result = tune_tracker(model, [office], grid=grid, progress=False)
-    rows = result["grid"]
-    assert len(rows) == 16 and result["replays"] == 1 and result["steps"] > 5
-    assert all(r["tau_sn"] == TrackerSettings().tau_sn for r in rows)  # fields not in the grid keep their default
-    unstabilized = result["unstabilized"]["variance"]
-    assert all(r["admissible"] == (r["variance"] < unstabilized) for r in rows)
-    admissible = [r for r in rows if r["admissible"]]
+    points = result.grid
+    assert len(points) == 16 and result.replays == 1 and result.steps > 5
+    # fields not in the grid keep their default
+    assert all(p.values["tau_sn"] == TrackerSettings().tau_sn for p in points)
+    unstabilized = result.unstabilized.variance
+    assert all(p.admissible == (p.variance < unstabilized) for p in points)
+    admissible = [p for p in points if p.admissible]
     assert admissible, "some stabilization should reduce the community variance"
-    best, top = result["best"], max(r["score"] for r in admissible)
-    assert best["admissible"] and best["score"] >= top - 0.002
-    assert best["variance"] == min(r["variance"] for r in admissible if r["score"] >= top - 0.002)
+    best, top = result.best, max(p.score for p in admissible)
+    assert best.admissible and best.score >= top - 0.002
+    assert best.variance == min(p.variance for p in admissible if p.score >= top - 0.002)
+    assert result.settings == TrackerSettings(**best.values) and "best: tau_j" in str(result)
 
 
 def test_detection_tune_command_plots_and_writes_the_grid(tmp_path):
@@ -139,7 +144,7 @@ def test_detection_tune_command_plots_and_writes_the_grid(tmp_path):
         "tune", "--per-environment", "1", "--r2v", "0", "--sets", "rect", "--png", str(png), "--grid", str(grid)
     )
     assert result.returncode == 0, result.stderr
-    assert "best: {'k'" in result.stdout and f"wrote {png}" in result.stdout
+    assert "best: k " in result.stdout and f"wrote {png}" in result.stdout
     assert png.stat().st_size > 20_000
     rows = json.loads(grid.read_text())  # strict JSON: the unweighted linkage's floor is the string "inf"
     assert {r["k"] for r in rows} == set(K) and "inf" in {r["spread_floor"] for r in rows}
@@ -164,7 +169,7 @@ def test_tune_command_on_a_tiny_validation_set(tmp_path):
         str(tmp_path / "tracker.json"),
     )
     assert result.returncode == 0, result.stderr
-    assert "1 replays" in result.stdout and "best: {'tau_j'" in result.stdout
+    assert "1 replays" in result.stdout and "best: tau_j " in result.stdout
     rows = json.loads((tmp_path / "tracker.json").read_text())
     assert len(rows) == len(TAU_J) * len(CONFIRM_HITS) * len(MAX_MISSES) * len(BETA) * len(TAU_SN) and {
         "tau_j",

@@ -212,11 +212,9 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         from f3dsg.evaluate.benchmark import benchmark_online
 
         result = benchmark_online(repeat=args.repeat, out_png=args.png, model=_sem_gat(args), sampled=args.sampled)
-        if args.json:
-            result = {"steps": result["steps"]}
     else:
         result = benchmark_detect(repeat=args.repeat, out_png=args.png, model=_sem_gat(args), sampled=args.sampled)
-    print(json.dumps(result, indent=1) if args.json else result["text"])
+    print(json.dumps(result.as_dict(), indent=1, allow_nan=False) if args.json else result)
     return 0
 
 
@@ -380,38 +378,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
         args.r2v if "r2v" in chosen else 0,
         environments=[name for name in ENVIRONMENTS if name in chosen],
     )
-    if args.what == "tracker":
-        result = tune_tracker(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
-        names = ("tau_j", "confirm_hits", "max_misses", "beta", "tau_sn")
-        u = result["unstabilized"]
-        print(
-            f"{result['replays']} replays, {result['steps']} steps; unstabilized: rooms IoU {u['rooms_iou']:.3f}  "
-            f"walls IoU {u['walls_iou']:.3f}  community variance {u['variance']:.2f}"
-        )
-        for row in sorted(result["grid"], key=lambda r: (not r["admissible"], -r["score"], r["variance"]))[:10]:
-            print(
-                "  ".join(f"{n} {row[n]}" for n in names) + f"  rooms IoU {row['rooms_iou']:.3f}  walls IoU "
-                f"{row['walls_iou']:.3f}  variance {row['variance']:.2f}"
-                + ("" if row["admissible"] else "  (not admissible)")
-            )
-        print(f"best: {result['best']}")
-        _write_grid(result["grid"], args.grid)
-        return 0
-    result = tune_detection(load_sem_gat(), [s for scenes in sets.values() for s in scenes])
-
-    def line(row: dict) -> str:
-        knobs = "  ".join(f"{n} {row[n]:.3f}" for n in result["knobs"])
-        return (
-            f"k {row['k']}  tau_e {row['tau_e']:.2f}  wall_overlap {row['wall_overlap']:g}  {knobs}  "
-            f"rooms IoU {row['rooms_iou']:.3f}  walls IoU {row['walls_iou']:.3f}"
-        )
-
-    for row in sorted(result["grid"], key=lambda r: -r["score"])[:10]:
-        print(line(row))
-    for k in sorted({row["k"] for row in result["grid"]}):
-        print("best at " + line(max((r for r in result["grid"] if r["k"] == k), key=lambda r: r["score"])))
-    print(f"best: {result['best']}")
-    _write_grid(result["grid"], args.grid)
+    scenes = [s for found in sets.values() for s in found]
+    result = (tune_tracker if args.what == "tracker" else tune_detection)(load_sem_gat(), scenes)
+    print(result)
+    _write_grid([point.row() for point in result.grid], args.grid)
     if args.png:
         plot_detection_grid(result, args.png)
         print(f"wrote {args.png}")
@@ -426,12 +396,8 @@ def _tune_slam(args: argparse.Namespace, chosen: list[str]) -> int:
     r2v = (2 if args.r2v is None else args.r2v) if "r2v" in chosen else 0
     sources = plan_sources("val", args.per_environment or 1, r2v, [name for name in ENVIRONMENTS if name in chosen])
     result = tune_slam(sources, jobs=args.jobs or 1)
-    print(f"{result['runs']} validation runs; planes: ATE {100 * result['planes_ate_rmse']:.4f} cm")
-    for knob, method in (("alpha", "learned"), ("classic_variance", "classic")):
-        for value, ate in result[knob].items():
-            print(f"  {method} {knob} {value:g}: ATE {100 * ate:.4f} cm")
-        print(f"best {knob}: {result['best'][knob]:g}")
-    _write_grid(result["rows"], args.grid)
+    print(result)
+    _write_grid(result.as_dict()["rows"], args.grid)
     return 0
 
 

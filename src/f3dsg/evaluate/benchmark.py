@@ -6,9 +6,12 @@ import dataclasses
 import functools
 import statistics
 import time
+from dataclasses import dataclass
 from typing import Any, Callable
 
 from tqdm import tqdm
+
+from f3dsg.evaluate.result import Result
 
 
 def _sampling(sampled: str | None):
@@ -45,7 +48,29 @@ def _dtype_name(model) -> str:
     return str(model.dtype).removeprefix("torch.")
 
 
-def benchmark_floorplan(rooms: int = 200, repeat: int = 5, environment: str = "dense-office") -> dict[str, Any]:
+@dataclass(frozen=True)
+class FloorplanTiming(Result):
+    """Median seconds to make one synthetic plan and its scene."""
+
+    environment: str
+    rooms: float
+    planes: float
+    repeat: int
+    generate_s: float
+    derive_s: float
+    """Planes and ground truth from the plan."""
+    corrupt_s: float
+    generate_and_convert_s: float
+
+    def __str__(self) -> str:
+        return (
+            f"{self.environment}, {self.rooms:.0f} rooms, {self.planes:.0f} planes (median of {self.repeat}): "
+            f"generate {self.generate_s:.3f} s, derive planes + ground truth {self.derive_s:.3f} s, "
+            f"generate + convert {self.generate_and_convert_s:.3f} s, corrupt {self.corrupt_s:.3f} s"
+        )
+
+
+def benchmark_floorplan(rooms: int = 200, repeat: int = 5, environment: str = "dense-office") -> FloorplanTiming:
     """Median seconds to generate a plan of ``rooms`` rooms and to derive its planes and ground truth."""
     from f3dsg.corruption import corrupt
     from f3dsg.floorplan import derive_scene
@@ -63,22 +88,16 @@ def benchmark_floorplan(rooms: int = 200, repeat: int = 5, environment: str = "d
         times["corrupt"].append(t_cor)
         sizes.append(scene.summary())
     median = {k: statistics.median(v) for k, v in times.items()}
-    total = statistics.median(g + d for g, d in zip(times["generate"], times["derive"]))
-    rooms_found = statistics.median(s["rooms"] for s in sizes)
-    planes = statistics.median(s["planes"] for s in sizes)
-    text = (
-        f"{environment}, {rooms_found:.0f} rooms, {planes:.0f} planes (median of {repeat}): "
-        f"generate {median['generate']:.3f} s, derive planes + ground truth {median['derive']:.3f} s, "
-        f"generate + convert {total:.3f} s, corrupt {median['corrupt']:.3f} s"
+    return FloorplanTiming(
+        environment,
+        statistics.median(s["rooms"] for s in sizes),
+        statistics.median(s["planes"] for s in sizes),
+        repeat,
+        median["generate"],
+        median["derive"],
+        median["corrupt"],
+        statistics.median(g + d for g, d in zip(times["generate"], times["derive"])),
     )
-    return {
-        "environment": environment,
-        "rooms": rooms_found,
-        "planes": planes,
-        "median_s": median,
-        "generate_and_convert_s": total,
-        "text": text,
-    }
 
 
 def scene_with_planes(planes: int, seed: int = 0):
@@ -91,10 +110,48 @@ def scene_with_planes(planes: int, seed: int = 0):
     return corrupt(derive_scene(generate_floorplan("dense-office", seed=seed, config=config)), "frontend", seed=seed)
 
 
+@dataclass(frozen=True)
+class SemGatTiming:
+    """Median ms of Sem-GAT's MC forward on one graph: as shipped, as one forward of all passes, as a loop."""
+
+    planes: int
+    pairs: int
+    forwards: int
+    """Forwards the shipped passes are split into (``MC_BATCH_ROWS``)."""
+    batched_ms: float
+    one_forward_ms: float
+    loop_ms: float
+    speed_up: float
+    """Loop over shipped."""
+    one_forward_speed_up: float
+
+
+@dataclass(frozen=True)
+class SemGatBenchmark(Result):
+    passes: int
+    k: int
+    dtype: str
+    rows: tuple[SemGatTiming, ...]
+
+    def __str__(self) -> str:
+        return "\n".join(
+            f"Sem-GAT ({self.dtype}), M = {self.passes}, {r.planes} planes at k = {self.k} ({r.pairs} pairs), "
+            f"1 thread: batched {r.batched_ms:.1f} ms"
+            + (
+                f" in {r.forwards} forwards (one forward of all passes {r.one_forward_ms:.1f} ms, "
+                f"{r.one_forward_speed_up:.1f}x the loop)"
+                if r.forwards > 1
+                else " in one forward"
+            )
+            + f", loop of {self.passes} passes {r.loop_ms:.1f} ms ({r.speed_up:.1f}x)"
+            for r in self.rows
+        )
+
+
 @_on_one_thread
 def benchmark_sem_gat(
     sizes=(100, 1000), passes: int | None = None, repeat: int = 30, model=None, k: int | None = None
-) -> dict[str, Any]:
+) -> SemGatBenchmark:
     """Median ms of Sem-GAT's batched Monte-Carlo forward on one CPU thread, as shipped (passes split
     into batches of at most ``MC_BATCH_ROWS`` edge rows) and as one forward over all passes, against a
     loop of single passes, on proximity graphs of ``k`` neighbours per plane (default: detection's,
@@ -129,30 +186,44 @@ def benchmark_sem_gat(
         median = {name: statistics.median(v) * 1e3 if v else None for name, v in times.items()}
         one = median["one_forward"] or median["batched"]
         rows.append(
-            {
-                "planes": len(scene.planes),
-                "pairs": int(graph.pair_edges.shape[1]),
-                "forwards": forwards,
-                "batched_ms": median["batched"],
-                "one_forward_ms": one,
-                "loop_ms": median["loop"],
-                "speed_up": median["loop"] / median["batched"],
-                "one_forward_speed_up": median["loop"] / one,
-            }
+            SemGatTiming(
+                len(scene.planes),
+                int(graph.pair_edges.shape[1]),
+                forwards,
+                median["batched"],
+                one,
+                median["loop"],
+                median["loop"] / median["batched"],
+                median["loop"] / one,
+            )
         )
-    text = "\n".join(
-        f"Sem-GAT ({dtype}), M = {passes}, {r['planes']} planes at k = {k} ({r['pairs']} pairs), 1 thread: "
-        f"batched {r['batched_ms']:.1f} ms"
-        + (
-            f" in {r['forwards']} forwards (one forward of all passes {r['one_forward_ms']:.1f} ms, "
-            f"{r['one_forward_speed_up']:.1f}x the loop)"
-            if r["forwards"] > 1
-            else " in one forward"
+    return SemGatBenchmark(passes, k, dtype, tuple(rows))
+
+
+DETECT_STAGES = ("graph", "sem-gat", "rooms + walls", "met-gnn", "tracking")
+
+
+@dataclass(frozen=True)
+class DetectTiming:
+    """Median ms of each stage of one full detection (``DETECT_STAGES``) and of their sum, on one scene."""
+
+    planes: int
+    stages_ms: dict[str, float]
+    total_ms: float
+
+
+@dataclass(frozen=True)
+class DetectBenchmark(Result):
+    dtype: str
+    sampled: str
+    rows: tuple[DetectTiming, ...]
+
+    def __str__(self) -> str:
+        return "\n".join(
+            f"detect (Sem-GAT {self.dtype}, {self.sampled} sampled), {r.planes:4d} planes, 1 thread: "
+            f"total {r.total_ms:.1f} ms (" + ", ".join(f"{k} {v:.1f}" for k, v in r.stages_ms.items()) + ")"
+            for r in self.rows
         )
-        + f", loop of {passes} passes {r['loop_ms']:.1f} ms ({r['speed_up']:.1f}x)"
-        for r in rows
-    )
-    return {"passes": passes, "k": k, "dtype": dtype, "rows": rows, "text": text}
 
 
 @_on_one_thread
@@ -162,7 +233,7 @@ def benchmark_detect(
     out_png: str | None = None,
     model=None,
     sampled: str | None = None,
-) -> dict[str, Any]:
+) -> DetectBenchmark:
     """Median ms per stage of one full detection (one thread) against the number of planes: proximity
     graph, Sem-GAT's MC passes (``model``, the shipped one by default, sampling ``sampled`` layers), rooms and
     walls, their Met-GNN centroids (MC passes), tracking (``sampled``: detection's default if None)."""
@@ -177,13 +248,7 @@ def benchmark_detect(
     rows = []
     for size in tqdm(sizes, desc="detect", unit="size"):
         scene = scene_with_planes(size)
-        stages: dict[str, list[float]] = {
-            "graph": [],
-            "sem-gat": [],
-            "rooms + walls": [],
-            "met-gnn": [],
-            "tracking": [],
-        }
+        stages: dict[str, list[float]] = {name: [] for name in DETECT_STAGES}
         for r in range(repeat):
             graph, t_graph = _timed(lambda: build_proximity_graph(scene, k=settings.k))
             probabilities, t_model = _timed(
@@ -199,30 +264,29 @@ def benchmark_detect(
             _, t_track = _timed(lambda: (rooms.update(found.rooms), walls.update(found.walls)))
             for name, t in zip(stages, (t_graph, t_model, t_concepts, t_located, t_track)):
                 stages[name].append(t * 1e3)
-        median = {k: statistics.median(v) for k, v in stages.items()}
         totals = [sum(v[i] for v in stages.values()) for i in range(repeat)]
-        rows.append({"planes": len(scene.planes), **median, "total": statistics.median(totals)})
-    dtype = _dtype_name(model)
+        rows.append(
+            DetectTiming(
+                len(scene.planes), {k: statistics.median(v) for k, v in stages.items()}, statistics.median(totals)
+            )
+        )
+    result = DetectBenchmark(_dtype_name(model), settings.sampled, tuple(rows))
     if out_png:
-        _plot_stage_times(rows, list(stages), out_png, title=f"detect, Sem-GAT in {dtype}")
-    text = "\n".join(
-        f"detect (Sem-GAT {dtype}, {settings.sampled} sampled), {r['planes']:4d} planes, 1 thread: "
-        f"total {r['total']:.1f} ms (" + ", ".join(f"{k} {r[k]:.1f}" for k in stages) + ")"
-        for r in rows
-    )
-    return {"dtype": dtype, "rows": rows, "text": text}
+        _plot_stage_times(result.rows, out_png, title=f"detect, Sem-GAT in {result.dtype}")
+    return result
 
 
-def _plot_stage_times(rows, stages, path, title: str) -> None:
+def _plot_stage_times(rows: tuple[DetectTiming, ...], path, title: str) -> None:
     from matplotlib.figure import Figure
 
     from f3dsg.plotting import save_figure
 
-    planes = [r["planes"] for r in rows]
+    planes = [r.planes for r in rows]
     fig = Figure(figsize=(7, 4.5))
     ax = fig.subplots()
-    for name in [*stages, "total"]:
-        ax.plot(planes, [r[name] for r in rows], marker="o", label=name, linewidth=2.5 if name == "total" else 1.2)
+    for name in DETECT_STAGES:
+        ax.plot(planes, [r.stages_ms[name] for r in rows], marker="o", label=name, linewidth=1.2)
+    ax.plot(planes, [r.total_ms for r in rows], marker="o", label="total", linewidth=2.5)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("planes (graph order)")
@@ -262,6 +326,34 @@ def edited_locally(scene, changed: int, rng) -> Any:
     return Scene(tuple(planes))
 
 
+@dataclass(frozen=True)
+class OnlineStep:
+    """Median seconds of one online step with ``changed`` planes changed on a map of ``map_planes``."""
+
+    map_planes: int
+    changed: int
+    incremental_s: float
+    full_s: float
+    equal: bool
+    """Whether the incremental and the full detector found the same rooms and walls at every step."""
+    peak_memory_mb: float
+
+
+@dataclass(frozen=True)
+class OnlineBenchmark(Result):
+    sampled: str
+    steps: tuple[OnlineStep, ...]
+
+    def __str__(self) -> str:
+        return "\n".join(
+            f"online step ({self.sampled} sampled), {s.map_planes:5d} planes, {s.changed:3d} changed, 1 thread: "
+            f"incremental {1e3 * s.incremental_s:.1f} ms, full re-detect {1e3 * s.full_s:.1f} ms "
+            f"({s.full_s / s.incremental_s:.1f}x){'' if s.equal else ', NOT the same concepts'}; "
+            f"peak memory {s.peak_memory_mb:.0f} MB"
+            for s in self.steps
+        )
+
+
 @_on_one_thread
 def benchmark_online(
     sizes=ONLINE_MAPS,
@@ -271,7 +363,7 @@ def benchmark_online(
     out_png: str | None = None,
     model=None,
     sampled: str | None = None,
-) -> dict[str, Any]:
+) -> OnlineBenchmark:
     """One online step (``ConceptDetector.update``) after ``c`` changed planes (``edited_locally``) on maps of
     ``n`` planes: the incremental detector against a full re-detect (``incremental=False``) fed the same plane
     sets in the same run, both on one thread and sampling Sem-GAT's ``sampled`` layers (detection's default if
@@ -305,25 +397,18 @@ def benchmark_online(
         for c in dict.fromkeys(c for c, _ in plan):
             at = [k for k, (changed, _) in enumerate(plan) if changed == c]
             steps.append(
-                {
-                    "map_planes": len(scene.planes),
-                    "changed": c,
-                    "incremental_s": statistics.median(timings["incremental"][k] for k in at),
-                    "full_s": statistics.median(timings["full"][k] for k in at),
-                    "equal": all(graphs["incremental"][k] == graphs["full"][k] for k in at),
-                    "peak_memory_mb": peak,
-                }
+                OnlineStep(
+                    len(scene.planes),
+                    c,
+                    statistics.median(timings["incremental"][k] for k in at),
+                    statistics.median(timings["full"][k] for k in at),
+                    all(graphs["incremental"][k] == graphs["full"][k] for k in at),
+                    peak,
+                )
             )
     if out_png:
         _plot_online_steps(steps, out_png)
-    text = "\n".join(
-        f"online step ({settings.sampled} sampled), {s['map_planes']:5d} planes, {s['changed']:3d} changed, 1 thread: "
-        f"incremental {1e3 * s['incremental_s']:.1f} ms, full re-detect {1e3 * s['full_s']:.1f} ms "
-        f"({s['full_s'] / s['incremental_s']:.1f}x){'' if s['equal'] else ', NOT the same concepts'}; "
-        f"peak memory {s['peak_memory_mb']:.0f} MB"
-        for s in steps
-    )
-    return {"steps": steps, "text": text}
+    return OnlineBenchmark(settings.sampled, tuple(steps))
 
 
 def _membership(graph) -> tuple:
@@ -331,20 +416,20 @@ def _membership(graph) -> tuple:
     return tuple((c.id, c.planes) for c in graph.rooms), tuple((c.id, c.planes) for c in graph.walls)
 
 
-def _plot_online_steps(steps, path) -> None:
+def _plot_online_steps(steps: list[OnlineStep], path) -> None:
     from matplotlib.figure import Figure
 
     from f3dsg.plotting import save_figure
 
     fig = Figure(figsize=(7, 4.5))
     ax = fig.subplots()
-    for c in sorted({s["changed"] for s in steps}):
-        rows = [s for s in steps if s["changed"] == c]
-        planes = [s["map_planes"] for s in rows]
-        line = ax.plot(planes, [1e3 * s["incremental_s"] for s in rows], marker="o", label=f"incremental, {c} changed")
+    for c in sorted({s.changed for s in steps}):
+        rows = [s for s in steps if s.changed == c]
+        planes = [s.map_planes for s in rows]
+        line = ax.plot(planes, [1e3 * s.incremental_s for s in rows], marker="o", label=f"incremental, {c} changed")
         ax.plot(
             planes,
-            [1e3 * s["full_s"] for s in rows],
+            [1e3 * s.full_s for s in rows],
             marker="x",
             linestyle="--",
             color=line[0].get_color(),
@@ -361,7 +446,30 @@ def _plot_online_steps(steps, path) -> None:
     save_figure(fig, path)
 
 
-def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:
+@dataclass(frozen=True)
+class FactorTiming:
+    """Median µs of one factor's linearisation through GTSAM, and of its centroid model alone."""
+
+    planes: int
+    linearize_us: float
+    model_us: float
+    """Projection + centroid model + Jacobians, without GTSAM's call overhead."""
+
+
+@dataclass(frozen=True)
+class FactorBenchmark(Result):
+    repeat: int
+    factors: dict[str, FactorTiming]
+
+    def __str__(self) -> str:
+        return "\n".join(
+            f"{name} ({r.planes} planes): linearize {r.linearize_us:.0f} µs median "
+            f"(projection + centroid model and Jacobians alone {r.model_us:.0f} µs)"
+            for name, r in self.factors.items()
+        )
+
+
+def benchmark_factor(planes: int = 8, repeat: int = 2000) -> FactorBenchmark:
     """Median µs of one factor linearisation (error and every Jacobian, through GTSAM's ``linearize``).
 
     An eight-plane room of the ``eight-plane`` environment: learned (Met-GNN) and classic room factors, and
@@ -408,21 +516,57 @@ def benchmark_factor(planes: int = 8, repeat: int = 2000) -> dict[str, Any]:
             projection = project_extents(estimates, extents)
             return projection.pullback(*function(projection.centroids, projection.normals, extents.lengths)[1:])
 
-        rows[name] = {
-            "planes": len(ids),
-            "linearize_us": median_us(lambda: factor.linearize(values)),
-            "model_us": median_us(model_only),
-        }
-    text = "\n".join(
-        f"{name} ({r['planes']} planes): linearize {r['linearize_us']:.0f} µs median "
-        f"(projection + centroid model and Jacobians alone {r['model_us']:.0f} µs)"
-        for name, r in rows.items()
-    )
-    return {"factors": rows, "repeat": repeat, "text": text}
+        rows[name] = FactorTiming(len(ids), median_us(lambda: factor.linearize(values)), median_us(model_only))
+    return FactorBenchmark(repeat, rows)
 
 
 SLAM_PLANS = {"small": ("rect", 8), "floor": ("dense-office", 200)}
 """The robot-run benchmark's plans: (environment, rooms), about 40 and 1,000 planes."""
+
+
+@dataclass(frozen=True)
+class SlamMethodTiming:
+    map_planes: int
+    seconds: float
+    """The method's whole run."""
+    stages_ms: dict[str, float]
+    """Median ms per keyframe of each backend stage (per concept step for ``concepts``)."""
+
+
+@dataclass(frozen=True)
+class SlamPlanTiming:
+    """One plan's recording and each method's run on it."""
+
+    environment: str
+    rooms: int
+    faces: int
+    keyframes: int
+    path_m: float
+    record_s: float
+    scan_and_extract_ms: float
+    """Simulated scan + segment extraction per keyframe."""
+    peak_memory_mb: float
+    """The process's peak after this plan's runs."""
+    methods: dict[str, SlamMethodTiming]
+
+
+@dataclass(frozen=True)
+class SlamBenchmark(Result):
+    methods: tuple[str, ...]
+    plans: dict[str, SlamPlanTiming]
+
+    def __str__(self) -> str:
+        lines = []
+        for name, r in self.plans.items():
+            lines.append(
+                f"{name}: {r.environment}, {r.rooms} rooms, {r.faces} faces, {r.keyframes} keyframes "
+                f"({r.path_m:.0f} m); scan + extraction {r.scan_and_extract_ms:.1f} ms per keyframe; "
+                f"peak memory {r.peak_memory_mb:.0f} MB"
+            )
+            for method, m in r.methods.items():
+                stages = ", ".join(f"{k} {v:.1f} ms" for k, v in m.stages_ms.items())
+                lines.append(f"  {method}: {m.map_planes} map planes, {m.seconds:.1f} s in all; medians: {stages}")
+        return "\n".join(lines)
 
 
 @_on_one_thread
@@ -431,7 +575,7 @@ def benchmark_slam(
     seed: int = 0,
     out_png: str | None = None,
     plans: dict[str, tuple[str, int]] | None = None,
-) -> dict[str, Any]:
+) -> SlamBenchmark:
     """A robot run with ``methods`` through a small plan (~40 planes) and a 200-room floor (~1,000 planes): the
     median of each stage per keyframe (the backend's iSAM2 update, association; the concept layer per step),
     the whole run's time and the process's peak memory after each plan."""
@@ -449,37 +593,27 @@ def benchmark_slam(
         world = World.of(generate_floorplan(environment, seed=seed, config=config))
         recording, record_s = _timed(lambda: record(world, seed=seed, progress=True))
         runs = run_methods(recording, methods, progress=True)
-        rows[name] = {
-            "environment": environment,
-            "rooms": len(world.truth.ground_truth.rooms),
-            "faces": len(world.truth.planes),
-            "keyframes": len(recording.scans),
-            "path_m": recording.trajectory.length,
-            "record_s": record_s,
-            "scan_and_extract_ms": 1e3 * record_s / len(recording.scans),
-            "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "methods": {
-                m: {
-                    "map_planes": int(r.map_planes[-1]) if len(r.map_planes) else 0,
-                    "seconds": r.wall_seconds,
-                    **{f"{stage}_ms": 1e3 * float(np.median(v)) for stage, v in r.seconds.items() if len(v)},
-                }
+        rows[name] = SlamPlanTiming(
+            environment,
+            len(world.truth.ground_truth.rooms),
+            len(world.truth.planes),
+            len(recording.scans),
+            recording.trajectory.length,
+            record_s,
+            1e3 * record_s / len(recording.scans),
+            resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            {
+                m: SlamMethodTiming(
+                    int(r.map_planes[-1]) if len(r.map_planes) else 0,
+                    r.wall_seconds,
+                    {stage: 1e3 * float(np.median(v)) for stage, v in r.seconds.items() if len(v)},
+                )
                 for m, r in runs.items()
             },
-        }
+        )
         if out_png and name == list(plans or SLAM_PLANS)[-1]:
             _plot_backend_times(runs, out_png, f"{environment}, {rooms} rooms: iSAM2 update per keyframe")
-    lines = []
-    for name, r in rows.items():
-        lines.append(
-            f"{name}: {r['environment']}, {r['rooms']} rooms, {r['faces']} faces, {r['keyframes']} keyframes "
-            f"({r['path_m']:.0f} m); scan + extraction {r['scan_and_extract_ms']:.1f} ms per keyframe; "
-            f"peak memory {r['peak_memory_mb']:.0f} MB"
-        )
-        for method, m in r["methods"].items():
-            stages = ", ".join(f"{k.removesuffix('_ms')} {v:.1f} ms" for k, v in m.items() if k.endswith("_ms"))
-            lines.append(f"  {method}: {m['map_planes']} map planes, {m['seconds']:.1f} s in all; medians: {stages}")
-    return {"plans": rows, "methods": list(methods), "text": "\n".join(lines)}
+    return SlamBenchmark(tuple(methods), rows)
 
 
 def _plot_backend_times(runs, path, title: str) -> None:

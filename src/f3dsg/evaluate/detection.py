@@ -15,6 +15,8 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from f3dsg.evaluate.result import Result
+
 
 @dataclass
 class Counts:
@@ -152,7 +154,28 @@ def rmse(errors: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))) if len(errors) else float("nan")
 
 
-def centroid_errors(scene, graph, min_iou: float = 0.8) -> dict[str, dict[str, float]]:
+@dataclass(frozen=True)
+class CentroidError:
+    """RMSE (m) over ``matched`` concepts of their centroids and of the mean of their plane centroids."""
+
+    matched: int
+    rmse: float
+    mean_of_planes_rmse: float
+
+
+@dataclass(frozen=True)
+class CentroidErrors(Result):
+    rooms: CentroidError
+    walls: CentroidError
+
+    def __str__(self) -> str:
+        return "\n".join(
+            f"{name}: {e.matched} matched, centroid RMSE {e.rmse:.3f} m (mean of planes {e.mean_of_planes_rmse:.3f} m)"
+            for name, e in (("rooms", self.rooms), ("walls", self.walls))
+        )
+
+
+def centroid_errors(scene, graph, min_iou: float = 0.8) -> CentroidErrors:
     """RMSE (m) of the centroids of detected rooms and walls against their matched ground-truth centroids,
     beside the RMSE of the mean of each detected concept's plane centroids (the classic centroid).
 
@@ -175,9 +198,5 @@ def centroid_errors(scene, graph, min_iou: float = 0.8) -> dict[str, dict[str, f
         detected = np.array([found[i].centroid for i, _ in pairs]).reshape(-1, 2)
         classic = np.array([np.mean([position[p] for p in found[i].planes], axis=0) for i, _ in pairs]).reshape(-1, 2)
         target = np.array([truth[j].centroid for _, j in pairs]).reshape(-1, 2)
-        out[name] = {
-            "matched": len(pairs),
-            "rmse": rmse(detected - target),
-            "mean_of_planes_rmse": rmse(classic - target),
-        }
-    return out
+        out[name] = CentroidError(len(pairs), rmse(detected - target), rmse(classic - target))
+    return CentroidErrors(**out)

@@ -11,6 +11,7 @@ the planes' end points. Calibration per axis: the share of ``|ρ_x − c_x| ≤ 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from matplotlib.figure import Figure
 
 from f3dsg.datasets import CommunitySet
 from f3dsg.evaluate.detection import rmse
+from f3dsg.evaluate.result import Result
 from f3dsg.files import write_text
 from f3dsg.geometry import segment_endpoints
 from f3dsg.models.mc_dropout import MC_PASSES
@@ -27,9 +29,24 @@ from f3dsg.plotting import save_figure
 from f3dsg.scene import json_ready, write_json
 
 
-def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict[str, np.ndarray]:
-    """Per community: error vectors ``(B, 2)`` of the learned centroid, the mean of planes and the
-    length-weighted mean of planes, and the learned σ² ``(B, 2)``."""
+@dataclass(frozen=True)
+class CommunityErrors:
+    """Per community, error vectors ``(B, 2)`` (m) of each centroid against the true one, and the learned σ²."""
+
+    learned: np.ndarray
+    classic: np.ndarray
+    """The mean of the plane centroids."""
+    weighted: np.ndarray
+    """The length-weighted mean of the plane midpoints."""
+    hull: np.ndarray
+    """The area centroid of the convex hull of the planes' end points."""
+    variance: np.ndarray
+
+    def at(self, index: np.ndarray) -> CommunityErrors:
+        return CommunityErrors(*(getattr(self, name)[index] for name in self.__dataclass_fields__))
+
+
+def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> CommunityErrors:
     mean, variance = model.predict(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets), passes)
 
     def weighted_mean(weights: np.ndarray) -> np.ndarray:
@@ -38,13 +55,13 @@ def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> dic
             np.stack([np.bincount(sets.batch, weights * sets.centroids[:, k], len(sets)) for k in range(2)], 1) / total
         )
 
-    return {
-        "learned": mean.numpy() - sets.targets,
-        "classic": weighted_mean(np.ones(len(sets.batch))) - sets.targets,
-        "weighted": weighted_mean(sets.lengths) - sets.targets,
-        "hull": hull_centroids(sets) - sets.targets,
-        "variance": variance.numpy(),
-    }
+    return CommunityErrors(
+        mean.numpy() - sets.targets,
+        weighted_mean(np.ones(len(sets.batch))) - sets.targets,
+        weighted_mean(sets.lengths) - sets.targets,
+        hull_centroids(sets) - sets.targets,
+        variance.numpy(),
+    )
 
 
 ELLIPSES = {0.68: 2.279, 0.95: 5.991, 0.99: 9.210}
@@ -59,44 +76,81 @@ def hull_centroids(sets: CommunitySet) -> np.ndarray:
     return shapely.get_coordinates(shapely.centroid(hulls))
 
 
-def _summary(errors: dict[str, np.ndarray], index: np.ndarray) -> dict[str, float]:
-    learned, classic = errors["learned"][index], errors["classic"][index]
-    z = np.abs(learned) / np.sqrt(np.maximum(errors["variance"][index], 1e-12))
-    learned_rmse, classic_rmse, hull_rmse = rmse(learned), rmse(classic), rmse(errors["hull"][index])
-    squared = np.sum(z**2, axis=1)
-    return {
-        "count": int(len(index)),
-        "rmse": learned_rmse,
-        "classic_rmse": classic_rmse,
-        "weighted_rmse": rmse(errors["weighted"][index]),
-        "hull_rmse": hull_rmse,
-        "ratio": learned_rmse / classic_rmse if classic_rmse > 0 else math.nan,
-        "hull_ratio": learned_rmse / hull_rmse if hull_rmse > 0 else math.nan,
-        "within_1sigma": float(np.mean(z <= 1.0)),
-        "within_2sigma": float(np.mean(z <= 2.0)),
-        **{f"ellipse_{round(100 * p)}": float(np.mean(squared <= q)) for p, q in ELLIPSES.items()},
-        "median_sigma": float(np.median(np.sqrt(errors["variance"][index]))),
-    }
+@dataclass(frozen=True)
+class CentroidSummary:
+    """One group's centroid RMSE (m) per centroid, the learned one's ratios to the geometric ones, and the
+    calibration of its σ (shares of errors within 1σ and 2σ per axis, and inside the 68 / 95 / 99 % ellipses)."""
+
+    count: int
+    rmse: float
+    classic_rmse: float
+    weighted_rmse: float
+    hull_rmse: float
+    ratio: float
+    """Learned over mean of planes."""
+    hull_ratio: float
+    within_1sigma: float
+    within_2sigma: float
+    ellipse_68: float
+    ellipse_95: float
+    ellipse_99: float
+    median_sigma: float
+
+    @classmethod
+    def of(cls, errors: CommunityErrors) -> CentroidSummary:
+        z = np.abs(errors.learned) / np.sqrt(np.maximum(errors.variance, 1e-12))
+        learned_rmse, classic_rmse, hull_rmse = rmse(errors.learned), rmse(errors.classic), rmse(errors.hull)
+        squared = np.sum(z**2, axis=1)
+        return cls(
+            int(len(errors.learned)),
+            learned_rmse,
+            classic_rmse,
+            rmse(errors.weighted),
+            hull_rmse,
+            learned_rmse / classic_rmse if classic_rmse > 0 else math.nan,
+            learned_rmse / hull_rmse if hull_rmse > 0 else math.nan,
+            float(np.mean(z <= 1.0)),
+            float(np.mean(z <= 2.0)),
+            *(float(np.mean(squared <= q)) for q in ELLIPSES.values()),
+            float(np.median(np.sqrt(errors.variance))),
+        )
 
 
-def centroid_metrics(model, sets: CommunitySet, passes: int = MC_PASSES) -> dict[str, Any]:
-    """Summary for all communities, by source and by shape, plus the raw errors for the plots."""
+@dataclass(frozen=True)
+class CentroidMetrics(Result):
+    """A Met-GNN's centroid errors on a community set: over all, by source and by room shape."""
+
+    all: CentroidSummary
+    source: dict[str, CentroidSummary]
+    shape: dict[str, CentroidSummary]
+    errors: CommunityErrors = field(repr=False)
+    """The raw errors, for the plots (not in ``as_dict``)."""
+
+    def as_dict(self) -> dict:
+        return {name: value for name, value in super().as_dict().items() if name != "errors"}
+
+    def __str__(self) -> str:
+        return "\n".join(
+            f"{name:14s} RMSE {r.rmse:.3f} m (mean of planes {r.classic_rmse:.3f} m)  within 1σ {r.within_1sigma:.2f}"
+            for name, r in self.source.items()
+        )
+
+
+def centroid_metrics(model, sets: CommunitySet, passes: int = MC_PASSES) -> CentroidMetrics:
+    """``model``'s centroids on ``sets`` against the geometric ones, over all, by source and by shape."""
     errors = _community_errors(model, sets, passes)
     groups: dict[str, dict[str, list[int]]] = {"source": {}, "shape": {}}
     for i, (source, shape) in enumerate(zip(sets.sources, sets.shapes)):
         groups["source"].setdefault(source, []).append(i)
         groups["shape"].setdefault(shape, []).append(i)
-    return {
-        "all": _summary(errors, np.arange(len(sets))),
-        **{
-            by: {name: _summary(errors, np.array(idx)) for name, idx in sorted(found.items())}
-            for by, found in groups.items()
-        },
-        "errors": errors,
+    by = {
+        name: {group: CentroidSummary.of(errors.at(np.array(idx))) for group, idx in sorted(found.items())}
+        for name, found in groups.items()
     }
+    return CentroidMetrics(CentroidSummary.of(errors), by["source"], by["shape"], errors)
 
 
-def _table(rows: dict[str, dict[str, float]]) -> list[str]:
+def _table(rows: dict[str, CentroidSummary]) -> list[str]:
     lines = [
         "| group | count | learned RMSE (m) | mean-of-planes RMSE (m) | ratio | length-weighted RMSE (m) | "
         "convex-hull RMSE (m) | ratio to hull | within 1σ / 2σ | in 68 / 95 / 99 % ellipse | median σ (m) |",
@@ -104,10 +158,10 @@ def _table(rows: dict[str, dict[str, float]]) -> list[str]:
     ]
     for name, r in rows.items():
         lines.append(
-            f"| {name} | {r['count']} | {r['rmse']:.3f} | {r['classic_rmse']:.3f} | {r['ratio']:.2f} | "
-            f"{r['weighted_rmse']:.3f} | {r['hull_rmse']:.3f} | {r['hull_ratio']:.2f} | "
-            f"{r['within_1sigma']:.2f} / {r['within_2sigma']:.2f} | "
-            f"{r['ellipse_68']:.2f} / {r['ellipse_95']:.2f} / {r['ellipse_99']:.2f} | {r['median_sigma']:.3f} |"
+            f"| {name} | {r.count} | {r.rmse:.3f} | {r.classic_rmse:.3f} | {r.ratio:.2f} | "
+            f"{r.weighted_rmse:.3f} | {r.hull_rmse:.3f} | {r.hull_ratio:.2f} | "
+            f"{r.within_1sigma:.2f} / {r.within_2sigma:.2f} | "
+            f"{r.ellipse_68:.2f} / {r.ellipse_95:.2f} / {r.ellipse_99:.2f} | {r.median_sigma:.3f} |"
         )
     return lines
 
@@ -127,13 +181,13 @@ def _plot_curves(histories: dict[str, dict[str, Any]], path: Path) -> None:
     save_figure(fig, path)
 
 
-def _plot_by_shape(results: dict[str, dict[str, Any]], path: Path) -> None:
+def _plot_by_shape(results: dict[str, CentroidMetrics], path: Path) -> None:
     fig = Figure(figsize=(11, 4.5))
     ax_rmse, ax_cal = fig.subplots(1, 2)
-    shapes = results["room"]["shape"]
+    shapes = results["room"].shape
     x = np.arange(len(shapes))
-    ax_rmse.bar(x - 0.2, [r["classic_rmse"] for r in shapes.values()], 0.4, label="mean of planes")
-    ax_rmse.bar(x + 0.2, [r["rmse"] for r in shapes.values()], 0.4, label="Met-GNN")
+    ax_rmse.bar(x - 0.2, [r.classic_rmse for r in shapes.values()], 0.4, label="mean of planes")
+    ax_rmse.bar(x + 0.2, [r.rmse for r in shapes.values()], 0.4, label="Met-GNN")
     ax_rmse.set_xticks(x, list(shapes), rotation=20, ha="right")
     ax_rmse.set_ylabel("room centroid RMSE (m)")
     ax_rmse.legend()
@@ -141,8 +195,8 @@ def _plot_by_shape(results: dict[str, dict[str, Any]], path: Path) -> None:
     gaussian = [math.erf(v / math.sqrt(2)) for v in k]
     ax_cal.plot(k, gaussian, color="0.4", linestyle="--", label="calibrated (normal)")
     for kind, result in results.items():
-        e = result["errors"]
-        z = (np.abs(e["learned"]) / np.sqrt(np.maximum(e["variance"], 1e-12))).ravel()
+        e = result.errors
+        z = (np.abs(e.learned) / np.sqrt(np.maximum(e.variance, 1e-12))).ravel()
         ax_cal.plot(k, [np.mean(z <= v) for v in k], label=f"{kind}s")
     ax_cal.set_xlabel("k (errors within kσ, per axis)")
     ax_cal.set_ylabel("share of test errors")
@@ -151,13 +205,9 @@ def _plot_by_shape(results: dict[str, dict[str, Any]], path: Path) -> None:
     save_figure(fig, path)
 
 
-def _without_errors(result: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in result.items() if k != "errors"}
-
-
 def write_met_gnn_report(
-    results: dict[str, dict[str, Any]],
-    faulted: dict[str, Any],
+    results: dict[str, CentroidMetrics],
+    faulted: CentroidMetrics,
     histories: dict[str, dict[str, Any]],
     settings: dict[str, Any],
     command: str,
@@ -168,7 +218,7 @@ def write_met_gnn_report(
     folder.mkdir(parents=True, exist_ok=True)
     _plot_curves(histories, folder / "curves.png")
     _plot_by_shape(results, folder / "by_shape.png")
-    metrics = {kind: _without_errors(r) for kind, r in results.items()} | {"room_with_faults": _without_errors(faulted)}
+    metrics = {kind: r.as_dict() for kind, r in results.items()} | {"room_with_faults": faulted.as_dict()}
     write_json(json_ready({"metrics": metrics, "histories": histories, "settings": settings}), folder / "metrics.json")
     lines = [
         "# Met-GNN training report",
@@ -189,11 +239,11 @@ def write_met_gnn_report(
             f"{history['variance_scale']:.2f}, {history['total_seconds']:.0f} s"
         )
     for kind, result in results.items():
-        lines += ["", f"## {kind.capitalize()}s by source", ""] + _table({"all": result["all"], **result["source"]})
+        lines += ["", f"## {kind.capitalize()}s by source", ""] + _table({"all": result.all, **result.source})
         if kind == "room":
-            lines += ["", "## Rooms by shape", ""] + _table(result["shape"])
+            lines += ["", "## Rooms by shape", ""] + _table(result.shape)
     lines += ["", "## Rooms with one detection fault each (a plane missing or a stray plane added)", ""]
-    lines += _table({"all": faulted["all"], **faulted["source"]})
+    lines += _table({"all": faulted.all, **faulted.source})
     lines += ["", "![curves](curves.png)", "", "![by shape](by_shape.png)", ""]
     path = folder / "REPORT.md"
     write_text(path, "\n".join(lines))

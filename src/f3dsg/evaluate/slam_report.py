@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from f3dsg.datasets import PlanSource
+from f3dsg.evaluate.result import Result
 from f3dsg.evaluate.slam import RunMetrics, run_metrics
 from f3dsg.files import write_text
 from f3dsg.scene import json_ready, write_graph, write_json, write_scene
@@ -254,7 +255,40 @@ SLAM_GRID = {"alpha": (1e-4, 1e-2, 1.0, 1e2), "classic_variance": (1e-4, 1e-3, 1
 classic factor's variance per axis (m²) around the paper's 1e-3."""
 
 
-def _tune_source(job: tuple[PlanSource, int, dict]) -> list[dict]:
+SLAM_KNOBS = {"alpha": "learned", "classic_variance": "classic"}
+"""Each knob of ``SLAM_GRID`` and the method that reads it."""
+
+
+@dataclass(frozen=True)
+class TunedRun:
+    """ATE of one method on one validation run, at ``value`` of its ``knob`` (None for ``planes``)."""
+
+    set_name: str
+    method: str
+    knob: str | None
+    value: float | None
+    ate_rmse: float
+
+
+@dataclass(frozen=True)
+class SlamTuning(Result):
+    """``tune_slam``'s runs, the mean ATE at each value of each knob, and the chosen values."""
+
+    runs: int
+    planes_ate_rmse: float
+    rows: tuple[TunedRun, ...]
+    mean_ate: dict[str, dict[float, float]]
+    best: dict[str, float]
+
+    def __str__(self) -> str:
+        lines = [f"{self.runs} validation runs; planes: ATE {100 * self.planes_ate_rmse:.4f} cm"]
+        for knob, means in self.mean_ate.items():
+            lines += [f"  {SLAM_KNOBS[knob]} {knob} {value:g}: ATE {100 * ate:.4f} cm" for value, ate in means.items()]
+            lines.append(f"best {knob}: {self.best[knob]:g}")
+        return "\n".join(lines)
+
+
+def _tune_source(job: tuple[PlanSource, int, dict]) -> list[TunedRun]:
     from dataclasses import replace
 
     import torch
@@ -268,19 +302,17 @@ def _tune_source(job: tuple[PlanSource, int, dict]) -> list[dict]:
     truth, times = recording.trajectory.poses, recording.trajectory.times
     association = Association()
     planes = run_method(recording, "planes", association=association)
-    rows = [{"set": source.set_name, "method": "planes", "ate_rmse": aligned(truth, planes.poses, times)[2]}]
-    for method, knob in (("learned", "alpha"), ("classic", "classic_variance")):
+    rows = [TunedRun(source.set_name, "planes", None, None, aligned(truth, planes.poses, times)[2])]
+    for knob, method in SLAM_KNOBS.items():
         for value in grid[knob]:
             run = run_method(recording, method, replace(RunSettings(), **{knob: value}), association=association)
-            rows.append(
-                {"set": source.set_name, "method": method, knob: value, "ate_rmse": aligned(truth, run.poses, times)[2]}
-            )
+            rows.append(TunedRun(source.set_name, method, knob, value, aligned(truth, run.poses, times)[2]))
     return rows
 
 
 def tune_slam(
     sources: list[tuple[PlanSource, int]], grid: dict | None = None, jobs: int = 1, progress: bool = True
-) -> dict:
+) -> SlamTuning:
     """Mean ATE of ``learned`` at each α and of ``classic`` at each classic variance over validation runs,
     beside ``planes``; the best value of each, ties going to the default."""
     from tqdm import tqdm
@@ -306,14 +338,11 @@ def tune_slam(
                 )
                 for r in out
             ]
-    planes = statistics.fmean(r["ate_rmse"] for r in rows if r["method"] == "planes")
-    out = {"runs": len(sources), "planes_ate_rmse": planes, "rows": rows, "best": {}}
-    for method, knob, default in (("learned", "alpha", ALPHA), ("classic", "classic_variance", CLASSIC_VARIANCE)):
-        means = {
-            v: statistics.fmean(r["ate_rmse"] for r in rows if r["method"] == method and r[knob] == v)
-            for v in grid[knob]
-        }
-        out[knob] = means
-        best = min(means.values())
-        out["best"][knob] = default if means.get(default, math.inf) <= best * (1 + 1e-6) else min(means, key=means.get)
-    return out
+    mean_ate, best = {}, {}
+    for knob, default in (("alpha", ALPHA), ("classic_variance", CLASSIC_VARIANCE)):
+        means = {v: statistics.fmean(r.ate_rmse for r in rows if r.knob == knob and r.value == v) for v in grid[knob]}
+        mean_ate[knob] = means
+        top = min(means.values())
+        best[knob] = default if means.get(default, math.inf) <= top * (1 + 1e-6) else min(means, key=means.get)
+    planes = statistics.fmean(r.ate_rmse for r in rows if r.method == "planes")
+    return SlamTuning(len(sources), planes, tuple(rows), mean_ate, best)

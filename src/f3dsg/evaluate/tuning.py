@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, replace
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -23,6 +24,7 @@ from f3dsg.concepts.pairs import confident_classes
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.evaluate.detection import EntityMetrics, community_variance, entity_metrics
 from f3dsg.evaluate.replay import UNSTABILIZED, known_truth, revealed_steps, snapshot
+from f3dsg.evaluate.result import Result
 from f3dsg.graph import build_proximity_graph
 
 K = (15, 20, 25, 30)
@@ -43,6 +45,54 @@ TIE = 0.002
 fastest) wins, for the tracker the lowest community variance."""
 
 
+@dataclass(frozen=True)
+class GridPoint:
+    """One setting of a tuning grid and its validation scores: room and wall plane-IoU, and for the tracker the
+    room community variance and whether it is below the unstabilized tracker's."""
+
+    values: dict[str, Any]
+    """The gridded fields and their values here (the others keep the base settings)."""
+    rooms_iou: float
+    walls_iou: float
+    variance: float | None = None
+    admissible: bool = True
+
+    @property
+    def score(self) -> float:
+        """What the grid maximises: the mean of the room and wall IoU."""
+        return 0.5 * (self.rooms_iou + self.walls_iou)
+
+    def row(self) -> dict[str, Any]:
+        """The point as one flat record of the ``--grid`` file."""
+        tracked = {} if self.variance is None else {"variance": self.variance, "admissible": self.admissible}
+        return {**self.values, "rooms_iou": self.rooms_iou, "walls_iou": self.walls_iou, "score": self.score, **tracked}
+
+    def __str__(self) -> str:
+        values = "  ".join(f"{name} {value:g}" for name, value in self.values.items())
+        tracked = "" if self.variance is None else f"  variance {self.variance:.2f}"
+        return f"{values}  rooms IoU {self.rooms_iou:.3f}  walls IoU {self.walls_iou:.3f}{tracked}" + (
+            "" if self.admissible else "  (not admissible)"
+        )
+
+
+@dataclass(frozen=True)
+class DetectionTuning(Result):
+    """``tune_detection``'s grid, in grid order, and its choice."""
+
+    knobs: tuple[str, ...]
+    """The room knobs gridded besides ``k``, ``tau_e`` and ``wall_overlap``."""
+    grid: tuple[GridPoint, ...]
+    best: GridPoint
+    settings: DetectionSettings
+    """The base settings at the best point."""
+
+    def __str__(self) -> str:
+        lines = [str(point) for point in sorted(self.grid, key=lambda p: -p.score)[:10]]
+        for k in sorted({point.values["k"] for point in self.grid}):
+            lines.append(f"best at {max((p for p in self.grid if p.values['k'] == k), key=lambda p: p.score)}")
+        return "\n".join([*lines, f"best: {self.best}"])
+
+
 def tune_detection(
     model,
     scenes,
@@ -50,10 +100,10 @@ def tune_detection(
     ks: tuple[int, ...] = K,
     tie: float = TIE,
     progress: bool = True,
-) -> dict:
+) -> DetectionTuning:
     """Grid over the graph order ``k`` × ``tau_e`` × the walls' least overlap × the room knobs of ``base.rooms``
-    (the linkage threshold and ε, or the modularity resolution); returns every setting's room / wall IoU and
-    the best one: the smallest ``k`` among the settings within ``tie`` of the best score, then its best score."""
+    (the linkage threshold and ε, or the modularity resolution); scores every setting by its room / wall IoU
+    and chooses the smallest ``k`` among the settings within ``tie`` of the best score, then its best score."""
     knobs = {name: ROOM_GRIDS[name] for name in ROOM_SETTINGS[base.rooms] if name != "tau_e"}
     rows = []
     for k in ks:
@@ -68,30 +118,20 @@ def tune_detection(
                     model.monte_carlo_probabilities(graph, passes=base.passes, seed=base.seed, sampled=base.sampled),
                 )
             )
-        rooms_iou, walls_iou = {}, {}
+        rooms_iou_at, walls_iou_at = {}, {}
         grid = list(itertools.product(TAU_E, WALL_OVERLAPS, *knobs.values()))
         for tau_e, wall_overlap, *values in tqdm(grid, desc=f"settings, k = {k}", unit="setting", disable=not progress):
             room_knobs = dict(zip(knobs, values))
             settings = replace(base, k=k, tau_e=tau_e, wall_overlap=wall_overlap, **room_knobs)
             rooms_key = tuple(getattr(settings, name) for name in ROOM_SETTINGS[settings.rooms])
-            if rooms_key not in rooms_iou:
-                rooms_iou[rooms_key] = _pooled_iou(cached, settings, "rooms")
-            if (tau_e, wall_overlap) not in walls_iou:
-                walls_iou[tau_e, wall_overlap] = _pooled_iou(cached, settings, "walls")
-            rooms, walls = rooms_iou[rooms_key], walls_iou[tau_e, wall_overlap]
-            rows.append(
-                {
-                    "k": k,
-                    "tau_e": tau_e,
-                    "wall_overlap": wall_overlap,
-                    **room_knobs,
-                    "rooms_iou": rooms,
-                    "walls_iou": walls,
-                    "score": 0.5 * (rooms + walls),
-                }
-            )
-    best = _tied_best(rows, tie, key=lambda r: (r["k"], -r["score"]))
-    return {"grid": rows, "best": best, "knobs": list(knobs)}
+            if rooms_key not in rooms_iou_at:
+                rooms_iou_at[rooms_key] = _pooled_iou(cached, settings, "rooms")
+            if (tau_e, wall_overlap) not in walls_iou_at:
+                walls_iou_at[tau_e, wall_overlap] = _pooled_iou(cached, settings, "walls")
+            values = {"k": k, "tau_e": tau_e, "wall_overlap": wall_overlap, **room_knobs}
+            rows.append(GridPoint(values, rooms_iou_at[rooms_key], walls_iou_at[tau_e, wall_overlap]))
+    best = _tied_best(rows, tie, key=lambda p: (p.values["k"], -p.score))
+    return DetectionTuning(tuple(knobs), tuple(rows), best, replace(base, **best.values))
 
 
 def _pooled_iou(cached: list[tuple], settings: DetectionSettings, kind: str) -> float:
@@ -107,30 +147,31 @@ def _pooled_iou(cached: list[tuple], settings: DetectionSettings, kind: str) -> 
     return counts.total.iou
 
 
-def _tied_best(rows: list[dict], tie: float, key) -> dict:
-    """The row that ``key`` ranks first among those whose score is within ``tie`` of the best."""
-    top = max(r["score"] for r in rows)
-    return min((r for r in rows if r["score"] >= top - tie), key=key)
+def _tied_best(points: list[GridPoint], tie: float, key) -> GridPoint:
+    """The point that ``key`` ranks first among those whose score is within ``tie`` of the best."""
+    top = max(p.score for p in points)
+    return min((p for p in points if p.score >= top - tie), key=key)
 
 
-def plot_detection_grid(result: dict, path) -> None:
+def plot_detection_grid(result: DetectionTuning, path) -> None:
     """Validation room IoU against the first room knob, one line per graph order k (each point at its best
     ``tau_e`` and other knobs), the chosen setting ringed: how much each k buys and how flat the choice is."""
     from matplotlib.figure import Figure
 
     from f3dsg.plotting import save_figure
 
-    knobs, best = result["knobs"], result["best"]
+    knobs, best = result.knobs, result.best.values
     knob = knobs[0]
     fig = Figure(figsize=(7, 4.5))
     ax = fig.subplots()
-    for k in sorted({r["k"] for r in result["grid"]}):
-        values = sorted({r[knob] for r in result["grid"] if r["k"] == k})
-        rooms = [max(r["rooms_iou"] for r in result["grid"] if r["k"] == k and r[knob] == v) for v in values]
+    for k in sorted({p.values["k"] for p in result.grid}):
+        at_k = [p for p in result.grid if p.values["k"] == k]
+        values = sorted({p.values[knob] for p in at_k})
+        rooms = [max(p.rooms_iou for p in at_k if p.values[knob] == v) for v in values]
         ax.plot(values, rooms, marker="o", label=f"k = {k}")
     ax.plot(
         [best[knob]],
-        [best["rooms_iou"]],
+        [result.best.rooms_iou],
         marker="o",
         markersize=14,
         fillstyle="none",
@@ -194,6 +235,29 @@ def track_replay(
     return community_variance(snapshots)
 
 
+@dataclass(frozen=True)
+class TrackerTuning(Result):
+    """``tune_tracker``'s grid, in grid order, the unstabilized tracker on the same replays, and the choice
+    (None when no setting is admissible)."""
+
+    grid: tuple[GridPoint, ...]
+    unstabilized: GridPoint
+    best: GridPoint | None
+    settings: TrackerSettings | None
+    replays: int
+    steps: int
+
+    def __str__(self) -> str:
+        u = self.unstabilized
+        lines = [
+            f"{self.replays} replays, {self.steps} steps; unstabilized: rooms IoU {u.rooms_iou:.3f}  "
+            f"walls IoU {u.walls_iou:.3f}  community variance {u.variance:.2f}"
+        ]
+        ranked = sorted(self.grid, key=lambda p: (not p.admissible, -p.score, p.variance))
+        lines += [f"  {point}" for point in ranked[:10]]
+        return "\n".join([*lines, f"best: {self.best or 'none admissible'}"])
+
+
 def tune_tracker(
     model,
     scenes,
@@ -201,7 +265,7 @@ def tune_tracker(
     grid: dict | None = None,
     tie: float = TIE,
     progress: bool = True,
-) -> dict:
+) -> TrackerTuning:
     """Grid over the ``TrackerSettings`` on online replays of ``scenes`` (replay seed = the scene's index).
 
     Each scene is replayed in exploration order (``evaluate.replay``) with Sem-GAT run once per step; each
@@ -225,38 +289,31 @@ def tune_tracker(
     ]
     memos = [{} for _ in replays]
 
-    def score(tracking: TrackerSettings) -> dict:
+    def scored(tracking: TrackerSettings, ceiling: float = math.inf) -> GridPoint:
+        """``tracking`` replayed; admissible when its community variance is below ``ceiling``."""
         rooms, walls = EntityMetrics(), EntityMetrics()
         variance = (
             float(np.mean([track_replay(steps, tracking, rooms, walls, memo) for steps, memo in zip(replays, memos)]))
             if replays
             else 0.0
         )
-        return {
-            "rooms_iou": rooms.total.iou,
-            "walls_iou": walls.total.iou,
-            "score": 0.5 * (rooms.total.iou + walls.total.iou),
-            "variance": variance,
-        }
+        return GridPoint(asdict(tracking), rooms.total.iou, walls.total.iou, variance, variance < ceiling)
 
-    unstabilized = score(UNSTABILIZED)
+    unstabilized = scored(UNSTABILIZED)
     names = list(grid)
-    rows = []
-    for values in tqdm(
-        list(itertools.product(*grid.values())), desc="tracker grid", unit="setting", disable=not progress
-    ):
-        tracking = TrackerSettings(**dict(zip(names, values)))
-        row = {**asdict(tracking), **score(tracking)}
-        row["admissible"] = row["variance"] < unstabilized["variance"]
-        rows.append(row)
-    admissible = [r for r in rows if r["admissible"]]
-    best = None
-    if admissible:
-        best = _tied_best(admissible, tie, key=lambda r: (r["variance"], -r["score"]))
-    return {
-        "grid": rows,
-        "best": best,
-        "unstabilized": unstabilized,
-        "replays": len(replays),
-        "steps": sum(len(s) for s in replays),
-    }
+    points = [
+        scored(TrackerSettings(**dict(zip(names, values))), ceiling=unstabilized.variance)
+        for values in tqdm(
+            list(itertools.product(*grid.values())), desc="tracker grid", unit="setting", disable=not progress
+        )
+    ]
+    admissible = [p for p in points if p.admissible]
+    best = _tied_best(admissible, tie, key=lambda p: (p.variance, -p.score)) if admissible else None
+    return TrackerTuning(
+        tuple(points),
+        unstabilized,
+        best,
+        TrackerSettings(**best.values) if best else None,
+        len(replays),
+        sum(len(s) for s in replays),
+    )

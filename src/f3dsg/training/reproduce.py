@@ -101,11 +101,7 @@ def reproduce_met_gnn(
         )
     faulted = centroid_metrics(models["room"], community_set(test, "room", fault_rate=1.0, seed=settings.seed))
     for kind, result in results.items():
-        for name, r in result["source"].items():
-            print(
-                f"  {kind} {name:14s} RMSE {r['rmse']:.3f} m (mean of planes {r['classic_rmse']:.3f} m)  "
-                f"within 1σ {r['within_1sigma']:.2f}"
-            )
+        print("\n".join(f"  {kind} {line}" for line in str(result).splitlines()))
     return write_met_gnn_report(results, faulted, histories, asdict(settings), command, report)
 
 
