@@ -289,6 +289,25 @@ def test_matching_is_one_to_one_and_low_confidence_is_not_a_node():
     assert [t.id for t in tracker.nodes()] == []
 
 
+plane_sets = st.lists(st.frozensets(st.integers(0, 14), min_size=1, max_size=6), max_size=8)
+
+
+@settings(max_examples=300, deadline=None)
+@given(communities=plane_sets, others=plane_sets, unchanged=st.integers(0, 8))
+def test_the_fast_assignment_is_the_dense_optimum(communities, others, unchanged):
+    from scipy.optimize import linear_sum_assignment
+
+    from f3dsg.concepts.tracker import assignment, iou
+
+    tracks = others + communities[:unchanged]  # some communities equal to a track, as online
+    pairs = assignment(communities, tracks)
+    dense = np.array([[iou(c, t) for t in tracks] for c in communities]).reshape(len(communities), len(tracks))
+    best = dense[linear_sum_assignment(dense, maximize=True)].sum() if dense.size else 0.0
+    assert sum(w for _, _, w in pairs) == pytest.approx(best)
+    assert len({r for r, _, _ in pairs}) == len({c for _, c, _ in pairs}) == len(pairs)  # one to one
+    assert all(w == iou(communities[r], tracks[c]) > 0 for r, c, w in pairs)
+
+
 @pytest.mark.parametrize(
     "bad, message",
     [

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from f3dsg.errors import InvalidInputError, checked_count
 
@@ -68,17 +70,55 @@ def iou(a: frozenset, b: frozenset) -> float:
     return len(a & b) / union if union else 0.0
 
 
-def _similarity(communities: list[frozenset], tracks: list[Track]) -> np.ndarray:
-    """IoU of every community with every track (only pairs sharing a plane are computed; the rest are 0)."""
-    similarity = np.zeros((len(communities), len(tracks)))
-    tracks_of: dict[int, list[int]] = {}
-    for k, track in enumerate(tracks):
-        for plane in track.members:
-            tracks_of.setdefault(plane, []).append(k)
+def assignment(communities: list[frozenset], tracks: list[frozenset]) -> list[tuple[int, int, float]]:
+    """The one-to-one ``(community, track, IoU)`` pairs of greatest total IoU among those sharing a plane.
+
+    The dense assignment's optimum, found faster on a large map: a community equal to a track is matched to it
+    first (an optimum holds such a pair, since 1 − IoU is a metric), and the rest is solved per connected
+    component of the community–track pairs that share a plane (pairs that share nothing add nothing)."""
+    same_members: dict[frozenset, list[int]] = {}
+    for k, members in enumerate(tracks):
+        same_members.setdefault(members, []).append(k)
+    pairs, left, taken = [], [], set()
     for r, members in enumerate(communities):
-        for k in {k for plane in members for k in tracks_of.get(plane, ())}:
-            similarity[r, k] = iou(members, tracks[k].members)
-    return similarity
+        if same_members.get(members):
+            k = same_members[members].pop()
+            pairs.append((r, k, 1.0))
+            taken.add(k)
+        else:
+            left.append(r)
+    tracks_of: dict[int, list[int]] = {}
+    for k, members in enumerate(tracks):
+        if k not in taken:
+            for plane in members:
+                tracks_of.setdefault(plane, []).append(k)
+    rows, cols, weights = [], [], []
+    for r in left:
+        members = communities[r]
+        for k in sorted({k for plane in members for k in tracks_of.get(plane, ())}):
+            rows.append(r)
+            cols.append(k)
+            weights.append(iou(members, tracks[k]))
+    if not rows:
+        return pairs
+    rows, cols, weights = np.array(rows), np.array(cols), np.array(weights)
+    size = len(communities) + len(tracks)
+    edges = coo_matrix((np.ones(len(rows)), (rows, len(communities) + cols)), shape=(size, size))
+    _, component = connected_components(edges, directed=False)
+    of_pair = component[rows]
+    alone = np.bincount(of_pair)[of_pair] == 1  # a community and a track that overlap nothing else
+    pairs += zip(rows[alone].tolist(), cols[alone].tolist(), weights[alone].tolist())
+    shared = np.flatnonzero(~alone)
+    order = shared[np.argsort(of_pair[shared], kind="stable")]
+    for group in np.split(order, np.flatnonzero(np.diff(of_pair[order])) + 1) if len(order) else ():
+        local_rows, row_at = np.unique(rows[group], return_inverse=True)
+        local_cols, col_at = np.unique(cols[group], return_inverse=True)
+        block = np.zeros((len(local_rows), len(local_cols)))
+        block[row_at, col_at] = weights[group]
+        for i, j in zip(*linear_sum_assignment(block, maximize=True)):
+            if block[i, j] > 0:
+                pairs.append((int(local_rows[i]), int(local_cols[j]), float(block[i, j])))
+    return pairs
 
 
 @dataclass
@@ -92,10 +132,8 @@ class CommunityTracker:
         s = self.settings
         matched_tracks, matched_communities = set(), set()
         if self.tracks and communities:
-            similarity = _similarity([c[0] for c in communities], self.tracks)
-            rows, cols = linear_sum_assignment(similarity, maximize=True)
-            for r, c in zip(rows, cols):
-                if similarity[r, c] >= s.tau_j:
+            for r, c, similarity in assignment([c[0] for c in communities], [t.members for t in self.tracks]):
+                if similarity >= s.tau_j:
                     track = self.tracks[c]
                     members, q, payload = communities[r]
                     track.members, track.payload = members, payload
