@@ -29,12 +29,24 @@ ROOM = room_key(0)
 
 
 @pytest.fixture(scope="module")
-def functions():
-    return {
-        "room": CentroidFunction(load_met_gnn("room")),
-        "wall": CentroidFunction(load_met_gnn("wall")),
-        "classic": CentroidFunction(),
-    }
+def models():
+    """The shipped Met-GNNs (their reference is the hull) and an untrained one on the mean of the planes, as
+    weights from before the hull were."""
+    import torch
+
+    from f3dsg.models.met_gnn import MetGNN
+
+    torch.manual_seed(0)
+    return {"room": load_met_gnn("room"), "wall": load_met_gnn("wall"), "mean-reference": MetGNN(reference="mean")}
+
+
+@pytest.fixture(scope="module")
+def functions(models):
+    return {name: CentroidFunction(model.eval()) for name, model in models.items()} | {"classic": CentroidFunction()}
+
+
+def test_the_shipped_met_gnns_learn_their_offset_from_the_hull(models):
+    assert models["room"].reference == models["wall"].reference == "hull"
 
 
 def _random_room(rng, count, tilt=0.02):
@@ -69,7 +81,7 @@ def _max_relative_jacobian_error(factor, values, planes):
     jacobian, _ = factor.linearize(values).jacobian()
     worst = np.linalg.norm(
         jacobian[:, :2]
-        - numericalDerivative11(lambda r: factor.unwhitenedError(_values(r, planes)), values.atPoint2(ROOM), 1e-5)
+        - numericalDerivative11(lambda r: factor.unwhitenedError(_values(r, planes)), values.atPoint2(ROOM), 1e-6)
     ) / np.sqrt(2)
     for k, plane in enumerate(planes):
 
@@ -78,14 +90,14 @@ def _max_relative_jacobian_error(factor, values, planes):
             moved.update(plane_key(k), p)
             return factor.unwhitenedError(moved)
 
-        numeric = numericalDerivative11(error, plane, 1e-5)
+        numeric = numericalDerivative11(error, plane, 1e-6)  # the hull bends the error sharply: 1e-5 leaves 3e-6
         analytic = jacobian[:, 2 + 3 * k : 5 + 3 * k]
         worst = max(worst, np.linalg.norm(analytic - numeric) / np.linalg.norm(numeric))
     return worst
 
 
 @pytest.mark.parametrize("count", [3, 4, 5, 6, 7, 8])
-@pytest.mark.parametrize("which", ["room", "classic"])
+@pytest.mark.parametrize("which", ["room", "classic", "mean-reference"])
 def test_room_factor_jacobians_match_numerical_derivatives(functions, count, which):
     rng = np.random.default_rng(count)
     planes, extents = _random_room(rng, count)
@@ -141,19 +153,20 @@ def test_wall_factor_jacobians_match_numerical_derivatives(functions):
         assert _max_relative_jacobian_error(factor, _values(base[:2], planes), planes) <= 1e-6
 
 
-@pytest.mark.parametrize("kind", ["room", "wall"])
-def test_the_factor_centroid_is_the_met_gnn_without_dropout(functions, kind):
+@pytest.mark.parametrize("kind", ["room", "wall", "mean-reference"])
+def test_the_factor_centroid_is_the_met_gnn_without_dropout(models, functions, kind):
     import torch
 
     from f3dsg.models.met_gnn import POSITION_SCALE, plane_features
 
-    model = load_met_gnn(kind)
+    model = models[kind]
     rng = np.random.default_rng(3)
     for count in (2, 3, 8):
         c, n, length = rng.normal(0, 3, (count, 2)), rng.normal(size=(count, 2)), rng.uniform(0.5, 6, count)
         n /= np.linalg.norm(n, axis=1, keepdims=True)
         batch = torch.zeros(count, dtype=torch.long)
-        x, reference = plane_features(*(torch.tensor(a, dtype=torch.float32) for a in (c, n, length)), batch, 1)
+        planes = [torch.tensor(a, dtype=torch.float32) for a in (c, n, length)]
+        x, reference = plane_features(*planes, batch, 1, model.references(*planes, batch, 1))
         with torch.no_grad():
             expected = (reference + POSITION_SCALE * model(x, batch, 1))[0].numpy()
         rho, d_centroids, d_normals = functions[kind](c, n, length)

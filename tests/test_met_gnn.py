@@ -51,13 +51,8 @@ def test_batched_monte_carlo_equals_separate_seeded_passes():
     c, n, length = (np.concatenate([r[i] for r in rooms]) for i in range(3))
     batch = np.repeat(np.arange(3), [4, 7, 3])
     mean, variance = model.predict(c, n, length, batch, 3, passes=6, seed=11)
-    x, reference = plane_features(
-        torch.tensor(c, dtype=torch.float32),
-        torch.tensor(n, dtype=torch.float32),
-        torch.tensor(length, dtype=torch.float32),
-        torch.tensor(batch),
-        3,
-    )
+    planes = [torch.tensor(a, dtype=torch.float32) for a in (c, n, length)]
+    x, reference = plane_features(*planes, torch.tensor(batch), 3, model.references(*planes, torch.tensor(batch), 3))
     samples = []
     for m in range(6):
         model.monte_carlo.start(1, 11 + m)
@@ -121,7 +116,7 @@ def test_a_tiny_model_learns_l_shaped_centroids_better_than_the_mean_of_planes(s
     assert model.variance_scale.item() > 0
 
 
-def test_calibration_puts_68_percent_within_one_sigma(small_sets):
+def test_calibration_puts_95_percent_of_centroids_in_their_95_percent_ellipse(small_sets):
     _, rooms = small_sets
     torch.manual_seed(0)
     model = MetGNN(plane_hidden=(16, 16), head_hidden=(16,)).train()
@@ -130,8 +125,8 @@ def test_calibration_puts_68_percent_within_one_sigma(small_sets):
     assert model.variance_scale.item() == 3.0 and model.training  # measuring leaves the model as it was
     model.eval().variance_scale.fill_(scale)
     mean, variance = model.predict(rooms.centroids, rooms.normals, rooms.lengths, rooms.batch, len(rooms))
-    z = np.abs(mean.numpy() - rooms.targets) / np.sqrt(variance.numpy())
-    assert abs(np.mean(z <= 1.0) - 0.683) < 0.02
+    squared = np.sum((mean.numpy() - rooms.targets) ** 2 / variance.numpy(), axis=1)
+    assert abs(np.mean(squared <= 5.991) - 0.95) < 0.01  # the χ² quantile of 95 % with 2 degrees of freedom
 
 
 def test_shipped_models_load_and_refuse_the_wrong_kind(tmp_path):
@@ -161,7 +156,7 @@ def test_shipped_models_load_and_refuse_the_wrong_kind(tmp_path):
 
 
 def test_the_convex_hull_baseline_is_the_area_centroid_of_the_planes_ends():
-    from f3dsg.evaluate.met_gnn_report import hull_centroids
+    from f3dsg.convex_hull import hull_centroids
 
     # an L-shaped room (a 4 x 4 square without its 2 x 2 corner) and a wall of two faces 0.2 m apart
     room = [
@@ -184,4 +179,25 @@ def test_the_convex_hull_baseline_is_the_area_centroid_of_the_planes_ends():
         ("l-shaped", "wall"),
     )
     # the hull of an L is the square with one corner cut: area 14, centroid pulled off the L's own (5/3, 5/3)
-    np.testing.assert_allclose(hull_centroids(sets), [[2 - 4 / 21, 2 - 4 / 21], [0.0, 0.1]], atol=1e-9)
+    np.testing.assert_allclose(
+        hull_centroids(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets)),
+        [[2 - 4 / 21, 2 - 4 / 21], [0.0, 0.1]],
+        atol=1e-9,
+    )
+
+
+def test_the_sgraphs_baseline_takes_rooms_of_an_x_pair_and_a_y_pair_only():
+    from f3dsg.baselines.sgraphs import room_centres
+
+    box = [((3, 0), (0, 1)), ((3, 2), (0, -1)), ((1, 1), (1, 0)), ((5, 1), (-1, 0))]  # 4 x 2 around (3, 1)
+    same_way = [((3, 0), (0, 1)), ((3, 2), (0, 1)), ((1, 1), (1, 0)), ((5, 1), (-1, 0))]
+    three = box[:3]
+    rows = box + same_way + three
+    centres = room_centres(
+        np.array([r[0] for r in rows], float),
+        np.array([r[1] for r in rows], float),
+        np.repeat([0, 1, 2], [4, 4, 3]),
+        3,
+    )
+    np.testing.assert_allclose(centres[0], [3.0, 1.0])
+    assert np.isnan(centres[1:]).all()

@@ -224,11 +224,30 @@ def best_pair(scores: np.ndarray, planes: PlaneSet, axis: int) -> tuple[int, int
     return first, second
 
 
+def foot_points(centroids: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """The point of each plane's line nearest the origin ``(…, 2)``, ``|d|·n`` once S-Graphs'
+    ``correct_plane_direction`` has made d ≤ 0 (the same as ``(n·c)·n``)."""
+    return np.sum(normals * centroids, axis=-1, keepdims=True) * normals
+
+
 def foot_point(planes: PlaneSet, row: int) -> np.ndarray:
-    """The point of a plane's line nearest the origin, ``|d|·n`` once S-Graphs' ``correct_plane_direction`` has
-    made d ≤ 0 (the same as ``(n·c)·n``)."""
-    n = planes.normals[row]
-    return (n @ planes.centroids[row]) * n
+    return foot_points(planes.centroids[row], planes.normals[row])
+
+
+def room_centres(centroids: np.ndarray, normals: np.ndarray, batch: np.ndarray, sets: int) -> np.ndarray:
+    """S-Graphs' ``room_center`` ``(B, 2)`` of each set of planes ``(N, 2)``, ``(N, 2)`` grouped by ``batch`` that is
+    an X pair and a Y pair, each facing each other, as S-Graphs' rooms are; NaN for any other set."""
+    feet = foot_points(centroids, normals)
+    axis = (np.abs(normals[:, 1]) > np.abs(normals[:, 0])).astype(np.int64)
+    centres = np.full((sets, 2), np.nan)
+    order = np.argsort(batch, kind="stable")
+    starts = np.searchsorted(batch[order], np.arange(sets + 1))
+    for b in np.flatnonzero(np.diff(starts) == ROOM_PLANES):
+        rows = order[starts[b] : starts[b + 1]]
+        pairs = [rows[axis[rows] == a] for a in (0, 1)]
+        if all(len(p) == 2 and normals[p[0]] @ normals[p[1]] < 0 for p in pairs):
+            centres[b] = 0.5 * feet[rows].sum(0)
+    return centres
 
 
 def width_between_planes(planes: PlaneSet, first: int, second: int) -> float:

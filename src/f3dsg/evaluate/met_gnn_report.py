@@ -16,15 +16,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import shapely
 from matplotlib.figure import Figure
 
+from f3dsg.baselines.sgraphs import room_centres
+from f3dsg.convex_hull import hull_centroids
 from f3dsg.datasets import CommunitySet
 from f3dsg.evaluate.detection import rmse
 from f3dsg.evaluate.result import Result
 from f3dsg.files import write_text
-from f3dsg.geometry import segment_endpoints
 from f3dsg.models.mc_dropout import MC_PASSES
+from f3dsg.models.met_gnn import ellipse_radius_squared
 from f3dsg.plotting import save_figure
 from f3dsg.scene import json_ready, write_json
 
@@ -40,6 +41,8 @@ class CommunityErrors:
     """The length-weighted mean of the plane midpoints."""
     hull: np.ndarray
     """The area centroid of the convex hull of the planes' end points."""
+    sgraphs: np.ndarray
+    """S-Graphs' midpoint formula, for an X pair and a Y pair (NaN for other communities)."""
     variance: np.ndarray
 
     def at(self, index: np.ndarray) -> CommunityErrors:
@@ -59,21 +62,14 @@ def _community_errors(model, sets: CommunitySet, passes: int = MC_PASSES) -> Com
         mean.numpy() - sets.targets,
         weighted_mean(np.ones(len(sets.batch))) - sets.targets,
         weighted_mean(sets.lengths) - sets.targets,
-        hull_centroids(sets) - sets.targets,
+        hull_centroids(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets)) - sets.targets,
+        room_centres(sets.centroids, sets.normals, sets.batch, len(sets)) - sets.targets,
         variance.numpy(),
     )
 
 
-ELLIPSES = {0.68: 2.279, 0.95: 5.991, 0.99: 9.210}
+ELLIPSES = {share: ellipse_radius_squared(share) for share in (0.68, 0.95, 0.99)}
 """χ² quantiles with 2 degrees of freedom: a centroid lies in the p ellipse when Σ e_i²/σ_i² ≤ the quantile."""
-
-
-def hull_centroids(sets: CommunitySet) -> np.ndarray:
-    """Area centroid ``(B, 2)`` of the convex hull of each community's plane end points (the middle of the
-    hull's outline where it has no area)."""
-    ends = segment_endpoints(sets.centroids, sets.normals, sets.lengths)
-    hulls = shapely.convex_hull(shapely.multipoints(ends.reshape(-1, 2), indices=np.repeat(sets.batch, 2)))
-    return shapely.get_coordinates(shapely.centroid(hulls))
 
 
 @dataclass(frozen=True)
@@ -95,12 +91,18 @@ class CentroidSummary:
     ellipse_95: float
     ellipse_99: float
     median_sigma: float
+    four_plane_count: int
+    """Communities of an X pair and a Y pair, where S-Graphs' midpoint formula applies."""
+    four_plane_sgraphs_rmse: float
+    four_plane_rmse: float
+    """The learned RMSE on those."""
 
     @classmethod
     def of(cls, errors: CommunityErrors) -> CentroidSummary:
         z = np.abs(errors.learned) / np.sqrt(np.maximum(errors.variance, 1e-12))
         learned_rmse, classic_rmse, hull_rmse = rmse(errors.learned), rmse(errors.classic), rmse(errors.hull)
         squared = np.sum(z**2, axis=1)
+        four = np.isfinite(errors.sgraphs).all(axis=1)
         return cls(
             int(len(errors.learned)),
             learned_rmse,
@@ -113,6 +115,9 @@ class CentroidSummary:
             float(np.mean(z <= 2.0)),
             *(float(np.mean(squared <= q)) for q in ELLIPSES.values()),
             float(np.median(np.sqrt(errors.variance))),
+            int(four.sum()),
+            rmse(errors.sgraphs[four]),
+            rmse(errors.learned[four]),
         )
 
 
@@ -153,13 +158,19 @@ def centroid_metrics(model, sets: CommunitySet, passes: int = MC_PASSES) -> Cent
 def _table(rows: dict[str, CentroidSummary]) -> list[str]:
     lines = [
         "| group | count | learned RMSE (m) | mean-of-planes RMSE (m) | ratio | length-weighted RMSE (m) | "
-        "convex-hull RMSE (m) | ratio to hull | within 1σ / 2σ | in 68 / 95 / 99 % ellipse | median σ (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "convex-hull RMSE (m) | ratio to hull | X + Y pairs: count, S-Graphs / learned RMSE (m) | within 1σ / 2σ | "
+        "in 68 / 95 / 99 % ellipse | median σ (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in rows.items():
+        four = (
+            f"{r.four_plane_count}: {r.four_plane_sgraphs_rmse:.3f} / {r.four_plane_rmse:.3f}"
+            if r.four_plane_count
+            else "–"
+        )
         lines.append(
             f"| {name} | {r.count} | {r.rmse:.3f} | {r.classic_rmse:.3f} | {r.ratio:.2f} | "
-            f"{r.weighted_rmse:.3f} | {r.hull_rmse:.3f} | {r.hull_ratio:.2f} | "
+            f"{r.weighted_rmse:.3f} | {r.hull_rmse:.3f} | {r.hull_ratio:.2f} | {four} | "
             f"{r.within_1sigma:.2f} / {r.within_2sigma:.2f} | "
             f"{r.ellipse_68:.2f} / {r.ellipse_95:.2f} / {r.ellipse_99:.2f} | {r.median_sigma:.3f} |"
         )
@@ -227,9 +238,10 @@ def write_met_gnn_report(
         "synthetic seeds under each environment's corruption profile, and the R2V test split), as the front end",
         "sees them. Learned: MC mean of the Met-GNN; mean of planes: the classic factor's centroid (ratio =",
         "learned / mean of planes); length-weighted: plane midpoints weighted by length; convex hull: area",
-        "centroid of the hull of the planes' end points (ratio to hull = learned / hull). σ is the calibrated",
-        "MC standard deviation (scale fitted on the validation split); coverage per axis, and of the 68, 95",
-        "and 99 % ellipses of the per-axis variances.",
+        "centroid of the hull of the planes' end points (ratio to hull = learned / hull), the Met-GNN's",
+        "reference point; S-Graphs: its midpoint formula on the communities of an X pair and a Y pair of facing",
+        "planes. σ is the calibrated MC standard deviation (scale fitted on the validation split so that the",
+        "95 % ellipse holds 95 %); coverage per axis, and of the 68, 95 and 99 % ellipses of the variances.",
         "",
     ]
     for kind, history in histories.items():

@@ -33,8 +33,8 @@ each costs time (Sem-GAT's work grows with the edges)."""
 TAU_E = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
 RESOLUTION = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0)
 LINKAGE = (0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25, 0.275, 0.3, 0.325, 0.35, 0.375, 0.4, 0.425, 0.45, 0.5)
-WALL_OVERLAPS = (0.3, 0.1, 0.0, -0.25, -0.5, -1.0)
-"""Least signed overlap of a wall's two faces (m): from the ground truth's 0.3 m to faces 1 m apart."""
+WALL_OVERLAPS = (0.3, 0.1, 0.0, -0.25, -0.5, -1.0, -1.5, -2.0, -3.0)
+"""Least signed overlap of a wall's two faces (m): from the ground truth's 0.3 m to faces 3 m apart."""
 SPREAD_FLOOR = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, math.inf)
 """ε of the linkage's pair weights; ``math.inf`` weighs every pair alike."""
 ROOM_GRIDS = {"linkage": LINKAGE, "spread_floor": SPREAD_FLOOR, "resolution": RESOLUTION}

@@ -1,12 +1,13 @@
 """A concept's centroid as a function of its planes, with exact Jacobians, fast enough to linearise often.
 
-``ρ = m + S·g(x)``: m is the mean of the plane centroids, g the Met-GNN without dropout (the usual
-deterministic stand-in for the MC mean, differentiable and repeatable) on the plane features x, and
-S its length scale. With no network, g = 0 and ρ is the mean of the plane centroids: the classic
-factor's centroid (the paper's Ours-CF). The learned function is one compiled kernel (numba, float64):
-the features, the forward pass, a reverse pass for the two outputs and the chain rule back to every
-plane's centroid and normal. NumPy costs about 70 µs for this on 8 planes (some 90 calls on tiny
-arrays), torch with autograd milliseconds, the kernel about 20 µs. Its features are those of
+``ρ = m + S·g(x)``: m is the Met-GNN's reference point (the convex hull's area centroid,
+``f3dsg.convex_hull``, or for older weights the mean of the plane centroids), g the Met-GNN without dropout
+(the usual deterministic stand-in for the MC mean, differentiable and repeatable) on the plane features x
+relative to m, and S its length scale. With no network, g = 0 and ρ is the mean of the plane centroids: the
+classic factor's centroid (the paper's Ours-CF). The learned function is one compiled kernel (numba, float64):
+the hull and its Jacobians, the features, the forward pass, a reverse pass for the two outputs and the chain
+rule back to every plane's centroid and normal. NumPy costs about 70 µs for this on 8 planes (some 90 calls on
+tiny arrays), torch with autograd milliseconds, the kernel about 20 µs. Its features are those of
 ``models.met_gnn.plane_features`` and its layers those of the Met-GNN (tests keep them equal).
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from f3dsg.convex_hull import hull_centroid
 from f3dsg.errors import InvalidInputError
 from f3dsg.models.met_gnn import PLANE_FEATURES, POSITION_SCALE, MetGNN
 
@@ -29,6 +31,7 @@ class CentroidFunction:
                 raise InvalidInputError(
                     f"Met-GNN takes {model.f_n[0].in_features} features, the factor computes {len(PLANE_FEATURES)}"
                 )
+            self.hull = model.reference == "hull"
             plane, head = model.linear_layers()
             as_array = lambda t: np.ascontiguousarray(t.detach().double().numpy())  # noqa: E731
             self.layers = (
@@ -47,6 +50,7 @@ class CentroidFunction:
                 np.ascontiguousarray(normals, dtype=float),
                 np.ascontiguousarray(lengths, dtype=float),
                 *self.layers,
+                self.hull,
                 jacobians,
             )
             return (rho, d_centroids, d_normals) if jacobians else (rho, None, None)
@@ -66,15 +70,24 @@ def _silu(a):
 
 
 @numba.njit(cache=True)
-def _learned_centroid(centroids, normals, lengths, plane_weights, plane_biases, head_weights, head_biases, jacobians):
+def _learned_centroid(
+    centroids, normals, lengths, plane_weights, plane_biases, head_weights, head_biases, hull, jacobians
+):
     count = centroids.shape[0]
     scale = POSITION_SCALE
-    mean = np.zeros(2)
-    for j in range(count):
-        mean += centroids[j]
-    mean /= count
+    if hull:
+        reference, reference_d_centroids, reference_d_normals = hull_centroid(centroids, normals, lengths)
+    else:
+        reference = np.zeros(2)
+        for j in range(count):
+            reference += centroids[j]
+        reference /= count
+        reference_d_centroids = np.zeros((count, 2, 2))
+        reference_d_normals = np.zeros((count, 2, 2))
+        for j in range(count):
+            reference_d_centroids[j, 0, 0] = reference_d_centroids[j, 1, 1] = 1.0 / count
     # features in PLANE_FEATURES order: u, n, ℓ/S, the segment's ends u ∓ ℓ/(2S)·t with t = (−n_y, n_x), n·u
-    u = (centroids - mean) / scale
+    u = (centroids - reference) / scale
     half = 0.5 * lengths / scale
     x = np.empty((count, 10))
     for j in range(count):
@@ -94,7 +107,7 @@ def _learned_centroid(centroids, normals, lengths, plane_weights, plane_biases, 
     for k in range(last):
         pooled, slope = _silu(pooled @ head_weights[k] + head_biases[k])
         head_slopes.append(slope)
-    rho = mean + scale * (pooled @ head_weights[last] + head_biases[last])
+    rho = reference + scale * (pooled @ head_weights[last] + head_biases[last])
     d_centroids = np.zeros((count, 2, 2))
     d_normals = np.zeros((count, 2, 2))
     if not jacobians:
@@ -109,7 +122,7 @@ def _learned_centroid(centroids, normals, lengths, plane_weights, plane_biases, 
         d_x = grad
         for k in range(len(plane_weights) - 1, -1, -1):
             d_x = (d_x * plane_slopes[k][j]) @ plane_weights[k].T
-        # chain rule from the features to u_j and n_j (∂u_j/∂p_k = (δ_jk − 1/N)·I/S, applied below)
+        # chain rule from the features to u_j and n_j, holding the reference m (its share is added below)
         for r in range(2):
             d_start_x, d_start_y, d_end_x, d_end_y = d_x[r, 5], d_x[r, 6], d_x[r, 7], d_x[r, 8]
             d_centroids[j, r, 0] = d_x[r, 0] + d_start_x + d_end_x + d_x[r, 9] * normals[j, 0]
@@ -117,8 +130,9 @@ def _learned_centroid(centroids, normals, lengths, plane_weights, plane_biases, 
             d_normals[j, r, 0] = scale * (d_x[r, 2] + half[j] * (d_end_y - d_start_y) + d_x[r, 9] * u[j, 0])
             d_normals[j, r, 1] = scale * (d_x[r, 3] - half[j] * (d_end_x - d_start_x) + d_x[r, 9] * u[j, 1])
         total_d_u += d_centroids[j]
+    # ρ = m + S·g((p − m)/S, n): ∂ρ/∂m = I − Σ_j ∂(S·g)/∂p_j, through m's own Jacobians
+    through_reference = np.eye(2) - total_d_u
     for j in range(count):
-        d_centroids[j] -= total_d_u / count
-        d_centroids[j, 0, 0] += 1.0 / count
-        d_centroids[j, 1, 1] += 1.0 / count
+        d_centroids[j] += through_reference @ reference_d_centroids[j]
+        d_normals[j] += through_reference @ reference_d_normals[j]
     return rho, d_centroids, d_normals

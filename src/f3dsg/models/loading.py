@@ -95,8 +95,9 @@ def native_bfloat16() -> bool:
 
 
 def load_met_gnn(kind: str, path: str | Path | None = None) -> MetGNN:
-    """The shipped Met-GNN of ``kind`` (``room`` or ``wall``), or the one at ``path``, in eval mode."""
-    return _built_of_kind(MetGNN, kind, met_gnn_weights(kind) if path is None else path)
+    """The shipped Met-GNN of ``kind`` (``room`` or ``wall``), or the one at ``path``, in eval mode (weights saved
+    before the hull reference was a setting: relative to the mean of the planes, as trained)."""
+    return _built_of_kind(MetGNN, kind, met_gnn_weights(kind) if path is None else path, {"reference": "mean"})
 
 
 def load_sghsgnn(kind: str, path: str | Path | None = None) -> SghsGnn:
@@ -112,11 +113,13 @@ def load_sghsgnn(kind: str, path: str | Path | None = None) -> SghsGnn:
 _SHIPPED_SGHSGNN: dict[str, SghsGnn] = {}
 
 
-def _built_of_kind(model_class, kind: str, path: str | Path):
-    """A per-concept model (Met-GNN, SghsGnn) whose checkpoint must say it is for ``kind``."""
+def _built_of_kind(model_class, kind: str, path: str | Path, older: dict | None = None):
+    """A per-concept model (Met-GNN, SghsGnn) whose checkpoint must say it is for ``kind``; ``older``: the
+    settings that a checkpoint saved before they existed was trained with."""
     checkpoint = load_checkpoint(path)
     if checkpoint.get("kind") != kind:
         raise InvalidInputError(
             f"{path}: holds a {model_class.__name__} for {checkpoint.get('kind')!r}, not for {kind!r}"
         )
+    checkpoint["config"] = {**(older or {}), **checkpoint["config"]}
     return _built(model_class, checkpoint, path)

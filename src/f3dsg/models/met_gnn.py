@@ -1,23 +1,29 @@
 """Met-GNN: the centroid of a room or a wall from its planes, with a Monte-Carlo dropout variance.
 
 A star graph per concept, read out at the concept: a per-plane MLP ``f_n`` on
-``[(p_j − m) / S, n_j, ℓ_j / S]``, mean pooling over the planes, and an MLP ``f_e`` to a 2-D offset, so
-``ρ = m + S · f_e(mean_j f_n(·))`` where ``m`` is the mean of the plane centroids and ``S`` the length
-scale ``POSITION_SCALE``. Working relative to ``m`` makes the model translation invariant; rotations are
-learned from randomly turned training sets. Activations are SiLU so that ``ρ`` is smooth in the planes
-(the factors differentiate it). Dropout sits on the input of every linear layer but the first (the
-output layer's too) — not on the raw geometry, where dropping the x coordinate of every plane in a
-pass is not a thinned network but a different question — and stays on for M Monte-Carlo passes run as
-one batched forward. ``variance_scale`` (fitted on the validation split) calibrates the MC variance into
-the expected squared error.
+``[(p_j − m) / S, n_j, ℓ_j / S, …]`` (``PLANE_FEATURES``), mean pooling over the planes, and an MLP ``f_e``
+to a 2-D offset, so ``ρ = m + S · f_e(mean_j f_n(·))`` where ``S`` is the length scale ``POSITION_SCALE``
+and ``m`` the reference point: the area centroid of the convex hull of the planes' end points
+(``reference="hull"``, ``f3dsg.convex_hull``), or the mean of the plane centroids (``"mean"``, weights
+trained before the hull). From the hull the network learns a residual, so a model that has learned nothing
+is as good as the best geometric rule (docs/method.md §7). Working relative to ``m`` makes the model
+translation invariant; rotations are learned from randomly turned training sets. Activations are SiLU so
+that ``ρ`` is smooth in the planes (the factors differentiate it). Dropout sits on the input of every linear
+layer but the first (the output layer's too) — not on the raw geometry, where dropping the x coordinate of
+every plane in a pass is not a thinned network but a different question — and stays on for M Monte-Carlo
+passes run as one batched forward. ``variance_scale`` (fitted on the validation split) scales the MC variance
+so that its 95 % ellipse holds 95 % of the true centroids.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import nn
 from torch_geometric.nn import global_mean_pool
 
+from f3dsg.convex_hull import hull_centroids
 from f3dsg.errors import InvalidInputError
 from f3dsg.models.mc_dropout import MC_PASSES, MCLinear, MonteCarlo
 
@@ -27,14 +33,27 @@ PLANE_FEATURES = ("ux", "uy", "nx", "ny", "length", "start_x", "start_y", "end_x
 """Per plane, with ``u = (p − m) / S``: ``u``, the normal, ``ℓ / S``, the segment's ends ``u ∓ ℓ/(2S) · t``
 (``t = (−n_y, n_x)``) and the line's signed offset ``n · u`` — all functions of (centroid, normal,
 length) that make corners and the room's extent one linear layer away."""
+REFERENCES = ("hull", "mean")
+
+
+def ellipse_radius_squared(share: float) -> float:
+    """The squared Mahalanobis radius of the ellipse that holds ``share`` of a 2-D normal's mass (the χ²
+    quantile with two degrees of freedom, ``−2 ln(1 − share)``)."""
+    return -2.0 * math.log1p(-share)
 
 
 def plane_features(
-    centroids: torch.Tensor, normals: torch.Tensor, lengths: torch.Tensor, batch: torch.Tensor, sets: int
+    centroids: torch.Tensor,
+    normals: torch.Tensor,
+    lengths: torch.Tensor,
+    batch: torch.Tensor,
+    sets: int,
+    reference: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Features ``(N, 10)`` of planes ``(N, 2)``, ``(N, 2)``, ``(N,)`` grouped by ``batch``, and each set's mean
-    centroid ``(B, 2)``."""
-    reference = global_mean_pool(centroids, batch, sets)
+    """Features ``(N, 10)`` of planes ``(N, 2)``, ``(N, 2)``, ``(N,)`` grouped by ``batch``, relative to each set's
+    ``reference`` point ``(B, 2)`` (default: its mean centroid), and that reference."""
+    if reference is None:
+        reference = global_mean_pool(centroids, batch, sets)
     u = (centroids - reference[batch]) / POSITION_SCALE
     half = 0.5 * lengths[:, None] / POSITION_SCALE * torch.stack([-normals[:, 1], normals[:, 0]], 1)
     offset = (normals * u).sum(1, keepdim=True)
@@ -42,17 +61,29 @@ def plane_features(
 
 
 class MetGNN(nn.Module):
-    """Offset of a concept's centroid from the mean of its planes.
+    """Offset of a concept's centroid from its reference point (``reference``: ``hull`` or ``mean``).
 
-    Input: plane features ``x (N, 10)`` (``plane_features``) and ``batch (N,)`` naming each plane's set.
-    Output: offsets ``(B, 2)`` in units of ``POSITION_SCALE``.
+    Input: plane features ``x (N, 10)`` (``plane_features`` relative to the reference) and ``batch (N,)``
+    naming each plane's set. Output: offsets ``(B, 2)`` in units of ``POSITION_SCALE``.
     """
 
     def __init__(
-        self, plane_hidden: tuple[int, ...] = (64, 64), head_hidden: tuple[int, ...] = (128,), dropout: float = 0.1
+        self,
+        plane_hidden: tuple[int, ...] = (64, 64),
+        head_hidden: tuple[int, ...] = (128,),
+        dropout: float = 0.1,
+        reference: str = "hull",
     ) -> None:
         super().__init__()
-        self.config = {"plane_hidden": list(plane_hidden), "head_hidden": list(head_hidden), "dropout": dropout}
+        if reference not in REFERENCES:
+            raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {reference!r}")
+        self.reference = reference
+        self.config = {
+            "plane_hidden": list(plane_hidden),
+            "head_hidden": list(head_hidden),
+            "dropout": dropout,
+            "reference": reference,
+        }
         self.monte_carlo = MonteCarlo()
         self.f_n = self._mlp([len(PLANE_FEATURES), *plane_hidden], dropout, first_dropout=False, last_activation=True)
         self.f_e = self._mlp([plane_hidden[-1], *head_hidden, 2], dropout, first_dropout=True, last_activation=False)
@@ -72,6 +103,14 @@ class MetGNN(nn.Module):
     def forward(self, x: torch.Tensor, batch: torch.Tensor, sets: int) -> torch.Tensor:
         return self.f_e(global_mean_pool(self.f_n(x), batch, sets))
 
+    def references(self, centroids, normals, lengths, batch, sets: int) -> torch.Tensor | None:
+        """Each set's reference point ``(B, 2)`` of plane tensors as ``plane_features`` takes them, or None for
+        the mean (which ``plane_features`` takes itself)."""
+        if self.reference == "mean":
+            return None
+        arrays = (t.detach().double().numpy() for t in (centroids, normals, lengths))
+        return torch.from_numpy(hull_centroids(*arrays, batch.numpy(), sets)).to(centroids.dtype)
+
     def linear_layers(self) -> tuple[list[nn.Linear], list[nn.Linear]]:
         """The linear layers of ``f_n`` and of ``f_e`` in order (every hidden one is followed by SiLU)."""
         return ([m for m in self.f_n if isinstance(m, nn.Linear)], [m for m in self.f_e if isinstance(m, nn.Linear)])
@@ -90,7 +129,8 @@ class MetGNN(nn.Module):
             raise InvalidInputError(f"a Monte-Carlo variance needs at least 2 passes, got {passes}")
         centroids, normals, lengths = (torch.as_tensor(a, dtype=torch.float64) for a in (centroids, normals, lengths))
         batch = torch.as_tensor(batch, dtype=torch.long)
-        x, reference = plane_features(centroids, normals, lengths, batch, sets)
+        reference = self.references(centroids, normals, lengths, batch, sets)
+        x, reference = plane_features(centroids, normals, lengths, batch, sets, reference)
         x = x.float()
         copies = torch.arange(passes).repeat_interleave(len(batch)) * sets
         self.monte_carlo.start(passes, seed)

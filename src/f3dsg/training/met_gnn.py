@@ -5,8 +5,9 @@ as the front end sees them (noise, occlusion, splits, dropout). Training rooms a
 detection makes: with probability ``fault_rate`` a room loses one plane or gains a stray neighbour.
 Targets are the docs/method.md §2 centroids: the area centroid of a room's cell, the middle of a wall's
 overlap. Each batch turns every community by a random angle about its mean plane centroid.
-``variance_scale`` is then fitted on the validation split so that 68 % of the per-axis errors fall
-within 1σ. ``f3dsg train met-gnn`` reproduces the shipped weights from a seed.
+``variance_scale`` is then fitted on the validation split so that the 95 % ellipse of σ² holds 95 % of
+the true centroids (what a factor's covariance claims, and what the report checks). ``f3dsg train met-gnn``
+reproduces the shipped weights from a seed.
 """
 
 from __future__ import annotations
@@ -22,14 +23,17 @@ import torch
 from torch_geometric.nn import global_mean_pool
 from tqdm import tqdm
 
+from f3dsg.convex_hull import hull_centroids
 from f3dsg.datasets import CommunitySet, RobotRunData
 from f3dsg.errors import InvalidInputError
 from f3dsg.models.mc_dropout import MC_PASSES
-from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
+from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, ellipse_radius_squared, plane_features
 from f3dsg.training import check_schedule
 
-ONE_SIGMA_SHARE = math.erf(1.0 / math.sqrt(2.0))
-"""Share of a normal variable's values within one standard deviation (0.683)."""
+CALIBRATED_ELLIPSE = 0.95
+"""The ellipse whose coverage ``variance_scale`` makes right on the validation split. Centroid errors have
+heavier tails than a normal's: a scale that puts 68 % of the per-axis errors within 1σ left only 78–88 % in
+the 95 % ellipse."""
 
 
 @dataclass(frozen=True)
@@ -63,28 +67,32 @@ class MetGNNTraining:
 
 
 def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:
-    """Planes relative to each community's mean centroid, and target offsets, as tensors."""
+    """Planes relative to each community's mean centroid, and target offsets and hull centroids relative to it, as
+    tensors."""
     batch = torch.as_tensor(sets.batch)
-    centroids = torch.as_tensor(sets.centroids, dtype=torch.float32)
-    reference = global_mean_pool(centroids, batch, len(sets))
+    centroids = torch.as_tensor(sets.centroids, dtype=torch.float64)
+    mean = global_mean_pool(centroids, batch, len(sets))
+    hulls = torch.from_numpy(hull_centroids(sets.centroids, sets.normals, sets.lengths, sets.batch, len(sets)))
     return {
-        "relative": centroids - reference[batch],
+        "relative": (centroids - mean[batch]).float(),
         "normals": torch.as_tensor(sets.normals, dtype=torch.float32),
         "lengths": torch.as_tensor(sets.lengths, dtype=torch.float32),
-        "offsets": torch.as_tensor(sets.targets, dtype=torch.float32) - reference,
+        "offsets": (torch.as_tensor(sets.targets, dtype=torch.float64) - mean).float(),
+        "hulls": (hulls - mean).float(),
         "starts": torch.as_tensor(np.concatenate([[0], np.cumsum(np.bincount(sets.batch, minlength=len(sets)))])),
     }
 
 
-def _batch(data: dict[str, torch.Tensor], chosen: torch.Tensor, generator: torch.Generator | None):
-    """Features, batch vector and target offsets (units of S) of the ``chosen`` communities, each turned
-    by a random angle about its mean centroid (no turn when ``generator`` is None)."""
+def _batch(data: dict[str, torch.Tensor], chosen: torch.Tensor, generator: torch.Generator | None, reference: str):
+    """Features, batch vector and target offsets (units of S) from the ``reference`` point of the ``chosen``
+    communities, each turned by a random angle about its mean centroid (no turn when ``generator`` is None)."""
     starts = data["starts"]
     counts = starts[chosen + 1] - starts[chosen]
     batch = torch.repeat_interleave(torch.arange(len(chosen)), counts)
     first_row = torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)  # of each plane's set, in the batch
     rows = starts[chosen][batch] + torch.arange(len(batch)) - first_row
     relative, normals, offsets = data["relative"][rows], data["normals"][rows], data["offsets"][chosen]
+    hulls = data["hulls"][chosen]
     if generator is not None:
         angle = (torch.rand(len(chosen), generator=generator) * 2 - 1) * math.pi
         cos, sin = torch.cos(angle), torch.sin(angle)
@@ -92,14 +100,17 @@ def _batch(data: dict[str, torch.Tensor], chosen: torch.Tensor, generator: torch
         relative = torch.einsum("bij,bj->bi", rotation[batch], relative)
         normals = torch.einsum("bij,bj->bi", rotation[batch], normals)
         offsets = torch.einsum("bij,bj->bi", rotation, offsets)
-    x, reference = plane_features(relative, normals, data["lengths"][rows], batch, len(chosen))
-    return x, batch, (offsets - reference) / POSITION_SCALE
+        hulls = torch.einsum("bij,bj->bi", rotation, hulls)
+    x, origin = plane_features(
+        relative, normals, data["lengths"][rows], batch, len(chosen), hulls if reference == "hull" else None
+    )
+    return x, batch, (offsets - origin) / POSITION_SCALE
 
 
 def _rmse(model: MetGNN, data: dict[str, torch.Tensor], sets: int) -> float:
     model.eval()
     with torch.no_grad():
-        x, batch, target = _batch(data, torch.arange(sets), None)
+        x, batch, target = _batch(data, torch.arange(sets), None, model.reference)
         error = (model(x, batch, sets) - target) * POSITION_SCALE
     return float(error.pow(2).sum(1).mean().sqrt())
 
@@ -131,7 +142,7 @@ def train_met_gnn(
         model.train()
         total = 0.0
         for chosen in torch.randperm(len(train), generator=generator).split(settings.batch_size):
-            x, batch, target = _batch(train_data, chosen, generator)
+            x, batch, target = _batch(train_data, chosen, generator, model.reference)
             loss = (model(x, batch, len(chosen)) - target).pow(2).sum(1).mean()
             optimiser.zero_grad()
             loss.backward()
@@ -161,9 +172,11 @@ def train_met_gnn(
     return model.eval(), history
 
 
-def calibrated_variance_scale(model: MetGNN, sets: CommunitySet, passes: int = MC_PASSES) -> float:
-    """The factor on the MC variance that puts 68.3 % of the per-axis errors of ``sets`` within 1σ (the model's
-    own scale and training flag are left as they were)."""
+def calibrated_variance_scale(
+    model: MetGNN, sets: CommunitySet, passes: int = MC_PASSES, coverage: float = CALIBRATED_ELLIPSE
+) -> float:
+    """The factor on the MC variance that puts the true centroids of a ``coverage`` share of ``sets`` inside
+    their ``coverage`` ellipse (the model's own scale and training flag are left as they were)."""
     scale, was_training = model.variance_scale.clone(), model.training
     model.variance_scale.fill_(1.0)
     try:
@@ -171,5 +184,5 @@ def calibrated_variance_scale(model: MetGNN, sets: CommunitySet, passes: int = M
     finally:
         model.variance_scale.copy_(scale)
         model.train(was_training)
-    ratio = ((mean.numpy() - sets.targets) ** 2 / np.maximum(variance.numpy(), 1e-12)).ravel()
-    return float(np.quantile(ratio, ONE_SIGMA_SHARE))
+    squared = ((mean.numpy() - sets.targets) ** 2 / np.maximum(variance.numpy(), 1e-12)).sum(1)
+    return float(np.quantile(squared, coverage)) / ellipse_radius_squared(coverage)
