@@ -201,9 +201,9 @@ def validated_pairs(
     arrays: dict, pairs: np.ndarray, confidence: np.ndarray, settings: DetectionSettings
 ) -> list[Found]:
     """The pairs of plane rows ``(P, 2)`` of ``arrays`` that pass the wall check, as walls of plane ids."""
-    ids = arrays["ids"]
+    ids = arrays["ids"].tolist()
     return [
-        Found(frozenset(int(ids[i]) for i in members), q, Location.classic(centroid))
+        Found(frozenset(ids[i] for i in members), q, Location.classic(centroid))
         for members, q, centroid in validated_walls(
             pairs, confidence, arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"], settings.wall_overlap
         )

@@ -85,6 +85,6 @@ def validated_walls(
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     ok, fo = wall_overlaps(centroids, normals, lengths, pairs[:, 0], pairs[:, 1], min_overlap)
     return [
-        (frozenset((int(i), int(j))), float(q), c)
-        for (i, j), q, c in zip(pairs[ok], np.asarray(confidence)[ok], fo.centroid[ok])
+        (frozenset(pair), q, c)
+        for pair, q, c in zip(pairs[ok].tolist(), np.asarray(confidence, dtype=float)[ok].tolist(), fo.centroid[ok])
     ]
