@@ -91,3 +91,12 @@ def test_planes_between_and_clearest_sight(wall, between, sight):
 def test_unique_pairs_match_numpy():
     pairs = np.random.default_rng(3).integers(0, 40, size=(500, 2))
     assert np.array_equal(unique_pairs(pairs, 40), np.unique(pairs, axis=0))
+
+
+@pytest.mark.parametrize("size", [0, 1, 2, 1000])
+def test_sorted_unique_is_numpys_unique(size):
+    from f3dsg.sorting import sorted_unique
+
+    values = np.random.default_rng(size).integers(-5, 50, size)
+    assert np.array_equal(sorted_unique(values), np.unique(values))
+    assert np.array_equal(unique_pairs(np.zeros((0, 2), dtype=np.int64), 3), np.zeros((0, 2), dtype=np.int64))

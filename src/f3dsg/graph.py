@@ -19,6 +19,7 @@ from torch_geometric.data import Data
 from f3dsg.errors import InvalidInputError
 from f3dsg.geometry import segment_endpoints, tangent
 from f3dsg.scene import Scene
+from f3dsg.sorting import sorted_unique
 
 TRAINING_K = 15
 """Neighbours per plane of the graphs Sem-GAT is trained on (a smaller k trains faster and generalises to more)."""
@@ -82,7 +83,7 @@ def neighbour_pairs(neighbours: np.ndarray) -> np.ndarray:
 def unique_pairs(pairs: np.ndarray, n: int) -> np.ndarray:
     """The distinct rows of index pairs ``(P, 2)`` over ``n`` nodes in lexicographic order (``np.unique(…,
     axis=0)`` through one integer code per pair, which sorts far faster)."""
-    codes = np.unique(pairs[:, 0].astype(np.int64) * n + pairs[:, 1])
+    codes = sorted_unique(pairs[:, 0].astype(np.int64) * n + pairs[:, 1])
     return np.stack([codes // n, codes % n], axis=1)
 
 

@@ -27,6 +27,7 @@ from scipy import ndimage
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan.model import Floorplan
 from f3dsg.slam.world import World
+from f3dsg.sorting import sorted_unique
 
 DEFAULT_RESOLUTION = 0.1
 """Cell side (m): Hydra's voxel size (``config/datasets/uhumans2.yaml``, 0.1 m), within the 0.05–0.1 m of issue 19."""
@@ -193,7 +194,7 @@ class OccupancyGrid:
         reach = _reach(pose, ranges, angles)
         self.cover(reach.min(0), reach.max(0), self.GROWTH)
         res, shape = self.resolution, self.log_odds.shape
-        ended = np.unique(_flat_cells(reach[1:], self.origin, res, shape))
+        ended = sorted_unique(_flat_cells(reach[1:], self.origin, res, shape))
         passed = np.setdiff1d(_passed_cells(pose[:2], ranges, angles, self.origin, res, shape), ended, True)
         cells = self.log_odds.reshape(-1)
         cells[passed] = np.clip(cells[passed] + LOG_ODDS_MISS, *LOG_ODDS_RANGE)
@@ -269,7 +270,7 @@ def _passed_cells(
     counts = np.ceil(ranges / step).astype(np.int64)
     beam = np.repeat(np.arange(len(ranges)), counts)
     along = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) * step
-    return np.unique(_flat_cells(sensor + along[:, None] * _directions(angles[beam]), origin, resolution, shape))
+    return sorted_unique(_flat_cells(sensor + along[:, None] * _directions(angles[beam]), origin, resolution, shape))
 
 
 def _flat_cells(points: np.ndarray, origin: np.ndarray, resolution: float, shape: tuple[int, int]) -> np.ndarray:
