@@ -201,3 +201,12 @@ def test_the_sgraphs_baseline_takes_rooms_of_an_x_pair_and_a_y_pair_only():
     )
     np.testing.assert_allclose(centres[0], [3.0, 1.0])
     assert np.isnan(centres[1:]).all()
+
+
+def test_a_hull_centroid_needs_planes():
+    from f3dsg.convex_hull import hull_centroids
+
+    one = np.array([[0.0, 0.0]]), np.array([[0.0, 1.0]]), np.array([2.0])
+    np.testing.assert_allclose(hull_centroids(*one, np.array([0]), 1), [[0.0, 0.0]])  # one plane: its middle
+    with pytest.raises(InvalidInputError, match="plane set 1 has no planes"):
+        hull_centroids(*one, np.array([0]), 2)

@@ -12,6 +12,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from f3dsg.errors import InvalidInputError
+
 DEGENERATE_AREA = 1e-9
 """Twice a hull's area, relative to the square of its extent, at or under which it is taken as a segment (a
 sliver that thin is rounding error, and its area centroid is ill-conditioned)."""
@@ -115,6 +117,8 @@ def hull_centroids(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarr
     centroids, normals, lengths = (np.asarray(a, dtype=float) for a in (centroids, normals, lengths))
     order = np.argsort(batch, kind="stable")
     bounds = np.searchsorted(np.asarray(batch)[order], np.arange(sets + 1))
+    if np.any(np.diff(bounds) == 0):
+        raise InvalidInputError(f"plane set {int(np.argmin(np.diff(bounds)))} has no planes, so no centroid")
     out = np.empty((sets, 2))
     for b in range(sets):
         rows = order[bounds[b] : bounds[b + 1]]

@@ -105,7 +105,7 @@ def tune_detection(
     (the linkage threshold and ε, or the modularity resolution); scores every setting by its room / wall IoU
     and chooses the smallest ``k`` among the settings within ``tie`` of the best score, then its best score."""
     knobs = {name: ROOM_GRIDS[name] for name in ROOM_SETTINGS[base.rooms] if name != "tau_e"}
-    rows = []
+    points = []
     for k in ks:
         cached = []
         for scene in tqdm(scenes, desc=f"validation MC passes, k = {k}", unit="scene", disable=not progress):
@@ -128,10 +128,10 @@ def tune_detection(
                 rooms_iou_at[rooms_key] = _pooled_iou(cached, settings, "rooms")
             if (tau_e, wall_overlap) not in walls_iou_at:
                 walls_iou_at[tau_e, wall_overlap] = _pooled_iou(cached, settings, "walls")
-            values = {"k": k, "tau_e": tau_e, "wall_overlap": wall_overlap, **room_knobs}
-            rows.append(GridPoint(values, rooms_iou_at[rooms_key], walls_iou_at[tau_e, wall_overlap]))
-    best = _tied_best(rows, tie, key=lambda p: (p.values["k"], -p.score))
-    return DetectionTuning(tuple(knobs), tuple(rows), best, replace(base, **best.values))
+            gridded = {"k": k, "tau_e": tau_e, "wall_overlap": wall_overlap, **room_knobs}
+            points.append(GridPoint(gridded, rooms_iou_at[rooms_key], walls_iou_at[tau_e, wall_overlap]))
+    best = _tied_best(points, tie, key=lambda p: (p.values["k"], -p.score))
+    return DetectionTuning(tuple(knobs), tuple(points), best, replace(base, **best.values))
 
 
 def _pooled_iou(cached: list[tuple], settings: DetectionSettings, kind: str) -> float:

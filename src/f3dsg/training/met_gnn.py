@@ -49,8 +49,8 @@ class MetGNNTraining:
     robot_runs: RobotRunData | None = field(default_factory=RobotRunData)
     """Robot runs whose map planes are training and validation scenes too (what a front end delivers)."""
     fault_rate: float = 0.3
-    epochs: int = 300
-    patience: int = 60
+    epochs: int = 600
+    patience: int = 120
     batch_size: int = 256
     learning_rate: float = 3e-3
     weight_decay: float = 1e-5
