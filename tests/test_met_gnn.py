@@ -210,3 +210,20 @@ def test_a_hull_centroid_needs_planes():
     np.testing.assert_allclose(hull_centroids(*one, np.array([0]), 1), [[0.0, 0.0]])  # one plane: its middle
     with pytest.raises(InvalidInputError, match="plane set 1 has no planes"):
         hull_centroids(*one, np.array([0]), 2)
+
+
+def test_weights_from_before_the_hull_reference_load_on_the_mean_as_trained(tmp_path):
+    from f3dsg.models.loading import save_checkpoint
+
+    torch.manual_seed(0)
+    model = MetGNN(reference="mean").eval()
+    path = save_checkpoint(model, tmp_path / "old.pt", {}, {}, kind="room")
+    checkpoint = torch.load(path, weights_only=True)
+    del checkpoint["config"]["reference"]  # as every checkpoint saved before the setting existed
+    torch.save(checkpoint, path)
+    loaded = load_met_gnn("room", path)
+    c, n, length = _room()
+    batch = np.zeros(len(c), dtype=np.int64)
+    assert loaded.reference == "mean" and MetGNN().reference == "hull"
+    for mine, theirs in zip(model.predict(c, n, length, batch, 1), loaded.predict(c, n, length, batch, 1)):
+        torch.testing.assert_close(mine, theirs)
