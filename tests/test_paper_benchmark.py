@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
 from conftest import run_cli
 from f3dsg.errors import InvalidInputError
-from f3dsg.evaluate.paper_benchmark import PAPER_METHODS, PaperSuite, by_room_size, pooled, summary
+from f3dsg.evaluate.paper_benchmark import PAPER_METHODS, PaperRun, PaperSuite, by_room_size, pooled, summary
 
 
 def test_the_quick_benchmark_runs_every_method_on_a_dask_cluster(tmp_path):
@@ -20,6 +21,7 @@ def test_the_quick_benchmark_runs_every_method_on_a_dask_cluster(tmp_path):
     out = tmp_path / "f3dsg-paper-quick"
     results = json.loads((out / "results.json").read_text())
     (run,) = results["runs"]
+    assert {"set", "plan", "seed", "keyframes", "planes"} <= set(run) and "set_name" not in run  # results.json's rows
     assert list(run["methods"]) == list(PAPER_METHODS)
     assert run["community_variance"]["stabilized"] >= 0 and run["community_variance"]["unstabilized"] >= 0
     rooms = {m: results["summary"]["sets"]["pooled"]["methods"][m]["rooms"]["iou"] for m in PAPER_METHODS[1:]}
@@ -36,14 +38,15 @@ def test_pooled_counts_add_up_over_runs():
     rooms = {"tp": 3, "fp": 1, "fn": 0, "by_planes": {"4": {"tp": 3, "fp": 0, "fn": 0}}}
     other = {"tp": 1, "fp": 0, "fn": 3, "by_planes": {"4": {"tp": 1, "fp": 0, "fn": 3}}}
     rows = [
-        {"set": "a", "methods": {"learned": {"rooms": rooms, "ate_rmse": 0.01, "median_seconds": {}}}},
-        {"set": "b", "methods": {"learned": {"rooms": other, "ate_rmse": 0.03, "median_seconds": {}}}},
+        PaperRun(name, "plan", 0, 10, 4, {"learned": {"rooms": counts, "ate_rmse": ate, "median_seconds": {}}})
+        for name, counts, ate in (("a", rooms, 0.01), ("b", other, 0.03))
     ]
     assert pooled(rows, "learned", "rooms").iou == pytest.approx(4 / 8)
     assert by_room_size(rows, "learned") == {4: pytest.approx(4 / 7)}
     table = summary(rows)
     assert table["sets"]["pooled"]["methods"]["learned"]["ate_rmse"] == pytest.approx(0.02)
     assert table["sets"]["a"]["methods"]["learned"]["rooms"]["iou"] == pytest.approx(0.75)
+    assert math.isnan(table["sets"]["a"]["community_variance"]["stabilized"])  # no learned tracker was probed
 
 
 @pytest.mark.parametrize(

@@ -22,6 +22,7 @@ from f3dsg.datasets import PlanSource, plan_sources
 from f3dsg.errors import InvalidInputError, checked_count
 from f3dsg.evaluate.detection import Counts, community_variance
 from f3dsg.evaluate.replay import UNSTABILIZED, snapshot
+from f3dsg.evaluate.result import Result
 from f3dsg.evaluate.slam import run_metrics
 from f3dsg.files import write_text
 from f3dsg.floorplan.synthetic import ENVIRONMENTS
@@ -94,9 +95,23 @@ class _Job:
     settings: RunSettings = field(default_factory=RunSettings)
 
 
-def paper_run(job: _Job) -> dict:
-    """One robot run mapped by each method: ``{"set", "plan", "seed", "keyframes", "planes", "methods": {name:
-    metrics}, "community_variance": {"stabilized", "unstabilized"}}``."""
+@dataclass(frozen=True)
+class PaperRun(Result):
+    """One robot run mapped by each method: its plan, keyframes and final map planes, each method's metrics (as
+    ``RunMetrics.as_dict`` records, the rows of results.json), and the learned tracker's community variance,
+    stabilized and not (None without ``learned``)."""
+
+    set_name: str
+    plan: str
+    seed: int
+    keyframes: int
+    planes: int
+    methods: dict[str, dict]
+    community_variance: dict[str, float] | None = None
+
+
+def paper_run(job: _Job) -> PaperRun:
+    """One robot run mapped by each of the job's methods on the same recording and association."""
     import torch
 
     torch.set_num_threads(1)
@@ -122,20 +137,20 @@ def paper_run(job: _Job) -> dict:
             runs[method] = run_method(
                 recording, method, job.settings, association=association, detector_factory=factory
             )
-    row = {
-        "set": job.source.set_name,
-        "plan": job.source.name,
-        "seed": job.seed,
-        "keyframes": len(recording.trajectory.poses),
-        "planes": len(runs["planes"].scene.planes),
-        "methods": {m: run_metrics(recording, runs[m]).as_dict() for m in job.methods if m in runs},
-    }
-    if probes:
-        row["community_variance"] = {
+    return PaperRun(
+        job.source.set_name,
+        job.source.name,
+        job.seed,
+        len(recording.trajectory.poses),
+        len(runs["planes"].scene.planes),
+        {m: run_metrics(recording, runs[m]).as_dict() for m in job.methods if m in runs},
+        {
             "stabilized": community_variance(probes[0].stabilized),
             "unstabilized": community_variance(probes[0].unstabilized),
         }
-    return row
+        if probes
+        else None,
+    )
 
 
 def run_paper_benchmark(
@@ -144,7 +159,7 @@ def run_paper_benchmark(
     jobs: int = 1,
     scheduler: str | None = None,
     progress: bool = True,
-) -> list[dict]:
+) -> list[PaperRun]:
     """Every run of ``suite`` with ``methods``: on ``jobs`` local processes, or on the Dask cluster at
     ``scheduler`` (``tcp://host:port``) when given."""
     from tqdm import tqdm
@@ -167,12 +182,12 @@ def run_paper_benchmark(
     return rows
 
 
-def _counted(row: dict, bar) -> dict:
+def _counted(run: PaperRun, bar) -> PaperRun:
     bar.update(1)
-    return row
+    return run
 
 
-def _on_cluster(work: list[_Job], scheduler: str, bar) -> list[dict]:
+def _on_cluster(work: list[_Job], scheduler: str, bar) -> list[PaperRun]:
     """The runs on the Dask cluster at ``scheduler``, in the order of ``work``."""
     from dask.distributed import Client, as_completed
 
@@ -183,36 +198,36 @@ def _on_cluster(work: list[_Job], scheduler: str, bar) -> list[dict]:
     with client:
         futures = client.map(paper_run, work, pure=False)
         order = {f.key: k for k, f in enumerate(futures)}
-        rows: list[dict | None] = [None] * len(work)
+        rows: list[PaperRun | None] = [None] * len(work)
         for future in as_completed(futures):
             rows[order[future.key]] = _counted(future.result(), bar)
     return rows
 
 
-def pooled(rows: list[dict], method: str, kind: str) -> Counts:
-    """The plane counts of ``kind`` (``rooms`` or ``walls``) of one method summed over ``rows``."""
+def pooled(rows: list[PaperRun], method: str, kind: str) -> Counts:
+    """The plane counts of ``kind`` (``rooms`` or ``walls``) of one method summed over the runs ``rows``."""
     total = Counts()
     for row in rows:
-        found = row["methods"].get(method, {}).get(kind)
+        found = row.methods.get(method, {}).get(kind)
         if found:
             total.add(found["tp"], found["fp"], found["fn"])
     return total
 
 
-def by_room_size(rows: list[dict], method: str, largest: int = 14) -> dict[int, float]:
+def by_room_size(rows: list[PaperRun], method: str, largest: int = 14) -> dict[int, float]:
     """Room IoU of one method by the ground-truth room's number of planes (up to ``largest``), pooled."""
     sizes: dict[int, Counts] = {}
     for row in rows:
-        for size, c in (row["methods"].get(method, {}).get("rooms") or {}).get("by_planes", {}).items():
+        for size, c in (row.methods.get(method, {}).get("rooms") or {}).get("by_planes", {}).items():
             if int(size) <= largest:
                 sizes.setdefault(int(size), Counts()).add(c["tp"], c["fp"], c["fn"])
     return {k: sizes[k].iou for k in sorted(sizes)}
 
 
-def _groups(rows: list[dict]) -> dict[str, list[dict]]:
-    groups: dict[str, list[dict]] = {}
+def _groups(rows: list[PaperRun]) -> dict[str, list[PaperRun]]:
+    groups: dict[str, list[PaperRun]] = {}
     for row in rows:
-        groups.setdefault(row["set"], []).append(row)
+        groups.setdefault(row.set_name, []).append(row)
     return {**groups, "pooled": rows}
 
 
@@ -221,10 +236,10 @@ def _mean(values) -> float:
     return statistics.fmean(values) if values else math.nan
 
 
-def summary(rows: list[dict]) -> dict:
+def summary(rows: list[PaperRun]) -> dict:
     """Per set and pooled: each method's rooms and walls P / R / IoU and mean ATE; per method the median seconds
     of each stage; per set the learned tracker's mean community variance, stabilized and not."""
-    methods = list(dict.fromkeys(m for r in rows for m in r["methods"]))
+    methods = list(dict.fromkeys(m for r in rows for m in r.methods))
     out: dict = {"sets": {}, "stages": {}}
     for group, members in _groups(rows).items():
         out["sets"][group] = {
@@ -232,18 +247,17 @@ def summary(rows: list[dict]) -> dict:
             "methods": {
                 m: {
                     **{kind: pooled(members, m, kind).as_dict() for kind in ("rooms", "walls") if m != "planes"},
-                    "ate_rmse": _mean(r["methods"][m]["ate_rmse"] for r in members if m in r["methods"]),
+                    "ate_rmse": _mean(r.methods[m]["ate_rmse"] for r in members if m in r.methods),
                 }
                 for m in methods
             },
             "community_variance": {
-                k: _mean(r.get("community_variance", {}).get(k) for r in members)
-                for k in ("stabilized", "unstabilized")
+                k: _mean((r.community_variance or {}).get(k) for r in members) for k in ("stabilized", "unstabilized")
             },
         }
     for m in methods:
         out["stages"][m] = {
-            stage: _mean([r["methods"][m]["median_seconds"].get(stage) for r in rows if m in r["methods"]])
+            stage: _mean([r.methods[m]["median_seconds"].get(stage) for r in rows if m in r.methods])
             for stage in STAGES
         }
     return out
@@ -255,13 +269,14 @@ def _cell(counts: dict) -> str:
     )
 
 
-def write_paper_benchmark(rows: list[dict], command: str, out: str | Path) -> Path:
+def write_paper_benchmark(rows: list[PaperRun], command: str, out: str | Path) -> Path:
     """``REPORT.md``, ``results.json`` and the plots ``rooms_by_planes.png``, ``ate.png``, ``stage_times.png``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = summary(rows)
-    write_json(json_ready({"command": command, "summary": table, "runs": rows}), out / "results.json")
-    methods = [m for m in PAPER_METHODS if any(m in r["methods"] for r in rows)]
+    runs = [{"set": r.set_name, **{k: v for k, v in r.as_dict().items() if k != "set_name"}} for r in rows]
+    write_json(json_ready({"command": command, "summary": table, "runs": runs}), out / "results.json")
+    methods = [m for m in PAPER_METHODS if any(m in r.methods for r in rows)]
     concept_methods = [m for m in methods if m != "planes"]
     sets = table["sets"]
     lines = [
@@ -269,7 +284,7 @@ def write_paper_benchmark(rows: list[dict], command: str, out: str | Path) -> Pa
         "",
         f"Reproduce: `{command}`",
         "",
-        f"{len(rows)} runs, {sum(r['keyframes'] for r in rows)} keyframes; every method maps the same scans with the "
+        f"{len(rows)} runs, {sum(r.keyframes for r in rows)} keyframes; every method maps the same scans with the "
         "same odometry and plane association. Rooms and walls: plane-level precision / recall / IoU (%) of the final "
         "map's concepts against the ground truth through the faces, pooled over the runs of a set.",
         "",
@@ -325,7 +340,7 @@ def write_paper_benchmark(rows: list[dict], command: str, out: str | Path) -> Pa
     return out / "REPORT.md"
 
 
-def _plot_by_planes(rows: list[dict], methods: list[str], path: Path) -> None:
+def _plot_by_planes(rows: list[PaperRun], methods: list[str], path: Path) -> None:
     fig = Figure(figsize=(8, 4.5))
     ax = fig.subplots()
     for m in methods:
@@ -340,16 +355,16 @@ def _plot_by_planes(rows: list[dict], methods: list[str], path: Path) -> None:
     save_figure(fig, path)
 
 
-def _plot_stage_times(rows: list[dict], methods: list[str], path: Path) -> None:
+def _plot_stage_times(rows: list[PaperRun], methods: list[str], path: Path) -> None:
     """Median concept step and iSAM2 update of each run against its final map size, per method."""
     fig = Figure(figsize=(12, 4.5))
     for ax, stage, title in zip(fig.subplots(1, 2), ("concepts", "backend"), ("concept step", "iSAM2 update")):
         for k, m in enumerate(methods):
             points = np.array(
                 [
-                    (r["planes"], 1000 * r["methods"][m]["median_seconds"][stage])
+                    (r.planes, 1000 * r.methods[m]["median_seconds"][stage])
                     for r in rows
-                    if m in r["methods"] and stage in r["methods"][m]["median_seconds"]
+                    if m in r.methods and stage in r.methods[m]["median_seconds"]
                 ]
             ).reshape(-1, 2)
             if len(points):
