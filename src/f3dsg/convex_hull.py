@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from f3dsg.errors import InvalidInputError
+from f3dsg.sorting import rows_of_sets
 
 DEGENERATE_AREA = 1e-9
 """Twice a hull's area, relative to the square of its extent, at or under which it is taken as a segment (a
@@ -115,12 +116,9 @@ def hull_centroids(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarr
     """``hull_centroid`` of each of ``sets`` plane sets ``(B, 2)``, the planes ``(N, 2)``, ``(N, 2)``, ``(N,)``
     grouped by ``batch (N,)``."""
     centroids, normals, lengths = (np.asarray(a, dtype=float) for a in (centroids, normals, lengths))
-    order = np.argsort(batch, kind="stable")
-    bounds = np.searchsorted(np.asarray(batch)[order], np.arange(sets + 1))
-    if np.any(np.diff(bounds) == 0):
-        raise InvalidInputError(f"plane set {int(np.argmin(np.diff(bounds)))} has no planes, so no centroid")
     out = np.empty((sets, 2))
-    for b in range(sets):
-        rows = order[bounds[b] : bounds[b + 1]]
+    for b, rows in enumerate(rows_of_sets(batch, sets)):
+        if not len(rows):
+            raise InvalidInputError(f"plane set {b} has no planes, so no centroid")
         out[b] = hull_centroid(centroids[rows], normals[rows], lengths[rows])[0]
     return out

@@ -1,4 +1,4 @@
-"""Distinct values of large integer arrays."""
+"""Distinct values and groups of large integer arrays."""
 
 from __future__ import annotations
 
@@ -12,3 +12,12 @@ def sorted_unique(values: np.ndarray) -> np.ndarray:
     if len(ordered) < 2:
         return ordered
     return ordered[np.concatenate([[True], ordered[1:] != ordered[:-1]])]
+
+
+def rows_of_sets(batch: np.ndarray, sets: int) -> list[np.ndarray]:
+    """The rows of each of ``sets`` sets that ``batch (N,)`` names, in row order within a set (an empty array for a
+    set with none)."""
+    batch = np.asarray(batch)
+    order = np.argsort(batch, kind="stable")
+    bounds = np.searchsorted(batch[order], np.arange(sets + 1))
+    return [order[bounds[b] : bounds[b + 1]] for b in range(sets)]

@@ -42,6 +42,7 @@ from f3dsg.factors import plane_key, room_key
 from f3dsg.factors.concept import checked_covariance
 from f3dsg.geometry import segment_endpoints
 from f3dsg.scene import ConceptGraph, Scene
+from f3dsg.sorting import rows_of_sets
 
 MIN_GVD_DISTANCE = 0.5
 """Least clearance (m) of a skeleton cell: voxblox_skeleton's ``min_gvd_distance`` (snt-arg/mav_voxblox_planning,
@@ -112,8 +113,7 @@ class PlaneSet:
         index = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
         fraction = index / np.repeat(counts - 1, counts)
         points = segments[owners, 0] + fraction[:, None] * (segments[owners, 1] - segments[owners, 0])
-        axis = (np.abs(normals[:, 1]) > np.abs(normals[:, 0])).astype(np.int64)
-        return cls(arrays["ids"], centroids, normals, segments, axis, points, owners, cKDTree(points))
+        return cls(arrays["ids"], centroids, normals, segments, plane_axes(normals), points, owners, cKDTree(points))
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -224,6 +224,11 @@ def best_pair(scores: np.ndarray, planes: PlaneSet, axis: int) -> tuple[int, int
     return first, second
 
 
+def plane_axes(normals: np.ndarray) -> np.ndarray:
+    """S-Graphs' axis of each plane ``(N,)``: 0 for an X plane (``|n_x| ≥ |n_y|``), 1 for a Y plane."""
+    return (np.abs(normals[:, 1]) > np.abs(normals[:, 0])).astype(np.int64)
+
+
 def foot_points(centroids: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """The point of each plane's line nearest the origin ``(…, 2)``, ``|d|·n`` once S-Graphs'
     ``correct_plane_direction`` has made d ≤ 0 (the same as ``(n·c)·n``)."""
@@ -237,13 +242,11 @@ def foot_point(planes: PlaneSet, row: int) -> np.ndarray:
 def room_centres(centroids: np.ndarray, normals: np.ndarray, batch: np.ndarray, sets: int) -> np.ndarray:
     """S-Graphs' ``room_center`` ``(B, 2)`` of each set of planes ``(N, 2)``, ``(N, 2)`` grouped by ``batch`` that is
     an X pair and a Y pair, each facing each other, as S-Graphs' rooms are; NaN for any other set."""
-    feet = foot_points(centroids, normals)
-    axis = (np.abs(normals[:, 1]) > np.abs(normals[:, 0])).astype(np.int64)
+    feet, axis = foot_points(centroids, normals), plane_axes(normals)
     centres = np.full((sets, 2), np.nan)
-    order = np.argsort(batch, kind="stable")
-    starts = np.searchsorted(batch[order], np.arange(sets + 1))
-    for b in np.flatnonzero(np.diff(starts) == ROOM_PLANES):
-        rows = order[starts[b] : starts[b + 1]]
+    for b, rows in enumerate(rows_of_sets(batch, sets)):
+        if len(rows) != ROOM_PLANES:
+            continue
         pairs = [rows[axis[rows] == a] for a in (0, 1)]
         if all(len(p) == 2 and normals[p[0]] @ normals[p[1]] < 0 for p in pairs):
             centres[b] = 0.5 * feet[rows].sum(0)

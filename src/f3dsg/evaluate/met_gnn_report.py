@@ -11,7 +11,7 @@ the planes' end points. Calibration per axis: the share of ``|ρ_x − c_x| ≤ 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -132,7 +132,7 @@ class CentroidMetrics(Result):
     """The raw errors, for the plots (not in ``as_dict``)."""
 
     def as_dict(self) -> dict:
-        return {name: value for name, value in super().as_dict().items() if name != "errors"}
+        return {name: value for name, value in Result.as_dict(replace(self, errors=None)).items() if name != "errors"}
 
     def __str__(self) -> str:
         return "\n".join(
