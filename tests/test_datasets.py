@@ -5,18 +5,30 @@ import math
 
 import numpy as np
 
-from f3dsg.datasets import TRAINING_WALLS, PlanSource, _front_end_view, _robot_run, training_config
+from f3dsg.datasets import (
+    TRAINING_FIXTURES,
+    TRAINING_WALLS,
+    PlanSource,
+    _front_end_view,
+    _robot_run,
+    training_variant,
+)
 from f3dsg.floorplan import derive_scene, write_floorplan
 from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
 from f3dsg.scene import Scene
 
 
-def test_training_plans_have_walls_from_thin_partitions_to_thick_exteriors():
+def test_training_plans_have_walls_from_thin_partitions_to_thick_exteriors_and_fixtures_in_every_layout():
     for name, spec in ENVIRONMENTS.items():
-        config = training_config(spec.config, 1_000_001)
-        assert TRAINING_WALLS[0] == config.wall_thickness[0] < config.wall_thickness[1] <= TRAINING_WALLS[1]
-        assert TRAINING_WALLS[0] <= config.exterior_thickness <= TRAINING_WALLS[1]
-        derive_scene(generate_floorplan(name, seed=1_000_001, config=config))  # the generator takes it
+        variants = [training_variant(spec.config, "train", i, 1_000_000 + i) for i in range(4)]
+        assert variants[0] == spec.config and training_variant(spec.config, "val", 3, 7) == spec.config
+        for config in variants[1::2]:
+            assert TRAINING_WALLS[0] == config.wall_thickness[0] < config.wall_thickness[1] <= TRAINING_WALLS[1]
+            assert TRAINING_WALLS[0] <= config.exterior_thickness <= TRAINING_WALLS[1]
+        for config in variants[2:]:
+            assert all(getattr(config, k) >= v for k, v in TRAINING_FIXTURES.items())
+        for i, config in enumerate(variants[1:], 1):
+            derive_scene(generate_floorplan(name, seed=1_000_000 + i, config=config))  # the generator takes it
 
 
 def test_each_environment_draws_its_own_corruption_for_one_seed():
@@ -26,9 +38,10 @@ def test_each_environment_draws_its_own_corruption_for_one_seed():
     assert _front_end_view(scene, "val", "frontend", 7, "rect") == _front_end_view(scene, "val", "frontend", 7, "mixed")
 
 
-def test_a_robot_run_becomes_labelled_snapshots_and_is_read_back_from_its_cache(tmp_path, two_room_plan):
+def test_a_robot_run_becomes_labelled_snapshots_and_is_read_back_from_its_cache(tmp_path, monkeypatch, two_room_plan):
+    monkeypatch.chdir(tmp_path)  # the run's stream follows the plan's path: a relative one keeps it fixed
     write_floorplan(two_room_plan, tmp_path / "plan.geojson")
-    source = PlanSource("two rooms", path=str(tmp_path / "plan.geojson"))
+    source = PlanSource("two rooms", path="plan.geojson")
     cache = tmp_path / "cache"
     scenes = _robot_run((source, 3, "val", (0.5, 1.0), str(cache)))
     assert len(scenes) == 2 and list(cache.glob("val/*.json"))

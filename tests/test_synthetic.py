@@ -19,6 +19,9 @@ from f3dsg.floorplan.ground_truth import MERGE_GAP
 from f3dsg.floorplan.synthetic import ENVIRONMENTS, GeneratorConfig, generate_floorplan
 
 NAMES = list(ENVIRONMENTS)
+FIXTURE_KNOBS = ("closet_probability", "shaft_probability", "column_probability", "partition_probability")
+WITHOUT_FIXTURES = [n for n in NAMES if not any(getattr(ENVIRONMENTS[n].config, k) for k in FIXTURE_KNOBS)]
+"""Environments whose faces all lie on walls between rooms or on the exterior wall."""
 SEEDS = (None, 1, 2, 3)
 """The environment's own seed and three fresh ones."""
 
@@ -82,7 +85,7 @@ def test_each_door_joins_exactly_two_rooms(name):
         assert allowed[0] <= door.width <= allowed[1]
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", WITHOUT_FIXTURES)
 def test_faces_line_both_sides_of_interior_walls_and_only_the_inside_of_exterior_ones(name):
     """Behind a face, past the thickest wall, lies another room, unless the face is on the exterior wall."""
     plan, scene = generated(name)
@@ -99,7 +102,7 @@ def test_faces_line_both_sides_of_interior_walls_and_only_the_inside_of_exterior
         assert room_behind != on_exterior, plane
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", WITHOUT_FIXTURES)
 def test_rooms_are_closed_except_at_wide_openings(name):
     """A room's planes cover its whole boundary, less what its wide openings cut out."""
     plan, scene = generated(name)
@@ -273,3 +276,72 @@ def test_wide_openings_split_faces():
     closed = derive_scene(dataclasses.replace(plan, openings=()))
     assert any(o.width >= MERGE_GAP for o in plan.openings) and config.wide_opening_probability > 0
     assert len(scene.planes) > len(closed.planes)
+
+
+def fixture_plan(knob: str, seed: int):
+    """An apartment plan with one kind of fixture in every room that takes one, and the same plan without."""
+    bare = dataclasses.replace(ENVIRONMENTS["apartment"].config, **{k: 0.0 for k in FIXTURE_KNOBS})
+    with_fixture = dataclasses.replace(bare, **{knob: 1.0})
+    return generate_floorplan("apartment", seed, with_fixture), generate_floorplan("apartment", seed, bare)
+
+
+def door_distance(plan, polygon) -> float:
+    return min(o.region.distance(polygon) for o in plan.openings)
+
+
+@pytest.mark.parametrize("seed", SEEDS[1:])
+def test_closets_are_small_four_plane_rooms_with_a_door(seed):
+    plan, bare = fixture_plan("closet_probability", seed)
+    scene = derive_scene(plan)
+    closets = [r for r in scene.ground_truth.rooms if labels(scene).get(r.id) == "closet"]
+    assert len(closets) >= 3 and len(plan.rooms) == len(bare.rooms) + len(closets)
+    assert all(len(r.planes) == 4 and Polygon(r.polygon).area < 6.0 for r in closets)
+    assert nx.is_connected(door_graph(plan, scene))
+
+
+@pytest.mark.parametrize("seed", SEEDS[1:])
+def test_columns_stand_free_of_walls_and_doors_and_add_four_faces_each(seed):
+    from f3dsg.floorplan.fixtures import COLUMN_CLEARANCE, DOOR_KEEP_OUT
+
+    plan, bare = fixture_plan("column_probability", seed)
+    config = ENVIRONMENTS["apartment"].config
+    columns = [w.footprint for w in plan.walls if w.footprint.area < (config.column_size[1] + 1e-5) ** 2]
+    assert len(columns) >= 5 and len(plan.walls) == len(bare.walls) + len(columns)
+    others = shapely.union_all([w.footprint for w in plan.walls if w.footprint not in columns])
+    for column in columns:
+        side = math.sqrt(column.area)
+        assert config.column_size[0] <= side <= config.column_size[1] + 1e-5
+        assert others.distance(column) >= COLUMN_CLEARANCE - 1e-6 and door_distance(plan, column) >= DOOR_KEEP_OUT
+    added = len(derive_scene(plan).planes) - len(derive_scene(bare).planes)
+    assert added == 4 * sum(math.sqrt(c.area) >= 0.3 for c in columns)
+
+
+@pytest.mark.parametrize("seed", SEEDS[1:])
+def test_partitions_are_thin_walls_inside_one_room(seed):
+    from f3dsg.floorplan.fixtures import PARTITION_THICKNESS
+
+    plan, _ = fixture_plan("partition_probability", seed)
+    scene = derive_scene(plan)
+    room_of = {i: r.id for r in scene.ground_truth.rooms for i in r.planes}
+    inside = [w for w in scene.ground_truth.walls if room_of[w.planes[0]] == room_of[w.planes[1]]]
+    assert len(inside) >= 5
+    assert all(PARTITION_THICKNESS[0] <= abs(wall_thickness(scene, w)) <= PARTITION_THICKNESS[1] + 1e-5 for w in inside)
+    assert nx.is_connected(door_graph(plan, scene))
+
+
+@pytest.mark.parametrize("seed", SEEDS[1:])
+def test_shafts_fill_corners_and_leave_every_room_reachable(seed):
+    plan, bare = fixture_plan("shaft_probability", seed)
+    scene, bare_scene = derive_scene(plan), derive_scene(bare)
+    free = sum(Polygon(r.polygon).area for r in scene.ground_truth.rooms)
+    bare_free = sum(Polygon(r.polygon).area for r in bare_scene.ground_truth.rooms)
+    assert len(plan.walls) == len(bare.walls) and free < bare_free - 5 * 0.25
+    assert len(scene.planes) >= len(bare_scene.planes) + 5
+    assert len(scene.ground_truth.rooms) == len(bare_scene.ground_truth.rooms)
+    assert nx.is_connected(door_graph(plan, scene))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_apartment_rooms_have_up_to_twenty_faces(seed):
+    counts = plane_counts(generated("apartment", seed)[1])
+    assert {4, 6} <= set(counts) and max(counts) >= 12

@@ -78,33 +78,54 @@ def synthetic_scenes(
     jobs = [(name, i) for name in names for i in range(first, first + per_environment)]
     for name, i in tqdm(jobs, desc=f"synthetic {split}", unit="plan", disable=not progress):
         seed = SPLIT_SEEDS[split] + i
-        config = training_config(ENVIRONMENTS[name].config, seed) if split == "train" and i % 2 else None
+        config = training_variant(ENVIRONMENTS[name].config, split, i, seed)
         scene = derive_scene(generate_floorplan(name, seed=seed, config=config))
         out.append(LabelledScene(name, _front_end_view(scene, split, ENVIRONMENTS[name].corruption, seed, name)))
     return out
 
 
 TRAINING_WALLS = (0.05, 0.55)
-"""Range (m) of each room's wall offset in every other training plan (the others keep their environment's),
-and of its exterior wall (walls between rooms are the mean of two): real walls run from thin partitions to
-0.6 m, the reference environments only from 0.08 to 0.35."""
+"""Range (m) of each room's wall offset in the training plans with thick walls (the others keep their
+environment's), and of its exterior wall (walls between rooms are the mean of two): real walls run from thin
+partitions to 0.6 m, the reference environments only from 0.08 to 0.35."""
+TRAINING_FIXTURES = {
+    "closet_probability": 0.25,
+    "shaft_probability": 0.2,
+    "column_probability": 0.15,
+    "partition_probability": 0.2,
+    "wide_opening_probability": 0.2,
+}
+"""Least fixture and wide-opening probabilities of the training plans with fixtures: closets, shafts, columns,
+partitions and open-plan areas in every kind of layout, not in the apartments alone."""
 
 
-def training_config(config, seed: int):
-    """An environment's generator knobs with the walls of a training plan: each room's offset drawn from
-    ``TRAINING_WALLS`` (as far as its rooms leave space for a door), the exterior thickness from the same."""
+def training_config(config, seed: int, walls: bool = True, fixtures: bool = False):
+    """An environment's generator knobs for a training plan: with ``walls``, each room's offset drawn from
+    ``TRAINING_WALLS`` (as far as its rooms leave space for a door) and the exterior thickness from the same;
+    with ``fixtures``, at least ``TRAINING_FIXTURES``."""
     from dataclasses import replace
 
     from f3dsg.floorplan.synthetic import DOOR_CLEARANCE
 
-    rng = np.random.default_rng([seed, zlib.crc32(b"walls")])
-    room = 0.5 * (config.room_size[0] - config.door_width[1]) - DOOR_CLEARANCE - 0.01
-    thickest = min(TRAINING_WALLS[1], room)
-    return replace(
-        config,
-        wall_thickness=(TRAINING_WALLS[0], thickest),
-        exterior_thickness=float(rng.uniform(TRAINING_WALLS[0], TRAINING_WALLS[1])),
-    )
+    if walls:
+        rng = np.random.default_rng([seed, zlib.crc32(b"walls")])
+        room = 0.5 * (config.room_size[0] - config.door_width[1]) - DOOR_CLEARANCE - 0.01
+        config = replace(
+            config,
+            wall_thickness=(TRAINING_WALLS[0], min(TRAINING_WALLS[1], room)),
+            exterior_thickness=float(rng.uniform(TRAINING_WALLS[0], TRAINING_WALLS[1])),
+        )
+    if fixtures:
+        config = replace(config, **{k: max(v, getattr(config, k)) for k, v in TRAINING_FIXTURES.items()})
+    return config
+
+
+def training_variant(config, split: str, index: int, seed: int):
+    """The knobs of the ``index``-th plan of a split: in training, a quarter keep the environment's, a quarter
+    get thick walls, a quarter fixtures, a quarter both; validation and test plans keep the environment's."""
+    if split != "train" or index % 4 == 0:
+        return config
+    return training_config(config, seed, walls=index % 2 == 1, fixtures=index % 4 >= 2)
 
 
 def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> list[LabelledScene]:

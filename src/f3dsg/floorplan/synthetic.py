@@ -26,6 +26,7 @@ from shapely import affinity
 from shapely.geometry import LineString, Polygon
 
 from f3dsg.errors import InvalidInputError, checked_seed
+from f3dsg.floorplan.fixtures import CLOSET, carve_fixtures, corner_closet
 from f3dsg.floorplan.ground_truth import MERGE_GAP, MIN_FACE_LENGTH, derive_scene, door_graph
 from f3dsg.floorplan.model import DEFAULT_HEIGHT, Floorplan, Opening, Room, Wall, opening_region
 from f3dsg.geometry import MAX_WALL_THICKNESS
@@ -83,6 +84,27 @@ MIXED_MIN_ROOMS = 3.0
 """Fewest rooms a sub-layout of a `mixed` plan is sized for, so that no patch is a sliver."""
 
 
+RANGES = (
+    "wall_thickness",
+    "room_size",
+    "corridor_width",
+    "door_width",
+    "wide_opening_width",
+    "closet_depth",
+    "shaft_size",
+    "column_size",
+    "partition_length",
+)
+PROBABILITIES = (
+    "extra_door_probability",
+    "wide_opening_probability",
+    "closet_probability",
+    "shaft_probability",
+    "column_probability",
+    "partition_probability",
+)
+
+
 @dataclass(frozen=True)
 class GeneratorConfig:
     """Knobs of the generator: lengths in metres, ``(low, high)`` ranges drawn uniformly.
@@ -92,7 +114,8 @@ class GeneratorConfig:
     ``wall_thickness`` is each room's own wall offset: a wall between two rooms is the mean of theirs, an
     exterior wall the mean of its room's and ``exterior_thickness``. Doors are narrower than the width at
     which an opening splits a face (``MERGE_GAP``), wide openings at least as wide. ``rooms`` is the
-    target room count that sizes the footprint (the result is near it, not equal).
+    target room count that sizes the footprint (the result is near it, not equal). The fixture
+    probabilities (closets, shafts, columns, partitions: `f3dsg.floorplan.fixtures`) are per room.
     """
 
     wall_thickness: Range = (0.15, 0.15)
@@ -105,13 +128,21 @@ class GeneratorConfig:
     wide_opening_probability: float = 0.0
     rooms: int = 20
     height: float = DEFAULT_HEIGHT
+    closet_probability: float = 0.0
+    closet_depth: Range = (1.0, 1.6)
+    shaft_probability: float = 0.0
+    shaft_size: Range = (0.5, 1.2)
+    column_probability: float = 0.0
+    column_size: Range = (0.3, 0.6)
+    partition_probability: float = 0.0
+    partition_length: Range = (1.0, 2.5)
 
     def __post_init__(self) -> None:
-        for name in ("wall_thickness", "room_size", "corridor_width", "door_width", "wide_opening_width"):
+        for name in RANGES:
             object.__setattr__(self, name, _range(getattr(self, name), name))
         for name in ("exterior_thickness", "height"):
             object.__setattr__(self, name, _positive(getattr(self, name), name))
-        for name in ("extra_door_probability", "wide_opening_probability"):
+        for name in PROBABILITIES:
             value = _finite(getattr(self, name), name)
             if not 0.0 <= value <= 1.0:
                 raise InvalidInputError(f"generator {name} must lie in [0, 1], got {value:g}")
@@ -706,7 +737,7 @@ def _doors(
 
     None when the rooms cannot all be linked, so that the caller draws another layout.
     """
-    graph = _contact_graph(rooms, config.door_width[1] + 2.0 * (DOOR_CLEARANCE + config.wall_thickness[1]))
+    graph = _contact_graph(rooms, _door_span(config))
     if not nx.is_connected(graph):
         return None
     tree = shapely.STRtree(cells)
@@ -739,6 +770,27 @@ def _wall_material(footprint: Polygon, cells: list[Polygon], exterior: float) ->
     return tuple(Wall(p) for p in getattr(material, "geoms", [material]))
 
 
+def _door_span(config: GeneratorConfig) -> float:
+    """Shortest piece of centreline two rooms must share to take a door."""
+    return config.door_width[1] + 2.0 * (DOOR_CLEARANCE + config.wall_thickness[1])
+
+
+def _with_closets(rng: np.random.Generator, config: GeneratorConfig, layout: Layout) -> Layout:
+    """The layout with a closet cut from a corner of some rooms (``closet_probability`` each)."""
+    if config.closet_probability == 0.0:
+        return layout
+    rooms = []
+    for room in layout.rooms:
+        closet = None
+        if room.label == ROOM and rng.random() < config.closet_probability:
+            closet = corner_closet(rng, config, room.polygon, _door_span(config))
+        if closet is None:
+            rooms.append(room)
+        else:
+            rooms += [LayoutRoom(room.polygon.difference(closet), room.label), LayoutRoom(closet, CLOSET)]
+    return Layout(tuple(rooms), layout.footprint)
+
+
 def layout_floorplan(
     layout: Layout, rng: np.random.Generator, config: GeneratorConfig, meta: dict[str, Any]
 ) -> Floorplan | None:
@@ -752,6 +804,7 @@ def layout_floorplan(
     doors = _doors(rng, config, layout.rooms, offsets, cells)
     if doors is None:
         return None
+    cells = carve_fixtures(rng, config, cells, [r.label != CORRIDOR for r in layout.rooms], doors)
     rooms = tuple(Room(r.polygon, r.label) for r in layout.rooms)
     walls = _wall_material(layout.footprint, cells, config.exterior_thickness)
     return Floorplan(walls, tuple(doors), rooms, config.height, dict(meta))
@@ -793,7 +846,7 @@ def generate_floorplan(environment: str, seed: int | None = None, config: Genera
         "config": _config_meta(config),
     }
     for _ in range(LAYOUT_ATTEMPTS):
-        layout = LAYOUTS[spec.layout](rng, config)
+        layout = _with_closets(rng, config, LAYOUTS[spec.layout](rng, config))
         plan = layout_floorplan(layout, rng, config, meta)
         if plan is not None:
             _check_plan(plan, len(layout.rooms), environment)
@@ -855,6 +908,23 @@ ENVIRONMENTS: dict[str, EnvironmentSpec] = {
             GeneratorConfig(wall_thickness=(0.08, 0.30), room_size=(2.0, 3.5), rooms=48),
             "frontend",
             "many small rectangular rooms on several corridors, wall thickness varying per room",
+        ),
+        EnvironmentSpec(
+            "apartment",
+            "mixed",
+            GeneratorConfig(
+                wall_thickness=(0.08, 0.30),
+                room_size=(2.5, 4.5),
+                rooms=30,
+                wide_opening_probability=0.25,
+                closet_probability=0.3,
+                shaft_probability=0.25,
+                column_probability=0.2,
+                partition_probability=0.25,
+            ),
+            "frontend",
+            "what real flats hold: every room shape with closets, shafts, columns and partitions, open-plan "
+            "areas joined by wide openings, turned by a random angle",
         ),
         EnvironmentSpec(
             "mixed",
