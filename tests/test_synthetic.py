@@ -253,6 +253,10 @@ def test_bad_seed_is_rejected(seed):
         {"rooms": 2.5},
         {"height": float("nan")},
         {"corridor_width": (2.0,)},
+        {"column_probability": -0.1},
+        {"closet_probability": float("nan")},
+        {"shaft_size": (1.0, 0.5)},
+        {"partition_length": (0.0, 2.0)},
     ],
 )
 def test_bad_config_is_rejected(knobs):

@@ -94,8 +94,11 @@ def _carved(cell: Polygon, solid: Polygon) -> Polygon | None:
     return rest if kept and rest.area >= KEPT_AREA * cell.area else None
 
 
-def corner_closet(rng: np.random.Generator, config, polygon: Polygon, door_span: float) -> Polygon | None:
-    """A closet in a right-angled corner of a room polygon, or None where none fits.
+def corner_closet(
+    rng: np.random.Generator, config, polygon: Polygon, door_span: float
+) -> tuple[Polygon, Polygon] | None:
+    """A closet in a right-angled corner of a room polygon and what is left of the room, or None where none
+    fits.
 
     One side reaches ``door_span`` (the shortest shared piece that takes a door) so that the closet can be
     linked; the room keeps at least that much of both corner edges for its own doors, and every passage
@@ -113,7 +116,7 @@ def corner_closet(rng: np.random.Generator, config, polygon: Polygon, door_span:
     rest = polygon.difference(closet)
     passage = 0.5 * config.wall_thickness[1] + PASSAGE
     kept = _cut_out(polygon, closet, rest) and _keeps_passages(polygon, rest, passage)
-    return closet if kept and rest.area >= 2.0 * closet.area else None
+    return (closet, rest) if kept and rest.area >= 2.0 * closet.area else None
 
 
 def _shaft(rng: np.random.Generator, config, cell: Polygon) -> Polygon | None:

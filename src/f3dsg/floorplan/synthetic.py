@@ -781,13 +781,14 @@ def _with_closets(rng: np.random.Generator, config: GeneratorConfig, layout: Lay
         return layout
     rooms = []
     for room in layout.rooms:
-        closet = None
+        cut = None
         if room.label == ROOM and rng.random() < config.closet_probability:
-            closet = corner_closet(rng, config, room.polygon, _door_span(config))
-        if closet is None:
+            cut = corner_closet(rng, config, room.polygon, _door_span(config))
+        if cut is None:
             rooms.append(room)
         else:
-            rooms += [LayoutRoom(room.polygon.difference(closet), room.label), LayoutRoom(closet, CLOSET)]
+            closet, rest = cut
+            rooms += [LayoutRoom(rest, room.label), LayoutRoom(closet, CLOSET)]
     return Layout(tuple(rooms), layout.footprint)
 
 
