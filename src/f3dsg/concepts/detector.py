@@ -47,7 +47,7 @@ class DetectionSettings:
     passes: int = MC_PASSES
     """Monte-Carlo dropout passes of Sem-GAT and of the Met-GNNs (batched forwards; a ``Locator`` handed to
     ``detect`` or ``ConceptDetector`` keeps its own number of passes)."""
-    tau_e: float = 0.65
+    tau_e: float = 0.75
     """Least edge confidence for a same-wall pair to count (and a same-room pair, for ``rooms="modularity"``;
     the default linkage weighs every pair by its spread instead)."""
     resolution: float = 2.5

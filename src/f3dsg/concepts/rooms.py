@@ -24,10 +24,10 @@ from scipy.sparse.csgraph import connected_components
 
 from f3dsg.errors import InvalidInputError
 
-LINKAGE_THRESHOLD = 0.175
+LINKAGE_THRESHOLD = 0.4
 """Least weighted mean P(same-room) over the proximity-graph pairs between two clusters for them to
 merge, with the pairs weighted at ``SPREAD_FLOOR`` (chosen by ``f3dsg tune`` on validation)."""
-SPREAD_FLOOR = 0.002
+SPREAD_FLOOR = 0.02
 """ε of ``linkage_weights``, chosen with ``LINKAGE_THRESHOLD`` on validation."""
 
 

@@ -29,8 +29,8 @@ MIN_GAP = -0.1
 slightly in front of each other; two planes facing each other more than this apart are across free space."""
 THICKNESS_RANGE = (MIN_GAP, MAX_WALL_THICKNESS)
 """Accepted gap between the two faces at the middle of their overlap (m); thicker is not one wall."""
-WALL_OVERLAP = -1.0
-"""Detection's least signed overlap (m): two faces seen each only in part may be up to 1 m apart along the wall
+WALL_OVERLAP = -2.0
+"""Detection's least signed overlap (m): two faces seen each only in part may be up to 2 m apart along the wall
 and still be one wall, as the ground truth counts them (chosen by ``f3dsg tune``; the geometric baseline keeps the
 ground truth's ``MIN_OVERLAP``)."""
 
