@@ -680,26 +680,26 @@ def build_parser() -> argparse.ArgumentParser:
         "--linkage",
         type=float,
         default=None,
-        help="least weighted mean P(same-room) for two clusters to merge (default: 0.175; f3dsg tune chooses it)",
+        help="least weighted mean P(same-room) for two clusters to merge (default: 0.4; f3dsg tune chooses it)",
     )
     p.add_argument(
         "--spread-floor",
         type=float,
         default=None,
         help="weigh each pair in the linkage by 1 / (1 + s / this), s the spread of its P(same-room) over the "
-        "MC passes (default: 0.002; inf weighs all alike)",
+        "MC passes (default: 0.02; inf weighs all alike)",
     )
     p.add_argument(
         "--tau-e",
         type=float,
         default=None,
-        help="least edge confidence for a same-wall pair to count (default: 0.65; f3dsg tune chooses it)",
+        help="least edge confidence for a same-wall pair to count (default: 0.75; f3dsg tune chooses it)",
     )
     p.add_argument(
         "--wall-overlap",
         type=float,
         default=None,
-        help="least overlap (m) of a wall's two faces along it (default: -1; negative: faces seen in part may be "
+        help="least overlap (m) of a wall's two faces along it (default: -2; negative: faces seen in part may be "
         "that far apart)",
     )
     p.add_argument("--sampled", default=None, metavar="LAYERS", help=SAMPLED_HELP)
