@@ -12,6 +12,7 @@ fixture whose probability is zero, so that plans without fixtures keep their byt
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 import shapely
@@ -74,15 +75,17 @@ def _pieces(polygon: Polygon, half_width: float) -> int:
     return len(getattr(inner, "geoms", [inner])) if not inner.is_empty else 0
 
 
-def _keeps_passages(polygon: Polygon, rest, half_width: float) -> bool:
-    """Whether ``rest`` is one polygon, with as few pieces connected at ``half_width`` as ``polygon``."""
-    return isinstance(rest, Polygon) and rest.is_valid and _pieces(rest, half_width) <= _pieces(polygon, half_width)
-
-
-def _cut_out(polygon: Polygon, piece: Polygon, rest) -> bool:
-    """Whether ``rest`` is the polygon less the whole piece: the piece lies inside (it may not at a corner
-    next to a reflex one) and the overlay cut it (GEOS may not, along edges a turn left a hair off line)."""
-    return abs(polygon.area - piece.area - rest.area) <= SEAM * polygon.length
+def _clean_cut(polygon: Polygon, piece: Polygon, rest, half_width: float, least_area: float) -> bool:
+    """Whether ``rest`` is the polygon less the whole piece (the piece lies inside, which it may not at a corner
+    next to a reflex one, and the overlay cut it, which GEOS may not along edges a turn left a hair off line), is
+    one polygon with as few pieces connected at ``half_width`` as the polygon, and keeps ``least_area``."""
+    return (
+        abs(polygon.area - piece.area - rest.area) <= SEAM * polygon.length
+        and isinstance(rest, Polygon)
+        and rest.is_valid
+        and _pieces(rest, half_width) <= _pieces(polygon, half_width)
+        and rest.area >= least_area
+    )
 
 
 def _carved(cell: Polygon, solid: Polygon) -> Polygon | None:
@@ -90,8 +93,14 @@ def _carved(cell: Polygon, solid: Polygon) -> Polygon | None:
     little is left."""
     grown = solid.buffer(SEAM, join_style="mitre")
     rest = cell.difference(grown)
-    kept = _cut_out(cell, grown.intersection(cell), rest) and _keeps_passages(cell, rest, PASSAGE)
-    return rest if kept and rest.area >= KEPT_AREA * cell.area else None
+    return rest if _clean_cut(cell, grown.intersection(cell), rest, PASSAGE, KEPT_AREA * cell.area) else None
+
+
+def _random_corner(rng: np.random.Generator, polygon: Polygon, takes: Callable[[float], bool]):
+    """One of the polygon's convex corners whose interior angle ``takes`` accepts (``_convex_corners``' tuple),
+    drawn uniformly, or None where there is none."""
+    corners = [c for c in _convex_corners(polygon) if takes(c[5])]
+    return corners[rng.integers(len(corners))] if corners else None
 
 
 def corner_closet(
@@ -104,10 +113,10 @@ def corner_closet(
     linked; the room keeps at least that much of both corner edges for its own doors, and every passage
     that its walls leave a robot.
     """
-    corners = [c for c in _convex_corners(polygon) if abs(c[5] - 0.5 * math.pi) < RIGHT_CORNER]
-    if not corners:
+    corner = _random_corner(rng, polygon, lambda angle: abs(angle - 0.5 * math.pi) < RIGHT_CORNER)
+    if corner is None:
         return None
-    vertex, u1, u2, len1, len2, _ = corners[rng.integers(len(corners))]
+    vertex, u1, u2, len1, len2, _ = corner
     a = rng.uniform(door_span + 0.05, door_span + 0.6)
     b = rng.uniform(*config.closet_depth)
     if len1 < a + door_span or len2 < b + door_span:
@@ -115,15 +124,14 @@ def corner_closet(
     closet = _corner_piece(vertex, u1, u2, a, b)
     rest = polygon.difference(closet)
     passage = 0.5 * config.wall_thickness[1] + PASSAGE
-    kept = _cut_out(polygon, closet, rest) and _keeps_passages(polygon, rest, passage)
-    return (closet, rest) if kept and rest.area >= 2.0 * closet.area else None
+    return (closet, rest) if _clean_cut(polygon, closet, rest, passage, 2.0 * closet.area) else None
 
 
 def _shaft(rng: np.random.Generator, config, cell: Polygon) -> Polygon | None:
-    corners = [c for c in _convex_corners(cell) if SHAFT_CORNER[0] <= c[5] <= SHAFT_CORNER[1]]
-    if not corners:
+    corner = _random_corner(rng, cell, lambda angle: SHAFT_CORNER[0] <= angle <= SHAFT_CORNER[1])
+    if corner is None:
         return None
-    vertex, u1, u2, len1, len2, _ = corners[rng.integers(len(corners))]
+    vertex, u1, u2, len1, len2, _ = corner
     a, b = rng.uniform(*config.shaft_size, 2)
     if len1 < a + CORNER_REST or len2 < b + CORNER_REST:
         return None

@@ -779,11 +779,11 @@ def _with_closets(rng: np.random.Generator, config: GeneratorConfig, layout: Lay
     """The layout with a closet cut from a corner of some rooms (``closet_probability`` each)."""
     if config.closet_probability == 0.0:
         return layout
-    rooms = []
+    rooms, door_span = [], _door_span(config)
     for room in layout.rooms:
         cut = None
         if room.label == ROOM and rng.random() < config.closet_probability:
-            cut = corner_closet(rng, config, room.polygon, _door_span(config))
+            cut = corner_closet(rng, config, room.polygon, door_span)
         if cut is None:
             rooms.append(room)
         else:
