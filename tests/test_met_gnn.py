@@ -13,7 +13,7 @@ from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan.ground_truth import room_shape
 from f3dsg.models.loading import load_met_gnn, load_sem_gat
 from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
-from f3dsg.training.met_gnn import MetGNNTraining, calibrated_variance_scale, train_met_gnn
+from f3dsg.training.met_gnn import MetGNNTraining, calibrated_variance_scale, centroid_loss, train_met_gnn
 
 
 def _room(seed=0, count=6):
@@ -116,6 +116,20 @@ def test_a_tiny_model_learns_l_shaped_centroids_better_than_the_mean_of_planes(s
     assert model.variance_scale.item() > 0
 
 
+def test_the_centroid_loss_is_the_squared_error_near_the_centroid_and_linear_far_from_it():
+    delta = 0.25
+    near = torch.tensor([[0.01, -0.02]])  # units of S: 5 and 10 cm
+    assert centroid_loss(near, delta).item() == pytest.approx(0.01**2 + 0.02**2)
+    far = torch.tensor([[1.0, 0.0]], requires_grad=True)  # 5 m
+    centroid_loss(far, delta).backward()
+    assert far.grad[0, 0].item() == pytest.approx(2 * delta / POSITION_SCALE)  # beyond δ every room pulls alike
+    squared = torch.tensor([[1.0, -3.0], [0.2, 0.1]], requires_grad=True)
+    loss = centroid_loss(squared, math.inf)
+    loss.backward()
+    assert loss.item() == pytest.approx((1 + 9 + 0.04 + 0.01) / 2)
+    assert torch.allclose(squared.grad, squared.detach())  # finite: δ = ∞ is the plain squared error
+
+
 def test_calibration_puts_95_percent_of_centroids_in_their_95_percent_ellipse(small_sets):
     _, rooms = small_sets
     torch.manual_seed(0)
@@ -127,6 +141,17 @@ def test_calibration_puts_95_percent_of_centroids_in_their_95_percent_ellipse(sm
     mean, variance = model.predict(rooms.centroids, rooms.normals, rooms.lengths, rooms.batch, len(rooms))
     squared = np.sum((mean.numpy() - rooms.targets) ** 2 / variance.numpy(), axis=1)
     assert abs(np.mean(squared <= 5.991) - 0.95) < 0.01  # the χ² quantile of 95 % with 2 degrees of freedom
+
+
+def test_shipped_weights_come_from_the_default_training_recipe():
+    """`f3dsg train met-gnn` trains with ``MetGNNTraining()``: both shipped files must record exactly those
+    settings, or the command no longer reproduces them."""
+    from dataclasses import asdict
+
+    from f3dsg.models.loading import load_checkpoint, met_gnn_weights
+
+    for kind in ("room", "wall"):
+        assert load_checkpoint(met_gnn_weights(kind))["training"] == asdict(MetGNNTraining()), kind
 
 
 def test_shipped_models_load_and_refuse_the_wrong_kind(tmp_path):

@@ -3,6 +3,7 @@ shipped weights matching the default training recipe."""
 
 from __future__ import annotations
 
+import math
 import platform
 from dataclasses import asdict
 
@@ -244,6 +245,8 @@ def test_a_schedule_that_cannot_train_is_refused():
         (lambda: SemGATTraining(epochs=0), "epochs must be a positive integer, got 0"),
         (lambda: SemGATTraining(patience=2.5), "patience must be"),
         (lambda: MetGNNTraining(batch_size=0), "batch_size must be"),
+        (lambda: MetGNNTraining(huber_delta={"room": 0.0}), "huber_delta of the room model must be positive"),
+        (lambda: MetGNNTraining(huber_delta={"wall": math.nan}), "huber_delta of the wall model must be positive"),
     ):
         with pytest.raises(InvalidInputError, match=message):
             make()

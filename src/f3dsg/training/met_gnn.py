@@ -4,7 +4,9 @@ Communities come from synthetic plans of every reference environment and from th
 as the front end sees them (noise, occlusion, splits, dropout). Training rooms also get the faults that
 detection makes: with probability ``fault_rate`` a room loses one plane or gains a stray neighbour.
 Targets are the docs/method.md §2 centroids: the area centroid of a room's cell, the middle of a wall's
-overlap. Each batch turns every community by a random angle about its mean plane centroid.
+overlap. Each batch turns every community by a random angle about its mean plane centroid. The loss is the
+squared error, for rooms up to ``huber_delta`` and linear beyond, so that rooms no plane set can place do not rule
+it.
 ``variance_scale`` is then fitted on the validation split so that the 95 % ellipse of σ² holds 95 % of
 the true centroids (what a factor's covariance claims, and what the report checks). ``f3dsg train met-gnn``
 reproduces the shipped weights from a seed.
@@ -49,6 +51,13 @@ class MetGNNTraining:
     robot_runs: RobotRunData | None = field(default_factory=RobotRunData)
     """Robot runs whose map planes are training and validation scenes too (what a front end delivers)."""
     fault_rate: float = 0.3
+    huber_delta: dict[str, float] = field(default_factory=lambda: {"room": 0.25, "wall": math.inf})
+    """δ (m) of the Huber loss on the centroid error per concept type (``math.inf`` or missing: the squared error).
+    With the squared error the few rooms whose planes cannot say where they end (a face never seen) rule the
+    gradient, and the room model left some 4 cm of noise on the rooms the hull already gets right; δ = 0.25 m,
+    chosen on validation, took R2V's RMSE 0.228 → 0.220 m and its median 0.073 → 0.062 m (all rooms: RMSE 0.265 →
+    0.267 m, median 0.067 → 0.058 m). Walls keep the squared error: validation RMSE 0.726 against 0.740 m
+    (docs/experiments.md)."""
     epochs: int = 600
     patience: int = 120
     batch_size: int = 256
@@ -64,6 +73,11 @@ class MetGNNTraining:
 
     def __post_init__(self) -> None:
         check_schedule(self)
+        for kind, delta in self.huber_delta.items():
+            if not delta > 0:
+                raise InvalidInputError(
+                    f"huber_delta of the {kind} model must be positive (math.inf: the squared error), got {delta}"
+                )
 
 
 def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:
@@ -107,6 +121,19 @@ def _batch(data: dict[str, torch.Tensor], chosen: torch.Tensor, generator: torch
     return x, batch, (offsets - origin) / POSITION_SCALE
 
 
+def centroid_loss(residual: torch.Tensor, delta: float) -> torch.Tensor:
+    """Mean over sets of twice the Huber loss of each axis of the offset errors ``(B, 2)`` (units of S) at
+    ``delta`` (m): the squared error below δ, linear in the error above it."""
+    return (
+        2.0
+        * torch.nn.functional.huber_loss(
+            residual, torch.zeros_like(residual), reduction="none", delta=delta / POSITION_SCALE
+        )
+        .sum(1)
+        .mean()
+    )
+
+
 def _rmse(model: MetGNN, data: dict[str, torch.Tensor], sets: int) -> float:
     model.eval()
     with torch.no_grad():
@@ -131,6 +158,7 @@ def train_met_gnn(
     torch.set_num_threads(settings.threads)
     start = time.perf_counter()
     model = MetGNN(**settings.models.get(kind, {}))
+    delta = settings.huber_delta.get(kind, math.inf)
     train_data, val_data = _tensors(train), _tensors(val)
     optimiser = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=settings.epochs)
@@ -143,11 +171,12 @@ def train_met_gnn(
         total = 0.0
         for chosen in torch.randperm(len(train), generator=generator).split(settings.batch_size):
             x, batch, target = _batch(train_data, chosen, generator, model.reference)
-            loss = (model(x, batch, len(chosen)) - target).pow(2).sum(1).mean()
+            residual = model(x, batch, len(chosen)) - target
+            loss = centroid_loss(residual, delta)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            total += loss.item() * len(chosen)
+            total += residual.detach().pow(2).sum().item()
         scheduler.step()
         val_rmse = _rmse(model, val_data, len(val))
         history["train_rmse"].append(math.sqrt(total / len(train)) * POSITION_SCALE)
