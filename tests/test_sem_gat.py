@@ -247,6 +247,8 @@ def test_a_schedule_that_cannot_train_is_refused():
         (lambda: MetGNNTraining(batch_size=0), "batch_size must be"),
         (lambda: MetGNNTraining(huber_delta={"room": 0.0}), "huber_delta of the room model must be positive"),
         (lambda: MetGNNTraining(huber_delta={"wall": math.nan}), "huber_delta of the wall model must be positive"),
+        (lambda: MetGNNTraining(huber_delta={"wall": "0.25"}), "huber_delta of the wall model must be positive"),
+        (lambda: MetGNNTraining(huber_delta={"rooms": 0.25}), "unknown concept kind 'rooms'"),
     ):
         with pytest.raises(InvalidInputError, match=message):
             make()

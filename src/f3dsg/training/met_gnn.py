@@ -30,6 +30,7 @@ from f3dsg.datasets import CommunitySet, RobotRunData
 from f3dsg.errors import InvalidInputError
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, ellipse_radius_squared, plane_features
+from f3dsg.scene import checked_kind
 from f3dsg.training import check_schedule
 
 CALIBRATED_ELLIPSE = 0.95
@@ -74,7 +75,8 @@ class MetGNNTraining:
     def __post_init__(self) -> None:
         check_schedule(self)
         for kind, delta in self.huber_delta.items():
-            if not delta > 0:
+            checked_kind(kind)
+            if isinstance(delta, bool) or not isinstance(delta, (int, float)) or not delta > 0:
                 raise InvalidInputError(
                     f"huber_delta of the {kind} model must be positive (math.inf: the squared error), got {delta}"
                 )
