@@ -249,6 +249,7 @@ def test_a_schedule_that_cannot_train_is_refused():
         (lambda: MetGNNTraining(huber_delta={"wall": math.nan}), "huber_delta of the wall model must be positive"),
         (lambda: MetGNNTraining(huber_delta={"wall": "0.25"}), "huber_delta of the wall model must be positive"),
         (lambda: MetGNNTraining(huber_delta={"rooms": 0.25}), "unknown concept kind 'rooms'"),
+        (lambda: MetGNNTraining(models={"walls": {}}), "unknown concept kind 'walls'"),
     ):
         with pytest.raises(InvalidInputError, match=message):
             make()

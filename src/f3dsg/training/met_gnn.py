@@ -74,8 +74,9 @@ class MetGNNTraining:
 
     def __post_init__(self) -> None:
         check_schedule(self)
-        for kind, delta in self.huber_delta.items():
+        for kind in [*self.models, *self.huber_delta]:
             checked_kind(kind)
+        for kind, delta in self.huber_delta.items():
             if isinstance(delta, bool) or not isinstance(delta, (int, float)) or not delta > 0:
                 raise InvalidInputError(
                     f"huber_delta of the {kind} model must be positive (math.inf: the squared error), got {delta}"
