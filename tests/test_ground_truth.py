@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 from shapely.geometry import LineString
 
 from conftest import centreline_plan
@@ -128,3 +129,27 @@ def test_faces_at_a_reflex_corner_of_centreline_walls_have_their_full_length(joi
     assert sorted(round(p.length, 6) for p in scene.planes) == [2.8, 2.8, 3.0, 3.0, 5.8, 5.8]
     reflex = [p for p in scene.planes if math.isclose(p.length, 3.0)]
     assert all(np.isclose(p.segment, 2.9).all(axis=1).any() for p in reflex)  # each ends at the corner (2.9, 2.9)
+
+
+def _two_rooms_split_by(*walls) -> Floorplan:
+    """An 8 × 4 m box with the given wall footprints between its two halves."""
+    outer = shapely.box(-0.2, -0.2, 8.2, 4.2).difference(shapely.box(0, 0, 8, 4))
+    return Floorplan((Wall(outer), *(Wall(w) for w in walls)))
+
+
+def test_a_wall_drawn_a_little_thicker_along_part_of_one_face_is_one_wall():
+    """R2V draws a wall as rectangles that meet a few millimetres off: here the last metre of a 0.13 m wall is
+    1.8 cm thicker on one side. That face stays one plane (its jog is within the 2 cm straightness) and runs
+    slightly askew, so part of the strip between the faces is free space; the wall is still one GT wall."""
+    scene = derive_scene(_two_rooms_split_by(shapely.box(3.935, 0, 4.065, 3.0), shapely.box(3.935, 3.0, 4.083, 4.0)))
+    middle = sorted(p.id for p in scene.planes if 3.5 < p.centroid[0] < 4.5)
+    assert len(scene.planes) == 8 and len(middle) == 2
+    assert [w.planes for w in scene.ground_truth.walls] == [tuple(middle)]
+
+
+def test_two_faces_with_free_space_between_them_are_no_wall():
+    """Two 0.15 m walls with a 0.1 m shaft between them (a 0.4 m² sliver, no room): the rooms' faces look away
+    from each other 0.4 m apart, but a quarter of the strip between them is free space, so they are no wall."""
+    scene = derive_scene(_two_rooms_split_by(shapely.box(3.75, 0, 3.9, 4), shapely.box(4.0, 0, 4.15, 4)))
+    assert scene.meta["sliver_cells"] == 1 and len(scene.ground_truth.rooms) == 2
+    assert scene.ground_truth.walls == ()

@@ -30,7 +30,7 @@ from f3dsg.corruption import CorruptionProfile, corrupt
 from f3dsg.errors import InvalidInputError
 from f3dsg.files import write_text
 from f3dsg.floorplan import derive_scene
-from f3dsg.floorplan.ground_truth import room_shape
+from f3dsg.floorplan.ground_truth import GROUND_TRUTH_VERSION, room_shape
 from f3dsg.scene import Scene, checked_kind
 
 SPLIT_SEEDS = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
@@ -277,7 +277,8 @@ def robot_run_scenes(
 def _robot_run(job) -> list[dict]:
     """The snapshot scenes of one run, as scene dicts (read from the cache when it has them)."""
     source, seed, split, snapshots, cache = job
-    key = f"{source.set_name}-{zlib.crc32(source.name.encode('utf-8')):08x}-{seed}-{'-'.join(map(str, snapshots))}"
+    name = zlib.crc32(source.name.encode("utf-8"))
+    key = f"{source.set_name}-{name:08x}-{seed}-{'-'.join(map(str, snapshots))}-gt{GROUND_TRUTH_VERSION}"
     path = Path(cache) / split / f"{key}.json" if cache else None
     if path is not None and path.is_file():
         return json.loads(path.read_text(encoding="utf-8"))

@@ -35,6 +35,9 @@ STRAIGHT_TOLERANCE = 0.02
 ANTIPARALLEL_COS = math.cos(math.radians(5.0))
 WALL_MATERIAL_SHARE = 0.95
 """Share of the strip between two faces that must be wall material for them to be one wall."""
+GROUND_TRUTH_VERSION = 2
+"""Revision of this definition, raised whenever it changes the scene of some plan: caches of derived scenes key
+on it and checkpoints record the one they learned from. 2: the wall-material strip is inset from the faces."""
 
 
 def free_space(walls) -> tuple[list[Polygon], list[Polygon]]:
@@ -185,9 +188,12 @@ def _ground_truth_walls(planes: list[Plane], wall_material) -> tuple[GroundTruth
 
 
 def _is_wall_material(fo, normal_a: np.ndarray, wall_material) -> bool:
-    """Whether the strip between two overlapping faces lies inside wall material."""
+    """Whether the strip between two overlapping faces lies inside wall material. The strip is inset from each
+    face by ``STRAIGHT_TOLERANCE`` (at most a quarter of the gap): a face is straight only to that tolerance, so
+    its line may run a few millimetres into the free space (R2V draws a wall as rectangles a few mm off each
+    other; the whole strip of a 0.13 m wall drawn 8 mm off is 94 % wall)."""
     t = tangent(normal_a)
-    half_len, half_gap = 0.5 * fo.overlap, 0.5 * fo.gap
+    half_len, half_gap = 0.5 * fo.overlap, 0.5 * fo.gap - min(STRAIGHT_TOLERANCE, 0.25 * fo.gap)
     corners = [
         fo.centroid + su * half_len * t + sn * half_gap * normal_a for su, sn in ((-1, -1), (1, -1), (1, 1), (-1, 1))
     ]

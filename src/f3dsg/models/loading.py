@@ -7,6 +7,7 @@ from pathlib import Path
 import torch
 
 from f3dsg.errors import InvalidInputError
+from f3dsg.floorplan.ground_truth import GROUND_TRUTH_VERSION
 from f3dsg.models.met_gnn import MetGNN
 from f3dsg.models.sem_gat import SemGAT
 from f3dsg.models.sghsgnn import SghsGnn
@@ -29,14 +30,13 @@ def sghsgnn_weights(kind: str) -> Path:
 
 
 def save_checkpoint(model, path: str | Path, training: dict, history: dict, **extra) -> Path:
-    """A model's weights and configuration with the settings and history of the training that made them
-    (and ``extra`` entries, such as a Met-GNN's concept kind), as ``load_checkpoint`` reads them."""
+    """A model's weights and configuration with the settings and history of the training that made them, the
+    ground-truth version its labels came from (and ``extra`` entries, such as a Met-GNN's concept kind), as
+    ``load_checkpoint`` reads them."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(
-        {"config": model.config, "state_dict": model.state_dict(), "training": training, "history": history, **extra},
-        path,
-    )
+    checkpoint = {"config": model.config, "state_dict": model.state_dict(), "training": training, "history": history}
+    torch.save({**checkpoint, "ground_truth": GROUND_TRUTH_VERSION, **extra}, path)
     return path
 
 
