@@ -128,6 +128,22 @@ def test_gathered_edge_layer_equals_the_layer_on_the_built_edge_input():
     assert torch.equal(layer.gathered(nodes, edges, src, dst), layer(built))  # outside MC: the built input
 
 
+def test_a_layer_over_copies_of_one_input_equals_the_layer_on_the_repeated_input():
+    # the decoder's passes read the same pair states: one product with the copies' weights side by side
+    torch.manual_seed(0)
+    monte_carlo = MonteCarlo()
+    rows = torch.randn(7, 6)
+    for p, bias in ((0.5, True), (0.5, False), (0.0, True)):
+        layer = MCLinear(6, 4, p, monte_carlo, bias=bias)
+        monte_carlo.start(3, seed=2)
+        expected = layer(rows.repeat(3, 1))
+        monte_carlo.start(3, seed=2)
+        out = layer.over_copies(rows)
+        monte_carlo.stop()
+        assert out.shape == (21, 4) and torch.allclose(out, expected, atol=1e-6)
+        assert p == 0.0 or not torch.allclose(out[:7], out[7:14])  # the copies' masks differ
+
+
 def test_bfloat16_drops_the_same_units_and_agrees_with_float32():
     monte_carlo = MonteCarlo()
     monte_carlo.start(4, seed=3)

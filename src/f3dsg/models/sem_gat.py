@@ -237,7 +237,7 @@ class SemGAT(nn.Module):
         """Logits ``(copies · P, 3)`` of decoder passes ``seed, seed + 1, …`` over the pairs' ``states (P, F)``
         (``pair_states``; ``kept``: ``MonteCarlo.start``'s)."""
         self.monte_carlo.start(copies, seed, kept)
-        return self.decode(states.repeat(copies, 1))
+        return self.decode[1:](self.decode[0].over_copies(states))
 
     def _monte_carlo_logits(self, graph, copies: int, seed: int, kept: dict | None = None) -> torch.Tensor:
         """Logits ``(copies · P, 3)`` of passes ``seed, seed + 1, …`` from one forward over stacked copies of
