@@ -253,6 +253,16 @@ def test_shipped_weights_come_from_the_default_training_recipe():
     assert checkpoint["config"] == SemGAT().config
 
 
+def test_a_checkpoint_records_the_ground_truth_version_its_labels_came_from(tmp_path):
+    from f3dsg.floorplan.ground_truth import GROUND_TRUTH_VERSION
+    from f3dsg.models.loading import save_checkpoint
+
+    path = save_checkpoint(SemGAT(), tmp_path / "s.pt", {}, {})
+    assert load_checkpoint(path)["ground_truth"] == GROUND_TRUTH_VERSION
+    # the shipped weights predate the versions (they learned from version 1, docs/experiments.md)
+    assert "ground_truth" not in load_checkpoint(SEM_GAT_WEIGHTS) and GROUND_TRUTH_VERSION == 2
+
+
 def test_a_schedule_that_cannot_train_is_refused():
     from f3dsg.errors import InvalidInputError
     from f3dsg.training.met_gnn import MetGNNTraining
