@@ -277,8 +277,8 @@ def robot_run_scenes(
 def _robot_run(job) -> list[dict]:
     """The snapshot scenes of one run, as scene dicts (read from the cache when it has them)."""
     source, seed, split, snapshots, cache = job
-    name = zlib.crc32(source.name.encode("utf-8"))
-    key = f"{source.set_name}-{name:08x}-{seed}-{'-'.join(map(str, snapshots))}-gt{GROUND_TRUTH_VERSION}"
+    name_crc = zlib.crc32(source.name.encode("utf-8"))
+    key = f"{source.set_name}-{name_crc:08x}-{seed}-{'-'.join(map(str, snapshots))}-gt{GROUND_TRUTH_VERSION}"
     path = Path(cache) / split / f"{key}.json" if cache else None
     if path is not None and path.is_file():
         return json.loads(path.read_text(encoding="utf-8"))
@@ -292,7 +292,7 @@ def _robot_run(job) -> list[dict]:
     mapper = Mapper(recording, "planes", RunSettings(), None, None)
     count = len(recording.trajectory.poses)
     at = {min(count - 1, max(0, int(round(share * count)) - 1)) for share in snapshots}
-    rng = np.random.default_rng([SPLIT_SEEDS[split] + seed, zlib.crc32(source.name.encode("utf-8"))])
+    rng = np.random.default_rng([SPLIT_SEEDS[split] + seed, name_crc])
     scenes = []
     for k in range(count):
         mapper.step(k)
