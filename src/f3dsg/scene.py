@@ -40,8 +40,9 @@ def checked_kind(kind: str) -> str:
 
 
 def _real(value: Any) -> bool:
-    """Only real numbers: ``float()`` would also take strings and booleans."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+    """Only real numbers: ``float()`` would also take strings and booleans. (A Python float, the common case,
+    is told first: the ABC check costs more than the rest of a concept's checks, made at every online step.)"""
+    return type(value) is float or (isinstance(value, numbers.Real) and not isinstance(value, bool))
 
 
 def _vector(value: Any, size: int, what: str) -> tuple[float, ...]:
@@ -89,7 +90,7 @@ MAX_ID = 2**53
 
 
 def _identifier(value: Any, what: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+    if type(value) is not int and (isinstance(value, bool) or not isinstance(value, (int, np.integer))):
         raise InvalidInputError(f"{what} must be an integer, got {value!r}")
     if abs(int(value)) >= MAX_ID:
         raise InvalidInputError(f"{what} {value} is out of range (|id| < 2**53)")
@@ -107,7 +108,8 @@ def _unique_ids(ids: Iterable[int], what: str) -> None:
 def _plane_refs(planes: Any, known: set[int] | None, what: str) -> tuple[int, ...]:
     if not isinstance(planes, (list, tuple)):
         raise InvalidInputError(f"{what}: 'planes' must be a list of plane ids")
-    out = tuple(_identifier(p, f"{what} plane id") for p in planes)
+    label = f"{what} plane id"
+    out = tuple(_identifier(p, label) for p in planes)
     if len(set(out)) != len(out):
         raise InvalidInputError(f"{what} lists a plane twice: {list(out)}")
     if known is not None:

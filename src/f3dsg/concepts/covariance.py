@@ -13,6 +13,8 @@ uncertain one (large σ²) is down-weighted, never switched off entirely (ε bou
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from f3dsg.errors import InvalidInputError
@@ -25,13 +27,23 @@ CLASSIC_VARIANCE = 1e-3
 """Variance (m²) per axis of the classic factor (the fixed covariance of S-Graphs-style factors)."""
 
 
-def factor_covariance(variance, confidence: float, alpha: float = ALPHA, epsilon: float = EPSILON) -> np.ndarray:
-    """``diag(α·max(σ², MIN_VARIANCE) / max(q, ε))`` for a per-axis variance ``σ² (2,)`` and a confidence q."""
-    variance = np.asarray(variance, dtype=float).reshape(-1)
-    if variance.shape != (2,) or not np.all(np.isfinite(variance)) or np.any(variance < 0):
-        raise InvalidInputError(f"the variance must be 2 finite non-negative values, got {variance.tolist()}")
+def factor_variances(
+    variance, confidence: float, alpha: float = ALPHA, epsilon: float = EPSILON
+) -> tuple[float, float]:
+    """The per-axis variances ``α·max(σ², MIN_VARIANCE) / max(q, ε)`` for ``σ² (2,)`` and a confidence q, in scalar
+    arithmetic: every concept of an online step is made with them, and numpy's per-call cost on two numbers was a
+    tenth of a 1,000-plane step."""
+    values = np.asarray(variance, dtype=float).reshape(-1).tolist()
+    if len(values) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise InvalidInputError(f"the variance must be 2 finite non-negative values, got {values}")
     if not 0.0 <= confidence <= 1.0:
         raise InvalidInputError(f"the confidence q must lie in [0, 1], got {confidence}")
     if not (alpha > 0 and epsilon > 0):
         raise InvalidInputError(f"alpha and epsilon must be positive, got alpha={alpha}, epsilon={epsilon}")
-    return np.diag(alpha * np.maximum(variance, MIN_VARIANCE) / max(confidence, epsilon))
+    weakening = max(confidence, epsilon)
+    return alpha * max(values[0], MIN_VARIANCE) / weakening, alpha * max(values[1], MIN_VARIANCE) / weakening
+
+
+def factor_covariance(variance, confidence: float, alpha: float = ALPHA, epsilon: float = EPSILON) -> np.ndarray:
+    """``diag(factor_variances(…))``: the 2 × 2 covariance of a concept factor."""
+    return np.diag(factor_variances(variance, confidence, alpha, epsilon))

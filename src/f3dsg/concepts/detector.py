@@ -262,14 +262,9 @@ def make_concept(
 ) -> Concept:
     """A concept at ``location``, its confidence clipped to [0, 1] and its covariance following from both."""
     confidence = float(min(max(confidence, 0.0), 1.0))
-    cov = location.covariance(confidence, alpha, epsilon)
-    return Concept(
-        concept_id,
-        tuple(sorted(planes)),
-        (float(location.centroid[0]), float(location.centroid[1])),
-        ((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))),
-        confidence,
-    )
+    sx, sy = location.variances(confidence, alpha, epsilon)
+    x, y = location.centroid.tolist()
+    return Concept(concept_id, tuple(sorted(planes)), (x, y), ((sx, 0.0), (0.0, sy)), confidence)
 
 
 def tracked_concepts(

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON, factor_covariance
+from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON, factor_variances
 from f3dsg.models.mc_dropout import MC_PASSES
 
 
@@ -30,9 +30,17 @@ class Location:
         """A geometric centroid ``(2,)`` with the fixed classic variance."""
         return cls(np.asarray(centroid, dtype=float), np.full(2, CLASSIC_VARIANCE), False)
 
+    def variances(self, confidence: float, alpha: float = ALPHA, epsilon: float = EPSILON) -> tuple[float, float]:
+        """The covariance's diagonal: ``α·σ²/max(q, ε)`` for a learned location, the fixed ``CLASSIC_VARIANCE`` for
+        a classic one."""
+        if self.learned:
+            return factor_variances(self.variance, confidence, alpha, epsilon)
+        sx, sy = self.variance.tolist()
+        return sx, sy
+
     def covariance(self, confidence: float, alpha: float = ALPHA, epsilon: float = EPSILON) -> np.ndarray:
-        """``α·σ²/max(q, ε)`` for a learned location, the fixed ``CLASSIC_VARIANCE``·I for a classic one."""
-        return factor_covariance(self.variance, confidence, alpha, epsilon) if self.learned else np.diag(self.variance)
+        """``diag(variances(…))``, 2 × 2."""
+        return np.diag(self.variances(confidence, alpha, epsilon))
 
 
 class Locator:
