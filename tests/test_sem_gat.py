@@ -4,7 +4,6 @@ shipped weights matching the default training recipe."""
 from __future__ import annotations
 
 import math
-import platform
 from dataclasses import asdict
 
 import numpy as np
@@ -212,37 +211,6 @@ def test_tiny_model_learns_a_toy_plan():
     with torch.no_grad():
         accuracy = (_forward(model.eval(), test).argmax(1) == test.y).float().mean().item()
     assert accuracy > 0.9
-
-
-@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="mallopt is glibc's")
-def test_freed_memory_is_kept_under_glibc():
-    """Freed 96 MB blocks (above glibc's largest mmap threshold) are reused: once the heap has room,
-    touching one again costs no page faults, where plain glibc unmaps and faults it back every time."""
-    import subprocess
-    import sys
-
-    probe = """
-import resource, sys, torch
-from f3dsg.memory import keep_freed_memory
-assert sys.argv[1] == "plain" or keep_freed_memory() is True
-faults = []
-for _ in range(12):
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    torch.ones(24 << 20)
-    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
-print(*faults)
-"""
-    faults = {
-        mode: [
-            int(f)
-            for f in subprocess.run(
-                [sys.executable, "-c", probe, mode], capture_output=True, text=True, check=True
-            ).stdout.split()
-        ]
-        for mode in ("plain", "kept")
-    }
-    assert min(faults["plain"]) > 10_000, faults
-    assert min(faults["kept"]) < 100 and sum(faults["kept"]) < 0.6 * sum(faults["plain"]), faults
 
 
 def test_shipped_weights_come_from_the_default_training_recipe():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import os
@@ -12,7 +13,7 @@ from pathlib import Path
 
 from f3dsg.errors import InvalidInputError, checked_seed
 from f3dsg.files import staged
-from f3dsg.memory import keep_freed_memory
+from f3dsg.memory import keep_freed_memory, spare_loaded_objects
 
 REPORT_FOLDERS = {"sem-gat": "reports/sem_gat", "met-gnn": "reports/met_gnn", "sghsgnn": "reports/sghsgnn"}
 QUICK_FOLDER = Path("f3dsg-train-quick")
@@ -98,6 +99,7 @@ def _robot_run(plan, methods, seed: int, out: Path, threads: int = 1):
     from f3dsg.slam.world import World
 
     world = World.of(plan)
+    _spare_loaded_stack()
     _print_summary(world.truth, "floor plan")
     simulation = simulate(world, methods, seed=seed, progress=True)
     trajectory = simulation.recording.trajectory
@@ -196,6 +198,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
             **{option: ("paper",) for option in PAPER_OPTIONS},
         },
     )
+    if args.target in ("paper", "slam", "online", "detect"):
+        _spare_loaded_stack()
     if args.target == "paper":
         return _paper_benchmark(args)
     if args.target == "floorplan":
@@ -261,6 +265,18 @@ def _sem_gat(args: argparse.Namespace):
             file=sys.stderr,
         )
     return load_sem_gat(getattr(args, "weights", None), bfloat16=args.bf16)
+
+
+LONG_RUN_MODULES = ("f3dsg.concepts", "f3dsg.slam.run")
+
+
+def _spare_loaded_stack() -> None:
+    """Import what a run over many detection steps loads (torch, PyG, GTSAM, the detector, the robot run) and leave
+    it out of the collector's full collections (``memory.spare_loaded_objects``): one of them walked some 400,000
+    objects, 0.2 s, every few online steps."""
+    for module in LONG_RUN_MODULES:
+        importlib.import_module(module)
+    spare_loaded_objects()
 
 
 def _torch_threads(threads: int) -> None:
@@ -453,6 +469,7 @@ def _slam_report(args: argparse.Namespace) -> int:
     r2v = SLAM_REPORT["r2v"] if args.r2v is None else args.r2v
     out = args.out or Path(SLAM_REPORT["out"])
     command = f"f3dsg report slam --per-environment {per_environment} --r2v {r2v}"
+    _spare_loaded_stack()
     results = run_report(plan_sources("test", per_environment, r2v), F3DSG_METHODS, jobs=args.jobs or 1)
     path = write_slam_report(results, command, out)
     print(path.read_text(encoding="utf-8"))

@@ -1,4 +1,4 @@
-"""Keeping freed memory in the process, for fast repeated Monte-Carlo forwards on a CPU.
+"""Keeping freed memory in the process and the cyclic collector off what lives as long as it, for long runs on a CPU.
 
 glibc serves large allocations by a fresh ``mmap`` and unmaps them when freed, so each batched MC forward
 (temporaries of several to a hundred MB) page-faults all of them back in. With mmap off (``M_MMAP_MAX`` 0)
@@ -6,12 +6,21 @@ and high trim thresholds, freed blocks stay in the heap for the next forward, as
 gets by preloading jemalloc or tcmalloc. The CLI does this at start; a library user who runs many
 detections in one process can call ``keep_freed_memory()`` once. Measured gains: ``docs/experiments.md``
 (Sem-GAT speed).
+
+After torch, PyG, scipy, GTSAM and f3dsg are imported a process holds some 400,000 objects that live as long as
+it does, and each of Python's full (generation 2) collections walks them all: 0.21 s on this machine, once every 9–18
+online steps on a 1,000-plane map and every 3 on 5,000 planes, whose steps make tens of thousands of objects that
+outlive their step (the concepts of every track). ``spare_loaded_objects()`` moves the objects alive when it is
+called out of the collector's reach (``gc.freeze``), so a full collection walks only what came after (14 ms). The
+CLI calls it before the commands that run detectors over many steps; a library user can call it once after
+loading.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 
 M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_MAX = -1, -2, -4
 """``mallopt`` parameters (glibc ``malloc.h``)."""
@@ -31,3 +40,11 @@ def keep_freed_memory() -> bool:
         mallopt(option, value) == 1
         for option, value in ((M_MMAP_MAX, 0), (M_TRIM_THRESHOLD, TRIM_THRESHOLD), (M_TOP_PAD, TOP_PAD))
     )
+
+
+def spare_loaded_objects() -> int:
+    """Leave every object alive now out of the cyclic collector's full collections; returns how many objects that
+    spares. They are still freed by reference counting when they die; only reference cycles among them are no
+    longer collected, so call it once, after loading, not in a loop."""
+    gc.freeze()
+    return gc.get_freeze_count()
