@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -181,5 +182,7 @@ def test_the_online_benchmark_times_both_detectors_on_the_same_steps(tmp_path):
     assert [s.changed for s in result.steps] == [1, 8]
     for step in result.steps:
         assert step.equal and step.map_planes >= 50 and step.incremental_s > 0 and step.full_s > 0
+        assert step.incremental_mean_s > 0 and step.full_mean_s > 0  # of 2 steps, the median is their mean
+        assert math.isclose(step.incremental_mean_s, step.incremental_s) and math.isclose(step.full_mean_s, step.full_s)
     assert (tmp_path / "online.png").stat().st_size > 0 and "full re-detect" in str(result)
     assert result.as_dict()["steps"][1]["changed"] == 8

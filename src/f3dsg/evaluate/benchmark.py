@@ -328,12 +328,15 @@ def edited_locally(scene, changed: int, rng) -> Any:
 
 @dataclass(frozen=True)
 class OnlineStep:
-    """Median seconds of one online step with ``changed`` planes changed on a map of ``map_planes``."""
+    """Median seconds of one online step with ``changed`` planes changed on a map of ``map_planes``, and the mean:
+    a step that pays a full garbage collection or a cold cache moves the mean, which a robot feels, not the median."""
 
     map_planes: int
     changed: int
     incremental_s: float
     full_s: float
+    incremental_mean_s: float
+    full_mean_s: float
     equal: bool
     """Whether the incremental and the full detector found the same rooms and walls at every step."""
     peak_memory_mb: float
@@ -348,7 +351,9 @@ class OnlineBenchmark(Result):
         return "\n".join(
             f"online step ({self.sampled} sampled), {s.map_planes:5d} planes, {s.changed:3d} changed, 1 thread: "
             f"incremental {1e3 * s.incremental_s:.1f} ms, full re-detect {1e3 * s.full_s:.1f} ms "
-            f"({s.full_s / s.incremental_s:.1f}x){'' if s.equal else ', NOT the same concepts'}; "
+            f"({s.full_s / s.incremental_s:.1f}x; "
+            f"means {1e3 * s.incremental_mean_s:.1f} and {1e3 * s.full_mean_s:.1f} ms)"
+            f"{'' if s.equal else ', NOT the same concepts'}; "
             f"peak memory {s.peak_memory_mb:.0f} MB"
             for s in self.steps
         )
@@ -367,8 +372,8 @@ def benchmark_online(
     """One online step (``ConceptDetector.update``) after ``c`` changed planes (``edited_locally``) on maps of
     ``n`` planes: the incremental detector against a full re-detect (``incremental=False``) fed the same plane
     sets in the same run, both on one thread and sampling Sem-GAT's ``sampled`` layers (detection's default if
-    None); the median of ``repeat`` steps, whether every step found the same rooms and walls, and the process's
-    peak memory after the incremental steps (before the full re-detects)."""
+    None); the median and the mean of ``repeat`` steps, whether every step found the same rooms and walls, and the
+    process's peak memory after the incremental steps (before the full re-detects)."""
     import resource
 
     import numpy as np
@@ -402,6 +407,8 @@ def benchmark_online(
                     c,
                     statistics.median(timings["incremental"][k] for k in at),
                     statistics.median(timings["full"][k] for k in at),
+                    statistics.fmean(timings["incremental"][k] for k in at),
+                    statistics.fmean(timings["full"][k] for k in at),
                     all(graphs["incremental"][k] == graphs["full"][k] for k in at),
                     peak,
                 )
