@@ -401,14 +401,15 @@ def benchmark_online(
                 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         for c in dict.fromkeys(c for c, _ in plan):
             at = [k for k, (changed, _) in enumerate(plan) if changed == c]
+            seconds = {name: [times[k] for k in at] for name, times in timings.items()}
             steps.append(
                 OnlineStep(
                     len(scene.planes),
                     c,
-                    statistics.median(timings["incremental"][k] for k in at),
-                    statistics.median(timings["full"][k] for k in at),
-                    statistics.fmean(timings["incremental"][k] for k in at),
-                    statistics.fmean(timings["full"][k] for k in at),
+                    statistics.median(seconds["incremental"]),
+                    statistics.median(seconds["full"]),
+                    statistics.fmean(seconds["incremental"]),
+                    statistics.fmean(seconds["full"]),
                     all(graphs["incremental"][k] == graphs["full"][k] for k in at),
                     peak,
                 )
