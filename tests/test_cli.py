@@ -263,6 +263,11 @@ def test_the_demo_is_a_robot_run_with_planes_learned_and_classic_factors(tmp_pat
     metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
     assert set(metrics["methods"]) == {"planes", "learned", "classic"} and metrics["keyframes"] > 100
     assert all(m["ate_rmse"] < 0.05 for m in metrics["methods"].values())
+    # the centroids where each method's factors put them: the Met-GNN's against the mean of the planes
+    learned, classic = (metrics["methods"][m] for m in ("learned", "classic"))
+    assert learned["rooms_centroid_rmse"] < 0.5 * classic["rooms_centroid_rmse"]
+    assert learned["walls_centroid_rmse"] < classic["walls_centroid_rmse"]
+    assert learned["centroids"]["rooms"]["matched"] >= 15 and metrics["methods"]["planes"]["centroids"] is None
     scene = json.loads((tmp_path / "demo" / "learned" / "scene.json").read_text())
     assert scene["format"] == "f3dsg.scene/1" and scene["ground_truth"]["rooms"]
     assert "keyframe" in demo.stderr  # the progress bars
@@ -364,8 +369,9 @@ def test_two_planes_back_to_back_are_a_wall_and_a_scene_without_truth_recalls_no
     assert scored.returncode == 0, scored.stderr
     walls = json.loads(scored.stdout)["walls"]
     assert walls["fp"] == 2 and walls["recall"] == "nan" and walls["precision"] == 0.0
+    assert json.loads(scored.stdout)["centroids"]["walls"]["matched"] == 0
     text = run_cli("evaluate", str(tmp_path / "pair.json"), str(tmp_path / "g.json"))
-    assert "n/a" in text.stdout
+    assert "n/a" in text.stdout and "walls: 0 matched" in text.stdout
 
 
 def test_quick_training_runs_and_leaves_the_shipped_weights_alone(tmp_path):

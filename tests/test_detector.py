@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from f3dsg.evaluate.detection import evaluate_graph
 from f3dsg.floorplan import derive_scene
 from f3dsg.floorplan.synthetic import generate_floorplan
 from f3dsg.models.loading import load_sem_gat
-from f3dsg.scene import Plane, Scene, write_scene
+from f3dsg.scene import ConceptGraph, Plane, Scene, write_scene
 
 
 @pytest.fixture(scope="module")
@@ -162,6 +163,24 @@ def test_detected_concepts_carry_learned_centroids_and_covariances(model):
     # a wall is centred on the plan's overlap, which a face seen in part hides (l-shaped test walls: ratio 0.44)
     assert errors.walls.rmse < 0.5 * errors.walls.mean_of_planes_rmse
     assert errors.as_dict()["walls"]["matched"] == errors.walls.matched
+    assert errors.rooms.rmse < errors.rooms.hull_rmse
+    # a map in another frame (a robot's, drifted) is carried onto the plan before its centroids are compared
+    angle, shift = 0.4, np.array([3.0, -2.0])
+    c, s = np.cos(angle), np.sin(angle)
+    rotation = np.array([[c, -s], [s, c]])
+    moved = Scene(scene.transformed(angle, shift).planes, scene.ground_truth)
+    graph_moved = ConceptGraph(
+        *(
+            tuple(replace(k, centroid=tuple(rotation @ np.array(k.centroid) + shift)) for k in concepts)
+            for concepts in (graph.rooms, graph.walls)
+        )
+    )
+    carried = centroid_errors(moved, graph_moved, to_plan=(rotation.T, -rotation.T @ shift))
+    for kind in ("rooms", "walls"):
+        np.testing.assert_allclose(
+            list(carried.as_dict()[kind].values()), list(errors.as_dict()[kind].values()), rtol=1e-9
+        )
+    assert centroid_errors(moved, graph_moved).rooms.rmse > 1.0
     found = located(observe(model, scene), scene, locator)
     for (members, q, where), room in zip(found.rooms, graph.rooms):
         assert tuple(sorted(members)) == room.planes and where.learned

@@ -326,6 +326,9 @@ def test_the_oracle_finds_the_ground_truth_of_the_map(noisy_recording):
     run = run_method(noisy_recording, "oracle", association=_association(noisy_recording))
     metrics = run_metrics(noisy_recording, run)
     assert metrics.rooms["iou"] == 1.0 and metrics.walls["iou"] == 1.0
+    # its classic factors put each centroid at the mean of the planes, which the run's graph reports
+    assert metrics.centroids.rooms.matched == 2
+    assert metrics.centroids.rooms.rmse == pytest.approx(metrics.centroids.rooms.mean_of_planes_rmse, abs=0.01)
     assert {len(r.planes) for r in run.scene.ground_truth.rooms} >= {4}
 
 

@@ -361,15 +361,17 @@ def _graph_of(path: str, scene, scene_path: str):
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from f3dsg.evaluate.detection import evaluate_graph, format_metrics
+    from f3dsg.evaluate.detection import centroid_errors, evaluate_graph, format_metrics
     from f3dsg.scene import json_ready, read_scene
 
     scene = read_scene(args.scene)
-    metrics = evaluate_graph(scene, _graph_of(args.graph, scene, args.scene))
+    graph = _graph_of(args.graph, scene, args.scene)
+    metrics = {**evaluate_graph(scene, graph), "centroids": centroid_errors(scene, graph)}
     if args.json:
         print(json.dumps(json_ready({k: v.as_dict() for k, v in metrics.items()}), indent=1, allow_nan=False))
     else:
         print(format_metrics(metrics))
+        print(metrics["centroids"])
     return 0
 
 
@@ -725,7 +727,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_detect)
 
     p = sub.add_parser(
-        "evaluate", help="plane-level precision / recall / IoU of a concept graph against the scene's ground truth"
+        "evaluate",
+        help="plane-level precision / recall / IoU of a concept graph against the scene's ground truth, and the "
+        "centroid RMSE of the rooms and walls found as the plan has them",
     )
     p.add_argument("scene", help="scene .json with ground truth")
     p.add_argument("graph", help="concept graph .json")

@@ -156,11 +156,14 @@ def rmse(errors: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class CentroidError:
-    """RMSE (m) over ``matched`` concepts of their centroids and of the mean of their plane centroids."""
+    """RMSE (m) over ``matched`` concepts of their centroids and of two geometric ones from the same planes: the
+    mean of the plane centroids (the classic factor's) and the area centroid of the convex hull of the planes' end
+    points."""
 
     matched: int
     rmse: float
     mean_of_planes_rmse: float
+    hull_rmse: float
 
 
 @dataclass(frozen=True)
@@ -170,21 +173,26 @@ class CentroidErrors(Result):
 
     def __str__(self) -> str:
         return "\n".join(
-            f"{name}: {e.matched} matched, centroid RMSE {e.rmse:.3f} m (mean of planes {e.mean_of_planes_rmse:.3f} m)"
+            f"{name}: {e.matched} matched, centroid RMSE {e.rmse:.3f} m (mean of planes {e.mean_of_planes_rmse:.3f} m, "
+            f"convex hull {e.hull_rmse:.3f} m)"
             for name, e in (("rooms", self.rooms), ("walls", self.walls))
         )
 
 
-def centroid_errors(scene, graph, min_iou: float = 0.8) -> CentroidErrors:
+def centroid_errors(scene, graph, min_iou: float = 0.8, to_plan=None) -> CentroidErrors:
     """RMSE (m) of the centroids of detected rooms and walls against their matched ground-truth centroids,
-    beside the RMSE of the mean of each detected concept's plane centroids (the classic centroid).
+    beside the RMSE of the geometric centroids of each detected concept's planes (``CentroidError``).
 
     Only matches whose plane sets agree (IoU ≥ ``min_iou``) count: half a corridor has its own centroid,
-    far from the whole corridor's, and would measure the detector rather than the centroid model."""
+    far from the whole corridor's, and would measure the detector rather than the centroid model. ``to_plan``:
+    ``(rotation (2, 2), translation (2,))`` that carries the scene's frame onto the ground truth's (a robot's map
+    onto its plan, by the ATE alignment); none: the same frame."""
     from f3dsg.concepts.tracker import iou
+    from f3dsg.convex_hull import hull_centroids
 
     _check_against_ground_truth(scene, graph)
-    position = {p.id: np.array(p.centroid[:2]) for p in scene.planes}
+    rotation, translation = (np.eye(2), np.zeros(2)) if to_plan is None else (np.asarray(a, float) for a in to_plan)
+    planes = {p.id: p for p in scene.planes}
     out = {}
     for name, found, truth in (
         ("rooms", graph.rooms, scene.ground_truth.rooms),
@@ -195,8 +203,16 @@ def centroid_errors(scene, graph, min_iou: float = 0.8) -> CentroidErrors:
             for i, j in match_entities([frozenset(c.planes) for c in found], [frozenset(t.planes) for t in truth])
             if iou(frozenset(found[i].planes), frozenset(truth[j].planes)) >= min_iou
         ]
-        detected = np.array([found[i].centroid for i, _ in pairs]).reshape(-1, 2)
-        classic = np.array([np.mean([position[p] for p in found[i].planes], axis=0) for i, _ in pairs]).reshape(-1, 2)
+        members = [[planes[p] for p in found[i].planes] for i, _ in pairs]
+        batch = np.repeat(np.arange(len(members)), [len(m) for m in members])
+        centroids = np.array([p.centroid[:2] for m in members for p in m]).reshape(-1, 2) @ rotation.T + translation
+        normals = np.array([p.normal[:2] for m in members for p in m]).reshape(-1, 2) @ rotation.T
+        lengths = np.array([p.length for m in members for p in m], dtype=float)
+        classic = np.zeros((len(pairs), 2))
+        np.add.at(classic, batch, centroids)
+        classic /= np.maximum(np.bincount(batch, minlength=len(pairs)), 1)[:, None]
+        detected = np.array([found[i].centroid for i, _ in pairs]).reshape(-1, 2) @ rotation.T + translation
         target = np.array([truth[j].centroid for _, j in pairs]).reshape(-1, 2)
-        out[name] = CentroidError(len(pairs), rmse(detected - target), rmse(classic - target))
+        hull = hull_centroids(centroids, normals, lengths, batch, len(pairs))
+        out[name] = CentroidError(len(pairs), rmse(detected - target), rmse(classic - target), rmse(hull - target))
     return CentroidErrors(**out)

@@ -7,7 +7,8 @@
   the plan: RMSE of their distances, the share within 5 and 10 cm, and completeness (the share of points
   sampled every ``FACE_SAMPLING`` m on the ground-truth faces that have a scan point within 10 cm).
 * Rooms and walls: plane-level P / R / IoU of the final concept graph against the ground truth of the final
-  map planes (``slam.truth``).
+  map planes (``slam.truth``), and the RMSE of their centroids, carried onto the plan by the ATE alignment,
+  against the plan's (``evaluate.detection.centroid_errors``: the concepts found as the plan has them).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
-from f3dsg.evaluate.detection import evaluate_graph
+from f3dsg.evaluate.detection import CentroidErrors, centroid_errors, evaluate_graph
 from f3dsg.slam.run import MethodRun, Recording
 
 FACE_SAMPLING = 0.05
@@ -112,6 +113,7 @@ class RunMetrics:
     map: MapAccuracy
     rooms: dict | None
     walls: dict | None
+    centroids: CentroidErrors | None
     seconds: dict[str, float]
     """Median seconds per keyframe of each stage (segment extraction, association, the iSAM2 update; per concept
     step for ``concepts``), and ``total``, the method's whole run."""
@@ -127,8 +129,11 @@ class RunMetrics:
             "map_completeness_10cm": self.map.completeness,
             "rooms_iou": None if self.rooms is None else self.rooms["iou"],
             "walls_iou": None if self.walls is None else self.walls["iou"],
+            "rooms_centroid_rmse": None if self.centroids is None else self.centroids.rooms.rmse,
+            "walls_centroid_rmse": None if self.centroids is None else self.centroids.walls.rmse,
             "rooms": self.rooms,
             "walls": self.walls,
+            "centroids": None if self.centroids is None else self.centroids.as_dict(),
             "seconds": self.seconds["total"],
             "median_seconds": {k: v for k, v in self.seconds.items() if k != "total"},
         }
@@ -153,5 +158,6 @@ def run_metrics(recording: Recording, run: MethodRun) -> RunMetrics:
         map_accuracy(recording, run.poses, rotation, translation),
         metrics["rooms"].as_dict() if concepts else None,
         metrics["walls"].as_dict() if concepts else None,
+        centroid_errors(run.scene, run.graph, to_plan=(rotation[:2, :2], translation[:2])) if concepts else None,
         {**stages, "total": run.wall_seconds},
     )

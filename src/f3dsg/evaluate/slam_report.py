@@ -25,8 +25,12 @@ TABLE_METRICS = (
     ("map RMSE (cm)", "map_rmse", 100.0),
     ("rooms IoU", "rooms_iou", 1.0),
     ("walls IoU", "walls_iou", 1.0),
+    ("room centroid (cm)", "rooms_centroid_rmse", 100.0),
+    ("wall centroid (cm)", "walls_centroid_rmse", 100.0),
     ("time (s)", "seconds", 1.0),
 )
+"""What the comparison table and the report show: a title, the key of ``RunMetrics.as_dict`` and its scale. The
+centroids are the RMSE over the rooms and walls found as the plan has them (``evaluate.detection.centroid_errors``)."""
 
 
 @dataclass(frozen=True)
@@ -74,12 +78,13 @@ def simulate(
 
 def format_table(simulation: Simulation) -> str:
     """The comparison table of one run, a line per method."""
-    header = f"{'method':14s}" + "".join(f"{title:>17s}" for title, _, _ in TABLE_METRICS)
-    lines = [header]
+    widths = [len(title) + 2 for title, _, _ in TABLE_METRICS]
+    lines = [f"{'method':14s}" + "".join(f"{title:>{w}s}" for (title, _, _), w in zip(TABLE_METRICS, widths))]
     for name, metrics in simulation.metrics.items():
         row = metrics.as_dict()
         cells = "".join(
-            f"{'—':>17s}" if row[key] is None else f"{row[key] * scale:17.3f}" for _, key, scale in TABLE_METRICS
+            f"{'—':>{w}s}" if row[key] is None else f"{row[key] * scale:{w}.3f}"
+            for (_, key, scale), w in zip(TABLE_METRICS, widths)
         )
         lines.append(f"{name:14s}{cells}")
     return "\n".join(lines)

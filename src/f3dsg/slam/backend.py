@@ -128,6 +128,10 @@ class Backend:
     def plane(self, plane_id: int) -> gtsam.OrientedPlane3:
         return self.estimate.atOrientedPlane3(plane_key(plane_id))
 
+    def point(self, key: int) -> np.ndarray:
+        """The estimate ``(2,)`` of a ``Point2`` variable (a room's or a wall's centroid)."""
+        return self.estimate.atPoint2(key)
+
     def pose_covariance(self, keyframe: int) -> np.ndarray:
         """Marginal covariance ``(6, 6)`` of a keyframe, in ``Pose3`` tangent order (rotation, translation)."""
         return self.isam.marginalCovariance(pose_key(keyframe))

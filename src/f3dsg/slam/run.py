@@ -280,16 +280,30 @@ class Mapper:
         count = len(self.online)
         self.backend.update(iterations=3)
         scene = self.snapshot()
-        graph = self.concepts.graph if self.concepts is not None else ConceptGraph()
         return MethodRun(
             self.method,
             self.backend.poses(count),
             np.array(self.online).reshape(-1, 3),
             scene,
-            graph,
+            self._optimised_graph(),
             {name: np.array(values) for name, values in self.seconds.items()},
             self.steps,
             map_planes=np.array(self.map_planes, dtype=np.int64),
+        )
+
+    def _optimised_graph(self) -> ConceptGraph:
+        """The concept graph with each centroid where the estimate puts its variable: the factor's own centroid of
+        the final planes (the Met-GNN's for ``learned``, the mean of the planes for ``classic``)."""
+        if self.concepts is None:
+            return ConceptGraph()
+        graph = self.concepts.graph
+
+        def optimised(concept, key: int):
+            return replace(concept, centroid=tuple(float(v) for v in self.backend.point(key)))
+
+        return ConceptGraph(
+            tuple(optimised(c, room_key(c.id)) for c in graph.rooms),
+            tuple(optimised(c, wall_key(c.id)) for c in graph.walls),
         )
 
     def _keyframe(self, k: int) -> None:
