@@ -60,8 +60,9 @@ def plot_scene(
 ) -> Path:
     """Draw planes coloured by room, normals as ticks, walls as links, centroids and covariance ellipses.
 
-    Rooms and walls come from ``graph`` when given (detections), else from the scene's ground truth;
-    ``trajectories`` are keyframe positions ``(K, 2+)`` by name, drawn as lines (the first one dashed).
+    Rooms and walls come from ``graph`` when given (detections, with the true room centroids as crosses where the
+    scene has ground truth), else from the scene's ground truth; ``trajectories`` are keyframe positions ``(K, 2+)``
+    by name, drawn as lines (the first one dashed).
     """
     fig = Figure(figsize=(10, 10))
     ax = fig.subplots()
@@ -113,6 +114,12 @@ def plot_scene(
                 covariance_ellipse(centroid, covariance, fill=False, edgecolor=colour, linewidth=1.2, zorder=5)
             )
 
+    if graph is not None and scene.ground_truth is not None and scene.ground_truth.rooms:
+        truth = np.array([r.centroid for r in scene.ground_truth.rooms]).reshape(-1, 2)
+        ax.plot(
+            *truth.T, linestyle="none", marker="+", markersize=9, color="black", label="true room centroid", zorder=6
+        )
+
     for k, (name, positions) in enumerate((trajectories or {}).items()):
         positions = np.asarray(positions)
         ax.plot(
@@ -124,7 +131,7 @@ def plot_scene(
             label=name,
             zorder=6,
         )
-    if trajectories:
+    if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper right", fontsize=8)
 
     source = "detected" if graph is not None else "ground truth"
