@@ -267,6 +267,8 @@ def test_the_demo_is_a_robot_run_with_planes_learned_and_classic_factors(tmp_pat
     learned, classic = (metrics["methods"][m] for m in ("learned", "classic"))
     assert learned["rooms_centroid_rmse"] < 0.5 * classic["rooms_centroid_rmse"]
     assert learned["walls_centroid_rmse"] < classic["walls_centroid_rmse"]
+    # the learned covariances hold what they claim; the classic factor's fixed 3 cm does not
+    assert learned["rooms_in_95_ellipse"] > 0.8 > 0.2 > classic["rooms_in_95_ellipse"]
     assert learned["centroids"]["rooms"]["matched"] >= 15 and metrics["methods"]["planes"]["centroids"] is None
     scene = json.loads((tmp_path / "demo" / "learned" / "scene.json").read_text())
     assert scene["format"] == "f3dsg.scene/1" and scene["ground_truth"]["rooms"]

@@ -164,6 +164,7 @@ def test_detected_concepts_carry_learned_centroids_and_covariances(model):
     assert errors.walls.rmse < 0.5 * errors.walls.mean_of_planes_rmse
     assert errors.as_dict()["walls"]["matched"] == errors.walls.matched
     assert errors.rooms.rmse < errors.rooms.hull_rmse
+    assert 0.8 <= errors.rooms.in_95_ellipse <= 1.0 and 0.8 <= errors.walls.in_95_ellipse <= 1.0
     # a map in another frame (a robot's, drifted) is carried onto the plan before its centroids are compared
     angle, shift = 0.4, np.array([3.0, -2.0])
     c, s = np.cos(angle), np.sin(angle)
@@ -171,7 +172,14 @@ def test_detected_concepts_carry_learned_centroids_and_covariances(model):
     moved = Scene(scene.transformed(angle, shift).planes, scene.ground_truth)
     graph_moved = ConceptGraph(
         *(
-            tuple(replace(k, centroid=tuple(rotation @ np.array(k.centroid) + shift)) for k in concepts)
+            tuple(
+                replace(
+                    k,
+                    centroid=tuple(rotation @ np.array(k.centroid) + shift),
+                    covariance=tuple(map(tuple, rotation @ np.array(k.covariance) @ rotation.T)),
+                )
+                for k in concepts
+            )
             for concepts in (graph.rooms, graph.walls)
         )
     )

@@ -455,10 +455,10 @@ def test_merging_the_planes_of_a_concept_keeps_the_run_going(noisy_recording):
 
 
 def test_a_run_with_no_wall_to_count_leaves_the_mean_wall_iou_defined():
-    from f3dsg.evaluate.slam_report import TABLE_METRICS, summarise
+    from f3dsg.evaluate.slam_report import REPORT_METRICS, summarise
 
     def run(walls_iou):
-        metrics = {key: 1.0 for _, key, _ in TABLE_METRICS}
+        metrics = {key: 1.0 for _, key, _ in REPORT_METRICS}
         return {"set": "r2v", "methods": {"learned": {**metrics, "walls_iou": walls_iou}}}
 
     summary = summarise([run(0.5), run(float("nan")), run(0.7)])

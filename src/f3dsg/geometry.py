@@ -6,6 +6,7 @@ points into the free space the plane is seen from.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,3 +84,9 @@ def rotation_2d(angle: float) -> np.ndarray:
     """Counter-clockwise rotation matrix by ``angle`` radians."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s], [s, c]])
+
+
+def ellipse_radius_squared(share: float) -> float:
+    """The squared Mahalanobis radius of the ellipse that holds ``share`` of a 2-D normal's mass (the χ²
+    quantile with two degrees of freedom, ``−2 ln(1 − share)``)."""
+    return -2.0 * math.log1p(-share)

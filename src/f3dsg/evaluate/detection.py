@@ -16,6 +16,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from f3dsg.evaluate.result import Result
+from f3dsg.geometry import ellipse_radius_squared
 
 
 @dataclass
@@ -158,12 +159,14 @@ def rmse(errors: np.ndarray) -> float:
 class CentroidError:
     """RMSE (m) over ``matched`` concepts of their centroids and of two geometric ones from the same planes: the
     mean of the plane centroids (the classic factor's) and the area centroid of the convex hull of the planes' end
-    points."""
+    points; and the share of the true centroids inside the 95 % ellipse of each concept's covariance (what its
+    factor claims: 0.95 if the covariance is right)."""
 
     matched: int
     rmse: float
     mean_of_planes_rmse: float
     hull_rmse: float
+    in_95_ellipse: float
 
 
 @dataclass(frozen=True)
@@ -174,7 +177,7 @@ class CentroidErrors(Result):
     def __str__(self) -> str:
         return "\n".join(
             f"{name}: {e.matched} matched, centroid RMSE {e.rmse:.3f} m (mean of planes {e.mean_of_planes_rmse:.3f} m, "
-            f"convex hull {e.hull_rmse:.3f} m)"
+            f"convex hull {e.hull_rmse:.3f} m), {_ratio(e.in_95_ellipse)} inside their 95 % ellipse"
             for name, e in (("rooms", self.rooms), ("walls", self.walls))
         )
 
@@ -214,5 +217,9 @@ def centroid_errors(scene, graph, min_iou: float = 0.8, to_plan=None) -> Centroi
         detected = np.array([found[i].centroid for i, _ in pairs]).reshape(-1, 2) @ rotation.T + translation
         target = np.array([truth[j].centroid for _, j in pairs]).reshape(-1, 2)
         hull = hull_centroids(centroids, normals, lengths, batch, len(pairs))
-        out[name] = CentroidError(len(pairs), rmse(detected - target), rmse(classic - target), rmse(hull - target))
+        covariances = rotation @ np.array([found[i].covariance for i, _ in pairs]).reshape(-1, 2, 2) @ rotation.T
+        error = detected - target
+        squared = np.einsum("ki,ki->k", error, np.linalg.solve(covariances, error[:, :, None])[:, :, 0])
+        inside = float(np.mean(squared <= ellipse_radius_squared(0.95))) if len(pairs) else float("nan")
+        out[name] = CentroidError(len(pairs), rmse(error), rmse(classic - target), rmse(hull - target), inside)
     return CentroidErrors(**out)

@@ -24,8 +24,8 @@ from f3dsg.datasets import CommunitySet
 from f3dsg.evaluate.detection import rmse
 from f3dsg.evaluate.result import Result
 from f3dsg.files import write_text
+from f3dsg.geometry import ellipse_radius_squared
 from f3dsg.models.mc_dropout import MC_PASSES
-from f3dsg.models.met_gnn import ellipse_radius_squared
 from f3dsg.plotting import save_figure
 from f3dsg.scene import json_ready, write_json
 

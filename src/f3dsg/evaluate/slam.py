@@ -8,7 +8,8 @@
   sampled every ``FACE_SAMPLING`` m on the ground-truth faces that have a scan point within 10 cm).
 * Rooms and walls: plane-level P / R / IoU of the final concept graph against the ground truth of the final
   map planes (``slam.truth``), and the RMSE of their centroids, carried onto the plan by the ATE alignment,
-  against the plan's (``evaluate.detection.centroid_errors``: the concepts found as the plan has them).
+  against the plan's, and the share of them inside the 95 % ellipse of their factor's covariance
+  (``evaluate.detection.centroid_errors``: the concepts found as the plan has them).
 """
 
 from __future__ import annotations
@@ -131,6 +132,8 @@ class RunMetrics:
             "walls_iou": None if self.walls is None else self.walls["iou"],
             "rooms_centroid_rmse": None if self.centroids is None else self.centroids.rooms.rmse,
             "walls_centroid_rmse": None if self.centroids is None else self.centroids.walls.rmse,
+            "rooms_in_95_ellipse": None if self.centroids is None else self.centroids.rooms.in_95_ellipse,
+            "walls_in_95_ellipse": None if self.centroids is None else self.centroids.walls.in_95_ellipse,
             "rooms": self.rooms,
             "walls": self.walls,
             "centroids": None if self.centroids is None else self.centroids.as_dict(),

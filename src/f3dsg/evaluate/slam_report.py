@@ -29,8 +29,16 @@ TABLE_METRICS = (
     ("wall centroid (cm)", "walls_centroid_rmse", 100.0),
     ("time (s)", "seconds", 1.0),
 )
-"""What the comparison table and the report show: a title, the key of ``RunMetrics.as_dict`` and its scale. The
-centroids are the RMSE over the rooms and walls found as the plan has them (``evaluate.detection.centroid_errors``)."""
+"""What the comparison table shows: a title, the key of ``RunMetrics.as_dict`` and its scale. The centroids are
+the RMSE over the rooms and walls found as the plan has them (``evaluate.detection.centroid_errors``)."""
+REPORT_METRICS = (
+    *TABLE_METRICS[:-1],
+    ("rooms in the 95 % ellipse of their factor", "rooms_in_95_ellipse", 1.0),
+    ("walls in the 95 % ellipse of their factor", "walls_in_95_ellipse", 1.0),
+    TABLE_METRICS[-1],
+)
+"""What ``report slam`` tabulates: the table's metrics and how often the true centroid lies inside the 95 % ellipse of
+the factor's covariance (0.95 if the factor claims what it knows)."""
 
 
 @dataclass(frozen=True)
@@ -178,7 +186,7 @@ def summarise(results: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
         out[group] = {}
         for method in dict.fromkeys(m for r in rows for m in r["methods"]):
             values = {}
-            for _, key, _ in TABLE_METRICS:
+            for _, key, _ in REPORT_METRICS:
                 found = [
                     r["methods"][method][key]
                     for r in rows
@@ -223,7 +231,7 @@ def write_slam_report(results: list[dict], command: str, out: str | Path) -> Pat
         f"{sum(r['path_length'] for r in results) / 1000:.1f} km).",
         "",
     ]
-    for title, key, scale in TABLE_METRICS:
+    for title, key, scale in REPORT_METRICS:
         lines += [f"## {title}", "", "| set | " + " | ".join(methods) + " |", "|---" * (len(methods) + 1) + "|"]
         for group, by_method in summary.items():
             cells = [

@@ -17,8 +17,6 @@ so that its 95 % ellipse holds 95 % of the true centroids.
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import nn
 from torch_geometric.nn import global_mean_pool
@@ -34,12 +32,6 @@ PLANE_FEATURES = ("ux", "uy", "nx", "ny", "length", "start_x", "start_y", "end_x
 (``t = (−n_y, n_x)``) and the line's signed offset ``n · u`` — all functions of (centroid, normal,
 length) that make corners and the room's extent one linear layer away."""
 REFERENCES = ("hull", "mean")
-
-
-def ellipse_radius_squared(share: float) -> float:
-    """The squared Mahalanobis radius of the ellipse that holds ``share`` of a 2-D normal's mass (the χ²
-    quantile with two degrees of freedom, ``−2 ln(1 − share)``)."""
-    return -2.0 * math.log1p(-share)
 
 
 def plane_features(

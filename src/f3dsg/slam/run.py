@@ -151,6 +151,16 @@ class MethodRun:
     """Planes in the map after each keyframe."""
 
 
+@dataclass(frozen=True)
+class Factored:
+    """What a live concept factor was made from: the concept's planes and variances then (``Mapper._stale`` compares
+    the concept's current ones with them), and the factor's own covariance."""
+
+    planes: tuple[int, ...]
+    variances: np.ndarray
+    covariance: np.ndarray
+
+
 def run_methods(
     recording: Recording, methods, settings: RunSettings = RunSettings(), detector_factory=None, progress=None
 ) -> dict[str, MethodRun]:
@@ -248,8 +258,8 @@ class Mapper:
             self.factors = BaselineFactors(method, settings.classic_variance)
             self.concepts = BaselineConcepts(method, self.occupancy.free_space if self.occupancy else None)
         self.steps = 0
-        self.factored: dict[tuple[str, int], tuple[tuple[int, ...], np.ndarray]] = {}
-        """The planes and covariance diagonal of each live concept factor."""
+        self.factored: dict[tuple[str, int], Factored] = {}
+        """What each live concept factor was made from, and its covariance."""
         self.online: list[tuple[float, float, float]] = []
         self.map_planes: list[int] = []
         self.reported: dict[int, Plane] = {}
@@ -292,18 +302,24 @@ class Mapper:
         )
 
     def _optimised_graph(self) -> ConceptGraph:
-        """The concept graph with each centroid where the estimate puts its variable: the factor's own centroid of
-        the final planes (the Met-GNN's for ``learned``, the mean of the planes for ``classic``)."""
+        """The concept graph as its factors hold it: each centroid where the estimate puts its variable (the factor's
+        own centroid of the final planes: the Met-GNN's for ``learned``, the mean of the planes for ``classic``), and
+        the covariance of its factor."""
         if self.concepts is None:
             return ConceptGraph()
         graph = self.concepts.graph
 
-        def optimised(concept, key: int):
-            return replace(concept, centroid=tuple(float(v) for v in self.backend.point(key)))
+        def optimised(concept, key: int, kind: str):
+            covariance = self.factored[(kind, concept.id)].covariance
+            return replace(
+                concept,
+                centroid=tuple(float(v) for v in self.backend.point(key)),
+                covariance=tuple(tuple(float(v) for v in row) for row in covariance),
+            )
 
         return ConceptGraph(
-            tuple(optimised(c, room_key(c.id)) for c in graph.rooms),
-            tuple(optimised(c, wall_key(c.id)) for c in graph.walls),
+            tuple(optimised(c, room_key(c.id), "room") for c in graph.rooms),
+            tuple(optimised(c, wall_key(c.id), "wall") for c in graph.walls),
         )
 
     def _keyframe(self, k: int) -> None:
@@ -429,11 +445,11 @@ class Mapper:
                 key = room_key(concept.id) if kind == "room" else wall_key(concept.id)
                 if not self.backend.exists(key):
                     self.backend.insert(key, np.array(concept.centroid))
-                self.backend.add(
-                    ("concept", kind, concept.id),
-                    self.factors.factor(kind, concept, [by_id[p] for p in concept.planes]),
+                factor = self.factors.factor(kind, concept, [by_id[p] for p in concept.planes])
+                self.backend.add(("concept", kind, concept.id), factor)
+                self.factored[(kind, concept.id)] = Factored(
+                    concept.planes, np.diag(concept.covariance), factor.noiseModel().covariance()
                 )
-                self.factored[(kind, concept.id)] = (concept.planes, np.diag(concept.covariance))
         self.backend.update()
         self.steps += 1
         self.seconds["concepts"].append(time.perf_counter() - start)
@@ -441,9 +457,9 @@ class Mapper:
     def _stale(self, kind: str, concept) -> bool:
         """Whether an updated concept's factor must be replaced: its planes changed, or a variance moved by more
         than ``refresh_ratio`` (its centroid alone never matters: the factor's centroid variable is free)."""
-        planes, variances = self.factored[(kind, concept.id)]
-        ratio = np.diag(concept.covariance) / variances
-        return concept.planes != planes or bool(
+        factored = self.factored[(kind, concept.id)]
+        ratio = np.diag(concept.covariance) / factored.variances
+        return concept.planes != factored.planes or bool(
             np.any((ratio > self.settings.refresh_ratio) | (ratio < 1.0 / self.settings.refresh_ratio))
         )
 

@@ -28,8 +28,9 @@ from tqdm import tqdm
 from f3dsg.convex_hull import hull_centroids
 from f3dsg.datasets import CommunitySet, RobotRunData
 from f3dsg.errors import InvalidInputError
+from f3dsg.geometry import ellipse_radius_squared
 from f3dsg.models.mc_dropout import MC_PASSES
-from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, ellipse_radius_squared, plane_features
+from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
 from f3dsg.scene import checked_kind
 from f3dsg.training import check_schedule
 
