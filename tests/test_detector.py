@@ -189,6 +189,8 @@ def test_detected_concepts_carry_learned_centroids_and_covariances(model):
             list(carried.as_dict()[kind].values()), list(errors.as_dict()[kind].values()), rtol=1e-9
         )
     assert centroid_errors(moved, graph_moved).rooms.rmse > 1.0
+    certain = ConceptGraph(tuple(replace(k, covariance=((0.0, 0.0), (0.0, 0.0))) for k in graph.rooms), graph.walls)
+    assert centroid_errors(scene, certain).rooms.in_95_ellipse == 0.0  # a zero covariance claims an exact centroid
     found = located(observe(model, scene), scene, locator)
     for (members, q, where), room in zip(found.rooms, graph.rooms):
         assert tuple(sorted(members)) == room.planes and where.learned

@@ -9,7 +9,15 @@ import pytest
 
 from conftest import run_cli
 from f3dsg.errors import InvalidInputError
-from f3dsg.evaluate.paper_benchmark import PAPER_METHODS, PaperRun, PaperSuite, by_room_size, pooled, summary
+from f3dsg.evaluate.paper_benchmark import (
+    PAPER_METHODS,
+    PaperRun,
+    PaperSuite,
+    by_room_size,
+    pooled,
+    pooled_centroids,
+    summary,
+)
 
 
 def test_the_quick_benchmark_runs_every_method_on_a_dask_cluster(tmp_path):
@@ -29,6 +37,9 @@ def test_the_quick_benchmark_runs_every_method_on_a_dask_cluster(tmp_path):
     assert all(0 < run["methods"][m]["ate_rmse"] < 0.1 for m in PAPER_METHODS)
     report = (out / "REPORT.md").read_text()
     assert "Reproduce: `f3dsg benchmark paper --quick`" in report and "| pooled |" in report
+    assert "Rooms' centroid RMSE (cm)" in report
+    centroids = results["summary"]["sets"]["pooled"]["methods"]["learned"]["centroids"]["rooms"]
+    assert centroids["matched"] > 5 and centroids["rmse"] < 0.5
     for png in ("rooms_by_planes.png", "ate.png", "stage_times.png"):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
     assert "paper benchmark" in result.stderr  # the progress bar
@@ -37,11 +48,25 @@ def test_the_quick_benchmark_runs_every_method_on_a_dask_cluster(tmp_path):
 def test_pooled_counts_add_up_over_runs():
     rooms = {"tp": 3, "fp": 1, "fn": 0, "by_planes": {"4": {"tp": 3, "fp": 0, "fn": 0}}}
     other = {"tp": 1, "fp": 0, "fn": 3, "by_planes": {"4": {"tp": 1, "fp": 0, "fn": 3}}}
+    centroids = (
+        {"rooms": {"matched": 3, "rmse": 0.1}, "walls": {"matched": 0, "rmse": math.nan}},
+        {"rooms": {"matched": 1, "rmse": 0.3}, "walls": {"matched": 0, "rmse": math.nan}},
+    )
     rows = [
-        PaperRun(name, "plan", 0, 10, 4, {"learned": {"rooms": counts, "ate_rmse": ate, "median_seconds": {}}})
-        for name, counts, ate in (("a", rooms, 0.01), ("b", other, 0.03))
+        PaperRun(
+            name,
+            "plan",
+            0,
+            10,
+            4,
+            {"learned": {"rooms": counts, "ate_rmse": ate, "median_seconds": {}, "centroids": where}},
+        )
+        for name, counts, ate, where in (("a", rooms, 0.01, centroids[0]), ("b", other, 0.03, centroids[1]))
     ]
     assert pooled(rows, "learned", "rooms").iou == pytest.approx(4 / 8)
+    # the centroid RMSE pools the rooms, not the runs: sqrt((3 · 0.1² + 0.3²) / 4)
+    assert pooled_centroids(rows, "learned", "rooms") == {"matched": 4, "rmse": pytest.approx(math.sqrt(0.03))}
+    assert pooled_centroids(rows, "learned", "walls")["matched"] == 0
     assert by_room_size(rows, "learned") == {4: pytest.approx(4 / 7)}
     table = summary(rows)
     assert table["sets"]["pooled"]["methods"]["learned"]["ate_rmse"] == pytest.approx(0.02)

@@ -155,6 +155,11 @@ def rmse(errors: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))) if len(errors) else float("nan")
 
 
+SINGULAR_FLOOR = 1e-12
+"""Variance (m²) added to a concept's covariance before its ellipse is tested, so that a singular one (a file may
+hold zeros) still has an inverse: its ellipse is then a micrometre across."""
+
+
 @dataclass(frozen=True)
 class CentroidError:
     """RMSE (m) over ``matched`` concepts of their centroids and of two geometric ones from the same planes: the
@@ -218,6 +223,7 @@ def centroid_errors(scene, graph, min_iou: float = 0.8, to_plan=None) -> Centroi
         target = np.array([truth[j].centroid for _, j in pairs]).reshape(-1, 2)
         hull = hull_centroids(centroids, normals, lengths, batch, len(pairs))
         covariances = rotation @ np.array([found[i].covariance for i, _ in pairs]).reshape(-1, 2, 2) @ rotation.T
+        covariances += SINGULAR_FLOOR * np.eye(2)  # a zero covariance holds its own centroid only
         error = detected - target
         squared = np.einsum("ki,ki->k", error, np.linalg.solve(covariances, error[:, :, None])[:, :, 0])
         inside = float(np.mean(squared <= ellipse_radius_squared(0.95))) if len(pairs) else float("nan")

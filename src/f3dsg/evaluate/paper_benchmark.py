@@ -214,6 +214,19 @@ def pooled(rows: list[PaperRun], method: str, kind: str) -> Counts:
     return total
 
 
+def pooled_centroids(rows: list[PaperRun], method: str, kind: str) -> dict[str, float]:
+    """``matched`` and ``rmse`` (m) of one method's ``kind`` centroids, pooled over the concepts that each run found as
+    the plan has them (``evaluate.detection.centroid_errors``)."""
+    found = [
+        row.methods[method]["centroids"][kind]
+        for row in rows
+        if (row.methods.get(method) or {}).get("centroids") and row.methods[method]["centroids"][kind]["matched"]
+    ]
+    matched = sum(f["matched"] for f in found)
+    squared = sum(f["matched"] * f["rmse"] ** 2 for f in found)
+    return {"matched": matched, "rmse": math.sqrt(squared / matched) if matched else math.nan}
+
+
 def by_room_size(rows: list[PaperRun], method: str, largest: int = 14) -> dict[int, float]:
     """Room IoU of one method by the ground-truth room's number of planes (up to ``largest``), pooled."""
     sizes: dict[int, Counts] = {}
@@ -237,8 +250,8 @@ def _mean(values) -> float:
 
 
 def summary(rows: list[PaperRun]) -> dict:
-    """Per set and pooled: each method's rooms and walls P / R / IoU and mean ATE; per method the median seconds
-    of each stage; per set the learned tracker's mean community variance, stabilized and not."""
+    """Per set and pooled: each method's rooms and walls P / R / IoU, their centroids' RMSE and mean ATE; per method
+    the median seconds of each stage; per set the learned tracker's mean community variance, stabilized and not."""
     methods = list(dict.fromkeys(m for r in rows for m in r.methods))
     out: dict = {"sets": {}, "stages": {}}
     for group, members in _groups(rows).items():
@@ -247,6 +260,11 @@ def summary(rows: list[PaperRun]) -> dict:
             "methods": {
                 m: {
                     **{kind: pooled(members, m, kind).as_dict() for kind in ("rooms", "walls") if m != "planes"},
+                    **(
+                        {}
+                        if m == "planes"
+                        else {"centroids": {kind: pooled_centroids(members, m, kind) for kind in ("rooms", "walls")}}
+                    ),
                     "ate_rmse": _mean(r.methods[m]["ate_rmse"] for r in members if m in r.methods),
                 }
                 for m in methods
@@ -294,6 +312,21 @@ def write_paper_benchmark(rows: list[PaperRun], command: str, out: str | Path) -
         lines.append("|---" * (len(concept_methods) + 1) + "|")
         for group, entry in sets.items():
             lines.append(f"| {group} | " + " | ".join(_cell(entry["methods"][m][kind]) for m in concept_methods) + " |")
+        lines.append("")
+    for kind in ("rooms", "walls"):
+        lines += [
+            f"## {kind.capitalize()}' centroid RMSE (cm) over the {kind} found as the plan has them (how many)",
+            "",
+            "| set | " + " | ".join(concept_methods) + " |",
+            "|---" * (len(concept_methods) + 1) + "|",
+        ]
+        for group, entry in sets.items():
+            cells = [entry["methods"][m]["centroids"][kind] for m in concept_methods]
+            lines.append(
+                f"| {group} | "
+                + " | ".join("—" if not c["matched"] else f"{100 * c['rmse']:.1f} ({c['matched']})" for c in cells)
+                + " |"
+            )
         lines.append("")
     lines += ["## ATE (cm, mean over runs)", "", "| set | " + " | ".join(methods) + " |"]
     lines.append("|---" * (len(methods) + 1) + "|")
