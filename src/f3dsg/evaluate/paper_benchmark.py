@@ -259,11 +259,13 @@ def summary(rows: list[PaperRun]) -> dict:
             "runs": len(members),
             "methods": {
                 m: {
-                    **{kind: pooled(members, m, kind).as_dict() for kind in ("rooms", "walls") if m != "planes"},
                     **(
                         {}
                         if m == "planes"
-                        else {"centroids": {kind: pooled_centroids(members, m, kind) for kind in ("rooms", "walls")}}
+                        else {
+                            **{kind: pooled(members, m, kind).as_dict() for kind in ("rooms", "walls")},
+                            "centroids": {kind: pooled_centroids(members, m, kind) for kind in ("rooms", "walls")},
+                        }
                     ),
                     "ate_rmse": _mean(r.methods[m]["ate_rmse"] for r in members if m in r.methods),
                 }
@@ -287,6 +289,19 @@ def _cell(counts: dict) -> str:
     )
 
 
+def _centroid_cell(centroids: dict) -> str:
+    return "—" if not centroids["matched"] else f"{100 * centroids['rmse']:.1f} ({centroids['matched']})"
+
+
+def _set_table(title: str, methods: list[str], sets: dict, cell) -> list[str]:
+    """A report section: a row per set, a column per method, ``cell(method, the set's methods)`` in each."""
+    lines = [f"## {title}", "", "| set | " + " | ".join(methods) + " |", "|---" * (len(methods) + 1) + "|"]
+    lines += [
+        f"| {group} | " + " | ".join(cell(m, entry["methods"]) for m in methods) + " |" for group, entry in sets.items()
+    ]
+    return [*lines, ""]
+
+
 def write_paper_benchmark(rows: list[PaperRun], command: str, out: str | Path) -> Path:
     """``REPORT.md``, ``results.json`` and the plots ``rooms_by_planes.png``, ``ate.png``, ``stage_times.png``."""
     out = Path(out)
@@ -308,34 +323,18 @@ def write_paper_benchmark(rows: list[PaperRun], command: str, out: str | Path) -
         "",
     ]
     for kind in ("rooms", "walls"):
-        lines += [f"## {kind.capitalize()} P / R / IoU (%)", "", "| set | " + " | ".join(concept_methods) + " |"]
-        lines.append("|---" * (len(concept_methods) + 1) + "|")
-        for group, entry in sets.items():
-            lines.append(f"| {group} | " + " | ".join(_cell(entry["methods"][m][kind]) for m in concept_methods) + " |")
-        lines.append("")
-    for kind in ("rooms", "walls"):
-        lines += [
-            f"## {kind.capitalize()}' centroid RMSE (cm) over the {kind} found as the plan has them (how many)",
-            "",
-            "| set | " + " | ".join(concept_methods) + " |",
-            "|---" * (len(concept_methods) + 1) + "|",
-        ]
-        for group, entry in sets.items():
-            cells = [entry["methods"][m]["centroids"][kind] for m in concept_methods]
-            lines.append(
-                f"| {group} | "
-                + " | ".join("—" if not c["matched"] else f"{100 * c['rmse']:.1f} ({c['matched']})" for c in cells)
-                + " |"
-            )
-        lines.append("")
-    lines += ["## ATE (cm, mean over runs)", "", "| set | " + " | ".join(methods) + " |"]
-    lines.append("|---" * (len(methods) + 1) + "|")
-    for group, entry in sets.items():
-        lines.append(
-            f"| {group} | " + " | ".join(f"{100 * entry['methods'][m]['ate_rmse']:.3f}" for m in methods) + " |"
+        lines += _set_table(
+            f"{kind.capitalize()} P / R / IoU (%)", concept_methods, sets, lambda m, e, kind=kind: _cell(e[m][kind])
         )
+    for kind in ("rooms", "walls"):
+        lines += _set_table(
+            f"{kind.capitalize()}' centroid RMSE (cm) over the {kind} found as the plan has them (how many)",
+            concept_methods,
+            sets,
+            lambda m, e, kind=kind: _centroid_cell(e[m]["centroids"][kind]),
+        )
+    lines += _set_table("ATE (cm, mean over runs)", methods, sets, lambda m, e: f"{100 * e[m]['ate_rmse']:.3f}")
     lines += [
-        "",
         "## Community variance of the online room tracker (`learned`)",
         "",
         "Plane memberships added plus removed per concept step, with f3dsg's stabilization and with the same tracker "
