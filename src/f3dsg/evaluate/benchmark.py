@@ -369,7 +369,8 @@ def benchmark_online(
     model=None,
     sampled: str | None = None,
 ) -> OnlineBenchmark:
-    """One online step (``ConceptDetector.update``) after ``c`` changed planes (``edited_locally``) on maps of
+    """One online step (``ConceptDetector.update``) after ``c`` changed planes (``edited_locally``, each step's
+    edit made on the step before's planes, so that a step changes ``c`` planes, as a keyframe does) on maps of
     ``n`` planes: the incremental detector against a full re-detect (``incremental=False``) fed the same plane
     sets in the same run, both on one thread and sampling Sem-GAT's ``sampled`` layers (detection's default if
     None); the median and the mean of ``repeat`` steps, whether every step found the same rooms and walls, and the
@@ -387,7 +388,11 @@ def benchmark_online(
     steps = []
     for size in sizes:
         scene = scene_with_planes(size, seed)
-        plan = [(c, edited_locally(scene, c, rng)) for c in changes if c <= len(scene.planes) for _ in range(repeat)]
+        plan, edited = [], scene
+        for c in (c for c in changes if c <= len(scene.planes)):
+            for _ in range(repeat):
+                edited = edited_locally(edited, c, rng)
+                plan.append((c, edited))
         timings: dict[str, list[float]] = {"incremental": [], "full": []}
         graphs: dict[str, list] = {"incremental": [], "full": []}
         for name in timings:
