@@ -138,8 +138,10 @@ def test_a_layer_over_copies_of_one_input_equals_the_layer_on_the_repeated_input
         expected = layer(rows.repeat(3, 1))
         monte_carlo.start(3, seed=2)
         out = layer.over_copies(rows)
+        monte_carlo.start(3, seed=2)
+        shared = layer.over_copies(rows, rows @ layer.weight.t())  # the unthinned product, given once for all batches
         monte_carlo.stop()
-        assert out.shape == (21, 4) and torch.allclose(out, expected, atol=1e-6)
+        assert out.shape == (21, 4) and torch.allclose(out, expected, atol=1e-6) and torch.equal(out, shared)
         assert p == 0.0 or not torch.allclose(out[:7], out[7:14])  # the copies' masks differ
 
 

@@ -60,6 +60,11 @@ class MonteCarlo:
         return ((uniform >= p) / (1.0 - p)).to(dtype)
 
 
+def kept_passes(kept: dict, start: int, copies: int) -> dict:
+    """The masks of passes ``start … start + copies − 1`` of a run's ``kept`` masks (``MonteCarlo.start``)."""
+    return {layer: masks[start : start + copies] for layer, masks in kept.items()}
+
+
 class MCDropout(nn.Module):
     """Dropout on the input of a layer we do not own: ordinary in training, one seeded mask per pass under
     Monte Carlo."""
@@ -116,19 +121,36 @@ class MCLinear(nn.Linear):
         out = torch.bmm(x, weights) if self.bias is None else torch.baddbmm(self.bias, x, weights)
         return out.view(-1, self.out_features)
 
-    def over_copies(self, x: torch.Tensor) -> torch.Tensor:
+    def over_copies(self, x: torch.Tensor, product: torch.Tensor | None = None) -> torch.Tensor:
         """The layer on every Monte-Carlo copy of the same rows ``x (rows, in)``: ``(copies · rows, out)``,
-        copy-major, as ``self(x.repeat(copies, 1))`` gives it, but without building the repeated input: one
-        product of ``x`` with the copies' masked weights side by side, the same numbers to the last bit. Sem-GAT's
-        10 decoder passes on one thread, in batches of ``MC_BATCH_ROWS``: 5,500 pairs 54 → 47 ms, 16,000 pairs
-        182 → 144 ms, 40,000 pairs 927 → 404 ms."""
+        copy-major, as ``self(x.repeat(copies, 1))`` gives it, without building the repeated input. A copy keeps
+        ``1 − p`` of the units, so in float32 it is the unthinned product ``x Wᵀ`` (``product``, computed here
+        if not given: one product serves every batch of copies) less the share of the units it drops, scaled:
+        ``(x Wᵀ − x_D W_Dᵀ) / (1 − p) + b``, a tenth of a copy's product at p = 0.1 (equal to the thinned product
+        to float rounding). Sem-GAT's 10 decoder passes on one thread, against the copies' masked weights side by
+        side: 3,500 pairs 39 → 16 ms, 14,724 pairs 191 → 73 ms, 72,000 pairs 914 → 363 ms. In bfloat16 the
+        difference would lose the digits it keeps, so there the masked weights are multiplied side by side."""
         copies = self.monte_carlo.copies
         if not self.monte_carlo.samples(self.p):
             return self(x).repeat(copies, 1)
         masks = self.monte_carlo.scaled_masks(self, self.in_features, self.p, x.dtype)
-        weights = (self.weight.t().unsqueeze(0) * masks.unsqueeze(2)).transpose(0, 1).reshape(self.in_features, -1)
-        out = x @ weights if self.bias is None else torch.addmm(self.bias.repeat(copies), x, weights)
-        return out.view(len(x), copies, self.out_features).transpose(0, 1).reshape(-1, self.out_features)
+        weight = self.weight.t()
+        if x.dtype == torch.bfloat16:
+            weights = (weight.unsqueeze(0) * masks.unsqueeze(2)).transpose(0, 1).reshape(self.in_features, -1)
+            out = x @ weights if self.bias is None else torch.addmm(self.bias.repeat(copies), x, weights)
+            return out.view(len(x), copies, self.out_features).transpose(0, 1).reshape(-1, self.out_features)
+        dropped = [torch.nonzero(m == 0).view(-1) for m in masks]
+        width = max(len(d) for d in dropped)
+        units = torch.zeros((copies, width), dtype=torch.long)
+        dropped_weights = torch.zeros((copies, width, self.out_features), dtype=x.dtype)
+        for k, d in enumerate(dropped):
+            units[k, : len(d)] = d
+            dropped_weights[k, : len(d)] = weight[d]
+        lost = torch.bmm(x.index_select(1, units.view(-1)).view(len(x), copies, width).transpose(0, 1), dropped_weights)
+        out = torch.sub((x @ weight if product is None else product).unsqueeze(0), lost).mul_(1.0 / (1.0 - self.p))
+        if self.bias is not None:
+            out.add_(self.bias)
+        return out.view(-1, self.out_features)
 
     def gathered(self, nodes: torch.Tensor, edges: torch.Tensor, src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
         """The layer on each edge's ``[nodes[src], edges, nodes[dst]]``, ``(E, out)``, from nodes ``(N, hv)`` and

@@ -25,7 +25,7 @@ from torch_geometric.nn import GATv2Conv
 
 from f3dsg.errors import InvalidInputError
 from f3dsg.graph import EDGE_FEATURES
-from f3dsg.models.mc_dropout import MC_PASSES, MCDropout, MCLinear, MonteCarlo
+from f3dsg.models.mc_dropout import MC_PASSES, MCDropout, MCLinear, MonteCarlo, kept_passes
 
 
 def _mlp(sizes: list[int], dropout: float, monte_carlo: MonteCarlo, last_activation: bool = True) -> nn.Sequential:
@@ -215,9 +215,7 @@ class SemGAT(nn.Module):
                 states = self.pair_states(
                     graph.x.to(self.dtype), graph.edge_index, graph.edge_attr.to(self.dtype), graph.pair_edges
                 )
-                logits = [
-                    self.sampled_decode(states, len(b), seed + int(b[0])) for b in pass_batches(passes, p, batch_rows)
-                ]
+                return self.sampled_probabilities(states, passes, seed, batch_rows=batch_rows)
         return pass_probabilities(torch.cat(logits).float(), passes)
 
     @contextmanager
@@ -233,11 +231,26 @@ class SemGAT(nn.Module):
             self.monte_carlo.stop()
             self.train(was_training)
 
-    def sampled_decode(self, states: torch.Tensor, copies: int, seed: int, kept: dict | None = None) -> torch.Tensor:
-        """Logits ``(copies · P, 3)`` of decoder passes ``seed, seed + 1, …`` over the pairs' ``states (P, F)``
-        (``pair_states``; ``kept``: ``MonteCarlo.start``'s)."""
-        self.monte_carlo.start(copies, seed, kept)
-        return self.decode[1:](self.decode[0].over_copies(states))
+    def sampled_probabilities(
+        self, states: torch.Tensor, passes: int, seed: int, kept: dict | None = None, batch_rows: int = MC_BATCH_ROWS
+    ) -> torch.Tensor:
+        """Probabilities ``(passes, P, 3)`` of decoder passes ``seed … seed + passes − 1`` over the pairs'
+        ``states (P, F)`` (``pair_states``), in batches of at most ``batch_rows`` copies × pairs that share the
+        first layer's unthinned product (``MCLinear.over_copies``). ``kept``: ``MonteCarlo.start``'s, holding (or
+        to hold) the masks of all the passes."""
+        first, out = self.decode[0], torch.empty((passes, len(states), 3))
+        product = None if states.dtype == torch.bfloat16 else states @ first.weight.t()
+        recording, drawn = kept is not None and not kept, {}
+        for batch in pass_batches(passes, len(states), batch_rows):
+            start, copies = int(batch[0]), len(batch)
+            masks = None if kept is None else kept_passes(kept, start, copies)
+            self.monte_carlo.start(copies, seed + start, masks)
+            out[batch] = pass_probabilities(self.decode[1:](first.over_copies(states, product)).float(), copies)
+            for layer, m in masks.items() if recording else ():
+                drawn.setdefault(layer, []).append(m)
+        if recording:
+            kept.update({layer: torch.cat(m) for layer, m in drawn.items()})
+        return out
 
     def _monte_carlo_logits(self, graph, copies: int, seed: int, kept: dict | None = None) -> torch.Tensor:
         """Logits ``(copies · P, 3)`` of passes ``seed, seed + 1, …`` from one forward over stacked copies of

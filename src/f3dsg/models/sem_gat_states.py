@@ -18,7 +18,7 @@ import torch
 
 from f3dsg.graph import PlaneGraph
 from f3dsg.graph_update import GraphChange
-from f3dsg.models.mc_dropout import MC_PASSES
+from f3dsg.models.mc_dropout import MC_PASSES, kept_passes
 from f3dsg.models.sem_gat import SemGAT, pair_input, pass_batches, pass_probabilities
 
 
@@ -31,7 +31,8 @@ class SemGATStates:
         self.model, self.passes, self.seed, self.sampled = model, passes, seed, sampled
         self.masks: dict = {}
         self.nodes: list[torch.Tensor] = []
-        self.probabilities = torch.zeros((passes, 0, 3))
+        self.probabilities = torch.zeros((0, passes, 3))
+        """Pair-major ``(P, M, 3)``, so that carrying them to the next graph's pairs gathers whole rows."""
         self._record_masks()
 
     @property
@@ -54,33 +55,29 @@ class SemGATStates:
                 self.model._monte_carlo_logits(graph, self.passes, self.seed, kept=self.masks)
             else:
                 states = torch.zeros(1, 2 * config["hidden_nodes"] + 2 * config["hidden_edges"])
-                self.model.sampled_decode(states, self.passes, self.seed, kept=self.masks)
+                self.model.sampled_probabilities(states, self.passes, self.seed, kept=self.masks)
 
     def update(self, change: GraphChange) -> torch.Tensor:
         """The probabilities ``(M, P, 3)`` of ``change.graph``, recomputing the pairs that the change reaches."""
         graph, hops = change.graph, len(self.model.hops)
         n, p = graph.num_nodes, graph.pair_edges.shape[1]
-        known = change.node_from >= 0
-        rows, was = torch.as_tensor(np.flatnonzero(known)), torch.as_tensor(change.node_from[known])
-        nodes = []
-        for states in self.nodes or [None] * hops:
-            renewed = torch.zeros((self.copies, n, self.model.config["hidden_nodes"]), dtype=self.model.dtype)
-            if states is not None:
-                renewed[:, rows] = states[:, was]
-            nodes.append(renewed)
-        self.nodes = nodes
-        probabilities = torch.zeros((self.passes, p, 3))
-        carried = change.pair_from >= 0
-        if self.probabilities.shape[1]:
-            probabilities[:, torch.as_tensor(carried)] = self.probabilities[
-                :, torch.as_tensor(change.pair_from[carried])
-            ]
         reached = self._reached(graph, change, hops)
         pairs = torch.as_tensor(np.flatnonzero(reached[-1][graph.pair_index[0]] | reached[-1][graph.pair_index[1]]))
+        # a new node, or a new pair or one with new features, is in the reach: what it carries here is redone below
+        node_from = torch.as_tensor(np.maximum(change.node_from, 0))
+        if self.nodes and len(self.nodes[0][0]):
+            self.nodes = [states.index_select(1, node_from) for states in self.nodes]
+        else:
+            width = self.model.config["hidden_nodes"]
+            self.nodes = [torch.zeros((self.copies, n, width), dtype=self.model.dtype) for _ in range(hops)]
+        if self.probabilities.shape[0]:
+            probabilities = self.probabilities.index_select(0, torch.as_tensor(np.maximum(change.pair_from, 0)))
+        else:
+            probabilities = torch.zeros((p, self.passes, 3))
         if len(pairs):
-            probabilities[:, pairs] = self._recomputed(graph, reached, pairs)
+            probabilities[pairs] = self._recomputed(graph, reached, pairs).transpose(0, 1)
         self.probabilities = probabilities
-        return probabilities
+        return probabilities.transpose(0, 1).contiguous()
 
     @staticmethod
     def _reached(graph: PlaneGraph, change: GraphChange, hops: int) -> list[torch.Tensor]:
@@ -116,20 +113,15 @@ class SemGATStates:
         with model.sampling():
             if self.sampled == "all":
                 for batch in pass_batches(self.passes, len(edges)):
-                    model.monte_carlo.start(len(batch), self.seed + int(batch[0]), kept=self._masks_of(batch))
+                    model.monte_carlo.start(
+                        len(batch), self.seed + int(batch[0]), kept=kept_passes(self.masks, int(batch[0]), len(batch))
+                    )
                     logits = model.decode(self._pair_states(part, batch))
                     out[batch] = pass_probabilities(logits.float(), len(batch))
             else:
                 states = self._pair_states(part, torch.arange(1))
-                for batch in pass_batches(self.passes, count):
-                    logits = model.sampled_decode(states, len(batch), self.seed + int(batch[0]), self._masks_of(batch))
-                    out[batch] = pass_probabilities(logits.float(), len(batch))
+                out = model.sampled_probabilities(states, self.passes, self.seed, self.masks)
         return out
-
-    def _masks_of(self, batch: torch.Tensor) -> dict:
-        """The recorded masks of the passes ``batch`` (consecutive)."""
-        first = int(batch[0])
-        return {layer: masks[first : first + len(batch)] for layer, masks in self.masks.items()}
 
     def _pair_states(self, part: "_Part", copies_of: torch.Tensor) -> torch.Tensor:
         """The decoder's input ``(copies · count, F)`` of the part's pairs, for the state copies ``copies_of`` (the
