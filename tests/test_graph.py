@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import centreline_plan
+from f3dsg import graph
 from f3dsg.corruption import corrupt
 from f3dsg.floorplan import derive_scene
 from f3dsg.graph import (
@@ -15,7 +16,9 @@ from f3dsg.graph import (
     graph_recall,
     knn_pairs,
     pair_crossings,
+    pair_features,
     pair_labels,
+    proximity_pairs,
     unique_pairs,
 )
 from f3dsg.scene import Scene
@@ -86,6 +89,15 @@ def test_planes_between_and_clearest_sight(wall, between, sight):
     lengths = np.array([2.5, 2.5, length])
     got = pair_crossings(centroids, normals, lengths, np.array([0]), np.array([1]))
     assert (int(got[0][0]), int(got[1][0])) == (between, sight)
+
+
+def test_crossings_counted_in_blocks_are_the_same(office_scene, monkeypatch):
+    arrays = office_scene.arrays()
+    planes = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
+    pairs = proximity_pairs(*planes, 8)
+    whole = pair_features(*planes, pairs)
+    monkeypatch.setattr(graph, "CROSSING_BLOCK", 3)  # a few candidate rows at a time
+    assert np.array_equal(pair_features(*planes, pairs), whole) and whole[:, -2:].any()
 
 
 def test_unique_pairs_match_numpy():

@@ -124,7 +124,12 @@ def test_gathered_edge_layer_equals_the_layer_on_the_built_edge_input():
         monte_carlo.stop()
         assert out.shape == (copies * e, 5) and torch.allclose(out.float(), expected.float(), atol=atol)
     layer.float().eval()
-    assert torch.equal(layer.gathered(nodes, edges, src, dst), layer(built))  # outside MC: the built input
+    assert torch.allclose(layer.gathered(nodes, edges, src, dst), layer(built), atol=1e-5)  # outside MC: no mask
+    layer.train()
+    torch.manual_seed(1)
+    dropped = layer.gathered(nodes, edges, src, dst)
+    torch.manual_seed(1)
+    assert torch.equal(dropped, layer(built))  # in training, dropout per element: the built input
 
 
 def test_a_layer_over_copies_of_one_input_equals_the_layer_on_the_repeated_input():

@@ -137,6 +137,11 @@ def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (b[..., 0] - o[..., 0])
 
 
+CROSSING_BLOCK = 32_768
+"""Candidate (pair, segment) rows tested at once by ``planes_crossed``: a whole 5,000-plane map holds some 690,000,
+whose line-by-line temporaries took 450 MB at once; in blocks they take under 25 MB, in the same time."""
+
+
 def planes_crossed(p: np.ndarray, q: np.ndarray, ends: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """For each pair k and each of its L lines ``p[k, l] → q[k, l]`` (``(P, L, 2)``), how many plane
     segments (``ends (N, 2, 2)``) other than ``src[k]`` and ``dst[k]`` it crosses, ``(P, L)``.
@@ -150,14 +155,15 @@ def planes_crossed(p: np.ndarray, q: np.ndarray, ends: np.ndarray, src: np.ndarr
     pair, plane = shapely.STRtree(shapely.linestrings(ends)).query(shapely.linestrings(diagonals))
     other = (plane != src[pair]) & (plane != dst[pair])
     pair, plane = pair[other], plane[other]
-    pe, qe = p[pair], q[pair]
-    ap, bp = ends[plane, 0][:, None], ends[plane, 1][:, None]
-    crossing = (_cross(pe, qe, ap) * _cross(pe, qe, bp) < 0) & (_cross(ap, bp, pe) * _cross(ap, bp, qe) < 0)
     lines = p.shape[1]
-    cells = (pair[:, None] * lines + np.arange(lines)).ravel()
-    return (
-        np.bincount(cells, weights=crossing.ravel(), minlength=p.shape[0] * lines).reshape(p.shape[:2]).astype(np.int64)
-    )
+    counts = np.zeros(p.shape[0] * lines, dtype=np.int64)
+    for start in range(0, len(pair), CROSSING_BLOCK):
+        at, seg = pair[start : start + CROSSING_BLOCK], plane[start : start + CROSSING_BLOCK]
+        pe, qe = p[at], q[at]
+        ap, bp = ends[seg, 0][:, None], ends[seg, 1][:, None]
+        crossing = (_cross(pe, qe, ap) * _cross(pe, qe, bp) < 0) & (_cross(ap, bp, pe) * _cross(ap, bp, qe) < 0)
+        counts += np.bincount((at[:, None] * lines + np.arange(lines))[crossing], minlength=len(counts))
+    return counts.reshape(p.shape[:2])
 
 
 def sight_points(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray) -> np.ndarray:

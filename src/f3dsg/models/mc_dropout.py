@@ -154,19 +154,20 @@ class MCLinear(nn.Linear):
 
     def gathered(self, nodes: torch.Tensor, edges: torch.Tensor, src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
         """The layer on each edge's ``[nodes[src], edges, nodes[dst]]``, ``(E, out)``, from nodes ``(N, hv)`` and
-        edges ``(E, he)``. Under Monte Carlo a pass's mask is the same for every row, so the node columns
-        are multiplied once per node (the bias added there too) and the products gathered, which is exact
-        and never builds the ``(E, 2·hv + he)`` input: Sem-GAT's MC forward in float32 is 1.2–1.3× faster on
-        100 planes and 1.07–1.2× on 1,000. In training, dropout is per element, so the input is built; in bfloat16
-        too, where the two extra element-wise adds cost more than the smaller product saves (5–10 %
-        slower)."""
-        if not self.monte_carlo.samples(self.p) or edges.dtype == torch.bfloat16:
+        edges ``(E, he)``. Outside training the mask (under Monte Carlo, one per pass) is the same for every row,
+        so the node columns are multiplied once per node (the bias added there too) and the products gathered,
+        which equals the product with the built input to float rounding and never builds that ``(E, 2·hv + he)``
+        input (129 MB on a 5,000-plane map): Sem-GAT's MC forward in float32 is 1.2–1.3× faster on 100 planes and
+        1.07–1.2× on 1,000. In training, dropout is per element, so the input is built; in bfloat16 too, where
+        the two extra element-wise adds cost more than the smaller product saves (5–10 % slower)."""
+        sampled = self.monte_carlo.samples(self.p)
+        if (self.training and self.p > 0.0 and not sampled) or edges.dtype == torch.bfloat16:
             return self(torch.cat([nodes.index_select(0, src), edges, nodes.index_select(0, dst)], dim=1))
-        copies, width = self.monte_carlo.copies, nodes.shape[1]
-        masks = self.monte_carlo.scaled_masks(self, self.in_features, self.p, edges.dtype)
-        w_src, w_edge, w_dst = (self.weight.t().unsqueeze(0) * masks.unsqueeze(2)).split(
-            [width, self.in_features - 2 * width, width], dim=1
-        )
+        copies, width = self.monte_carlo.copies if sampled else 1, nodes.shape[1]
+        weight = self.weight.t().unsqueeze(0)
+        if sampled:
+            weight = weight * self.monte_carlo.scaled_masks(self, self.in_features, self.p, edges.dtype).unsqueeze(2)
+        w_src, w_edge, w_dst = weight.split([width, self.in_features - 2 * width, width], dim=1)
 
         def per_node(w: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
             products = torch.bmm if bias is None else partial(torch.baddbmm, bias)

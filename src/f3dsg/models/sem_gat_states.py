@@ -113,20 +113,23 @@ class SemGATStates:
         with model.sampling():
             if self.sampled == "all":
                 for batch in pass_batches(self.passes, len(edges)):
-                    model.monte_carlo.start(
-                        len(batch), self.seed + int(batch[0]), kept=kept_passes(self.masks, int(batch[0]), len(batch))
-                    )
-                    logits = model.decode(self._pair_states(part, batch))
-                    out[batch] = pass_probabilities(logits.float(), len(batch))
+                    start, copies = int(batch[0]), len(batch)
+                    model.monte_carlo.start(copies, self.seed + start, kept_passes(self.masks, start, copies))
+                    v, e = self._final_states(part, batch)
+                    for block in _blocks(count):
+                        logits = model.decode(_pair_input(v, e, part, block))
+                        out[start : start + copies, block] = pass_probabilities(logits.float(), copies)
             else:
-                states = self._pair_states(part, torch.arange(1))
-                out = model.sampled_probabilities(states, self.passes, self.seed, self.masks)
+                v, e = self._final_states(part, torch.arange(1))
+                for block in _blocks(count):
+                    states = _pair_input(v, e, part, block)
+                    out[:, block] = model.sampled_probabilities(states, self.passes, self.seed, self.masks)
         return out
 
-    def _pair_states(self, part: "_Part", copies_of: torch.Tensor) -> torch.Tensor:
-        """The decoder's input ``(copies · count, F)`` of the part's pairs, for the state copies ``copies_of`` (the
-        passes of a batch, or the one copy of unsampled hops); the node states of each hop's targets are renewed
-        in ``self.nodes`` on the way."""
+    def _final_states(self, part: "_Part", copies_of: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The last hop's states of the part's nodes ``(copies, local, hv)`` and edges ``(copies, 2 · count, he)``
+        for the state copies ``copies_of`` (the passes of a batch, or the one copy of unsampled hops); the node
+        states of each hop's targets are renewed in ``self.nodes`` on the way."""
         model, copies, width = self.model, len(copies_of), len(part.local)
         offsets = torch.arange(copies)[:, None]
 
@@ -147,15 +150,29 @@ class SemGATStates:
             e = hop.new_edges(v, e, every_src, every_dst)
             states[copies_of[:, None], part.local[target][None, :]] = renewed.view(copies, len(target), -1)
             v = states[copies_of][:, part.local].reshape(-1, states.shape[2])
-        forward, count = torch.arange(part.count), part.count
-        e = e.view(copies, -1, e.shape[1])
-        v = v.view(copies, width, -1)
-        return pair_input(
-            v[:, part.src[forward]].reshape(-1, v.shape[2]),
-            v[:, part.dst[forward]].reshape(-1, v.shape[2]),
-            e[:, forward].reshape(-1, e.shape[2]),
-            e[:, forward + count].reshape(-1, e.shape[2]),
-        )
+        return v.view(copies, width, -1), e.view(copies, -1, e.shape[1])
+
+
+PAIR_BLOCK = 16_384
+"""Pairs decoded at once: the decoder's input of a whole 5,000-plane map (72,000 pairs, 320 wide, with the four
+gathers it is built from) took 180 MB at once."""
+
+
+def _blocks(count: int) -> list[torch.Tensor]:
+    """The pair numbers ``0 … count − 1`` in runs of at most ``PAIR_BLOCK``."""
+    return list(torch.arange(count).split(PAIR_BLOCK))
+
+
+def _pair_input(v: torch.Tensor, e: torch.Tensor, part: "_Part", block: torch.Tensor) -> torch.Tensor:
+    """The decoder's input ``(copies · len(block), F)`` of the part's pairs ``block``, copy-major, from the last
+    hop's states (``SemGATStates._final_states``)."""
+    hv, he = v.shape[2], e.shape[2]
+    return pair_input(
+        v[:, part.src[block]].reshape(-1, hv),
+        v[:, part.dst[block]].reshape(-1, hv),
+        e[:, block].reshape(-1, he),
+        e[:, block + part.count].reshape(-1, he),
+    )
 
 
 class _Part(NamedTuple):
