@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from f3dsg.concepts import ConceptDetector
+from f3dsg.concepts.detector import DetectionSettings, IncrementalState, observe
 from f3dsg.concepts.location import Locator
 from f3dsg.corruption import corrupt
 from f3dsg.evaluate.benchmark import benchmark_online
@@ -104,7 +105,8 @@ def test_incremental_graph_reports_what_changed():
     assert (same.pair_from == np.arange(len(same.pair_from))).all()
     assert not same.new_lengths.any() and not same.touched.any()
     grown = graph.update(*_arrays(_edited(planes, ("grow", 3, 0.2), 0)))
-    assert np.flatnonzero(grown.new_lengths).tolist() == [3]
+    assert np.flatnonzero(grown.new_lengths).tolist() == [3] and np.flatnonzero(grown.moved).tolist() == [3]
+    assert not same.moved.any() and first.moved.all()
     assert grown.touched[3] and 0 < (grown.pair_from < 0).sum() < len(grown.pair_from) / 2
 
 
@@ -179,6 +181,22 @@ def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
     assert len(incremental.carried.locations) == len(
         {(kind, members) for kind, members, _ in incremental.carried.locations}
     )
+
+
+def test_walls_of_steady_pairs_are_carried_and_equal_a_full_redetect(sem_gat):
+    planes = list(_scene("l-shaped", 4).planes)
+    moved = _edited(planes, ("move", 5, 0.05), 0)
+    carried, walls = IncrementalState(sem_gat, DetectionSettings()), []
+    for step in (planes, planes, moved):
+        mine, theirs = observe(sem_gat, Scene(tuple(step)), carried=carried), observe(sem_gat, Scene(tuple(step)))
+        assert len(mine.walls) == len(theirs.walls) > 0
+        for a, b in zip(mine.walls, theirs.walls):
+            assert a.planes == b.planes and a.confidence == b.confidence
+            assert np.array_equal(a.location.centroid, b.location.centroid)
+        walls.append(mine.walls)
+        if step is planes and len(walls) == 2:  # nothing changed: every pair steady, every wall the one before
+            assert carried.steady.all() and all(a is b for a, b in zip(walls[0], walls[1]))
+    assert 0 < carried.steady.sum() < len(carried.steady)  # one plane moved: the pairs its change reaches are not
 
 
 def test_the_online_benchmark_times_both_detectors_on_the_same_steps(tmp_path):

@@ -35,13 +35,15 @@ class GraphChange:
     """A graph and how it differs from the one before: ``node_from (N,)`` and ``pair_from (P,)`` give each node's
     row and each pair's index in the previous graph (−1: new, or, for a pair, its features changed);
     ``new_lengths (N,)`` marks the nodes whose input feature (the length) is new, ``touched (N,)`` those with
-    an edge that is new, gone or changed."""
+    an edge that is new, gone or changed, ``moved (N,)`` those whose centroid, normal or length is new (a
+    pair's features are relative, so a pair can keep them while both its planes move)."""
 
     graph: PlaneGraph
     node_from: np.ndarray
     pair_from: np.ndarray
     new_lengths: np.ndarray
     touched: np.ndarray
+    moved: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -140,7 +142,8 @@ class IncrementalGraph:
         new_lengths = ~known
         new_lengths[known] = old.lengths[node_from[known]] != lengths[known]
         self.last = _Planes(ids, centroids, normals, lengths, neighbours, reach, tied, near, pairs, features)
-        return GraphChange(plane_graph(ids, lengths, pairs, features), node_from, pair_from, new_lengths, touched)
+        graph = plane_graph(ids, lengths, pairs, features)
+        return GraphChange(graph, node_from, pair_from, new_lengths, touched, ~same)
 
     def _neighbours(self, old: _Planes, node_from, same, kept_old, moved, centroids):
         """Each row's k + 1 nearest rows, re-queried where the previous answer may no longer hold."""
@@ -176,7 +179,12 @@ class IncrementalGraph:
             self.last = None
         everything = np.ones(n, dtype=bool)
         return GraphChange(
-            plane_graph(ids, lengths, pairs, features), np.full(n, -1), np.full(len(pairs), -1), everything, everything
+            plane_graph(ids, lengths, pairs, features),
+            np.full(n, -1),
+            np.full(len(pairs), -1),
+            everything,
+            everything,
+            everything,
         )
 
 

@@ -24,7 +24,7 @@ from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.pairs import PairClasses, confident_classes
 from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, SPREAD_FLOOR, linkage_rooms, linkage_weights, room_communities
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
-from f3dsg.concepts.walls import WALL_OVERLAP, validated_walls
+from f3dsg.concepts.walls import WALL_OVERLAP, wall_overlaps
 from f3dsg.errors import InvalidInputError, checked_numbers
 from f3dsg.graph import DETECTION_K, SAME_ROOM, SAME_WALL, build_proximity_graph
 from f3dsg.graph_update import IncrementalGraph
@@ -131,8 +131,7 @@ def observe(
             )
         else:
             pair_index, probabilities = carried.scored(kept)
-        components = None if carried is None else carried.components
-        found = concepts_from_probabilities(kept, pair_index, probabilities, settings, components)
+        found = concepts_from_probabilities(kept, pair_index, probabilities, settings, carried)
     if not duplicates.copies:
         return found
     return Observation(
@@ -149,12 +148,15 @@ def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
 
 
 def concepts_from_probabilities(
-    scene: Scene, pair_index, probabilities, settings: DetectionSettings, components: dict | None = None
+    scene: Scene, pair_index, probabilities, settings: DetectionSettings, carried: "IncrementalState | None" = None
 ) -> Observation:
-    """Rooms and walls from Sem-GAT's MC probabilities ``(M, P, 3)`` over the graph's pairs (``components``:
-    the rooms of each linkage component of the step before, ``concepts.rooms.linkage_rooms``' ``known``)."""
+    """Rooms and walls from Sem-GAT's MC probabilities ``(M, P, 3)`` over the graph's pairs (``carried``: the
+    rooms of each linkage component and the wall of each pair from the step before)."""
     classes, arrays = confident_classes(probabilities, pair_index, settings.tau_e), scene.arrays()
-    return Observation(found_rooms(arrays, classes, settings, components), found_walls(arrays, classes, settings))
+    if carried is None:
+        return Observation(found_rooms(arrays, classes, settings), found_walls(arrays, classes, settings))
+    rooms = found_rooms(arrays, classes, settings, carried.components)
+    return Observation(rooms, carried.found_walls(arrays, classes, settings))
 
 
 ROOM_SETTINGS = {"linkage": ("linkage", "spread_floor"), "modularity": ("tau_e", "resolution")}
@@ -201,13 +203,27 @@ def validated_pairs(
     arrays: dict, pairs: np.ndarray, confidence: np.ndarray, settings: DetectionSettings
 ) -> list[Found]:
     """The pairs of plane rows ``(P, 2)`` of ``arrays`` that pass the wall check, as walls of plane ids."""
-    ids = arrays["ids"].tolist()
-    return [
-        Found(frozenset(ids[i] for i in members), q, Location.classic(centroid))
-        for members, q, centroid in validated_walls(
-            pairs, confidence, arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"], settings.wall_overlap
-        )
-    ]
+    return [wall for wall in wall_decisions(arrays, pairs, confidence, settings) if wall is not None]
+
+
+def wall_decisions(
+    arrays: dict, pairs: np.ndarray, confidence: np.ndarray, settings: DetectionSettings
+) -> list[Found | None]:
+    """Per pair of plane rows ``(P, 2)`` of ``arrays``: its wall of plane ids if it passes the wall check
+    (``walls.wall_overlaps``), at the middle of the overlap, else None."""
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
+    ok, overlap = wall_overlaps(centroids, normals, lengths, pairs[:, 0], pairs[:, 1], settings.wall_overlap)
+    ids, out = arrays["ids"].tolist(), [None] * len(pairs)
+    passed = np.flatnonzero(ok)
+    for k, (i, j), q, centroid in zip(
+        passed.tolist(),
+        pairs[passed].tolist(),
+        np.asarray(confidence, dtype=float)[passed].tolist(),
+        overlap.centroid[passed],
+    ):
+        out[k] = Found(frozenset((ids[i], ids[j])), q, Location.classic(centroid))
+    return out
 
 
 class IncrementalState:
@@ -220,6 +236,10 @@ class IncrementalState:
         self.graph = IncrementalGraph(settings.k)
         self.states = SemGATStates(model, settings.passes, settings.seed, settings.sampled)
         self.components: dict = {}
+        self.steady = np.zeros(0, dtype=bool)
+        """The pairs ``(P,)`` whose probabilities and planes are as they were at the step before."""
+        self.pair_from = np.zeros(0, dtype=np.int64)
+        self.wall_of_pair: dict[int, Found | None] = {}
         self.locations: dict = {}
         self.rooms: dict = {}
         self.walls: dict = {}
@@ -228,7 +248,28 @@ class IncrementalState:
         """The graph's ``pair_index (2, P)`` and the probabilities ``(M, P, 3)`` of the planes of ``scene``."""
         arrays = scene.arrays()
         change = self.graph.update(arrays["ids"], arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"])
-        return change.graph.pair_index, self.states.update(change)
+        probabilities, (i, j) = self.states.update(change), change.graph.pair_index.numpy()
+        self.steady = (change.pair_from >= 0) & ~self.states.renewed & ~change.moved[i] & ~change.moved[j]
+        self.pair_from = change.pair_from
+        return change.graph.pair_index, probabilities
+
+    def found_walls(self, arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:
+        """``found_walls``, with the wall check redone only for the pairs that are not steady: a steady pair has
+        the class, confidence and planes it had, so it is the wall it was (or still fails the check)."""
+        candidates = np.flatnonzero(classes.classes == SAME_WALL)
+        steady = self.steady[candidates]
+        decided: list[Found | None] = [None] * len(candidates)
+        fresh = np.flatnonzero(~steady)
+        rows = candidates[fresh]
+        for k, wall in zip(
+            fresh.tolist(), wall_decisions(arrays, classes.pairs[rows], classes.confidence[rows], settings)
+        ):
+            decided[k] = wall
+        before = self.wall_of_pair
+        for k, was in zip(np.flatnonzero(steady).tolist(), self.pair_from[candidates[steady]].tolist()):
+            decided[k] = before[was]
+        self.wall_of_pair = dict(zip(candidates.tolist(), decided))
+        return [wall for wall in decided if wall is not None]
 
 
 def located(

@@ -31,6 +31,8 @@ class SemGATStates:
         self.model, self.passes, self.seed, self.sampled = model, passes, seed, sampled
         self.masks: dict = {}
         self.nodes: list[torch.Tensor] = []
+        self.renewed = np.zeros(0, dtype=bool)
+        """Which pairs ``(P,)`` the last update recomputed (the others' probabilities were carried as they were)."""
         self.probabilities = torch.zeros((0, passes, 3))
         """Pair-major ``(P, M, 3)``, so that carrying them to the next graph's pairs gathers whole rows."""
         self._record_masks()
@@ -62,7 +64,8 @@ class SemGATStates:
         graph, hops = change.graph, len(self.model.hops)
         n, p = graph.num_nodes, graph.pair_edges.shape[1]
         reached = self._reached(graph, change, hops)
-        pairs = torch.as_tensor(np.flatnonzero(reached[-1][graph.pair_index[0]] | reached[-1][graph.pair_index[1]]))
+        self.renewed = (reached[-1][graph.pair_index[0]] | reached[-1][graph.pair_index[1]]).numpy()
+        pairs = torch.as_tensor(np.flatnonzero(self.renewed))
         # a new node, or a new pair or one with new features, is in the reach: what it carries here is redone below
         node_from = torch.as_tensor(np.maximum(change.node_from, 0))
         if self.nodes and len(self.nodes[0][0]):
