@@ -177,10 +177,9 @@ def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
             assert np.allclose([c.confidence for c in mine], [c.confidence for c in theirs], atol=1e-6)
         if step == 4:  # one plane moved: only the concepts it belongs to are located again
             assert 0 < locator.located - before < len(a.rooms) + len(a.walls)
-    # pruned to the last step's: one geometry per concept, the moved plane's former one gone
-    assert len(incremental.carried.locations) == len(
-        {(kind, members) for kind, members, _ in incremental.carried.locations}
-    )
+    # pruned to the last step's concepts, each once
+    found = incremental.found
+    assert len(incremental.carried.locations) == len(found.rooms) + len(found.walls)
 
 
 def test_walls_of_steady_pairs_are_carried_and_equal_a_full_redetect(sem_gat):

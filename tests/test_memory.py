@@ -8,6 +8,8 @@ import sys
 
 import pytest
 
+from f3dsg.memory import YOUNG_COLLECTION_THRESHOLD
+
 
 @pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="mallopt is glibc's")
 def test_freed_memory_is_kept_under_glibc():
@@ -52,10 +54,10 @@ after = len(gc.get_objects())
 cycle = Node(); cycle.me = cycle; made_later = weakref.ref(cycle); del cycle
 gc.collect()
 gone = weakref.ref(kept); del kept
-print(before, spared, after, made_later() is None, gone() is None)
+print(before, spared, after, made_later() is None, gone() is None, gc.get_threshold()[0])
 """
-    before, spared, after, later_collected, spared_freed = subprocess.run(
+    before, spared, after, later_collected, spared_freed, young = subprocess.run(
         [sys.executable, "-c", probe], capture_output=True, text=True, check=True
     ).stdout.split()
     assert int(spared) >= int(before) > 100_000 and int(after) < 1_000, (before, spared, after)
-    assert later_collected == "True" and spared_freed == "True"
+    assert later_collected == "True" and spared_freed == "True" and int(young) == YOUNG_COLLECTION_THRESHOLD

@@ -11,9 +11,11 @@ After torch, PyG, scipy, GTSAM and f3dsg are imported a process holds some 400,0
 it does, and each of Python's full (generation 2) collections walks them all: 0.21 s on this machine, once every 9–18
 online steps on a 1,000-plane map and every 3 on 5,000 planes, whose steps make tens of thousands of objects that
 outlive their step (the concepts of every track). ``spare_loaded_objects()`` moves the objects alive when it is
-called out of the collector's reach (``gc.freeze``), so a full collection walks only what came after (14 ms). The
-CLI calls it before the commands that run detectors over many steps; a library user can call it once after
-loading.
+called out of the collector's reach (``gc.freeze``), so a full collection walks only what came after (14 ms). A
+step on a 5,000-plane map also makes and drops some 40,000 small containers (pairs, rooms, walls, keys), and
+Python's young collection every 700 net allocations ran 60 times a step with 6 older ones (20 ms of a 270 ms
+step); every ``YOUNG_COLLECTION_THRESHOLD`` instead, 5 a step (5 ms) for 50 MB more at the peak. The CLI calls
+it before the commands that run detectors over many steps; a library user can call it once after loading.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_MAX = -1, -2, -4
 """``mallopt`` parameters (glibc ``malloc.h``)."""
 TRIM_THRESHOLD = 1 << 30
 TOP_PAD = 512 << 20
+YOUNG_COLLECTION_THRESHOLD = 5_000
+"""Net container allocations between two young collections once loaded objects are spared (Python's is 700)."""
 
 
 def keep_freed_memory() -> bool:
@@ -43,8 +47,10 @@ def keep_freed_memory() -> bool:
 
 
 def spare_loaded_objects() -> int:
-    """Leave every object alive now out of the cyclic collector's full collections; returns how many objects that
-    spares. They are still freed by reference counting when they die; only reference cycles among them are no
-    longer collected, so call it once, after loading, not in a loop."""
+    """Leave every object alive now out of the cyclic collector's full collections, and collect the young ones
+    every ``YOUNG_COLLECTION_THRESHOLD`` allocations; returns how many objects that spares. They are still freed
+    by reference counting when they die; only reference cycles among them are no longer collected, so call it
+    once, after loading, not in a loop."""
+    gc.set_threshold(YOUNG_COLLECTION_THRESHOLD, *gc.get_threshold()[1:])
     gc.freeze()
     return gc.get_freeze_count()

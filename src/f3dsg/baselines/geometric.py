@@ -13,7 +13,7 @@ import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
-from f3dsg.concepts.detector import MIN_PLANES, make_concept, planes_at_their_mean
+from f3dsg.concepts.detector import MIN_PLANES, make_concept, planes_at_their_means
 from f3dsg.concepts.location import Location
 from f3dsg.concepts.walls import THICKNESS_RANGE, validated_walls, wall_overlaps
 from f3dsg.geometry import segment_endpoints
@@ -47,9 +47,9 @@ def geometric_concepts(scene: Scene) -> ConceptGraph:
             validated_walls(facing, np.ones(len(facing)), centroids, normals, lengths)
         )
     ]
-    rooms = []
-    for group in sorted(nx.connected_components(corners), key=min):
-        if len(group) >= 2:
-            planes, where = planes_at_their_mean(ids, centroids, group)
-            rooms.append(make_concept(len(rooms), planes, 1.0, where))
+    groups = [group for group in sorted(nx.connected_components(corners), key=min) if len(group) >= 2]
+    rooms = [
+        make_concept(k, planes, 1.0, where)
+        for k, (planes, where) in enumerate(planes_at_their_means(ids, centroids, groups))
+    ]
     return ConceptGraph(tuple(rooms), tuple(walls))

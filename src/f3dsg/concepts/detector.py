@@ -180,18 +180,24 @@ def found_rooms(
         )
     else:
         found = room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution)
-    ids, centroids = arrays["ids"], arrays["centroids"][:, :2]
-    rooms = []
-    for members, q in found:
-        planes, where = planes_at_their_mean(ids, centroids, members)
-        rooms.append(Found(frozenset(planes), q, where))
-    return rooms
+    placed = planes_at_their_means(arrays["ids"], arrays["centroids"][:, :2], [members for members, _ in found])
+    return [Found(frozenset(planes), q, where) for (planes, where), (_, q) in zip(placed, found)]
 
 
-def planes_at_their_mean(ids, centroids: np.ndarray, rows) -> tuple[list[int], Location]:
-    """Plane rows as their sorted plane ids and the mean of their 2-D centroids (a concept's classic location)."""
-    index = sorted(rows)
-    return [int(ids[i]) for i in index], Location.classic(centroids[index].mean(0))
+def planes_at_their_means(ids, centroids: np.ndarray, groups: list) -> list[tuple[list[int], Location]]:
+    """Each group of plane rows as its sorted plane ids and the mean of their 2-D centroids (a concept's classic
+    location), all groups' sums in one pass."""
+    if not groups:
+        return []
+    rows = [sorted(group) for group in groups]
+    flat = np.fromiter((r for group in rows for r in group), dtype=np.int64)
+    counts = np.array([len(group) for group in rows])
+    means = np.add.reduceat(centroids[flat], np.cumsum(counts) - counts) / counts[:, None]
+    planes = np.asarray(ids)[flat].tolist()
+    ends = np.cumsum(counts).tolist()
+    return [
+        (planes[end - count : end], Location.classic(mean)) for end, count, mean in zip(ends, counts.tolist(), means)
+    ]
 
 
 def found_walls(arrays: dict, classes: PairClasses, settings: DetectionSettings = DetectionSettings()) -> list[Found]:
@@ -240,7 +246,7 @@ class IncrementalState:
         """The pairs ``(P,)`` whose probabilities and planes are as they were at the step before."""
         self.pair_from = np.zeros(0, dtype=np.int64)
         self.wall_of_pair: dict[int, Found | None] = {}
-        self.locations: dict = {}
+        self.locations = KnownLocations()
         self.rooms: dict = {}
         self.walls: dict = {}
 
@@ -272,29 +278,68 @@ class IncrementalState:
         return [wall for wall in decided if wall is not None]
 
 
+class KnownLocations:
+    """Each concept's Met-GNN location, kept from step to step while none of its planes moves: a concept's
+    location depends on its planes' geometry alone (its passes do not depend on the other concepts'), so a
+    concept whose planes kept their geometry keeps its location, the same numbers. A step compares the planes'
+    geometry with the step before's in one vectorised pass and forgets the locations of the concepts of the
+    planes that moved."""
+
+    def __init__(self) -> None:
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.geometry = np.zeros((0, 5))
+        self.locations: dict[tuple[str, frozenset[int]], Location] = {}
+        self.of_plane: dict[int, set[tuple[str, frozenset[int]]]] = {}
+
+    def __len__(self) -> int:
+        return len(self.locations)
+
+    def step(self, ids: np.ndarray, geometry: np.ndarray) -> None:
+        """Forget the locations of the concepts of the planes ``ids`` that are new or whose ``geometry`` (rows of
+        centroid, normal, length) changed since the last step."""
+        ids = np.asarray(ids, dtype=np.int64)
+        kept = np.zeros(len(ids), dtype=bool)
+        if len(self.ids):
+            order = np.argsort(self.ids)
+            was = order[np.minimum(np.searchsorted(self.ids, ids, sorter=order), len(order) - 1)]
+            kept = (self.ids[was] == ids) & np.all(self.geometry[was] == geometry, axis=1)
+        for plane in ids[~kept].tolist():
+            for key in self.of_plane.pop(plane, ()):
+                self.locations.pop(key, None)
+        self.ids, self.geometry = ids.copy(), geometry.copy()
+
+    def keep_only(self, keys: set) -> None:
+        """Forget every location but those of ``keys`` (this step's concepts)."""
+        for key in self.locations.keys() - keys:
+            del self.locations[key]
+            for plane in key[1]:
+                self.of_plane.get(plane, set()).discard(key)
+
+    def add(self, key: tuple[str, frozenset[int]], where: Location) -> None:
+        self.locations[key] = where
+        for plane in key[1]:
+            self.of_plane.setdefault(plane, set()).add(key)
+
+
 def located(
-    found: Observation, scene: Scene, locator: Locator, seed: int = 0, known: dict | None = None
+    found: Observation, scene: Scene, locator: Locator, seed: int = 0, known: KnownLocations | None = None
 ) -> Observation:
-    """The same rooms and walls with Met-GNN locations (one batched MC forward per concept type). ``known``
-    keeps each concept's location with its planes' geometry from call to call: a concept whose planes did not
-    change keeps its location (the same numbers: a concept's passes do not depend on the others')."""
+    """The same rooms and walls with Met-GNN locations (one batched MC forward per concept type); with
+    ``known``, only the concepts whose locations it does not hold are located."""
     arrays = scene.arrays()
     row_of = {int(i): r for r, i in enumerate(arrays["ids"])}
     planes = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
-    geometry = np.column_stack(planes)
-    known = {} if known is None else known
-    used = {}
+    known = KnownLocations() if known is None else known
+    known.step(arrays["ids"], np.column_stack(planes))
     out = []
     for kind, concepts in (("room", found.rooms), ("wall", found.walls)):
-        rows = [np.array([row_of[p] for p in sorted(members)]) for members, _, _ in concepts]
-        keys = [(kind, members, geometry[r].tobytes()) for (members, _, _), r in zip(concepts, rows)]
-        missing = [k for k, key in enumerate(keys) if key not in known]
-        for k, where in zip(missing, locator.locate(kind, [rows[k] for k in missing], *planes, seed=seed)):
-            known[keys[k]] = where
-        out.append([Found(members, q, known[key]) for (members, q, _), key in zip(concepts, keys)])
-        used.update((key, known[key]) for key in keys)
-    known.clear()
-    known.update(used)
+        keys = [(kind, members) for members, _, _ in concepts]
+        missing = [k for k, key in enumerate(keys) if key not in known.locations]
+        rows = [np.array([row_of[p] for p in sorted(keys[k][1])]) for k in missing]
+        for k, where in zip(missing, locator.locate(kind, rows, *planes, seed=seed)):
+            known.add(keys[k], where)
+        out.append([Found(members, q, known.locations[key]) for (members, q, _), key in zip(concepts, keys)])
+    known.keep_only({(kind, c.planes) for kind, concepts in zip(("room", "wall"), out) for c in concepts})
     return Observation(*out)
 
 
@@ -318,19 +363,19 @@ def tracked_concepts(
     this step keeps its last members and location; members that are no longer among ``planes`` (merged or
     removed by the SLAM front end) are left out, and a node left with fewer than two planes is not a
     concept. Its centroid stays the one located from its last observed planes until it is seen again.
-    ``known`` keeps the concepts made from call to call: a node whose members, confidence and location are
-    as they were is the same concept, not made (and checked) again."""
+    ``known`` keeps the concepts made from call to call, by track: a node whose members and confidence are as
+    they were, at the same location (the one object ``KnownLocations`` keeps while its planes stay put), is the
+    same concept, not made (and checked) again."""
     out, used = [], {}
     for track in tracker.nodes():
         members = track.members & planes
         if len(members) >= 2:
-            where = track.payload
-            key = (track.id, members, track.confidence, where.centroid.tobytes(), where.variance.tobytes())
-            concept = None if known is None else known.get(key)
-            if concept is None:
+            where, made = track.payload, None if known is None else known.get(track.id)
+            if made is None or made[2] is not where or made[1] != track.confidence or made[0] != members:
                 concept = make_concept(track.id, members, track.confidence, where, settings.alpha, settings.epsilon)
-            used[key] = concept
-            out.append(concept)
+                made = (members, track.confidence, where, concept)
+            used[track.id] = made
+            out.append(made[3])
     if known is not None:
         known.clear()
         known.update(used)
