@@ -132,6 +132,16 @@ def test_bad_concepts_are_named(covariance, confidence, message):
         ConceptGraph.from_dict({"format": "f3dsg.graph/1", "rooms": [room], "walls": []})
 
 
+def test_a_concept_believed_anew_equals_one_made_whole_and_its_belief_is_checked():
+    room = Concept(3, (0, 1), (0.5, 2.0), ((0.1, 0.0), (0.0, 0.2)), 0.5)
+    moved = room.believed(((0.3, 0.0), (0.0, 0.4)), 0.75)
+    assert moved == Concept(3, (0, 1), (0.5, 2.0), ((0.3, 0.0), (0.0, 0.4)), 0.75) and room.confidence == 0.5
+    with pytest.raises(InvalidInputError, match=r"concept 3 confidence must lie in \[0, 1\]"):
+        room.believed(((0.3, 0.0), (0.0, 0.4)), 1.5)
+    with pytest.raises(InvalidInputError, match="concept 3 covariance is not positive semi-definite"):
+        room.believed(((0.3, 0.0), (0.0, -0.4)), 0.5)
+
+
 def test_format_string_is_checked():
     with pytest.raises(InvalidInputError, match="unsupported format 'f3dsg.scene/2'"):
         Scene.from_dict({"format": "f3dsg.scene/2", "planes": []})

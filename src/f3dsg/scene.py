@@ -393,19 +393,33 @@ class Concept:
         if not self.planes:
             raise InvalidInputError(f"{what} has no planes: a room or wall is made of planes")
         object.__setattr__(self, "centroid", _vector(self.centroid, 2, f"{what} centroid"))
-        if not isinstance(self.covariance, (list, tuple)) or len(self.covariance) != 2:
+        self._set_belief(self.covariance, self.confidence)
+
+    def _set_belief(self, covariance: Any, confidence: Any) -> None:
+        """Check and set the covariance (2 × 2, symmetric, positive semi-definite) and the confidence in [0, 1]."""
+        what = f"concept {self.id}"
+        if not isinstance(covariance, (list, tuple)) or len(covariance) != 2:
             raise InvalidInputError(f"{what} covariance must be a 2x2 matrix")
-        cov = tuple(_vector(row, 2, f"{what} covariance row") for row in self.covariance)
+        cov = tuple(_vector(row, 2, f"{what} covariance row") for row in covariance)
         (a, b), (c, d) = cov
         if abs(b - c) > 1e-9 * max(1.0, abs(a), abs(b), abs(c), abs(d)):
             raise InvalidInputError(f"{what} covariance is not symmetric")
         if 0.5 * (a + d) - math.hypot(0.5 * (a - d), b) < -1e-12:  # the least eigenvalue of a 2x2 matrix
             raise InvalidInputError(f"{what} covariance is not positive semi-definite")
         object.__setattr__(self, "covariance", cov)
-        conf = _number(self.confidence, f"{what} confidence")
+        conf = _number(confidence, f"{what} confidence")
         if not 0.0 <= conf <= 1.0:
             raise InvalidInputError(f"{what} confidence must lie in [0, 1], got {conf:g}")
         object.__setattr__(self, "confidence", conf)
+
+    def believed(self, covariance: Any, confidence: Any) -> "Concept":
+        """This concept (its id, planes and centroid, already checked) with another covariance and confidence,
+        which are checked: an online step remakes hundreds of concepts whose tracked confidence alone moved."""
+        out = object.__new__(Concept)
+        for name in ("id", "planes", "centroid"):
+            object.__setattr__(out, name, getattr(self, name))
+        out._set_belief(covariance, confidence)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -344,13 +344,23 @@ def located(
 
 
 def make_concept(
-    concept_id: int, planes, confidence: float, location: Location, alpha: float = ALPHA, epsilon: float = EPSILON
+    concept_id: int,
+    planes,
+    confidence: float,
+    location: Location,
+    alpha: float = ALPHA,
+    epsilon: float = EPSILON,
+    was: Concept | None = None,
 ) -> Concept:
-    """A concept at ``location``, its confidence clipped to [0, 1] and its covariance following from both."""
+    """A concept at ``location``, its confidence clipped to [0, 1] and its covariance following from both
+    (``was``: the same concept, id, planes and centroid, at another confidence: only the new belief is checked)."""
     confidence = float(min(max(confidence, 0.0), 1.0))
     sx, sy = location.variances(confidence, alpha, epsilon)
+    covariance = ((sx, 0.0), (0.0, sy))
+    if was is not None:
+        return was.believed(covariance, confidence)
     x, y = location.centroid.tolist()
-    return Concept(concept_id, tuple(sorted(planes)), (x, y), ((sx, 0.0), (0.0, sy)), confidence)
+    return Concept(concept_id, tuple(sorted(planes)), (x, y), covariance, confidence)
 
 
 def tracked_concepts(
@@ -371,8 +381,12 @@ def tracked_concepts(
         members = track.members & planes
         if len(members) >= 2:
             where, made = track.payload, None if known is None else known.get(track.id)
-            if made is None or made[2] is not where or made[1] != track.confidence or made[0] != members:
-                concept = make_concept(track.id, members, track.confidence, where, settings.alpha, settings.epsilon)
+            same_place = made is not None and made[2] is where and made[0] == members
+            if not same_place or made[1] != track.confidence:
+                was = made[3] if same_place else None
+                concept = make_concept(
+                    track.id, members, track.confidence, where, settings.alpha, settings.epsilon, was
+                )
                 made = (members, track.confidence, where, concept)
             used[track.id] = made
             out.append(made[3])
