@@ -133,14 +133,6 @@ def test_linkage_rooms_equal_brute_force_average_linkage(rows, threshold, weight
         weights=np.array(weights) if weighted else None,
     )
     assert sorted(sorted(r) for r, _ in found) == _naive_average_linkage(pairs, p, threshold, weights)
-    # per component, remembering each component's rooms: the same rooms and confidences, the first call and again
-    # after one pair changed (its component clustered anew, the others read back)
-    known, names = {}, np.arange(100, 112)
-    for step in range(2):
-        if step and len(p):
-            p[0] = 1.0 - p[0]
-        args = (np.array(pairs, dtype=int).reshape(-1, 2), np.array(p), threshold, np.array(weights))
-        assert linkage_rooms(*args, known=known, names=names) == linkage_rooms(*args)
 
 
 def _wall(c, n, length):

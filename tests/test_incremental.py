@@ -182,20 +182,26 @@ def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
     assert len(incremental.carried.locations) == len(found.rooms) + len(found.walls)
 
 
-def test_walls_of_steady_pairs_are_carried_and_equal_a_full_redetect(sem_gat):
-    planes = list(_scene("l-shaped", 4).planes)
+@pytest.mark.parametrize("environment", ["l-shaped", "mixed"])
+def test_rooms_and_walls_of_steady_pairs_are_carried_and_equal_a_full_redetect(sem_gat, environment):
+    planes = list(_scene(environment, 4).planes)
     moved = _edited(planes, ("move", 5, 0.05), 0)
-    carried, walls = IncrementalState(sem_gat, DetectionSettings()), []
-    for step in (planes, planes, moved):
+    grown = _edited(_edited(moved, ("insert", 9, 0.3), 20_000), ("remove", 2, 0.0), 0)
+    carried, found = IncrementalState(sem_gat, DetectionSettings()), []
+    for step in (planes, planes, moved, grown, grown[::-1]):  # the last one reorders the planes
         mine, theirs = observe(sem_gat, Scene(tuple(step)), carried=carried), observe(sem_gat, Scene(tuple(step)))
-        assert len(mine.walls) == len(theirs.walls) > 0
-        for a, b in zip(mine.walls, theirs.walls):
-            assert a.planes == b.planes and a.confidence == b.confidence
-            assert np.array_equal(a.location.centroid, b.location.centroid)
-        walls.append(mine.walls)
-        if step is planes and len(walls) == 2:  # nothing changed: every pair steady, every wall the one before
-            assert carried.steady.all() and all(a is b for a, b in zip(walls[0], walls[1]))
-    assert 0 < carried.steady.sum() < len(carried.steady)  # one plane moved: the pairs its change reaches are not
+        for kind in ("rooms", "walls"):
+            assert len(getattr(mine, kind)) == len(getattr(theirs, kind)) > 0
+            for a, b in zip(getattr(mine, kind), getattr(theirs, kind)):
+                assert a.planes == b.planes and math.isclose(a.confidence, b.confidence, abs_tol=1e-6)
+                assert np.array_equal(a.location.centroid, b.location.centroid)
+        found.append(mine)
+        if len(found) == 2:  # nothing changed: every pair steady, every room and wall the one before
+            assert carried.steady.all()
+            assert all(a is b for a, b in zip(found[0].rooms + found[0].walls, found[1].rooms + found[1].walls))
+        if len(found) == 3:  # one plane moved: the pairs its change reaches are not steady, the other rooms carried
+            assert 0 < carried.steady.sum() < len(carried.steady)
+            assert 0 < sum(any(a is b for b in found[1].rooms) for a in mine.rooms) < len(mine.rooms)
 
 
 def test_the_online_benchmark_times_both_detectors_on_the_same_steps(tmp_path):

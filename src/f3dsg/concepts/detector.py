@@ -22,7 +22,15 @@ from f3dsg.concepts.covariance import ALPHA, EPSILON
 from f3dsg.concepts.duplicates import near_duplicates
 from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.pairs import PairClasses, confident_classes
-from f3dsg.concepts.rooms import LINKAGE_THRESHOLD, SPREAD_FLOOR, linkage_rooms, linkage_weights, room_communities
+from f3dsg.concepts.rooms import (
+    LINKAGE_THRESHOLD,
+    SPREAD_FLOOR,
+    agglomerated,
+    linkage_components,
+    linkage_rooms,
+    linkage_weights,
+    room_communities,
+)
 from f3dsg.concepts.tracker import CommunityTracker, TrackerSettings
 from f3dsg.concepts.walls import WALL_OVERLAP, wall_overlaps
 from f3dsg.errors import InvalidInputError, checked_numbers
@@ -155,8 +163,7 @@ def concepts_from_probabilities(
     classes, arrays = confident_classes(probabilities, pair_index, settings.tau_e), scene.arrays()
     if carried is None:
         return Observation(found_rooms(arrays, classes, settings), found_walls(arrays, classes, settings))
-    rooms = found_rooms(arrays, classes, settings, carried.components)
-    return Observation(rooms, carried.found_walls(arrays, classes, settings))
+    return Observation(carried.found_rooms(arrays, classes, settings), carried.found_walls(arrays, classes, settings))
 
 
 ROOM_SETTINGS = {"linkage": ("linkage", "spread_floor"), "modularity": ("tau_e", "resolution")}
@@ -164,19 +171,14 @@ ROOM_SETTINGS = {"linkage": ("linkage", "spread_floor"), "modularity": ("tau_e",
 over the settings need find rooms only once per distinct value of these."""
 
 
-def found_rooms(
-    arrays: dict, classes: PairClasses, settings: DetectionSettings, known: dict | None = None
-) -> list[Found]:
-    """Rooms from the pair classes of the planes ``arrays`` (``Scene.arrays``), at the mean of their planes
-    (``known``: ``linkage_rooms``')."""
+def found_rooms(arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:
+    """Rooms from the pair classes of the planes ``arrays`` (``Scene.arrays``), at the mean of their planes."""
     if settings.rooms == "linkage":
         found = linkage_rooms(
             classes.pairs,
             classes.mean[:, SAME_ROOM],
             settings.linkage,
             linkage_weights(classes.spread[:, SAME_ROOM], settings.spread_floor),
-            known,
-            arrays["ids"],
         )
     else:
         found = room_communities(*classes.of_class(SAME_ROOM), resolution=settings.resolution)
@@ -241,11 +243,20 @@ class IncrementalState:
     def __init__(self, model, settings: DetectionSettings) -> None:
         self.graph = IncrementalGraph(settings.k)
         self.states = SemGATStates(model, settings.passes, settings.seed, settings.sampled)
-        self.components: dict = {}
         self.steady = np.zeros(0, dtype=bool)
         """The pairs ``(P,)`` whose probabilities and planes are as they were at the step before."""
         self.pair_from = np.zeros(0, dtype=np.int64)
+        self.planes = 0
+        self.row_to_new = np.zeros(0, dtype=np.int64)
+        """The previous step's plane rows as rows of this one's (−1: gone)."""
+        self.order_kept = False
+        """Whether the planes that stayed kept their order (the linkage breaks its ties by row)."""
         self.wall_of_pair: dict[int, Found | None] = {}
+        self.component_of_pair = np.zeros(0, dtype=np.int64)
+        """Each pair's linkage component (−1: between two), by the step's numbering of the components."""
+        self.component_pairs = np.zeros(0, dtype=np.int64)
+        self.rooms_of_component: list[list[tuple[int, Found]]] = []
+        """Each component's rooms with their least plane row."""
         self.locations = KnownLocations()
         self.rooms: dict = {}
         self.walls: dict = {}
@@ -257,7 +268,55 @@ class IncrementalState:
         probabilities, (i, j) = self.states.update(change), change.graph.pair_index.numpy()
         self.steady = (change.pair_from >= 0) & ~self.states.renewed & ~change.moved[i] & ~change.moved[j]
         self.pair_from = change.pair_from
+        known = np.flatnonzero(change.node_from >= 0)
+        self.row_to_new = np.full(self.planes, -1)
+        self.row_to_new[change.node_from[known]] = known
+        self.planes = change.graph.num_nodes
+        self.order_kept = bool(np.all(np.diff(change.node_from[known]) > 0))
         return change.graph.pair_index, probabilities
+
+    def found_rooms(self, arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:
+        """``found_rooms``, with the linkage redone only for the components that changed: a component whose pairs
+        are all steady and are all the pairs of one component of the step before (and whose planes kept their
+        order) has the rooms it had."""
+        if settings.rooms != "linkage" or not len(classes.pairs):
+            self.component_of_pair = np.full(len(classes.pairs), -1)
+            return found_rooms(arrays, classes, settings)
+        pairs, same_room = classes.pairs, classes.mean[:, SAME_ROOM]
+        weights = linkage_weights(classes.spread[:, SAME_ROOM], settings.spread_floor)
+        component, inside = linkage_components(pairs, same_room, settings.linkage)
+        rows = np.flatnonzero(inside)
+        rows = rows[np.argsort(component[pairs[rows, 0]], kind="stable")]
+        labels = component[pairs[rows, 0]]
+        starts = np.flatnonzero(np.concatenate([[True], labels[1:] != labels[:-1]])) if len(rows) else rows
+        counts = np.diff(np.append(starts, len(rows)))
+        of_pair = np.full(len(pairs), -1)
+        of_pair[rows] = np.repeat(np.arange(len(starts)), counts)
+        was = np.full(len(rows), -1)
+        carried = self.pair_from[rows] >= 0
+        if len(self.component_of_pair):
+            was[carried] = self.component_of_pair[self.pair_from[rows][carried]]
+        kept = np.zeros(len(starts), dtype=bool)
+        if len(starts) and self.order_kept:
+            first = np.minimum.reduceat(was, starts)
+            kept = np.logical_and.reduceat(self.steady[rows], starts) & (first >= 0)
+            kept &= first == np.maximum.reduceat(was, starts)
+            kept[kept] &= self.component_pairs[first[kept]] == counts[kept]
+        rooms_of: list[list[tuple[int, Found]]] = [[] for _ in starts]
+        for c in np.flatnonzero(kept).tolist():
+            rooms_of[c] = [(int(self.row_to_new[row]), room) for row, room in self.rooms_of_component[first[c]]]
+        changed = np.flatnonzero(~kept)
+        if len(changed):
+            redo = np.concatenate([rows[starts[c] : starts[c] + counts[c]] for c in changed])
+            made = agglomerated(pairs[redo], same_room[redo], weights[redo], settings.linkage)
+            placed = planes_at_their_means(arrays["ids"], arrays["centroids"][:, :2], [m for m, _ in made])
+            number = np.full(component.max() + 1, -1)
+            number[labels[starts]] = np.arange(len(starts))
+            for (members, q), (planes, where) in zip(made, placed):
+                least = min(members)
+                rooms_of[number[component[least]]].append((least, Found(frozenset(planes), q, where)))
+        self.component_of_pair, self.component_pairs, self.rooms_of_component = of_pair, counts, rooms_of
+        return [room for _, room in sorted((r for rooms in rooms_of for r in rooms), key=lambda r: r[0])]
 
     def found_walls(self, arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:
         """``found_walls``, with the wall check redone only for the pairs that are not steady: a steady pair has

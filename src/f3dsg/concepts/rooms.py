@@ -40,26 +40,14 @@ def linkage_weights(spread: np.ndarray, floor: float) -> np.ndarray:
 
 
 def linkage_rooms(
-    pairs: np.ndarray,
-    same_room: np.ndarray,
-    threshold: float,
-    weights: np.ndarray | None = None,
-    known: dict | None = None,
-    names: np.ndarray | None = None,
+    pairs: np.ndarray, same_room: np.ndarray, threshold: float, weights: np.ndarray | None = None
 ) -> list[tuple[frozenset[int], float]]:
     """Average-linkage clusters of at least two nodes over the proximity-graph ``pairs (P, 2)`` with their
     MC-mean P(same-room) ``same_room (P,)``: merge the two clusters of highest mean P(same-room) over the
     pairs between them while it is at least ``threshold`` (ties: the lowest node ids first; the detector's
     is ``LINKAGE_THRESHOLD``, for weights from ``linkage_weights`` at ``SPREAD_FLOOR``). The means are
     weighted by ``weights (P,)`` (positive; default all 1). Each room's confidence is the weighted mean
-    P(same-room) over the pairs inside it.
-
-    Two clusters can only merge if some pair between them reaches ``threshold`` (a mean is at most its
-    largest term), so clusters never grow beyond the connected components of those pairs: the pairs
-    between components, most of a building's, are dropped before the heap sees them, and each component is
-    clustered on its own. ``known`` keeps each component's rooms from call to call, by its nodes' ``names
-    (N,)`` (plane ids) and its pairs' numbers: a component that an online step left as it was is not
-    clustered again (the dict is left holding this call's components)."""
+    P(same-room) over the pairs inside it, and the rooms come ordered by their least node."""
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     same_room = np.asarray(same_room, dtype=float).reshape(-1)
     weights = np.ones(len(same_room)) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
@@ -71,53 +59,28 @@ def linkage_rooms(
     if not np.all(np.isfinite(weights) & (weights > 0)):
         raise InvalidInputError("linkage weights must be positive and finite")
     if len(pairs):
-        strong = same_room >= threshold
-        n = int(pairs.max()) + 1
-        _, component = connected_components(
-            coo_matrix((np.ones(strong.sum()), tuple(pairs[strong].T)), shape=(n, n)), directed=False
-        )
-        inside = component[pairs[:, 0]] == component[pairs[:, 1]]
+        _, inside = linkage_components(pairs, same_room, threshold)
         pairs, same_room, weights = pairs[inside], same_room[inside], weights[inside]
-    if known is None or not len(pairs):
-        out = _agglomerated(pairs, same_room, weights, threshold)
-    else:
-        out = _agglomerated_by_component(pairs, same_room, weights, threshold, component, known, names)
+    out = agglomerated(pairs, same_room, weights, threshold)
     out.sort(key=lambda c: min(c[0]))
     return out
 
 
-def _agglomerated_by_component(pairs, same_room, weights, threshold, component, known: dict, names) -> list:
-    """``_agglomerated`` per connected component, reusing the rooms of a component seen before."""
-    of_pair = component[pairs[:, 0]]
-    order = np.argsort(of_pair, kind="stable")
-    groups = np.split(order, np.flatnonzero(np.diff(of_pair[order])) + 1)
-    found, missing, used = [], [], {}
-    for group in groups:
-        nodes = np.unique(pairs[group])
-        local = np.searchsorted(nodes, pairs[group])
-        key = (names[nodes].tobytes(), local.tobytes(), same_room[group].tobytes(), weights[group].tobytes())
-        if key in known:
-            found += [(frozenset(nodes[list(rooms)].tolist()), q) for rooms, q in known[key]]
-            used[key] = known[key]
-        else:
-            missing.append((key, group, nodes))
-    if missing:
-        rows = np.concatenate([group for _, group, _ in missing])
-        fresh = _agglomerated(pairs[rows], same_room[rows], weights[rows], threshold)
-        found += fresh
-        for key, _, nodes in missing:
-            used[key] = []
-        of_component = {int(component[nodes[0]]): (key, nodes) for key, _, nodes in missing}
-        for members, q in fresh:
-            key, nodes = of_component[int(component[min(members)])]
-            used[key].append((tuple(np.searchsorted(nodes, sorted(members)).tolist()), q))
-    known.clear()
-    known.update(used)
-    return found
+def linkage_components(pairs: np.ndarray, same_room: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """The connected component of each node ``(N,)`` over the pairs that reach ``threshold``, and which pairs lie
+    inside one ``(P,)``. Two clusters can only merge if some pair between them reaches the threshold (a mean is at
+    most its largest term), so clusters never grow beyond these components: the pairs between them, most of a
+    building's, can be dropped before the linkage, and each component clustered on its own."""
+    strong = same_room >= threshold
+    n = int(pairs.max()) + 1
+    _, component = connected_components(
+        coo_matrix((np.ones(strong.sum()), tuple(pairs[strong].T)), shape=(n, n)), directed=False
+    )
+    return component, component[pairs[:, 0]] == component[pairs[:, 1]]
 
 
-def _agglomerated(pairs, same_room, weights, threshold) -> list[tuple[frozenset[int], float]]:
-    """The average-linkage clusters of at least two nodes over ``pairs``, unordered."""
+def agglomerated(pairs, same_room, weights, threshold) -> list[tuple[frozenset[int], float]]:
+    """The average-linkage clusters of at least two nodes over ``pairs`` (of node rows), unordered."""
     links: dict[int, dict[int, list[float]]] = {}  # cluster → neighbour cluster → [sum of w·P, sum of w]
     inner: dict[int, list[float]] = {}
     members: dict[int, set[int]] = {}
