@@ -222,6 +222,28 @@ def test_copies_of_planes_are_detected_once_and_given_the_same_rooms_and_walls(m
     }
 
 
+def test_copies_found_step_by_step_are_those_found_whole():
+    from f3dsg.concepts.duplicates import NearSegments, near_duplicates
+    from f3dsg.scene import Plane, Scene
+
+    base = list(derive_scene(generate_floorplan("rect", seed=3)).planes)
+    rng = np.random.default_rng(1)
+    near, planes, found = NearSegments(), list(base), []
+    for step in range(8):
+        if step:  # a copy comes (on its plane or off it), a plane moves, a plane goes
+            p = base[int(rng.integers(len(base)))]
+            offset = float(rng.choice([0.003, 0.5]))
+            planes.append(Plane(1000 + step, (p.centroid[0] + offset, *p.centroid[1:]), p.normal, p.length))
+            k = int(rng.integers(len(planes)))
+            q = planes[k]
+            planes[k] = Plane(q.id, (q.centroid[0] + 0.01, *q.centroid[1:]), q.normal, q.length)
+            planes.pop(int(rng.integers(len(planes) - 1)))
+        scene = Scene(tuple(planes))
+        found.append(near_duplicates(scene, near).copies)
+        assert found[-1] == near_duplicates(scene).copies
+    assert any(found) and np.all(near.pairs[:, 0] < near.pairs[:, 1])
+
+
 def test_a_thousand_copies_of_one_plane_detect_quickly(model):
     from f3dsg.scene import Plane, Scene
 

@@ -21,3 +21,14 @@ def rows_of_sets(batch: np.ndarray, sets: int) -> list[np.ndarray]:
     order = np.argsort(batch, kind="stable")
     bounds = np.searchsorted(batch[order], np.arange(sets + 1))
     return [order[bounds[b] : bounds[b + 1]] for b in range(sets)]
+
+
+def changed_rows(ids: np.ndarray, values: np.ndarray, before_ids: np.ndarray, before_values: np.ndarray) -> np.ndarray:
+    """Which rows ``(N,)`` of ``ids (N,)`` with ``values (N, F)`` are new or changed against ``before_ids`` with
+    ``before_values``: one sort of the ids before, the rest vectorised."""
+    ids = np.asarray(ids, dtype=np.int64)
+    if not len(before_ids):
+        return np.ones(len(ids), dtype=bool)
+    order = np.argsort(before_ids)
+    was = order[np.minimum(np.searchsorted(before_ids, ids, sorter=order), len(order) - 1)]
+    return (before_ids[was] != ids) | np.any(before_values[was] != values, axis=1)

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from f3dsg.concepts.covariance import ALPHA, EPSILON
-from f3dsg.concepts.duplicates import near_duplicates
+from f3dsg.concepts.duplicates import NearSegments, near_duplicates
 from f3dsg.concepts.location import Location, Locator
 from f3dsg.concepts.pairs import PairClasses, confident_classes
 from f3dsg.concepts.rooms import (
@@ -40,6 +40,7 @@ from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.sem_gat import checked_sampled
 from f3dsg.models.sem_gat_states import SemGATStates
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
+from f3dsg.sorting import changed_rows
 
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 2
@@ -124,7 +125,7 @@ def observe(
     """One pass of the pipeline over a plane set, before tracking: on one plane of each group of copies
     (``concepts.duplicates``), the others given the same rooms and walls. Sem-GAT scores a freshly built
     graph, or the pairs that ``carried`` keeps up to date from the step before."""
-    duplicates = near_duplicates(scene)
+    duplicates = near_duplicates(scene, None if carried is None else carried.duplicates)
     kept = duplicates.kept
     if len(kept.planes) < MIN_PLANES:
         return Observation([], [])
@@ -241,6 +242,7 @@ class IncrementalState:
     concepts made from the tracks."""
 
     def __init__(self, model, settings: DetectionSettings) -> None:
+        self.duplicates = NearSegments()
         self.graph = IncrementalGraph(settings.k)
         self.states = SemGATStates(model, settings.passes, settings.seed, settings.sampled)
         self.steady = np.zeros(0, dtype=bool)
@@ -357,12 +359,7 @@ class KnownLocations:
         """Forget the locations of the concepts of the planes ``ids`` that are new or whose ``geometry`` (rows of
         centroid, normal, length) changed since the last step."""
         ids = np.asarray(ids, dtype=np.int64)
-        kept = np.zeros(len(ids), dtype=bool)
-        if len(self.ids):
-            order = np.argsort(self.ids)
-            was = order[np.minimum(np.searchsorted(self.ids, ids, sorter=order), len(order) - 1)]
-            kept = (self.ids[was] == ids) & np.all(self.geometry[was] == geometry, axis=1)
-        for plane in ids[~kept].tolist():
+        for plane in ids[changed_rows(ids, geometry, self.ids, self.geometry)].tolist():
             for key in self.of_plane.pop(plane, ()):
                 self.locations.pop(key, None)
         self.ids, self.geometry = ids.copy(), geometry.copy()

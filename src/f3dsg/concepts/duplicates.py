@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import connected_components
 
 from f3dsg.geometry import segment_endpoints, tangent
 from f3dsg.scene import Scene
+from f3dsg.sorting import changed_rows, sorted_unique
 
 DUPLICATE_ANGLE = math.radians(1.0)
 DUPLICATE_OFFSET = 0.02
@@ -50,16 +51,50 @@ class Duplicates:
         )
 
 
-def near_duplicates(scene: Scene) -> Duplicates:
-    """The groups of copies among ``scene``'s planes (candidates from one R-tree query over the segments)."""
+class NearSegments:
+    """The pairs of planes whose segments come within ``DUPLICATE_OFFSET``, kept from step to step: a step asks
+    the R-tree again only for the planes that are new or moved (the others' pairs are as they were)."""
+
+    def __init__(self) -> None:
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.geometry = np.zeros((0, 5))
+        self.pairs = np.zeros((0, 2), dtype=np.int64)
+        """Plane ids, the smaller first."""
+
+    def rows(self, ids: np.ndarray, geometry: np.ndarray, segments) -> tuple[np.ndarray, np.ndarray]:
+        """The near pairs ``i < j`` as rows of ``ids (N,)``, whose planes have ``geometry (N, 5)`` and the shapely
+        ``segments (N,)``."""
+        moved = np.flatnonzero(changed_rows(ids, geometry, self.ids, self.geometry))
+        order = np.argsort(ids)
+        at = order[np.minimum(np.searchsorted(ids, self.pairs, sorter=order), len(order) - 1)]
+        still = np.all(ids[at] == self.pairs, axis=1)
+        unmoved = np.ones(len(ids), dtype=bool)
+        unmoved[moved] = False
+        carried = at[still & np.all(unmoved[at], axis=1)]
+        query, other = shapely.STRtree(segments).query(segments[moved], predicate="dwithin", distance=DUPLICATE_OFFSET)
+        i, j = np.concatenate([carried[:, 0], moved[query]]), np.concatenate([carried[:, 1], other])
+        i, j = np.minimum(i, j), np.maximum(i, j)
+        codes = sorted_unique((i * len(ids) + j)[i < j])
+        i, j = codes // len(ids), codes % len(ids)
+        named = np.stack([ids[i], ids[j]], axis=1)
+        self.ids, self.geometry, self.pairs = ids.copy(), geometry.copy(), np.sort(named, axis=1)
+        return i, j
+
+
+def near_duplicates(scene: Scene, near: NearSegments | None = None) -> Duplicates:
+    """The groups of copies among ``scene``'s planes (candidates from one R-tree query over the segments, or, with
+    ``near``, over those that changed since its last step)."""
     arrays = scene.arrays()
     ids, count = arrays["ids"], len(scene.planes)
     if count < 2:
         return Duplicates(scene, {})
     centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
     segments = shapely.linestrings(segment_endpoints(centroids, normals, lengths))
-    i, j = shapely.STRtree(segments).query(segments, predicate="dwithin", distance=DUPLICATE_OFFSET)
-    i, j = i[i < j], j[i < j]
+    if near is None:
+        i, j = shapely.STRtree(segments).query(segments, predicate="dwithin", distance=DUPLICATE_OFFSET)
+        i, j = i[i < j], j[i < j]
+    else:
+        i, j = near.rows(ids, np.column_stack([centroids, normals, lengths]), segments)
     t = tangent(normals)
     same = np.einsum("ki,ki->k", normals[i], normals[j]) > math.cos(DUPLICATE_ANGLE)
     close = (
