@@ -20,9 +20,9 @@ from f3dsg.floorplan import derive_scene
 from f3dsg.floorplan.synthetic import generate_floorplan
 from f3dsg.graph import build_proximity_graph
 from f3dsg.graph_update import IncrementalGraph
-from f3dsg.models import sem_gat_states
 from f3dsg.models.loading import load_sem_gat
-from f3dsg.models.sem_gat_states import PAIR_BLOCK, SemGATStates
+from f3dsg.models.sem_gat import EDGE_BLOCK
+from f3dsg.models.sem_gat_states import NODE_BLOCK, PAIR_BLOCK, SemGATStates
 from f3dsg.scene import Scene
 
 GRAPH_TENSORS = ("x", "edge_index", "edge_attr", "pair_index", "pair_edges", "plane_ids")
@@ -119,7 +119,11 @@ def sem_gat():
     "sampled, pair_block", [("all", PAIR_BLOCK), ("decoder", PAIR_BLOCK), ("all", 5), ("decoder", 7)]
 )
 def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat, sampled, pair_block, monkeypatch):
-    monkeypatch.setattr(sem_gat_states, "PAIR_BLOCK", pair_block)  # pairs decoded in blocks give the same numbers
+    # pairs decoded, nodes renewed and edges updated in blocks give the same numbers
+    small = pair_block < PAIR_BLOCK
+    monkeypatch.setattr("f3dsg.models.sem_gat_states.PAIR_BLOCK", pair_block)
+    monkeypatch.setattr("f3dsg.models.sem_gat_states.NODE_BLOCK", pair_block if small else NODE_BLOCK)
+    monkeypatch.setattr("f3dsg.models.sem_gat.EDGE_BLOCK", pair_block if small else EDGE_BLOCK)
     rng = np.random.default_rng(3)
     planes = list(_scene("eight-plane", 2).planes)
     states, graph, new_id = SemGATStates(sem_gat, passes=10, seed=7, sampled=sampled), IncrementalGraph(), 10_000

@@ -132,6 +132,14 @@ def test_gathered_edge_layer_equals_the_layer_on_the_built_edge_input():
     assert torch.equal(dropped, layer(built))  # in training, dropout per element: the built input
 
 
+def test_edge_states_updated_in_blocks_are_the_same(monkeypatch):
+    graph, model = build_proximity_graph(_toy_scene()), load_sem_gat()
+    whole = model.monte_carlo_probabilities(graph, passes=10, seed=4, sampled="decoder")
+    monkeypatch.setattr("f3dsg.models.sem_gat.EDGE_BLOCK", 7)  # the hops' edges a few at a time
+    assert (model.monte_carlo_probabilities(graph, passes=10, seed=4, sampled="decoder") - whole).abs().max() < 1e-6
+    assert graph.edge_index.shape[1] > 7
+
+
 def test_a_layer_over_copies_of_one_input_equals_the_layer_on_the_repeated_input():
     # the decoder's passes read the same pair states: one product with the copies' weights side by side
     torch.manual_seed(0)

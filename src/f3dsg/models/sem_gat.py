@@ -37,6 +37,11 @@ def _mlp(sizes: list[int], dropout: float, monte_carlo: MonteCarlo, last_activat
     return nn.Sequential(*layers)
 
 
+EDGE_BLOCK = 32_768
+"""Edges whose new states a hop computes at once outside Monte Carlo: on a 5,000-plane map (144,000 edges) the edge
+layer's input gathers and hidden states took some 110 MB next to the states in and out."""
+
+
 class Hop(nn.Module):
     """One message-passing hop: nodes ``(N, hv)`` and edges ``(E, he)`` in, the same shapes out.
 
@@ -76,8 +81,17 @@ class Hop(nn.Module):
         return self.g_v(torch.cat([targets, messages], dim=1))
 
     def new_edges(self, v: torch.Tensor, e: torch.Tensor, src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
-        """New states ``(E, he)`` of edges ``e (E, he)`` from ``src → dst`` (rows of the nodes ``v``)."""
-        return self.g_e[1:](self.g_e[0].gathered(v, e, src, dst))
+        """New states ``(E, he)`` of edges ``e (E, he)`` from ``src → dst`` (rows of the nodes ``v``). Outside
+        training and Monte Carlo (whose copies are stacked along the rows) in blocks of ``EDGE_BLOCK`` edges, so
+        that the layers' temporaries stay small next to the states."""
+        first = self.g_e[0]
+        if self.training or first.monte_carlo.samples(first.p) or len(src) <= EDGE_BLOCK:
+            return self.g_e[1:](first.gathered(v, e, src, dst))
+        out = e.new_empty((len(src), first.out_features))
+        for start in range(0, len(src), EDGE_BLOCK):
+            rows = slice(start, start + EDGE_BLOCK)
+            out[rows] = self.g_e[1:](first.gathered(v, e[rows], src[rows], dst[rows]))
+        return out
 
 
 MC_BATCH_ROWS = 24_000

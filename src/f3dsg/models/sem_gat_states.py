@@ -142,20 +142,24 @@ class SemGATStates:
         v = model.encode_nodes(part.x.repeat(copies, 1))
         e = model.encode_edges(part.edge_attr.repeat(copies, 1))
         every_src, every_dst = stacked(part.src, width), stacked(part.dst, width)
-        for hop, states, target in zip(model.hops, self.nodes, part.targets):
-            incoming = torch.nonzero(torch.isin(part.dst, target)).view(-1)
+        for hop, states, targets in zip(model.hops, self.nodes, part.targets):
             dropped = hop.drop_nodes(v)
-            rows = stacked(target, width)
-            position = torch.searchsorted(target, part.dst[incoming])
-            edge_index = torch.stack([stacked(part.src[incoming], width), stacked(position, len(target))])
-            along = e.view(copies, -1, e.shape[1])[:, incoming].reshape(-1, e.shape[1])
-            renewed = hop.new_nodes(dropped, dropped[rows], v[rows], along, edge_index)
+            for target in targets.split(NODE_BLOCK):
+                incoming = torch.nonzero(torch.isin(part.dst, target)).view(-1)
+                rows = stacked(target, width)
+                position = torch.searchsorted(target, part.dst[incoming])
+                edge_index = torch.stack([stacked(part.src[incoming], width), stacked(position, len(target))])
+                along = e.view(copies, -1, e.shape[1])[:, incoming].reshape(-1, e.shape[1])
+                renewed = hop.new_nodes(dropped, dropped[rows], v[rows], along, edge_index)
+                states[copies_of[:, None], part.local[target][None, :]] = renewed.view(copies, len(target), -1)
             e = hop.new_edges(v, e, every_src, every_dst)
-            states[copies_of[:, None], part.local[target][None, :]] = renewed.view(copies, len(target), -1)
             v = states[copies_of][:, part.local].reshape(-1, states.shape[2])
         return v.view(copies, width, -1), e.view(copies, -1, e.shape[1])
 
 
+NODE_BLOCK = 1_024
+"""Nodes whose new states a hop computes at once (with their incoming edges, some 25 each at k = 25): a whole
+5,000-plane map's attention over its 144,000 edges took some 150 MB of temporaries at once."""
 PAIR_BLOCK = 16_384
 """Pairs decoded at once: the decoder's input of a whole 5,000-plane map (72,000 pairs, 320 wide, with the four
 gathers it is built from) took 180 MB at once."""
