@@ -20,7 +20,7 @@ import torch
 
 from f3dsg.concepts.covariance import ALPHA, EPSILON
 from f3dsg.concepts.duplicates import NearSegments, near_duplicates
-from f3dsg.concepts.location import Location, Locator
+from f3dsg.concepts.location import KnownLocations, Location, Locator
 from f3dsg.concepts.pairs import PairClasses, confident_classes
 from f3dsg.concepts.rooms import (
     LINKAGE_THRESHOLD,
@@ -40,7 +40,6 @@ from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.sem_gat import checked_sampled
 from f3dsg.models.sem_gat_states import SemGATStates
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
-from f3dsg.sorting import changed_rows
 
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 2
@@ -237,9 +236,10 @@ def wall_decisions(
 
 class IncrementalState:
     """What an online detector carries from one step to the next so that a step redoes only what its change
-    reaches, with the results of a full re-detect: the proximity graph (``graph_update``), Sem-GAT's states
-    (``models.sem_gat_states``), the rooms of each linkage component, the location of each concept and the
-    concepts made from the tracks."""
+    reaches, with the results of a full re-detect: the near segments of the copies, the proximity graph
+    (``graph_update``), Sem-GAT's states (``models.sem_gat_states``), which pairs are steady, the rooms of each
+    linkage component, the wall of each pair, the location of each concept and the concepts made from the
+    tracks."""
 
     def __init__(self, model, settings: DetectionSettings) -> None:
         self.duplicates = NearSegments()
@@ -337,44 +337,6 @@ class IncrementalState:
             decided[k] = before[was]
         self.wall_of_pair = dict(zip(candidates.tolist(), decided))
         return [wall for wall in decided if wall is not None]
-
-
-class KnownLocations:
-    """Each concept's Met-GNN location, kept from step to step while none of its planes moves: a concept's
-    location depends on its planes' geometry alone (its passes do not depend on the other concepts'), so a
-    concept whose planes kept their geometry keeps its location, the same numbers. A step compares the planes'
-    geometry with the step before's in one vectorised pass and forgets the locations of the concepts of the
-    planes that moved."""
-
-    def __init__(self) -> None:
-        self.ids = np.zeros(0, dtype=np.int64)
-        self.geometry = np.zeros((0, 5))
-        self.locations: dict[tuple[str, frozenset[int]], Location] = {}
-        self.of_plane: dict[int, set[tuple[str, frozenset[int]]]] = {}
-
-    def __len__(self) -> int:
-        return len(self.locations)
-
-    def step(self, ids: np.ndarray, geometry: np.ndarray) -> None:
-        """Forget the locations of the concepts of the planes ``ids`` that are new or whose ``geometry`` (rows of
-        centroid, normal, length) changed since the last step."""
-        ids = np.asarray(ids, dtype=np.int64)
-        for plane in ids[changed_rows(ids, geometry, self.ids, self.geometry)].tolist():
-            for key in self.of_plane.pop(plane, ()):
-                self.locations.pop(key, None)
-        self.ids, self.geometry = ids.copy(), geometry.copy()
-
-    def keep_only(self, keys: set) -> None:
-        """Forget every location but those of ``keys`` (this step's concepts)."""
-        for key in self.locations.keys() - keys:
-            del self.locations[key]
-            for plane in key[1]:
-                self.of_plane.get(plane, set()).discard(key)
-
-    def add(self, key: tuple[str, frozenset[int]], where: Location) -> None:
-        self.locations[key] = where
-        for plane in key[1]:
-            self.of_plane.setdefault(plane, set()).add(key)
 
 
 def located(

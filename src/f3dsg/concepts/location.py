@@ -15,6 +15,7 @@ import numpy as np
 
 from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON, factor_variances
 from f3dsg.models.mc_dropout import MC_PASSES
+from f3dsg.sorting import changed_rows
 
 
 @dataclass(frozen=True)
@@ -70,3 +71,41 @@ class Locator:
             centroids[rows], normals[rows], lengths[rows], batch, len(communities), self.passes, seed
         )
         return [Location(m, v, True) for m, v in zip(mean.numpy(), variance.numpy())]
+
+
+class KnownLocations:
+    """Each concept's Met-GNN location, kept from step to step while none of its planes moves: a concept's
+    location depends on its planes' geometry alone (its passes do not depend on the other concepts'), so a
+    concept whose planes kept their geometry keeps its location, the same numbers. A step compares the planes'
+    geometry with the step before's in one vectorised pass and forgets the locations of the concepts of the
+    planes that moved."""
+
+    def __init__(self) -> None:
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.geometry = np.zeros((0, 5))
+        self.locations: dict[tuple[str, frozenset[int]], Location] = {}
+        self.of_plane: dict[int, set[tuple[str, frozenset[int]]]] = {}
+
+    def __len__(self) -> int:
+        return len(self.locations)
+
+    def step(self, ids: np.ndarray, geometry: np.ndarray) -> None:
+        """Forget the locations of the concepts of the planes ``ids`` that are new or whose ``geometry`` (rows of
+        centroid, normal, length) changed since the last step."""
+        ids = np.asarray(ids, dtype=np.int64)
+        for plane in ids[changed_rows(ids, geometry, self.ids, self.geometry)].tolist():
+            for key in self.of_plane.pop(plane, ()):
+                self.locations.pop(key, None)
+        self.ids, self.geometry = ids.copy(), geometry.copy()
+
+    def keep_only(self, keys: set) -> None:
+        """Forget every location but those of ``keys`` (this step's concepts)."""
+        for key in self.locations.keys() - keys:
+            del self.locations[key]
+            for plane in key[1]:
+                self.of_plane.get(plane, set()).discard(key)
+
+    def add(self, key: tuple[str, frozenset[int]], where: Location) -> None:
+        self.locations[key] = where
+        for plane in key[1]:
+            self.of_plane.setdefault(plane, set()).add(key)
