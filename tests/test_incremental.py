@@ -43,7 +43,8 @@ def _arrays(planes) -> tuple[np.ndarray, ...]:
 
 
 def _edited(planes: list, edit: tuple, new_id: int) -> list:
-    """One edit as a robot's map makes it: a plane moved along its normal, grown, removed, or a new one."""
+    """One edit as a robot's map makes it: a plane moved along its normal, grown, removed, a new one, or two
+    planes listed in each other's place."""
     kind, index, amount = edit
     planes = list(planes)
     index %= len(planes)
@@ -57,6 +58,9 @@ def _edited(planes: list, edit: tuple, new_id: int) -> list:
         planes[index] = dataclasses.replace(plane, length=plane.length + abs(amount))
     elif kind == "remove" and len(planes) > 3:
         planes.pop(index)
+    elif kind == "swap":  # the map lists two planes in each other's place
+        other = int(amount * 1000) % len(planes)
+        planes[index], planes[other] = planes[other], planes[index]
     elif kind == "insert":
         copy = dataclasses.replace(
             plane, id=new_id, centroid=(plane.centroid[0] + amount, plane.centroid[1] - amount, plane.centroid[2])
@@ -68,7 +72,7 @@ def _edited(planes: list, edit: tuple, new_id: int) -> list:
 EDITS = st.lists(
     st.lists(
         st.tuples(
-            st.sampled_from(["move", "grow", "remove", "insert"]),
+            st.sampled_from(["move", "grow", "remove", "insert", "swap"]),
             st.integers(0, 10_000),
             st.sampled_from([0.0, 0.03, -0.2, 0.5, 1.5]),
         ),
@@ -134,7 +138,8 @@ def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat, sampled
             spot = centroids[rng.integers(len(planes))]
             nearest = np.argsort(np.hypot(*(centroids - spot).T))[:6]
             for index in sorted(nearest, reverse=True):
-                edit = (str(rng.choice(["move", "grow", "remove", "insert"])), int(index), float(rng.normal(0, 0.1)))
+                kind = str(rng.choice(["move", "grow", "remove", "insert", "swap"]))
+                edit = (kind, int(index), float(rng.normal(0, 0.1)))
                 planes, new_id = _edited(planes, edit, new_id), new_id + 1
         change = graph.update(*_arrays(planes))
         probabilities = states.update(change)
@@ -192,7 +197,8 @@ def test_rooms_and_walls_of_steady_pairs_are_carried_and_equal_a_full_redetect(s
     moved = _edited(planes, ("move", 5, 0.05), 0)
     grown = _edited(_edited(moved, ("insert", 9, 0.3), 20_000), ("remove", 2, 0.0), 0)
     carried, found = IncrementalState(sem_gat, DetectionSettings()), []
-    for step in (planes, planes, moved, grown, grown[::-1]):  # the last one reorders the planes
+    reordered = grown[::-1]
+    for step in (planes, planes, moved, grown, reordered, _edited(reordered, ("move", 7, 0.04), 0)):
         mine, theirs = observe(sem_gat, Scene(tuple(step)), carried=carried), observe(sem_gat, Scene(tuple(step)))
         for kind in ("rooms", "walls"):
             assert len(getattr(mine, kind)) == len(getattr(theirs, kind)) > 0

@@ -125,12 +125,14 @@ class IncrementalGraph:
         features[fresh + len(pairs)] = computed[len(fresh) :]
         # a sight line that the changed planes' boxes meet but that no changed plane crosses keeps its features
         was = pair_from[fresh]
-        unchanged = (was >= 0) & np.all(old.features[np.maximum(was, 0)] == computed[: len(fresh)], axis=1)
-        unchanged &= np.all(old.features[np.maximum(was, 0) + p] == computed[len(fresh) :], axis=1)
+        forward, backward = _directions(old, kept_old, np.maximum(was, 0))
+        unchanged = (was >= 0) & np.all(old.features[forward] == computed[: len(fresh)], axis=1)
+        unchanged &= np.all(old.features[backward] == computed[len(fresh) :], axis=1)
         pair_from[fresh[~unchanged]] = -1
         reused = np.flatnonzero(pair_from >= 0)
-        features[reused] = old.features[pair_from[reused]]
-        features[reused + len(pairs)] = old.features[pair_from[reused] + p]
+        forward, backward = _directions(old, kept_old, pair_from[reused])
+        features[reused] = old.features[forward]
+        features[reused + len(pairs)] = old.features[backward]
         fresh = fresh[~unchanged]
 
         touched = np.zeros(n, dtype=bool)
@@ -200,6 +202,14 @@ def _nearest(tree: cKDTree, points: np.ndarray, k: int) -> tuple[np.ndarray, np.
     distances, neighbours = tree.query(points, k=k + 1)
     further, _ = tree.query(points, k=k + 2)
     return neighbours.reshape(-1, k + 1), distances.reshape(-1, k + 1)[:, -1], further[:, -1] == further[:, -2]
+
+
+def _directions(old: _Planes, kept_old: np.ndarray, was: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The previous feature rows of the forward and backward edges of the previous pairs ``was``: a pair's forward
+    edge runs from its lower row, so where the planes came in another order the two directions swap."""
+    p = len(old.pairs)
+    flipped = kept_old[old.pairs[was, 0]] > kept_old[old.pairs[was, 1]]
+    return np.where(flipped, was + p, was), np.where(flipped, was, was + p)
 
 
 def _old_segments(old: _Planes, rows: np.ndarray) -> np.ndarray:
