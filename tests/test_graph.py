@@ -105,6 +105,14 @@ def test_unique_pairs_match_numpy():
     assert np.array_equal(unique_pairs(pairs, 40), np.unique(pairs, axis=0))
 
 
+def test_rows_of_ids_find_each_id_or_say_it_is_not_there():
+    from f3dsg.sorting import rows_of_ids
+
+    ids = np.array([40, 7, 19, 3])
+    assert rows_of_ids(ids, np.array([[3, 40], [8, 19]])).tolist() == [[3, 0], [-1, 2]]
+    assert rows_of_ids(np.zeros(0), np.array([5, 6])).tolist() == [-1, -1]
+
+
 @pytest.mark.parametrize("size", [0, 1, 2, 1000])
 def test_sorted_unique_is_numpys_unique(size):
     from f3dsg.sorting import sorted_unique

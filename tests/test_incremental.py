@@ -105,7 +105,7 @@ def test_incremental_graph_reports_what_changed():
     first = graph.update(*_arrays(planes))
     assert (first.node_from == -1).all() and first.new_lengths.all()
     same = graph.update(*_arrays(planes))
-    assert (same.node_from == np.arange(len(planes))).all()
+    assert (same.node_from == np.arange(len(planes))).all() and (same.node_to == np.arange(len(planes))).all()
     assert (same.pair_from == np.arange(len(same.pair_from))).all()
     assert not same.new_lengths.any() and not same.touched.any()
     grown = graph.update(*_arrays(_edited(planes, ("grow", 3, 0.2), 0)))

@@ -28,18 +28,21 @@ from f3dsg.graph import (
     sight_points,
     unique_pairs,
 )
+from f3dsg.sorting import rows_of_ids
 
 
 @dataclass(frozen=True)
 class GraphChange:
     """A graph and how it differs from the one before: ``node_from (N,)`` and ``pair_from (P,)`` give each node's
     row and each pair's index in the previous graph (−1: new, or, for a pair, its features changed);
-    ``new_lengths (N,)`` marks the nodes whose input feature (the length) is new, ``touched (N,)`` those with
+    ``node_to`` gives each previous node's row here (−1: gone); ``new_lengths (N,)`` marks the nodes whose input
+    feature (the length) is new, ``touched (N,)`` those with
     an edge that is new, gone or changed, ``moved (N,)`` those whose centroid, normal or length is new (a
     pair's features are relative, so a pair can keep them while both its planes move)."""
 
     graph: PlaneGraph
     node_from: np.ndarray
+    node_to: np.ndarray
     pair_from: np.ndarray
     new_lengths: np.ndarray
     touched: np.ndarray
@@ -76,10 +79,8 @@ class IncrementalGraph:
         ids = np.asarray(ids, dtype=np.int64)
         n, old = len(ids), self.last
         if old is None or min(n, len(old.ids)) < self.k + 3:
-            return self._rebuild(ids, centroids, normals, lengths)
-        order = np.argsort(old.ids)
-        at = np.minimum(np.searchsorted(old.ids, ids, sorter=order), len(order) - 1)
-        node_from = np.where(old.ids[order[at]] == ids, order[at], -1)
+            return self._rebuild(ids, centroids, normals, lengths, 0 if old is None else len(old.ids))
+        node_from = rows_of_ids(old.ids, ids)
         known = node_from >= 0
         same = known.copy()
         same[known] = (
@@ -145,7 +146,7 @@ class IncrementalGraph:
         new_lengths[known] = old.lengths[node_from[known]] != lengths[known]
         self.last = _Planes(ids, centroids, normals, lengths, neighbours, reach, tied, near, pairs, features)
         graph = plane_graph(ids, lengths, pairs, features)
-        return GraphChange(graph, node_from, pair_from, new_lengths, touched, ~same)
+        return GraphChange(graph, node_from, to_new, pair_from, new_lengths, touched, ~same)
 
     def _neighbours(self, old: _Planes, node_from, same, kept_old, moved, centroids):
         """Each row's k + 1 nearest rows, re-queried where the previous answer may no longer hold."""
@@ -165,9 +166,9 @@ class IncrementalGraph:
         neighbours[stale], reach[stale], tied[stale] = _nearest(cKDTree(centroids), centroids[stale], self.k)
         return neighbours, reach, tied
 
-    def _rebuild(self, ids, centroids, normals, lengths) -> GraphChange:
+    def _rebuild(self, ids, centroids, normals, lengths, before: int) -> GraphChange:
         """The graph built whole (``graph.proximity_pairs``), with what the next step needs when there are enough
-        planes to update it."""
+        planes to update it (``before``: the nodes of the graph before, none carried)."""
         n = len(ids)
         if n >= self.k + 3:
             neighbours, reach, tied = _nearest(cKDTree(centroids), centroids, self.k)
@@ -183,6 +184,7 @@ class IncrementalGraph:
         return GraphChange(
             plane_graph(ids, lengths, pairs, features),
             np.full(n, -1),
+            np.full(before, -1),
             np.full(len(pairs), -1),
             everything,
             everything,

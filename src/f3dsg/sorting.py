@@ -23,12 +23,21 @@ def rows_of_sets(batch: np.ndarray, sets: int) -> list[np.ndarray]:
     return [order[bounds[b] : bounds[b + 1]] for b in range(sets)]
 
 
+def rows_of_ids(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """The row in ``ids (N,)`` (distinct) of each of ``wanted`` (any shape), −1 where it is not there: one sort of
+    ``ids``, the rest vectorised."""
+    ids, wanted = np.asarray(ids, dtype=np.int64), np.asarray(wanted, dtype=np.int64)
+    if not len(ids):
+        return np.full(wanted.shape, -1)
+    order = np.argsort(ids)
+    at = order[np.minimum(np.searchsorted(ids, wanted, sorter=order), len(order) - 1)]
+    return np.where(ids[at] == wanted, at, -1)
+
+
 def changed_rows(ids: np.ndarray, values: np.ndarray, before_ids: np.ndarray, before_values: np.ndarray) -> np.ndarray:
     """Which rows ``(N,)`` of ``ids (N,)`` with ``values (N, F)`` are new or changed against ``before_ids`` with
-    ``before_values``: one sort of the ids before, the rest vectorised."""
-    ids = np.asarray(ids, dtype=np.int64)
-    if not len(before_ids):
-        return np.ones(len(ids), dtype=bool)
-    order = np.argsort(before_ids)
-    was = order[np.minimum(np.searchsorted(before_ids, ids, sorter=order), len(order) - 1)]
-    return (before_ids[was] != ids) | np.any(before_values[was] != values, axis=1)
+    ``before_values``."""
+    was = rows_of_ids(before_ids, ids)
+    changed = was < 0
+    changed[~changed] = np.any(before_values[was[~changed]] != values[~changed], axis=1)
+    return changed

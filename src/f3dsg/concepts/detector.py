@@ -248,7 +248,6 @@ class IncrementalState:
         self.steady = np.zeros(0, dtype=bool)
         """The pairs ``(P,)`` whose probabilities and planes are as they were at the step before."""
         self.pair_from = np.zeros(0, dtype=np.int64)
-        self.planes = 0
         self.row_to_new = np.zeros(0, dtype=np.int64)
         """The previous step's plane rows as rows of this one's (−1: gone)."""
         self.order_kept = False
@@ -270,11 +269,8 @@ class IncrementalState:
         probabilities, (i, j) = self.states.update(change), change.graph.pair_index.numpy()
         self.steady = (change.pair_from >= 0) & ~self.states.renewed & ~change.moved[i] & ~change.moved[j]
         self.pair_from = change.pair_from
-        known = np.flatnonzero(change.node_from >= 0)
-        self.row_to_new = np.full(self.planes, -1)
-        self.row_to_new[change.node_from[known]] = known
-        self.planes = change.graph.num_nodes
-        self.order_kept = bool(np.all(np.diff(change.node_from[known]) > 0))
+        self.row_to_new = change.node_to
+        self.order_kept = bool(np.all(np.diff(change.node_from[change.node_from >= 0]) > 0))
         return change.graph.pair_index, probabilities
 
     def found_rooms(self, arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:

@@ -21,7 +21,7 @@ from scipy.sparse.csgraph import connected_components
 
 from f3dsg.geometry import segment_endpoints, tangent
 from f3dsg.scene import Scene
-from f3dsg.sorting import changed_rows, sorted_unique
+from f3dsg.sorting import changed_rows, rows_of_ids, sorted_unique
 
 DUPLICATE_ANGLE = math.radians(1.0)
 DUPLICATE_OFFSET = 0.02
@@ -65,12 +65,10 @@ class NearSegments:
         """The near pairs ``i < j`` as rows of ``ids (N,)``, whose planes have ``geometry (N, 5)`` and the shapely
         ``segments (N,)``."""
         moved = np.flatnonzero(changed_rows(ids, geometry, self.ids, self.geometry))
-        order = np.argsort(ids)
-        at = order[np.minimum(np.searchsorted(ids, self.pairs, sorter=order), len(order) - 1)]
-        still = np.all(ids[at] == self.pairs, axis=1)
+        at = rows_of_ids(ids, self.pairs)
         unmoved = np.ones(len(ids), dtype=bool)
         unmoved[moved] = False
-        carried = at[still & np.all(unmoved[at], axis=1)]
+        carried = at[np.all((at >= 0) & unmoved[at], axis=1)]
         query, other = shapely.STRtree(segments).query(segments[moved], predicate="dwithin", distance=DUPLICATE_OFFSET)
         i, j = np.concatenate([carried[:, 0], moved[query]]), np.concatenate([carried[:, 1], other])
         i, j = np.minimum(i, j), np.maximum(i, j)
