@@ -100,6 +100,38 @@ def test_crossings_counted_in_blocks_are_the_same(office_scene, monkeypatch):
     assert np.array_equal(pair_features(*planes, pairs), whole) and whole[:, -2:].any()
 
 
+def test_boxes_meeting_are_those_an_strtree_finds(monkeypatch):
+    import shapely
+
+    rng = np.random.default_rng(4)
+    low = np.round(rng.uniform(0, 10, (300, 2)), 1)  # on a 0.1 m grid, so that many boxes touch at an edge
+    high = low + np.round(rng.uniform(0, 2, (300, 2)), 1)
+    boxes = shapely.box(low[:, 0], low[:, 1], high[:, 0], high[:, 1])
+    tree_pairs = shapely.STRtree(boxes).query(boxes[:40])
+    monkeypatch.setattr(graph, "BOX_BLOCK", 1_000)  # a few query boxes at a time
+    got = graph.boxes_meeting(low[:40], high[:40], low, high)
+    assert {tuple(r) for r in np.transpose(got)} == {tuple(r) for r in np.transpose(tree_pairs)}
+    assert len(got[0]) == len(tree_pairs[0]) > 40
+
+
+def test_near_pairs_of_some_planes_are_those_of_the_whole(office_scene):
+    arrays = office_scene.arrays()
+    planes = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
+    whole = graph.near_pairs(*planes, graph.NEAR)
+    rows = np.array([0, 3, 7])
+    wanted = whole[np.isin(whole, rows).any(axis=1)]
+    assert len(wanted) and np.array_equal(graph.near_pairs(*planes, graph.NEAR, rows=rows), unique_pairs(wanted, 99))
+
+
+def test_features_of_some_pairs_are_those_of_the_whole_graph(office_scene):
+    arrays = office_scene.arrays()
+    planes = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
+    pairs = proximity_pairs(*planes, 8)
+    whole = pair_features(*planes, pairs).reshape(2, len(pairs), -1)
+    some = np.array([1, 5, 6, len(pairs) - 1])
+    assert np.array_equal(pair_features(*planes, pairs[some]).reshape(2, len(some), -1), whole[:, some])
+
+
 def test_unique_pairs_match_numpy():
     pairs = np.random.default_rng(3).integers(0, 40, size=(500, 2))
     assert np.array_equal(unique_pairs(pairs, 40), np.unique(pairs, axis=0))
@@ -111,6 +143,7 @@ def test_rows_of_ids_find_each_id_or_say_it_is_not_there():
     ids = np.array([40, 7, 19, 3])
     assert rows_of_ids(ids, np.array([[3, 40], [8, 19]])).tolist() == [[3, 0], [-1, 2]]
     assert rows_of_ids(np.zeros(0), np.array([5, 6])).tolist() == [-1, -1]
+    assert rows_of_ids(np.sort(ids), np.array([41, 19, 2, 3])).tolist() == [-1, 2, -1, 0]  # ids in order
 
 
 @pytest.mark.parametrize("size", [0, 1, 2, 1000])

@@ -70,14 +70,17 @@ def knn_pairs(centroids: np.ndarray, k: int) -> np.ndarray:
     return neighbour_pairs(neighbours)
 
 
-def neighbour_pairs(neighbours: np.ndarray) -> np.ndarray:
+def neighbour_pairs(neighbours: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
     """Unordered pairs ``(P, 2)``, ``i < j``, of each row i with the rows of its nearest neighbours ``(N, K)``
-    (a k-NN query of the points themselves: each row's own index among them is skipped)."""
+    (a k-NN query of the points themselves: each row's own index among them is skipped), and the pairs ``near``
+    ``(M, 2)``, ``i < j``, if given, in one sort."""
     n, count = neighbours.shape
     src = np.repeat(np.arange(n), count)
     dst = neighbours.reshape(-1)
     keep = src != dst
-    return unique_pairs(np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1), n)
+    src, dst = src[keep], dst[keep]
+    pairs = np.stack([np.minimum(src, dst), np.maximum(src, dst)], axis=1)
+    return unique_pairs(pairs if near is None else np.concatenate([pairs, near]), n)
 
 
 def unique_pairs(pairs: np.ndarray, n: int) -> np.ndarray:
@@ -105,17 +108,13 @@ def near_pairs(
         return np.zeros((0, 2), dtype=np.int64)
     ends = segment_endpoints(centroids, normals, lengths)
     a, b = ends[:, 0], ends[:, 1]
-    boxes = shapely.box(
-        np.minimum(a[:, 0], b[:, 0]) - distance,
-        np.minimum(a[:, 1], b[:, 1]) - distance,
-        np.maximum(a[:, 0], b[:, 0]) + distance,
-        np.maximum(a[:, 1], b[:, 1]) + distance,
-    )
+    low, high = np.minimum(a, b) - distance, np.maximum(a, b) + distance
     if rows is None:
+        boxes = shapely.box(low[:, 0], low[:, 1], high[:, 0], high[:, 1])
         i, j = shapely.STRtree(boxes).query(boxes)
     else:
         rows = np.asarray(rows, dtype=np.int64)
-        query, j = shapely.STRtree(boxes).query(boxes[rows])
+        query, j = boxes_meeting(low[rows], high[rows], low, high)
         i = rows[query]
         i, j = np.minimum(i, j), np.maximum(i, j)
     keep = i < j
@@ -130,6 +129,28 @@ def near_pairs(
     )
     near = np.stack([i[gap <= distance], j[gap <= distance]], axis=1).astype(np.int64)
     return near if rows is None else unique_pairs(near, len(centroids))
+
+
+BOX_BLOCK = 1_000_000
+"""Box comparisons that ``boxes_meeting`` makes at once (a few MB of temporaries)."""
+
+
+def boxes_meeting(
+    low: np.ndarray, high: np.ndarray, other_low: np.ndarray, other_high: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The index pairs ``(query, other)`` of the boxes ``(Q, 2)`` and ``(N, 2)`` (lower and upper corners) that
+    meet, edges included, as an STRtree query of shapely boxes finds them: for the few boxes of an update's
+    changed planes, one vectorised test against every box is faster than building the tree."""
+    step = max(1, BOX_BLOCK // max(len(other_low), 1))
+    queries, others = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    for start in range(0, len(low), step):
+        lo, hi = low[start : start + step, None], high[start : start + step, None]
+        meets = (other_high[None, :, 0] >= lo[..., 0]) & (other_high[None, :, 1] >= lo[..., 1])
+        meets &= (other_low[None, :, 0] <= hi[..., 0]) & (other_low[None, :, 1] <= hi[..., 1])
+        query, other = np.nonzero(meets)
+        queries.append(query + start)
+        others.append(other)
+    return np.concatenate(queries), np.concatenate(others)
 
 
 def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -148,11 +169,18 @@ def planes_crossed(p: np.ndarray, q: np.ndarray, ends: np.ndarray, src: np.ndarr
 
     Candidates are the segments whose bounding box meets the pair's box around all its lines, from one
     shapely STRtree query (a box is queried as its diagonal, which has the same envelope: one small
-    geometry per pair instead of one per line); the exact test is vectorised numpy (proper crossings
-    only: both segments strictly separate each other's ends)."""
+    geometry per pair instead of one per line) of a tree of the segments that meet the box of all the pairs
+    (an update's few pairs near a change need only the segments there); the exact test is vectorised numpy
+    (proper crossings only: both segments strictly separate each other's ends)."""
+    if not len(p):
+        return np.zeros(p.shape[:2], dtype=np.int64)
     corners = np.concatenate([p, q], axis=1)
     diagonals = np.stack([corners.min(axis=1), corners.max(axis=1)], axis=1)
-    pair, plane = shapely.STRtree(shapely.linestrings(ends)).query(shapely.linestrings(diagonals))
+    (left, bottom), (right, top) = diagonals[:, 0].min(axis=0), diagonals[:, 1].max(axis=0)
+    low, high = ends.min(axis=1), ends.max(axis=1)
+    near = np.flatnonzero((high[:, 0] >= left) & (high[:, 1] >= bottom) & (low[:, 0] <= right) & (low[:, 1] <= top))
+    pair, plane = shapely.STRtree(shapely.linestrings(ends[near])).query(shapely.linestrings(diagonals))
+    plane = near[plane]
     other = (plane != src[pair]) & (plane != dst[pair])
     pair, plane = pair[other], plane[other]
     lines = p.shape[1]

@@ -20,6 +20,7 @@ from f3dsg.graph import (
     DETECTION_K,
     NEAR,
     PlaneGraph,
+    boxes_meeting,
     near_pairs,
     neighbour_pairs,
     pair_features,
@@ -95,23 +96,12 @@ class IncrementalGraph:
         kept_old[node_from[same]] = np.flatnonzero(same)
 
         neighbours, reach, tied = self._neighbours(old, node_from, same, kept_old, moved, centroids)
-        near = kept_old[old.near]
-        near = near[np.all(near >= 0, axis=1)]
-        near = unique_pairs(
-            np.concatenate([np.sort(near, axis=1), near_pairs(centroids, normals, lengths, NEAR, rows=moved)]), n
-        )
-        pairs = _pairs_of(neighbours, near)
-
-        previous = kept_old[old.pairs]
-        valid = np.flatnonzero(np.all(previous >= 0, axis=1))
-        previous = np.sort(previous[valid], axis=1)
-        codes = previous[:, 0] * n + previous[:, 1]
-        by_code = np.argsort(codes)
-        wanted = pairs[:, 0] * n + pairs[:, 1]
-        hit = np.minimum(np.searchsorted(codes, wanted, sorter=by_code), max(len(codes) - 1, 0))
-        pair_from = np.full(len(pairs), -1)
-        if len(codes):
-            pair_from = np.where(codes[by_code[hit]] == wanted, valid[by_code[hit]], -1)
+        moved_near = near_pairs(centroids, normals, lengths, NEAR, rows=moved)
+        near = unique_pairs(np.concatenate([_carried_pairs(old.near, kept_old)[0], moved_near]), n)
+        pairs = neighbour_pairs(neighbours, near)
+        previous, valid = _carried_pairs(old.pairs, kept_old)
+        pair_from = rows_of_ids(previous[:, 0] * n + previous[:, 1], pairs[:, 0] * n + pairs[:, 1])
+        pair_from[pair_from >= 0] = valid[pair_from[pair_from >= 0]]
         changed_segments = np.concatenate(
             [
                 segment_endpoints(centroids[moved], normals[moved], lengths[moved]),
@@ -173,7 +163,7 @@ class IncrementalGraph:
         if n >= self.k + 3:
             neighbours, reach, tied = _nearest(cKDTree(centroids), centroids, self.k)
             near = near_pairs(centroids, normals, lengths, NEAR)
-            pairs = _pairs_of(neighbours, near)
+            pairs = neighbour_pairs(neighbours, near)
             features = pair_features(centroids, normals, lengths, pairs)
             self.last = _Planes(ids, centroids, normals, lengths, neighbours, reach, tied, near, pairs, features)
         else:
@@ -192,10 +182,13 @@ class IncrementalGraph:
         )
 
 
-def _pairs_of(neighbours: np.ndarray, near: np.ndarray) -> np.ndarray:
-    """The graph's pairs from each row's k + 1 nearest rows and the near pairs, as ``graph.proximity_pairs``
-    makes them."""
-    return unique_pairs(np.concatenate([neighbour_pairs(neighbours), near]), len(neighbours))
+def _carried_pairs(pairs: np.ndarray, kept_old: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The previous pairs ``(P, 2)`` whose planes are both kept unchanged, as this step's rows with ``i < j``,
+    and their indices among ``pairs``."""
+    rows = kept_old[pairs]
+    valid = np.flatnonzero((rows[:, 0] >= 0) & (rows[:, 1] >= 0))
+    i, j = rows[valid, 0], rows[valid, 1]
+    return np.stack([np.minimum(i, j), np.maximum(i, j)], axis=1), valid
 
 
 def _nearest(tree: cKDTree, points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -220,22 +213,25 @@ def _old_segments(old: _Planes, rows: np.ndarray) -> np.ndarray:
 
 def _in_sight_of(pairs, centroids, normals, lengths, segments: np.ndarray) -> np.ndarray:
     """Which pairs ``(P, 2)`` have one of ``segments (S, 2, 2)`` meeting the box of their sight lines (the box
-    ``graph.planes_crossed`` queries), ``(P,)``."""
-    if not len(segments) or not len(pairs):
-        return np.zeros(len(pairs), dtype=bool)
-    points = np.concatenate([centroids[:, None], sight_points(centroids, normals, lengths)], axis=1)
-    low, high = points.min(axis=1), points.max(axis=1)
-    pair_low = np.minimum(low[pairs[:, 0]], low[pairs[:, 1]])
-    pair_high = np.maximum(high[pairs[:, 0]], high[pairs[:, 1]])
-    seg_low, seg_high = segments.min(axis=1), segments.max(axis=1)
-    candidates = np.flatnonzero(
-        np.all(pair_high >= seg_low.min(0), axis=1) & np.all(pair_low <= seg_high.max(0), axis=1)
-    )
+    ``graph.planes_crossed`` queries), ``(P,)``. A pair's box is the union of its planes' boxes, so it reaches past
+    a side of the segments' whole box only if one of its planes' boxes does: four bits per plane leave the few
+    pairs near the change, whose boxes alone are made."""
     hit = np.zeros(len(pairs), dtype=bool)
-    for start in range(0, len(segments), 64):
-        lo, hi = seg_low[start : start + 64], seg_high[start : start + 64]
-        meets = np.all(pair_high[candidates, None] >= lo[None], axis=2) & np.all(
-            pair_low[candidates, None] <= hi[None], axis=2
-        )
-        hit[candidates[meets.any(axis=1)]] = True
+    if not len(segments) or not len(pairs):
+        return hit
+    points = sight_points(centroids, normals, lengths)
+    low = np.minimum(np.minimum(points[:, 0], points[:, 1]), np.minimum(points[:, 2], centroids))
+    high = np.maximum(np.maximum(points[:, 0], points[:, 1]), np.maximum(points[:, 2], centroids))
+    seg_low, seg_high = segments.min(axis=1), segments.max(axis=1)
+    (left, bottom), (right, top) = seg_low.min(axis=0), seg_high.max(axis=0)
+    sides = (
+        (high[:, 0] >= left).astype(np.uint8)
+        | (high[:, 1] >= bottom).astype(np.uint8) << 1
+        | (low[:, 0] <= right).astype(np.uint8) << 2
+        | (low[:, 1] <= top).astype(np.uint8) << 3
+    )
+    candidates = np.flatnonzero((sides[pairs[:, 0]] | sides[pairs[:, 1]]) == 15)
+    i, j = pairs[candidates, 0], pairs[candidates, 1]
+    meeting, _ = boxes_meeting(np.minimum(low[i], low[j]), np.maximum(high[i], high[j]), seg_low, seg_high)
+    hit[candidates[meeting]] = True
     return hit

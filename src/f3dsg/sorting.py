@@ -29,8 +29,11 @@ def rows_of_ids(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
     ids, wanted = np.asarray(ids, dtype=np.int64), np.asarray(wanted, dtype=np.int64)
     if not len(ids):
         return np.full(wanted.shape, -1)
-    order = np.argsort(ids)
-    at = order[np.minimum(np.searchsorted(ids, wanted, sorter=order), len(order) - 1)]
+    if np.all(ids[1:] > ids[:-1]):  # already in order (a step's planes and pairs mostly keep theirs): no sort
+        at = np.minimum(np.searchsorted(ids, wanted), len(ids) - 1)
+    else:
+        order = np.argsort(ids)
+        at = order[np.minimum(np.searchsorted(ids, wanted, sorter=order), len(order) - 1)]
     return np.where(ids[at] == wanted, at, -1)
 
 
