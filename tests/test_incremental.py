@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from f3dsg.concepts import ConceptDetector
 from f3dsg.concepts.detector import DetectionSettings, IncrementalState, observe
 from f3dsg.concepts.location import Locator
+from f3dsg.concepts.pairs import confident_classes
 from f3dsg.corruption import corrupt
 from f3dsg.evaluate.benchmark import benchmark_online
 from f3dsg.floorplan import derive_scene
@@ -223,3 +224,21 @@ def test_the_online_benchmark_times_both_detectors_on_the_same_steps(tmp_path):
         assert math.isclose(step.incremental_mean_s, step.incremental_s) and math.isclose(step.full_mean_s, step.full_s)
     assert (tmp_path / "online.png").stat().st_size > 0 and "full re-detect" in str(result)
     assert result.as_dict()["steps"][1]["changed"] == 8
+
+
+def test_pair_classes_carried_from_step_to_step_equal_those_of_a_full_forward(sem_gat):
+    planes, chosen = list(_scene("l-shaped", 4).planes), DetectionSettings()
+    carried = IncrementalState(sem_gat, chosen)
+    for step in (planes, _edited(planes, ("move", 5, 0.05), 0), _edited(planes, ("remove", 3, 0.0), 0)):
+        scene = Scene(tuple(step))
+        mine = carried.classes(scene, chosen.tau_e)
+        graph = build_proximity_graph(scene, k=chosen.k)
+        probabilities = sem_gat.monte_carlo_probabilities(
+            graph, passes=chosen.passes, seed=chosen.seed, sampled=chosen.sampled
+        )
+        theirs = confident_classes(probabilities, graph.pair_index, chosen.tau_e)
+        assert np.array_equal(mine.pairs, theirs.pairs) and np.array_equal(mine.classes, theirs.classes)
+        assert mine.mean.dtype == theirs.mean.dtype == np.float32
+        assert np.allclose(mine.mean, theirs.mean, atol=1e-6) and np.allclose(mine.spread, theirs.spread, atol=1e-6)
+        assert np.allclose(mine.confidence, theirs.confidence, atol=1e-6)
+    assert 0 < carried.states.renewed.sum() < len(carried.states.renewed)  # some pairs' statistics were carried

@@ -134,12 +134,17 @@ def test_bad_concepts_are_named(covariance, confidence, message):
 
 def test_a_concept_believed_anew_equals_one_made_whole_and_its_belief_is_checked():
     room = Concept(3, (0, 1), (0.5, 2.0), ((0.1, 0.0), (0.0, 0.2)), 0.5)
-    moved = room.believed(((0.3, 0.0), (0.0, 0.4)), 0.75)
+    moved = room.believed((0.3, 0.4), 0.75)
     assert moved == Concept(3, (0, 1), (0.5, 2.0), ((0.3, 0.0), (0.0, 0.4)), 0.75) and room.confidence == 0.5
+    assert room.believed((np.float64(0.3), 1), 1) == Concept(3, (0, 1), (0.5, 2.0), ((0.3, 0.0), (0.0, 1.0)), 1.0)
     with pytest.raises(InvalidInputError, match=r"concept 3 confidence must lie in \[0, 1\]"):
-        room.believed(((0.3, 0.0), (0.0, 0.4)), 1.5)
+        room.believed((0.3, 0.4), 1.5)
     with pytest.raises(InvalidInputError, match="concept 3 covariance is not positive semi-definite"):
-        room.believed(((0.3, 0.0), (0.0, -0.4)), 0.5)
+        room.believed((0.3, -0.4), 0.5)
+    with pytest.raises(InvalidInputError, match="concept 3 covariance row has a non-finite value"):
+        room.believed((0.3, float("nan")), 0.5)
+    with pytest.raises(InvalidInputError, match="concept 3 covariance row has an absurd value"):
+        room.believed((2e5, 0.4), 0.5)
 
 
 def test_format_string_is_checked():

@@ -6,6 +6,7 @@ Formats (docs/method.md §11): ``f3dsg.scene/1`` (planes and optional ground tru
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import numbers
@@ -300,13 +301,17 @@ class Scene:
 
     @cached_property
     def _arrays(self) -> dict[str, np.ndarray]:
-        n = len(self.planes)
-        normals = np.array([p.normal[:2] for p in self.planes], dtype=float).reshape(n, 2)
+        n, planes = len(self.planes), self.planes
+
+        def flat(values, width: int = 1, dtype=float) -> np.ndarray:  # fromiter: twice as fast as nested lists
+            return np.fromiter(itertools.chain.from_iterable(values) if width > 1 else values, dtype, n * width)
+
+        normals = flat([p.normal for p in planes], 3).reshape(n, 3)[:, :2]
         arrays = {
-            "ids": np.array([p.id for p in self.planes], dtype=np.int64),
-            "centroids": np.array([p.centroid for p in self.planes], dtype=float).reshape(n, 3),
+            "ids": flat([p.id for p in planes], dtype=np.int64),
+            "centroids": flat([p.centroid for p in planes], 3).reshape(n, 3),
             "normals": normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-12),
-            "lengths": np.array([p.length for p in self.planes], dtype=float),
+            "lengths": flat([p.length for p in planes]),
         }
         for array in arrays.values():
             array.flags.writeable = False
@@ -412,13 +417,21 @@ class Concept:
             raise InvalidInputError(f"{what} confidence must lie in [0, 1], got {conf:g}")
         object.__setattr__(self, "confidence", conf)
 
-    def believed(self, covariance: Any, confidence: Any) -> "Concept":
-        """This concept (its id, planes and centroid, already checked) with another covariance and confidence,
-        which are checked: an online step remakes hundreds of concepts whose tracked confidence alone moved."""
+    def believed(self, variances: tuple[float, float], confidence: float) -> "Concept":
+        """This concept (its id, planes and centroid, already checked) with the covariance ``diag(variances)`` and
+        another confidence: an online step remakes hundreds of concepts whose tracked confidence alone moved, so
+        plain floats in range are told by comparisons alone, anything else by the checks of a new concept."""
         out = object.__new__(Concept)
         for name in ("id", "planes", "centroid"):
             object.__setattr__(out, name, getattr(self, name))
-        out._set_belief(covariance, confidence)
+        sx, sy = variances
+        covariance = ((sx, 0.0), (0.0, sy))
+        plain = type(sx) is float and type(sy) is float and type(confidence) is float
+        if plain and 0.0 <= sx <= MAX_COORDINATE and 0.0 <= sy <= MAX_COORDINATE and 0.0 <= confidence <= 1.0:
+            object.__setattr__(out, "covariance", covariance)
+            object.__setattr__(out, "confidence", confidence)
+        else:
+            out._set_belief(covariance, confidence)
         return out
 
     def to_dict(self) -> dict[str, Any]:

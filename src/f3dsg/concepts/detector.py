@@ -21,7 +21,7 @@ import torch
 from f3dsg.concepts.covariance import ALPHA, EPSILON
 from f3dsg.concepts.duplicates import NearSegments, near_duplicates
 from f3dsg.concepts.location import KnownLocations, Location, Locator
-from f3dsg.concepts.pairs import PairClasses, confident_classes
+from f3dsg.concepts.pairs import PairClasses, confident_classes, pair_classes, pass_statistics
 from f3dsg.concepts.rooms import (
     LINKAGE_THRESHOLD,
     SPREAD_FLOOR,
@@ -40,6 +40,7 @@ from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.sem_gat import checked_sampled
 from f3dsg.models.sem_gat_states import SemGATStates
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
+from f3dsg.sorting import rows_of_ids
 
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 2
@@ -133,13 +134,13 @@ def observe(
     else:
         if carried is None:
             graph = build_proximity_graph(kept, k=settings.k)
-            pair_index = graph.pair_index
             probabilities = model.monte_carlo_probabilities(
                 graph, passes=settings.passes, seed=settings.seed, sampled=settings.sampled
             )
+            classes = confident_classes(probabilities, graph.pair_index, settings.tau_e)
         else:
-            pair_index, probabilities = carried.scored(kept)
-        found = concepts_from_probabilities(kept, pair_index, probabilities, settings, carried)
+            classes = carried.classes(kept, settings.tau_e)
+        found = concepts_from_classes(kept, classes, settings, carried)
     if not duplicates.copies:
         return found
     return Observation(
@@ -155,12 +156,12 @@ def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
     return Observation([], validated_pairs(scene.arrays(), np.array([[0, 1]]), np.ones(1), settings))
 
 
-def concepts_from_probabilities(
-    scene: Scene, pair_index, probabilities, settings: DetectionSettings, carried: "IncrementalState | None" = None
+def concepts_from_classes(
+    scene: Scene, classes: PairClasses, settings: DetectionSettings, carried: "IncrementalState | None" = None
 ) -> Observation:
-    """Rooms and walls from Sem-GAT's MC probabilities ``(M, P, 3)`` over the graph's pairs (``carried``: the
-    rooms of each linkage component and the wall of each pair from the step before)."""
-    classes, arrays = confident_classes(probabilities, pair_index, settings.tau_e), scene.arrays()
+    """Rooms and walls from the classes of the graph's pairs (``concepts.pairs``; ``carried``: the rooms of each
+    linkage component and the wall of each pair from the step before)."""
+    arrays = scene.arrays()
     if carried is None:
         return Observation(found_rooms(arrays, classes, settings), found_walls(arrays, classes, settings))
     return Observation(carried.found_rooms(arrays, classes, settings), carried.found_walls(arrays, classes, settings))
@@ -258,20 +259,31 @@ class IncrementalState:
         self.component_pairs = np.zeros(0, dtype=np.int64)
         self.rooms_of_component: list[list[tuple[int, Found]]] = []
         """Each component's rooms with their least plane row."""
+        self.mean, self.spread = np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32)
+        """The MC statistics of the pairs (``concepts.pairs.pass_statistics``), carried where they stay."""
         self.locations = KnownLocations()
         self.rooms: dict = {}
         self.walls: dict = {}
 
-    def scored(self, scene: Scene) -> tuple[torch.Tensor, torch.Tensor]:
-        """The graph's ``pair_index (2, P)`` and the probabilities ``(M, P, 3)`` of the planes of ``scene``."""
+    def classes(self, scene: Scene, tau_e: float) -> PairClasses:
+        """The classes of the graph's pairs over the planes of ``scene``, the MC statistics of the pairs that
+        Sem-GAT did not recompute carried as they were."""
         arrays = scene.arrays()
         change = self.graph.update(arrays["ids"], arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"])
-        probabilities, (i, j) = self.states.update(change), change.graph.pair_index.numpy()
-        self.steady = (change.pair_from >= 0) & ~self.states.renewed & ~change.moved[i] & ~change.moved[j]
+        self.states.update(change)
+        pairs, renewed = np.ascontiguousarray(change.graph.pair_index.numpy().T), self.states.renewed
+        self.steady = (change.pair_from >= 0) & ~renewed & ~change.moved[pairs[:, 0]] & ~change.moved[pairs[:, 1]]
         self.pair_from = change.pair_from
         self.row_to_new = change.node_to
         self.order_kept = bool(np.all(np.diff(change.node_from[change.node_from >= 0]) > 0))
-        return change.graph.pair_index, probabilities
+        rows = torch.as_tensor(np.flatnonzero(renewed))
+        passes = self.states.probabilities.index_select(0, rows).transpose(0, 1).contiguous().numpy()
+        mean, spread = np.empty((len(pairs), 3), passes.dtype), np.empty((len(pairs), 3), passes.dtype)
+        mean[renewed], spread[renewed] = pass_statistics(passes)
+        was = change.pair_from[~renewed]
+        mean[~renewed], spread[~renewed] = self.mean[was], self.spread[was]
+        self.mean, self.spread = mean, spread
+        return pair_classes(pairs, mean, spread, tau_e)
 
     def found_rooms(self, arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:
         """``found_rooms``, with the linkage redone only for the components that changed: a component whose pairs
@@ -341,7 +353,6 @@ def located(
     """The same rooms and walls with Met-GNN locations (one batched MC forward per concept type); with
     ``known``, only the concepts whose locations it does not hold are located."""
     arrays = scene.arrays()
-    row_of = {int(i): r for r, i in enumerate(arrays["ids"])}
     planes = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
     known = KnownLocations() if known is None else known
     known.step(arrays["ids"], np.column_stack(planes))
@@ -349,7 +360,9 @@ def located(
     for kind, concepts in (("room", found.rooms), ("wall", found.walls)):
         keys = [(kind, members) for members, _, _ in concepts]
         missing = [k for k, key in enumerate(keys) if key not in known.locations]
-        rows = [np.array([row_of[p] for p in sorted(keys[k][1])]) for k in missing]
+        members = [sorted(keys[k][1]) for k in missing]
+        flat = rows_of_ids(arrays["ids"], [plane for m in members for plane in m])
+        rows = np.split(flat, np.cumsum([len(m) for m in members[:-1]])) if members else []
         for k, where in zip(missing, locator.locate(kind, rows, *planes, seed=seed)):
             known.add(keys[k], where)
         out.append([Found(members, q, known.locations[key]) for (members, q, _), key in zip(concepts, keys)])
@@ -369,12 +382,12 @@ def make_concept(
     """A concept at ``location``, its confidence clipped to [0, 1] and its covariance following from both
     (``was``: the same concept, id, planes and centroid, at another confidence: only the new belief is checked)."""
     confidence = float(min(max(confidence, 0.0), 1.0))
-    sx, sy = location.variances(confidence, alpha, epsilon)
-    covariance = ((sx, 0.0), (0.0, sy))
+    variances = location.variances(confidence, alpha, epsilon)
     if was is not None:
-        return was.believed(covariance, confidence)
+        return was.believed(variances, confidence)
     x, y = location.centroid.tolist()
-    return Concept(concept_id, tuple(sorted(planes)), (x, y), covariance, confidence)
+    sx, sy = variances
+    return Concept(concept_id, tuple(sorted(planes)), (x, y), ((sx, 0.0), (0.0, sy)), confidence)
 
 
 def tracked_concepts(

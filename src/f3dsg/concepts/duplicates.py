@@ -20,6 +20,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from f3dsg.geometry import segment_endpoints, tangent
+from f3dsg.graph import boxes_meeting
 from f3dsg.scene import Scene
 from f3dsg.sorting import changed_rows, rows_of_ids, sorted_unique
 
@@ -53,7 +54,7 @@ class Duplicates:
 
 class NearSegments:
     """The pairs of planes whose segments come within ``DUPLICATE_OFFSET``, kept from step to step: a step asks
-    the R-tree again only for the planes that are new or moved (the others' pairs are as they were)."""
+    only the segments of the planes that are new or moved again (the others' pairs are as they were)."""
 
     def __init__(self) -> None:
         self.ids = np.zeros(0, dtype=np.int64)
@@ -61,16 +62,20 @@ class NearSegments:
         self.pairs = np.zeros((0, 2), dtype=np.int64)
         """Plane ids, the smaller first."""
 
-    def rows(self, ids: np.ndarray, geometry: np.ndarray, segments) -> tuple[np.ndarray, np.ndarray]:
-        """The near pairs ``i < j`` as rows of ``ids (N,)``, whose planes have ``geometry (N, 5)`` and the shapely
-        ``segments (N,)``."""
+    def rows(self, ids: np.ndarray, geometry: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The near pairs ``i < j`` as rows of ``ids (N,)``, whose planes have ``geometry (N, 5)`` and segments
+        ``ends (N, 2, 2)``: the moved ones against every box within reach (``graph.boxes_meeting``), then the
+        exact distance of those candidates alone."""
         moved = np.flatnonzero(changed_rows(ids, geometry, self.ids, self.geometry))
         at = rows_of_ids(ids, self.pairs)
         unmoved = np.ones(len(ids), dtype=bool)
         unmoved[moved] = False
         carried = at[np.all((at >= 0) & unmoved[at], axis=1)]
-        query, other = shapely.STRtree(segments).query(segments[moved], predicate="dwithin", distance=DUPLICATE_OFFSET)
-        i, j = np.concatenate([carried[:, 0], moved[query]]), np.concatenate([carried[:, 1], other])
+        low, high = ends.min(axis=1), ends.max(axis=1)
+        query, other = boxes_meeting(low[moved] - DUPLICATE_OFFSET, high[moved] + DUPLICATE_OFFSET, low, high)
+        query = moved[query]
+        within = shapely.dwithin(shapely.linestrings(ends[query]), shapely.linestrings(ends[other]), DUPLICATE_OFFSET)
+        i, j = np.concatenate([carried[:, 0], query[within]]), np.concatenate([carried[:, 1], other[within]])
         i, j = np.minimum(i, j), np.maximum(i, j)
         codes = sorted_unique((i * len(ids) + j)[i < j])
         i, j = codes // len(ids), codes % len(ids)
@@ -87,12 +92,13 @@ def near_duplicates(scene: Scene, near: NearSegments | None = None) -> Duplicate
     if count < 2:
         return Duplicates(scene, {})
     centroids, normals, lengths = arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"]
-    segments = shapely.linestrings(segment_endpoints(centroids, normals, lengths))
+    ends = segment_endpoints(centroids, normals, lengths)
     if near is None:
+        segments = shapely.linestrings(ends)
         i, j = shapely.STRtree(segments).query(segments, predicate="dwithin", distance=DUPLICATE_OFFSET)
         i, j = i[i < j], j[i < j]
     else:
-        i, j = near.rows(ids, np.column_stack([centroids, normals, lengths]), segments)
+        i, j = near.rows(ids, np.column_stack([centroids, normals, lengths]), ends)
     t = tangent(normals)
     same = np.einsum("ki,ki->k", normals[i], normals[j]) > math.cos(DUPLICATE_ANGLE)
     close = (

@@ -34,12 +34,22 @@ class PairClasses:
         return self.pairs[keep], self.confidence[keep]
 
 
-def confident_classes(probabilities: torch.Tensor, pair_index: torch.Tensor, tau_e: float) -> PairClasses:
-    """Classes from MC probabilities ``(M, P, 3)``: argmax of the mean, ``none`` below ``tau_e``."""
-    passes = probabilities.numpy().reshape(len(probabilities), -1, 3)
+def pass_statistics(passes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mean and the population standard deviation over the passes of probabilities ``(M, P, 3)``, each
+    ``(P, 3)``; each pair's numbers are its own, whichever other pairs come with it."""
     mean = passes.mean(axis=0)
-    spread = np.sqrt(np.square(passes - mean).mean(axis=0))  # the population std, 8x faster than torch's here
+    return mean, np.sqrt(np.square(passes - mean).mean(axis=0))  # the population std, 8x faster than torch's here
+
+
+def pair_classes(pairs: np.ndarray, mean: np.ndarray, spread: np.ndarray, tau_e: float) -> PairClasses:
+    """Classes of the pairs ``(P, 2)`` from their MC ``mean`` and ``spread`` ``(P, 3)``: argmax of the mean,
+    ``none`` below ``tau_e``."""
     classes = mean.argmax(axis=1) if len(mean) else np.zeros(0, dtype=np.int64)
     confidence = mean[np.arange(len(mean)), classes] if len(mean) else np.zeros(0)
-    classes = np.where(confidence >= tau_e, classes, NONE)
-    return PairClasses(pair_index.numpy().T.reshape(-1, 2), classes, confidence, mean, spread)
+    return PairClasses(pairs, np.where(confidence >= tau_e, classes, NONE), confidence, mean, spread)
+
+
+def confident_classes(probabilities: torch.Tensor, pair_index: torch.Tensor, tau_e: float) -> PairClasses:
+    """Classes from MC probabilities ``(M, P, 3)`` of the pairs ``pair_index (2, P)`` (``pair_classes``)."""
+    mean, spread = pass_statistics(probabilities.numpy().reshape(len(probabilities), -1, 3))
+    return pair_classes(pair_index.numpy().T.reshape(-1, 2), mean, spread, tau_e)

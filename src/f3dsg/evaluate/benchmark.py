@@ -237,8 +237,9 @@ def benchmark_detect(
     """Median ms per stage of one full detection (one thread) against the number of planes: proximity
     graph, Sem-GAT's MC passes (``model``, the shipped one by default, sampling ``sampled`` layers), rooms and
     walls, their Met-GNN centroids (MC passes), tracking (``sampled``: detection's default if None)."""
-    from f3dsg.concepts.detector import concepts_from_probabilities, located
+    from f3dsg.concepts.detector import concepts_from_classes, located
     from f3dsg.concepts.location import Locator
+    from f3dsg.concepts.pairs import confident_classes
     from f3dsg.concepts.tracker import CommunityTracker
     from f3dsg.graph import build_proximity_graph
     from f3dsg.models.loading import load_sem_gat
@@ -255,7 +256,9 @@ def benchmark_detect(
                 lambda: model.monte_carlo_probabilities(graph, passes=settings.passes, seed=r, sampled=settings.sampled)
             )
             found, t_concepts = _timed(
-                lambda: concepts_from_probabilities(scene, graph.pair_index, probabilities, settings)
+                lambda: concepts_from_classes(
+                    scene, confident_classes(probabilities, graph.pair_index, settings.tau_e), settings
+                )
             )
             found, t_located = _timed(lambda: located(found, scene, locator, seed=r))
             rooms, walls = CommunityTracker(), CommunityTracker()

@@ -60,7 +60,8 @@ class SemGATStates:
                 self.model.sampled_probabilities(states, self.passes, self.seed, kept=self.masks)
 
     def update(self, change: GraphChange) -> torch.Tensor:
-        """The probabilities ``(M, P, 3)`` of ``change.graph``, recomputing the pairs that the change reaches."""
+        """The probabilities ``(M, P, 3)`` of ``change.graph`` (a view of the pair-major ``probabilities``),
+        recomputing the pairs that the change reaches."""
         graph, hops = change.graph, len(self.model.hops)
         n, p = graph.num_nodes, graph.pair_edges.shape[1]
         reached = self._reached(graph, change, hops)
@@ -80,7 +81,7 @@ class SemGATStates:
         if len(pairs):
             probabilities[pairs] = self._recomputed(graph, reached, pairs).transpose(0, 1)
         self.probabilities = probabilities
-        return probabilities.transpose(0, 1).contiguous()
+        return probabilities.transpose(0, 1)
 
     @staticmethod
     def _reached(graph: PlaneGraph, change: GraphChange, hops: int) -> list[torch.Tensor]:
