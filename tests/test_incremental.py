@@ -113,6 +113,11 @@ def test_incremental_graph_reports_what_changed():
     assert np.flatnonzero(grown.new_lengths).tolist() == [3] and np.flatnonzero(grown.moved).tolist() == [3]
     assert not same.moved.any() and first.moved.all()
     assert grown.touched[3] and 0 < (grown.pair_from < 0).sum() < len(grown.pair_from) / 2
+    assert (same.edge_from == np.arange(len(same.edge_from))).all()
+    reversed_order = graph.update(*_arrays(_edited(planes, ("grow", 3, 0.2), 0)[::-1]))  # each edge the other way
+    assert (reversed_order.edge_from >= 0).all() and (reversed_order.pair_from >= 0).all()
+    was = grown.graph.edge_attr[reversed_order.edge_from]
+    assert torch.equal(reversed_order.graph.edge_attr, was) and not torch.equal(grown.graph.edge_attr, was)
 
 
 @pytest.fixture(scope="module")
