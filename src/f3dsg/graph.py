@@ -177,7 +177,7 @@ def planes_crossed(p: np.ndarray, q: np.ndarray, ends: np.ndarray, src: np.ndarr
     corners = np.concatenate([p, q], axis=1)
     diagonals = np.stack([corners.min(axis=1), corners.max(axis=1)], axis=1)
     (left, bottom), (right, top) = diagonals[:, 0].min(axis=0), diagonals[:, 1].max(axis=0)
-    low, high = ends.min(axis=1), ends.max(axis=1)
+    low, high = np.minimum(ends[:, 0], ends[:, 1]), np.maximum(ends[:, 0], ends[:, 1])
     near = np.flatnonzero((high[:, 0] >= left) & (high[:, 1] >= bottom) & (low[:, 0] <= right) & (low[:, 1] <= top))
     pair, plane = shapely.STRtree(shapely.linestrings(ends[near])).query(shapely.linestrings(diagonals))
     plane = near[plane]

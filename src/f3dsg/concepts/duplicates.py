@@ -71,7 +71,7 @@ class NearSegments:
         unmoved = np.ones(len(ids), dtype=bool)
         unmoved[moved] = False
         carried = at[np.all((at >= 0) & unmoved[at], axis=1)]
-        low, high = ends.min(axis=1), ends.max(axis=1)
+        low, high = np.minimum(ends[:, 0], ends[:, 1]), np.maximum(ends[:, 0], ends[:, 1])
         query, other = boxes_meeting(low[moved] - DUPLICATE_OFFSET, high[moved] + DUPLICATE_OFFSET, low, high)
         query = moved[query]
         within = shapely.dwithin(shapely.linestrings(ends[query]), shapely.linestrings(ends[other]), DUPLICATE_OFFSET)

@@ -235,15 +235,18 @@ class SemGAT(nn.Module):
     @contextmanager
     def sampling(self):
         """The frame of Monte-Carlo forwards: evaluation mode without gradients, and afterwards the passes
-        stopped and the former training mode back."""
+        stopped and the former training mode back (a model already evaluating is left as it is: switching every
+        module's mode twice cost an online step 1.3 ms)."""
         was_training = self.training
-        self.eval()
+        if was_training:
+            self.eval()
         try:
             with torch.no_grad():
                 yield
         finally:
             self.monte_carlo.stop()
-            self.train(was_training)
+            if was_training:
+                self.train()
 
     def sampled_probabilities(
         self, states: torch.Tensor, passes: int, seed: int, kept: dict | None = None, batch_rows: int = MC_BATCH_ROWS
