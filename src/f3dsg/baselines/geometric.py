@@ -13,15 +13,17 @@ import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
-from f3dsg.concepts.detector import MIN_PLANES, make_concept, planes_at_their_means
-from f3dsg.concepts.location import Location
-from f3dsg.concepts.walls import THICKNESS_RANGE, validated_walls, wall_overlaps
+from f3dsg.concepts.detector import MIN_PLANES, DetectionSettings, make_concept, planes_at_their_means, validated_pairs
+from f3dsg.concepts.walls import MIN_OVERLAP, THICKNESS_RANGE, wall_overlaps
 from f3dsg.geometry import segment_endpoints
 from f3dsg.graph import near_pairs, unique_pairs
 from f3dsg.scene import ConceptGraph, Scene
 
 CORNER_TOLERANCE = 0.05
 """Ends closer than this (m) meet at a corner: below the thinnest wall (0.08 m), so rooms do not leak."""
+WALL_CHECK = DetectionSettings(wall_overlap=MIN_OVERLAP)
+"""The learned detector's wall check, with faces that overlap as the ground truth asks (the detector's own least
+overlap is tuned for Sem-GAT's same-wall pairs, which a facing pair alone is not)."""
 
 
 def geometric_concepts(scene: Scene) -> ConceptGraph:
@@ -42,10 +44,8 @@ def geometric_concepts(scene: Scene) -> ConceptGraph:
     corners.add_edges_from(touching[~two_faces].tolist())
     facing = near_pairs(centroids, normals, lengths, THICKNESS_RANGE[1])
     walls = [
-        make_concept(k, [int(ids[i]) for i in members], 1.0, Location.classic(centroid))
-        for k, (members, _, centroid) in enumerate(
-            validated_walls(facing, np.ones(len(facing)), centroids, normals, lengths)
-        )
+        make_concept(k, wall.planes, 1.0, wall.location)
+        for k, wall in enumerate(validated_pairs(arrays, facing, np.ones(len(facing)), WALL_CHECK))
     ]
     groups = [group for group in sorted(nx.connected_components(corners), key=min) if len(group) >= 2]
     rooms = [

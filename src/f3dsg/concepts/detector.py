@@ -151,7 +151,7 @@ def observe(
 
 def lone_pair(scene: Scene, settings: DetectionSettings) -> Observation:
     """Two planes alone: Sem-GAT, trained on whole floors, has no context to judge them (it scores a lone
-    back-to-back pair 0.3–0.4 same-wall), so the wall rule alone decides (``walls.validated_walls``), with
+    back-to-back pair 0.3–0.4 same-wall), so the wall rule alone decides (``wall_decisions``), with
     confidence 1; two planes are no room."""
     return Observation([], validated_pairs(scene.arrays(), np.array([[0, 1]]), np.ones(1), settings))
 

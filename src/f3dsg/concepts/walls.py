@@ -71,20 +71,3 @@ def _gap_at_overlap(fo: FacingOverlap, centroid_a, normal_a, centroid_b, normal_
     along_a = np.einsum("ij,ij->i", fo.centroid - centroid_a, normal_a)
     on_a = fo.centroid - normal_a * along_a[:, None]
     return np.einsum("ij,ij->i", on_a - centroid_b, normal_b) / facing
-
-
-def validated_walls(
-    pairs: np.ndarray,
-    confidence: np.ndarray,
-    centroids: np.ndarray,
-    normals: np.ndarray,
-    lengths: np.ndarray,
-    min_overlap: float = MIN_OVERLAP,
-) -> list[tuple[frozenset[int], float, np.ndarray]]:
-    """``(planes, confidence, centroid)`` of each same-wall pair that passes the geometric check."""
-    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-    ok, fo = wall_overlaps(centroids, normals, lengths, pairs[:, 0], pairs[:, 1], min_overlap)
-    return [
-        (frozenset(pair), q, c)
-        for pair, q, c in zip(pairs[ok].tolist(), np.asarray(confidence, dtype=float)[ok].tolist(), fo.centroid[ok])
-    ]
