@@ -22,7 +22,7 @@ from f3dsg.datasets import PlanSource, plan_sources
 from f3dsg.errors import InvalidInputError, checked_count
 from f3dsg.evaluate.detection import Counts, community_variance
 from f3dsg.evaluate.replay import UNSTABILIZED, snapshot
-from f3dsg.evaluate.result import Result
+from f3dsg.evaluate.result import Result, markdown_table
 from f3dsg.evaluate.slam import run_metrics
 from f3dsg.files import write_text
 from f3dsg.floorplan.synthetic import ENVIRONMENTS
@@ -295,11 +295,8 @@ def _centroid_cell(centroids: dict) -> str:
 
 def _set_table(title: str, methods: list[str], sets: dict, cell) -> list[str]:
     """A report section: a row per set, a column per method, ``cell(method, the set's methods)`` in each."""
-    lines = [f"## {title}", "", "| set | " + " | ".join(methods) + " |", "|---" * (len(methods) + 1) + "|"]
-    lines += [
-        f"| {group} | " + " | ".join(cell(m, entry["methods"]) for m in methods) + " |" for group, entry in sets.items()
-    ]
-    return [*lines, ""]
+    rows = ([group, *(cell(m, entry["methods"]) for m in methods)] for group, entry in sets.items())
+    return [f"## {title}", "", *markdown_table(["set", *methods], rows), ""]
 
 
 def write_paper_benchmark(rows: list[PaperRun], command: str, out: str | Path) -> Path:
@@ -340,17 +337,22 @@ def write_paper_benchmark(rows: list[PaperRun], command: str, out: str | Path) -
         "Plane memberships added plus removed per concept step, with f3dsg's stabilization and with the same tracker "
         "unstabilized (no confirmation, memory or smoothing), on the same detections.",
         "",
-        "| set | stabilized | unstabilized |",
-        "|---|---|---|",
+        *markdown_table(
+            ["set", "stabilized", "unstabilized"],
+            (
+                [group, f"{v['stabilized']:.3f}", f"{v['unstabilized']:.3f}"]
+                for group, v in ((g, e["community_variance"]) for g, e in sets.items())
+            ),
+        ),
     ]
-    for group, entry in sets.items():
-        v = entry["community_variance"]
-        lines.append(f"| {group} | {v['stabilized']:.3f} | {v['unstabilized']:.3f} |")
     lines += ["", "## Median time per stage (ms; per keyframe, concepts per concept step)", ""]
-    lines += ["| method | " + " | ".join(STAGES) + " |", "|---" * (len(STAGES) + 1) + "|"]
-    for m in methods:
-        cells = ["—" if not math.isfinite(v := table["stages"][m][stage]) else f"{1000 * v:.1f}" for stage in STAGES]
-        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    lines += markdown_table(
+        ["method", *STAGES],
+        (
+            [m, *("—" if not math.isfinite(v := table["stages"][m][stage]) else f"{1000 * v:.1f}" for stage in STAGES)]
+            for m in methods
+        ),
+    )
     lines += [
         "",
         "![room IoU by planes](rooms_by_planes.png)",

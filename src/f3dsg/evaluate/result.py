@@ -8,6 +8,15 @@ import dataclasses
 from f3dsg.scene import json_ready
 
 
+def markdown_table(header: list[str], rows) -> list[str]:
+    """The lines of a Markdown table: the ``header`` cells, the rule under them and a line per row of cells."""
+    return [
+        "| " + " | ".join(header) + " |",
+        "|---" * len(header) + "|",
+        *("| " + " | ".join(cells) + " |" for cells in rows),
+    ]
+
+
 class Result:
     """Base of the benchmark, tuning and centroid-error dataclasses; subclasses write ``__str__``."""
 

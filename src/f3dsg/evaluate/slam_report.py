@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from f3dsg.datasets import PlanSource
-from f3dsg.evaluate.result import Result
+from f3dsg.evaluate.result import Result, markdown_table
 from f3dsg.evaluate.slam import RunMetrics, run_metrics
 from f3dsg.files import write_text
 from f3dsg.scene import json_ready, write_graph, write_json, write_scene
@@ -232,13 +232,11 @@ def write_slam_report(results: list[dict], command: str, out: str | Path) -> Pat
         "",
     ]
     for title, key, scale in REPORT_METRICS:
-        lines += [f"## {title}", "", "| set | " + " | ".join(methods) + " |", "|---" * (len(methods) + 1) + "|"]
-        for group, by_method in summary.items():
-            cells = [
-                f"{by_method[m][key] * scale:.3f}" if m in by_method and key in by_method[m] else "—" for m in methods
-            ]
-            lines.append(f"| {group} | " + " | ".join(cells) + " |")
-        lines.append("")
+        rows = (
+            [group, *(f"{by[m][key] * scale:.3f}" if m in by and key in by[m] else "—" for m in methods)]
+            for group, by in summary.items()
+        )
+        lines += [f"## {title}", "", *markdown_table(["set", *methods], rows), ""]
     for method in (m for m in methods if m not in ("odometry", "planes")):
         change = relative_change(summary, method, "planes")
         if change:
