@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from f3dsg.concepts import ConceptDetector
-from f3dsg.concepts.detector import DetectionSettings, IncrementalState, observe
+from f3dsg.concepts.detector import STAGES, DetectionSettings, IncrementalState, StageClock, observe
 from f3dsg.concepts.location import Locator
 from f3dsg.concepts.pairs import confident_classes
 from f3dsg.corruption import corrupt
@@ -227,6 +227,9 @@ def test_the_online_benchmark_times_both_detectors_on_the_same_steps(tmp_path):
         assert step.equal and step.map_planes >= 50 and step.incremental_s > 0 and step.full_s > 0
         assert step.incremental_mean_s > 0 and step.full_mean_s > 0  # of 2 steps, the median is their mean
         assert math.isclose(step.incremental_mean_s, step.incremental_s) and math.isclose(step.full_mean_s, step.full_s)
+        assert list(step.incremental_stages_s) == list(STAGES) and all(t >= 0 for t in step.full_stages_s.values())
+        assert 0 < sum(step.incremental_stages_s.values()) <= step.incremental_mean_s * 1.5
+        assert step.full_stages_s["sem-gat"] > 0 and step.incremental_stages_s["sem-gat"] > 0
     assert (tmp_path / "online.png").stat().st_size > 0 and "full re-detect" in str(result)
     assert result.as_dict()["steps"][1]["changed"] == 8
 
@@ -236,7 +239,7 @@ def test_pair_classes_carried_from_step_to_step_equal_those_of_a_full_forward(se
     carried = IncrementalState(sem_gat, chosen)
     for step in (planes, _edited(planes, ("move", 5, 0.05), 0), _edited(planes, ("remove", 3, 0.0), 0)):
         scene = Scene(tuple(step))
-        mine = carried.classes(scene, chosen.tau_e)
+        mine = carried.classes(scene, chosen.tau_e, StageClock())
         graph = build_proximity_graph(scene, k=chosen.k)
         probabilities = sem_gat.monte_carlo_probabilities(
             graph, passes=chosen.passes, seed=chosen.seed, sampled=chosen.sampled

@@ -12,6 +12,7 @@ and variance, ``concepts.location``); a concept's covariance is ``α·σ²/max(q
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -119,14 +120,38 @@ class Observation:
     walls: list[Found]
 
 
+STAGES = ("copies", "graph", "sem-gat", "rooms and walls", "locations", "tracking")
+"""The stages of a detection step, as ``StageClock`` times them."""
+
+
+class StageClock:
+    """Seconds per stage (``STAGES``) of one detection step, each lap timed from the one before."""
+
+    def __init__(self) -> None:
+        self.seconds = dict.fromkeys(STAGES, 0.0)
+        self.last = time.perf_counter()
+
+    def lap(self, stage: str) -> None:
+        """The time since the last lap goes to ``stage``."""
+        now = time.perf_counter()
+        self.seconds[stage] += now - self.last
+        self.last = now
+
+
 def observe(
-    model, scene: Scene, settings: DetectionSettings = DetectionSettings(), carried: "IncrementalState | None" = None
+    model,
+    scene: Scene,
+    settings: DetectionSettings = DetectionSettings(),
+    carried: "IncrementalState | None" = None,
+    clock: StageClock | None = None,
 ) -> Observation:
     """One pass of the pipeline over a plane set, before tracking: on one plane of each group of copies
     (``concepts.duplicates``), the others given the same rooms and walls. Sem-GAT scores a freshly built
-    graph, or the pairs that ``carried`` keeps up to date from the step before."""
+    graph, or the pairs that ``carried`` keeps up to date from the step before (``clock`` times the stages)."""
+    clock = StageClock() if clock is None else clock
     duplicates = near_duplicates(scene, None if carried is None else carried.duplicates)
     kept = duplicates.kept
+    clock.lap("copies")
     if len(kept.planes) < MIN_PLANES:
         return Observation([], [])
     if len(kept.planes) == 2:
@@ -134,13 +159,16 @@ def observe(
     else:
         if carried is None:
             graph = build_proximity_graph(kept, k=settings.k)
+            clock.lap("graph")
             probabilities = model.monte_carlo_probabilities(
                 graph, passes=settings.passes, seed=settings.seed, sampled=settings.sampled
             )
+            clock.lap("sem-gat")
             classes = confident_classes(probabilities, graph.pair_index, settings.tau_e)
         else:
-            classes = carried.classes(kept, settings.tau_e)
+            classes = carried.classes(kept, settings.tau_e, clock)
         found = concepts_from_classes(kept, classes, settings, carried)
+    clock.lap("rooms and walls")
     if not duplicates.copies:
         return found
     return Observation(
@@ -265,12 +293,14 @@ class IncrementalState:
         self.rooms: dict = {}
         self.walls: dict = {}
 
-    def classes(self, scene: Scene, tau_e: float) -> PairClasses:
+    def classes(self, scene: Scene, tau_e: float, clock: StageClock) -> PairClasses:
         """The classes of the graph's pairs over the planes of ``scene``, the MC statistics of the pairs that
         Sem-GAT did not recompute carried as they were."""
         arrays = scene.arrays()
         change = self.graph.update(arrays["ids"], arrays["centroids"][:, :2], arrays["normals"], arrays["lengths"])
+        clock.lap("graph")
         self.states.update(change)
+        clock.lap("sem-gat")
         pairs, renewed = np.ascontiguousarray(change.graph.pair_index.numpy().T), self.states.renewed
         self.steady = (change.pair_from >= 0) & ~renewed & ~change.moved[pairs[:, 0]] & ~change.moved[pairs[:, 1]]
         self.pair_from = change.pair_from
@@ -471,6 +501,8 @@ class ConceptDetector:
         self.graph = ConceptGraph()
         self.found: Observation | None = None
         """The last update's rooms and walls as detected, before tracking (None before the first)."""
+        self.stage_seconds: dict[str, float] = {}
+        """The last update's seconds per stage (``STAGES``)."""
         self.carried = IncrementalState(self.model, self.settings) if self.incremental else None
 
     def update(self, planes: Scene | list[Plane]) -> ConceptDiff:
@@ -478,7 +510,10 @@ class ConceptDetector:
         scene = planes if isinstance(planes, Scene) else Scene(tuple(planes))
         settings, carried = self.settings, self.carried
         locations, rooms, walls = (None,) * 3 if carried is None else (carried.locations, carried.rooms, carried.walls)
-        found = located(observe(self.model, scene, settings, carried), scene, self.locator, settings.seed, locations)
+        clock = StageClock()
+        observed = observe(self.model, scene, settings, carried, clock)
+        found = located(observed, scene, self.locator, settings.seed, locations)
+        clock.lap("locations")
         self.found = found
         self.room_tracks.update(found.rooms)
         self.wall_tracks.update(found.walls)
@@ -488,7 +523,10 @@ class ConceptDetector:
             tracked_concepts(self.room_tracks, present, settings, rooms),
             tracked_concepts(self.wall_tracks, present, settings, walls),
         )
-        return graph_changes(before, self.graph)
+        changes = graph_changes(before, self.graph)
+        clock.lap("tracking")
+        self.stage_seconds = clock.seconds
+        return changes
 
 
 def graph_changes(before: ConceptGraph, after: ConceptGraph) -> ConceptDiff:

@@ -343,6 +343,9 @@ class OnlineStep:
     equal: bool
     """Whether the incremental and the full detector found the same rooms and walls at every step."""
     peak_memory_mb: float
+    incremental_stages_s: dict[str, float]
+    """Median seconds of each stage of the incremental steps (``concepts.detector.STAGES``)."""
+    full_stages_s: dict[str, float]
 
 
 @dataclass(frozen=True)
@@ -357,7 +360,11 @@ class OnlineBenchmark(Result):
             f"({s.full_s / s.incremental_s:.1f}x; "
             f"means {1e3 * s.incremental_mean_s:.1f} and {1e3 * s.full_mean_s:.1f} ms)"
             f"{'' if s.equal else ', NOT the same concepts'}; "
-            f"peak memory {s.peak_memory_mb:.0f} MB"
+            f"peak memory {s.peak_memory_mb:.0f} MB\n  stages (ms, incremental / full): "
+            + ", ".join(
+                f"{stage} {1e3 * t:.1f} / {1e3 * s.full_stages_s[stage]:.1f}"
+                for stage, t in s.incremental_stages_s.items()
+            )
             for s in self.steps
         )
 
@@ -397,6 +404,7 @@ def benchmark_online(
                 edited = edited_locally(edited, c, rng)
                 plan.append((c, edited))
         timings: dict[str, list[float]] = {"incremental": [], "full": []}
+        stages: dict[str, list[dict]] = {"incremental": [], "full": []}
         graphs: dict[str, list] = {"incremental": [], "full": []}
         for name in timings:
             detector = ConceptDetector(model, settings, locator=locator, incremental=name == "incremental")
@@ -404,12 +412,17 @@ def benchmark_online(
                 detector.update(scene)
             for _, edited in tqdm(plan, desc=f"{name}, {len(scene.planes)} planes", unit="step"):
                 timings[name].append(_timed(lambda: detector.update(edited))[1])
+                stages[name].append(detector.stage_seconds)
                 graphs[name].append(_membership(detector.graph))
             if name == "incremental":
                 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         for c in dict.fromkeys(c for c, _ in plan):
             at = [k for k, (changed, _) in enumerate(plan) if changed == c]
             seconds = {name: [times[k] for k in at] for name, times in timings.items()}
+            medians = {
+                name: {stage: statistics.median(by[k][stage] for k in at) for stage in by[0]}
+                for name, by in stages.items()
+            }
             steps.append(
                 OnlineStep(
                     len(scene.planes),
@@ -420,6 +433,8 @@ def benchmark_online(
                     statistics.fmean(seconds["full"]),
                     all(graphs["incremental"][k] == graphs["full"][k] for k in at),
                     peak,
+                    medians["incremental"],
+                    medians["full"],
                 )
             )
     if out_png:
