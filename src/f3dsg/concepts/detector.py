@@ -537,11 +537,12 @@ def graph_changes(before: ConceptGraph, after: ConceptGraph) -> ConceptDiff:
 
 
 def _changes(before: tuple[Concept, ...], after: tuple[Concept, ...]):
-    """``(added, updated, removed)`` concepts between two versions, matched by id."""
+    """``(added, updated, removed)`` concepts between two versions, matched by id (a concept carried as the same
+    object is not compared)."""
     old = {c.id: c for c in before}
     new = {c.id: c for c in after}
     return (
         tuple(c for i, c in new.items() if i not in old),
-        tuple(c for i, c in new.items() if i in old and c != old[i]),
+        tuple(c for i, c in new.items() if i in old and c is not old[i] and c != old[i]),
         tuple(c for i, c in old.items() if i not in new),
     )
