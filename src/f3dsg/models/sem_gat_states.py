@@ -95,7 +95,8 @@ class SemGATStates:
 
     def _assign_edge_slots(self, edge_from: np.ndarray, hops: int) -> None:
         """Slots for the edges of the next graph: a carried edge keeps its own, a new one takes a free slot (the
-        slots of the edges gone), the kept states growing by a quarter when the free ones run out."""
+        slots of the edges gone), the kept states growing by a quarter when the free ones run out (left unfilled:
+        every hop writes a new edge's state before anything reads it)."""
         carried = edge_from >= 0
         slots = np.full(len(edge_from), -1)
         slots[carried] = self.edge_slots[edge_from[carried]]
@@ -106,7 +107,7 @@ class SemGATStates:
             more = max(wanted - len(free), len(used) // 4)
             free = np.concatenate([free, np.arange(len(used), len(used) + more)])
             width = self.model.config["hidden_edges"]
-            grown = [torch.zeros((more, width), dtype=self.model.dtype) for _ in range(hops)]
+            grown = [torch.empty((more, width), dtype=self.model.dtype) for _ in range(hops)]
             self.edges = [torch.cat([states, extra]) for states, extra in zip(self.edges, grown)] or grown
         slots[~carried] = free[:wanted]
         self.edge_slots = slots
@@ -197,7 +198,9 @@ class SemGATStates:
             slots = torch.as_tensor(self.edge_slots)[part.edges] if self.edges else None
             if slots is None or len(fresh) == len(part.edges):  # not kept, or all new: no gathers
                 e = hop.new_edges(v, e, every_src, every_dst)
-                if slots is not None:
+                if slots is not None and torch.equal(slots, torch.arange(len(self.edges[level]))):
+                    self.edges[level] = e  # every slot, in order (a first step): kept as computed, not copied
+                elif slots is not None:
                     self.edges[level].index_copy_(0, slots, e)
             else:
                 new = hop.new_edges(v, e.index_select(0, fresh), part.src[fresh], part.dst[fresh])
