@@ -107,8 +107,11 @@ class SemGATStates:
             more = max(wanted - len(free), len(used) // 4)
             free = np.concatenate([free, np.arange(len(used), len(used) + more)])
             width = self.model.config["hidden_edges"]
-            grown = [torch.empty((more, width), dtype=self.model.dtype) for _ in range(hops)]
-            self.edges = [torch.cat([states, extra]) for states, extra in zip(self.edges, grown)] or grown
+            if self.edges:
+                for level in range(hops):  # one hop's states at a time, so that only one is ever held twice
+                    self.edges[level] = torch.cat([self.edges[level], self.edges[level].new_empty((more, width))])
+            else:
+                self.edges = [torch.empty((more, width), dtype=self.model.dtype) for _ in range(hops)]
         slots[~carried] = free[:wanted]
         self.edge_slots = slots
 
