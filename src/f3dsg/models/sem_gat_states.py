@@ -34,8 +34,9 @@ class SemGATStates:
         self.model, self.passes, self.seed, self.sampled = model, passes, seed, sampled
         self.masks: dict = {}
         self.nodes: list[torch.Tensor] = []
-        self.edges: list[torch.Tensor] = []
-        """Each hop's edge states ``(slots, he)``, kept when only the decoder is sampled, by slot."""
+        width, dtype = model.config["hidden_edges"], model.dtype
+        self.edges = [SlotStates(width, dtype) for _ in model.hops] if sampled != "all" else []
+        """Each hop's edge states, kept by slot when only the decoder is sampled."""
         self.edge_slots = np.zeros(0, dtype=np.int64)
         """The slot of each edge ``(E,)`` of the current graph: an edge keeps its slot while it lasts, so a step
         moves no states (gathering every edge's into the next graph's order took 20 ms on 5,000 planes)."""
@@ -83,7 +84,7 @@ class SemGATStates:
             width = self.model.config["hidden_nodes"]
             self.nodes = [torch.zeros((self.copies, n, width), dtype=self.model.dtype) for _ in range(hops)]
         if self.sampled != "all":
-            self._assign_edge_slots(change.edge_from, hops)
+            self._assign_edge_slots(change.edge_from)
         if self.probabilities.shape[0]:
             probabilities = self.probabilities.index_select(0, torch.as_tensor(np.maximum(change.pair_from, 0)))
         else:
@@ -93,25 +94,21 @@ class SemGATStates:
         self.probabilities = probabilities
         return probabilities.transpose(0, 1)
 
-    def _assign_edge_slots(self, edge_from: np.ndarray, hops: int) -> None:
+    def _assign_edge_slots(self, edge_from: np.ndarray) -> None:
         """Slots for the edges of the next graph: a carried edge keeps its own, a new one takes a free slot (the
-        slots of the edges gone), the kept states growing by a quarter when the free ones run out (left unfilled:
-        every hop writes a new edge's state before anything reads it)."""
+        slots of the edges gone), more slots coming when the free ones run out (unfilled: every hop writes a new
+        edge's state before anything reads it)."""
         carried = edge_from >= 0
         slots = np.full(len(edge_from), -1)
         slots[carried] = self.edge_slots[edge_from[carried]]
-        used = np.zeros(len(self.edges[0]) if self.edges else 0, dtype=bool)
+        used = np.zeros(len(self.edges[0]), dtype=bool)
         used[slots[carried]] = True
         free, wanted = np.flatnonzero(~used), int((~carried).sum())
         if wanted > len(free):
-            more = max(wanted - len(free), len(used) // 4)
+            more = max(wanted - len(free), len(used) // 8)
             free = np.concatenate([free, np.arange(len(used), len(used) + more)])
-            width = self.model.config["hidden_edges"]
-            if self.edges:
-                for level in range(hops):  # one hop's states at a time, so that only one is ever held twice
-                    self.edges[level] = torch.cat([self.edges[level], self.edges[level].new_empty((more, width))])
-            else:
-                self.edges = [torch.empty((more, width), dtype=self.model.dtype) for _ in range(hops)]
+            for states in self.edges:
+                states.grow(more)
         slots[~carried] = free[:wanted]
         self.edge_slots = slots
 
@@ -201,16 +198,56 @@ class SemGATStates:
             slots = torch.as_tensor(self.edge_slots)[part.edges] if self.edges else None
             if slots is None or len(fresh) == len(part.edges):  # not kept, or all new: no gathers
                 e = hop.new_edges(v, e, every_src, every_dst)
-                if slots is not None and torch.equal(slots, torch.arange(len(self.edges[level]))):
-                    self.edges[level] = e  # every slot, in order (a first step): kept as computed, not copied
-                elif slots is not None:
-                    self.edges[level].index_copy_(0, slots, e)
+                if slots is not None:
+                    self.edges[level].write(slots, e)
             else:
                 new = hop.new_edges(v, e.index_select(0, fresh), part.src[fresh], part.dst[fresh])
-                self.edges[level].index_copy_(0, slots[fresh], new)
-                e = self.edges[level].index_select(0, slots)
+                self.edges[level].write(slots[fresh], new)
+                e = self.edges[level].read(slots)
             v = states[copies_of][:, part.local].reshape(-1, states.shape[2])
         return v.view(copies, width, -1), e.view(copies, -1, e.shape[1])
+
+
+class SlotStates:
+    """Rows of states ``(width,)`` kept by slot, in chunks: more slots come as a new chunk, so that growing copies
+    nothing (a grown copy of a 5,000-plane map's edge states held both for a moment, 125 MB)."""
+
+    def __init__(self, width: int, dtype: torch.dtype) -> None:
+        self.width, self.dtype = width, dtype
+        self.chunks: list[torch.Tensor] = []
+        self.starts: list[int] = []
+
+    def __len__(self) -> int:
+        return self.starts[-1] + len(self.chunks[-1]) if self.chunks else 0
+
+    def grow(self, rows: int) -> None:
+        """``rows`` more slots, unfilled."""
+        self.starts.append(len(self))
+        self.chunks.append(torch.empty((rows, self.width), dtype=self.dtype))
+
+    def read(self, slots: torch.Tensor) -> torch.Tensor:
+        """The states ``(S, width)`` of ``slots (S,)``."""
+        if len(self.chunks) == 1:
+            return self.chunks[0].index_select(0, slots)
+        out = torch.empty((len(slots), self.width), dtype=self.dtype)
+        for chunk, rows, at in self._by_chunk(slots):
+            out[rows] = self.chunks[chunk].index_select(0, at)
+        return out
+
+    def write(self, slots: torch.Tensor, states: torch.Tensor) -> None:
+        """Keep ``states (S, width)`` in ``slots (S,)``; every slot in order (a first step) keeps the tensor itself."""
+        if len(self.chunks) == 1 and len(slots) == len(self) and torch.equal(slots, torch.arange(len(slots))):
+            self.chunks[0] = states
+            return
+        for chunk, rows, at in self._by_chunk(slots):
+            self.chunks[chunk].index_copy_(0, at, states[rows])
+
+    def _by_chunk(self, slots: torch.Tensor):
+        """Per chunk that ``slots`` fall in: its number, the positions in ``slots`` and the rows in the chunk."""
+        chunk = np.searchsorted(self.starts, slots.numpy(), side="right") - 1
+        for c in np.unique(chunk).tolist():
+            rows = torch.as_tensor(np.flatnonzero(chunk == c))
+            yield c, rows, slots[rows] - self.starts[c]
 
 
 NODE_BLOCK = 1_024
