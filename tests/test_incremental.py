@@ -23,7 +23,7 @@ from f3dsg.graph import build_proximity_graph
 from f3dsg.graph_update import IncrementalGraph
 from f3dsg.models.loading import load_sem_gat
 from f3dsg.models.sem_gat import EDGE_BLOCK
-from f3dsg.models.sem_gat_states import NODE_BLOCK, PAIR_BLOCK, SemGATStates, SlotStates
+from f3dsg.models.sem_gat_states import NODE_BLOCK, PAIR_BLOCK, SemGATStates
 from f3dsg.scene import Scene
 
 GRAPH_TENSORS = ("x", "edge_index", "edge_attr", "pair_index", "pair_edges", "plane_ids")
@@ -113,11 +113,6 @@ def test_incremental_graph_reports_what_changed():
     assert np.flatnonzero(grown.new_lengths).tolist() == [3] and np.flatnonzero(grown.moved).tolist() == [3]
     assert not same.moved.any() and first.moved.all()
     assert grown.touched[3] and 0 < (grown.pair_from < 0).sum() < len(grown.pair_from) / 2
-    assert (same.edge_from == np.arange(len(same.edge_from))).all()
-    reversed_order = graph.update(*_arrays(_edited(planes, ("grow", 3, 0.2), 0)[::-1]))  # each edge the other way
-    assert (reversed_order.edge_from >= 0).all() and (reversed_order.pair_from >= 0).all()
-    was = grown.graph.edge_attr[reversed_order.edge_from]
-    assert torch.equal(reversed_order.graph.edge_attr, was) and not torch.equal(grown.graph.edge_attr, was)
 
 
 @pytest.fixture(scope="module")
@@ -250,17 +245,3 @@ def test_pair_classes_carried_from_step_to_step_equal_those_of_a_full_forward(se
         assert np.allclose(mine.mean, theirs.mean, atol=1e-6) and np.allclose(mine.spread, theirs.spread, atol=1e-6)
         assert np.allclose(mine.confidence, theirs.confidence, atol=1e-6)
     assert 0 < carried.states.renewed.sum() < len(carried.states.renewed)  # some pairs' statistics were carried
-
-
-def test_slot_states_read_what_was_written_across_chunks():
-    states = SlotStates(3, torch.float32)
-    states.grow(4)
-    first = torch.arange(12, dtype=torch.float32).view(4, 3)
-    states.write(torch.arange(4), first)  # every slot in order: the tensor itself is kept
-    assert states.chunks[0] is first
-    states.grow(5)
-    slots = torch.tensor([7, 1, 4, 8])
-    written = -torch.arange(12, dtype=torch.float32).view(4, 3)
-    states.write(slots, written)
-    assert len(states) == 9 and len(states.chunks) == 2
-    assert torch.equal(states.read(slots), written) and torch.equal(states.read(torch.tensor([0, 2])), first[[0, 2]])

@@ -34,11 +34,9 @@ from f3dsg.sorting import rows_of_ids
 
 @dataclass(frozen=True)
 class GraphChange:
-    """A graph and how it differs from the one before: ``node_from (N,)``, ``pair_from (P,)`` and ``edge_from
-    (2P,)`` give each node's row, each pair's index and each directed edge's index in the previous graph (−1:
-    new, or, for a pair and its edges, its features changed; a pair whose planes came in the other order has its
-    two directions swapped); ``node_to`` gives each previous node's row here (−1: gone); ``new_lengths (N,)``
-    marks the nodes whose input
+    """A graph and how it differs from the one before: ``node_from (N,)`` and ``pair_from (P,)`` give each node's
+    row and each pair's index in the previous graph (−1: new, or, for a pair, its features changed);
+    ``node_to`` gives each previous node's row here (−1: gone); ``new_lengths (N,)`` marks the nodes whose input
     feature (the length) is new, ``touched (N,)`` those with
     an edge that is new, gone or changed, ``moved (N,)`` those whose centroid, normal or length is new (a
     pair's features are relative, so a pair can keep them while both its planes move)."""
@@ -47,7 +45,6 @@ class GraphChange:
     node_from: np.ndarray
     node_to: np.ndarray
     pair_from: np.ndarray
-    edge_from: np.ndarray
     new_lengths: np.ndarray
     touched: np.ndarray
     moved: np.ndarray
@@ -127,8 +124,6 @@ class IncrementalGraph:
         forward, backward = _directions(old, kept_old, pair_from[reused])
         features[reused] = old.features[forward]
         features[reused + len(pairs)] = old.features[backward]
-        edge_from = np.full(2 * len(pairs), -1)
-        edge_from[reused], edge_from[reused + len(pairs)] = forward, backward
         fresh = fresh[~unchanged]
 
         touched = np.zeros(n, dtype=bool)
@@ -141,7 +136,7 @@ class IncrementalGraph:
         new_lengths[known] = old.lengths[node_from[known]] != lengths[known]
         self.last = _Planes(ids, centroids, normals, lengths, neighbours, reach, tied, near, pairs, features)
         graph = plane_graph(ids, lengths, pairs, features)
-        return GraphChange(graph, node_from, to_new, pair_from, edge_from, new_lengths, touched, ~same)
+        return GraphChange(graph, node_from, to_new, pair_from, new_lengths, touched, ~same)
 
     def _neighbours(self, old: _Planes, node_from, same, kept_old, moved, centroids):
         """Each row's k + 1 nearest rows, re-queried where the previous answer may no longer hold."""
@@ -181,7 +176,6 @@ class IncrementalGraph:
             np.full(n, -1),
             np.full(before, -1),
             np.full(len(pairs), -1),
-            np.full(2 * len(pairs), -1),
             everything,
             everything,
             everything,

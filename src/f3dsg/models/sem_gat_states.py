@@ -5,11 +5,8 @@ the graph: recorded once, they let a forward run in pieces give the numbers of a
 state of node i when the state of i or of a neighbour changed at hop ``l − 1`` or an edge into i is new, gone or
 has new features; so with ``D_1`` the changed lengths, their neighbours and the touched nodes, and ``D_l`` the
 nodes within one hop of ``D_{l−1}``, only the pairs with an end in ``D_L`` get new probabilities. Node states of
-every hop are kept (``(M, N, hv)`` each, or ``(1, N, hv)`` when only the decoder is sampled). The edges of those
-pairs hold every edge that the renewed nodes read; hop ``l`` renews an edge's state only when the edge has new
-features or an end in ``D_{l−1}`` (``D_0``: the changed lengths), so when only the decoder is sampled the edge
-states of every hop are kept too (``(E, he)`` each) and the rest are read from there; when every layer is sampled,
-the ``M`` copies of them would not fit, and they are recomputed along the pairs' edges.
+every hop are kept (``(M, N, hv)`` each, or ``(1, N, hv)`` when only the decoder is sampled); edge states are
+recomputed along the edges of those pairs, which hold every edge that the renewed nodes read.
 """
 
 from __future__ import annotations
@@ -34,12 +31,6 @@ class SemGATStates:
         self.model, self.passes, self.seed, self.sampled = model, passes, seed, sampled
         self.masks: dict = {}
         self.nodes: list[torch.Tensor] = []
-        width, dtype = model.config["hidden_edges"], model.dtype
-        self.edges = [SlotStates(width, dtype) for _ in model.hops] if sampled != "all" else []
-        """Each hop's edge states, kept by slot when only the decoder is sampled."""
-        self.edge_slots = np.zeros(0, dtype=np.int64)
-        """The slot of each edge ``(E,)`` of the current graph: an edge keeps its slot while it lasts, so a step
-        moves no states (gathering every edge's into the next graph's order took 20 ms on 5,000 planes)."""
         self.renewed = np.zeros(0, dtype=bool)
         """Which pairs ``(P,)`` the last update recomputed (the others' probabilities were carried as they were)."""
         self.probabilities = torch.zeros((0, passes, 3))
@@ -83,34 +74,14 @@ class SemGATStates:
         else:
             width = self.model.config["hidden_nodes"]
             self.nodes = [torch.zeros((self.copies, n, width), dtype=self.model.dtype) for _ in range(hops)]
-        if self.sampled != "all":
-            self._assign_edge_slots(change.edge_from)
         if self.probabilities.shape[0]:
             probabilities = self.probabilities.index_select(0, torch.as_tensor(np.maximum(change.pair_from, 0)))
         else:
             probabilities = torch.zeros((p, self.passes, 3))
         if len(pairs):
-            probabilities[pairs] = self._recomputed(graph, change, reached, pairs).transpose(0, 1)
+            probabilities[pairs] = self._recomputed(graph, reached, pairs).transpose(0, 1)
         self.probabilities = probabilities
         return probabilities.transpose(0, 1)
-
-    def _assign_edge_slots(self, edge_from: np.ndarray) -> None:
-        """Slots for the edges of the next graph: a carried edge keeps its own, a new one takes a free slot (the
-        slots of the edges gone), more slots coming when the free ones run out (unfilled: every hop writes a new
-        edge's state before anything reads it)."""
-        carried = edge_from >= 0
-        slots = np.full(len(edge_from), -1)
-        slots[carried] = self.edge_slots[edge_from[carried]]
-        used = np.zeros(len(self.edges[0]), dtype=bool)
-        used[slots[carried]] = True
-        free, wanted = np.flatnonzero(~used), int((~carried).sum())
-        if wanted > len(free):
-            more = max(wanted - len(free), len(used) // 8)
-            free = np.concatenate([free, np.arange(len(used), len(used) + more)])
-            for states in self.edges:
-                states.grow(more)
-        slots[~carried] = free[:wanted]
-        self.edge_slots = slots
 
     @staticmethod
     def _reached(graph: PlaneGraph, change: GraphChange, hops: int) -> list[torch.Tensor]:
@@ -127,30 +98,19 @@ class SemGATStates:
             out.append(grown)
         return out
 
-    def _recomputed(
-        self, graph: PlaneGraph, change: GraphChange, reached: list[torch.Tensor], pairs: torch.Tensor
-    ) -> torch.Tensor:
-        """Probabilities ``(M, len(pairs), 3)`` of ``pairs``, renewing the node (and kept edge) states of
-        ``reached`` on the way."""
+    def _recomputed(self, graph: PlaneGraph, reached: list[torch.Tensor], pairs: torch.Tensor) -> torch.Tensor:
+        """Probabilities ``(M, len(pairs), 3)`` of ``pairs``, renewing the node states of ``reached`` on the way."""
         model, count = self.model, len(pairs)
         edges = torch.cat([graph.pair_edges[0, pairs], graph.pair_edges[1, pairs]])
         rows = [torch.nonzero(r).view(-1) for r in reached]
-        src, dst = graph.edge_index[:, edges]
-        local, ends = torch.unique(torch.cat([src, dst, *rows]), return_inverse=True)
-        renewed = torch.as_tensor(change.edge_from)[edges] < 0
-        renewed |= torch.as_tensor(change.new_lengths)[src] | torch.as_tensor(change.new_lengths)[dst]
-        renewed_edges = [renewed]
-        for r in reached[:-1]:
-            renewed_edges.append(renewed_edges[-1] | r[src] | r[dst])
+        local, ends = torch.unique(torch.cat([graph.edge_index[:, edges].reshape(-1), *rows]), return_inverse=True)
         part = _Part(
             local,
-            edges,
             ends[: len(edges)],
             ends[len(edges) : 2 * len(edges)],
             graph.x[local].to(model.dtype),
             graph.edge_attr[edges].to(model.dtype),
             [torch.searchsorted(local, r) for r in rows],
-            [torch.nonzero(r).view(-1) for r in renewed_edges],
             count,
         )
         out = torch.empty((self.passes, count, 3))
@@ -173,8 +133,7 @@ class SemGATStates:
     def _final_states(self, part: "_Part", copies_of: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The last hop's states of the part's nodes ``(copies, local, hv)`` and edges ``(copies, 2 · count, he)``
         for the state copies ``copies_of`` (the passes of a batch, or the one copy of unsampled hops); the node
-        states of each hop's targets are renewed in ``self.nodes`` on the way, and the kept edge states in
-        ``self.edges``."""
+        states of each hop's targets are renewed in ``self.nodes`` on the way."""
         model, copies, width = self.model, len(copies_of), len(part.local)
         offsets = torch.arange(copies)[:, None]
 
@@ -184,7 +143,7 @@ class SemGATStates:
         v = model.encode_nodes(part.x.repeat(copies, 1))
         e = model.encode_edges(part.edge_attr.repeat(copies, 1))
         every_src, every_dst = stacked(part.src, width), stacked(part.dst, width)
-        for hop, states, targets, level in zip(model.hops, self.nodes, part.targets, range(len(model.hops))):
+        for hop, states, targets in zip(model.hops, self.nodes, part.targets):
             dropped = hop.drop_nodes(v)
             for target in targets.split(NODE_BLOCK):
                 incoming = torch.nonzero(torch.isin(part.dst, target)).view(-1)
@@ -194,60 +153,9 @@ class SemGATStates:
                 along = e.view(copies, -1, e.shape[1])[:, incoming].reshape(-1, e.shape[1])
                 renewed = hop.new_nodes(dropped, dropped[rows], v[rows], along, edge_index)
                 states[copies_of[:, None], part.local[target][None, :]] = renewed.view(copies, len(target), -1)
-            fresh = part.renewed_edges[level]
-            slots = torch.as_tensor(self.edge_slots)[part.edges] if self.edges else None
-            if slots is None or len(fresh) == len(part.edges):  # not kept, or all new: no gathers
-                e = hop.new_edges(v, e, every_src, every_dst)
-                if slots is not None:
-                    self.edges[level].write(slots, e)
-            else:
-                new = hop.new_edges(v, e.index_select(0, fresh), part.src[fresh], part.dst[fresh])
-                self.edges[level].write(slots[fresh], new)
-                e = self.edges[level].read(slots)
+            e = hop.new_edges(v, e, every_src, every_dst)
             v = states[copies_of][:, part.local].reshape(-1, states.shape[2])
         return v.view(copies, width, -1), e.view(copies, -1, e.shape[1])
-
-
-class SlotStates:
-    """Rows of states ``(width,)`` kept by slot, in chunks: more slots come as a new chunk, so that growing copies
-    nothing (a grown copy of a 5,000-plane map's edge states held both for a moment, 125 MB)."""
-
-    def __init__(self, width: int, dtype: torch.dtype) -> None:
-        self.width, self.dtype = width, dtype
-        self.chunks: list[torch.Tensor] = []
-        self.starts: list[int] = []
-
-    def __len__(self) -> int:
-        return self.starts[-1] + len(self.chunks[-1]) if self.chunks else 0
-
-    def grow(self, rows: int) -> None:
-        """``rows`` more slots, unfilled."""
-        self.starts.append(len(self))
-        self.chunks.append(torch.empty((rows, self.width), dtype=self.dtype))
-
-    def read(self, slots: torch.Tensor) -> torch.Tensor:
-        """The states ``(S, width)`` of ``slots (S,)``."""
-        if len(self.chunks) == 1:
-            return self.chunks[0].index_select(0, slots)
-        out = torch.empty((len(slots), self.width), dtype=self.dtype)
-        for chunk, rows, at in self._by_chunk(slots):
-            out[rows] = self.chunks[chunk].index_select(0, at)
-        return out
-
-    def write(self, slots: torch.Tensor, states: torch.Tensor) -> None:
-        """Keep ``states (S, width)`` in ``slots (S,)``; every slot in order (a first step) keeps the tensor itself."""
-        if len(self.chunks) == 1 and len(slots) == len(self) and torch.equal(slots, torch.arange(len(slots))):
-            self.chunks[0] = states
-            return
-        for chunk, rows, at in self._by_chunk(slots):
-            self.chunks[chunk].index_copy_(0, at, states[rows])
-
-    def _by_chunk(self, slots: torch.Tensor):
-        """Per chunk that ``slots`` fall in: its number, the positions in ``slots`` and the rows in the chunk."""
-        chunk = np.searchsorted(self.starts, slots.numpy(), side="right") - 1
-        for c in np.unique(chunk).tolist():
-            rows = torch.as_tensor(np.flatnonzero(chunk == c))
-            yield c, rows, slots[rows] - self.starts[c]
 
 
 NODE_BLOCK = 1_024
@@ -277,16 +185,13 @@ def _pair_input(v: torch.Tensor, e: torch.Tensor, part: "_Part", block: torch.Te
 
 class _Part(NamedTuple):
     """The part of a graph that a step recomputes: the nodes it reads (``local``, graph rows), the forward and then
-    the backward edges of its ``count`` pairs (``edges``, graph edges) with their ends as rows of ``local``
-    (``src``, ``dst``), their inputs, each hop's renewed nodes (``targets``, rows of ``local``) and the edges
-    whose state each hop renews (``renewed_edges``, positions in ``edges``)."""
+    the backward edges of its ``count`` pairs as rows of ``local`` (``src``, ``dst``), their inputs, and each
+    hop's renewed nodes (``targets``, rows of ``local``)."""
 
     local: torch.Tensor
-    edges: torch.Tensor
     src: torch.Tensor
     dst: torch.Tensor
     x: torch.Tensor
     edge_attr: torch.Tensor
     targets: list[torch.Tensor]
-    renewed_edges: list[torch.Tensor]
     count: int
