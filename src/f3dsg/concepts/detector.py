@@ -306,12 +306,14 @@ class IncrementalState:
         self.pair_from = change.pair_from
         self.row_to_new = change.node_to
         self.order_kept = bool(np.all(np.diff(change.node_from[change.node_from >= 0]) > 0))
-        rows = torch.as_tensor(np.flatnonzero(renewed))
-        passes = self.states.probabilities.index_select(0, rows).transpose(0, 1).contiguous().numpy()
-        mean, spread = np.empty((len(pairs), 3), passes.dtype), np.empty((len(pairs), 3), passes.dtype)
-        mean[renewed], spread[renewed] = pass_statistics(passes)
-        was = change.pair_from[~renewed]
-        mean[~renewed], spread[~renewed] = self.mean[was], self.spread[was]
+        rows = np.flatnonzero(renewed)
+        passes = self.states.probabilities.index_select(0, torch.as_tensor(rows)).transpose(0, 1).contiguous().numpy()
+        if len(self.mean):  # every row gathered (np.take: 5x numpy's fancy index here), the renewed ones redone
+            was = np.maximum(change.pair_from, 0)
+            mean, spread = np.take(self.mean, was, axis=0), np.take(self.spread, was, axis=0)
+        else:
+            mean, spread = np.empty((len(pairs), 3), passes.dtype), np.empty((len(pairs), 3), passes.dtype)
+        mean[rows], spread[rows] = pass_statistics(passes)
         self.mean, self.spread = mean, spread
         return pair_classes(pairs, mean, spread, tau_e)
 
