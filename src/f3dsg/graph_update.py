@@ -109,22 +109,20 @@ class IncrementalGraph:
             ]
         )
         p = len(old.pairs)
-        features = np.empty((2 * len(pairs), old.features.shape[1]))
         fresh = np.flatnonzero((pair_from < 0) | _in_sight_of(pairs, centroids, normals, lengths, changed_segments))
-        computed = pair_features(centroids, normals, lengths, pairs[fresh])
-        features[fresh] = computed[: len(fresh)]
-        features[fresh + len(pairs)] = computed[len(fresh) :]
+        width = old.features.shape[1]
+        computed = pair_features(centroids, normals, lengths, pairs[fresh]).reshape(2, len(fresh), width)
         # a sight line that the changed planes' boxes meet but that no changed plane crosses keeps its features
         was = pair_from[fresh]
         forward, backward = _directions(old, kept_old, np.maximum(was, 0))
-        unchanged = (was >= 0) & np.all(old.features[forward] == computed[: len(fresh)], axis=1)
-        unchanged &= np.all(old.features[backward] == computed[len(fresh) :], axis=1)
+        unchanged = (was >= 0) & np.all(old.features[forward] == computed[0], axis=1)
+        unchanged &= np.all(old.features[backward] == computed[1], axis=1)
         pair_from[fresh[~unchanged]] = -1
+        fresh, computed = fresh[~unchanged], computed[:, ~unchanged]
+        # every pair's features from the previous ones (np.take: several times numpy's fancy index), the fresh redone
+        features = np.take(old.features, np.concatenate(_directions(old, kept_old, np.maximum(pair_from, 0))), axis=0)
+        features[fresh], features[fresh + len(pairs)] = computed[0], computed[1]
         reused = np.flatnonzero(pair_from >= 0)
-        forward, backward = _directions(old, kept_old, pair_from[reused])
-        features[reused] = old.features[forward]
-        features[reused + len(pairs)] = old.features[backward]
-        fresh = fresh[~unchanged]
 
         touched = np.zeros(n, dtype=bool)
         touched[pairs[fresh].ravel()] = True
