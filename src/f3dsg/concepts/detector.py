@@ -520,7 +520,7 @@ class ConceptDetector:
         self.room_tracks.update(found.rooms)
         self.wall_tracks.update(found.walls)
         before = self.graph
-        present = frozenset(p.id for p in scene.planes)
+        present = frozenset(scene.arrays()["ids"].tolist())
         self.graph = ConceptGraph(
             tracked_concepts(self.room_tracks, present, settings, rooms),
             tracked_concepts(self.wall_tracks, present, settings, walls),
