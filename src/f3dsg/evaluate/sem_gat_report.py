@@ -9,6 +9,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from f3dsg.evaluate.classification import CALIBRATION_BINS, classification_metrics, monte_carlo_predictions
+from f3dsg.evaluate.result import markdown_table
 from f3dsg.files import write_text
 from f3dsg.graph import CLASS_NAMES, graph_recall
 from f3dsg.models.mc_dropout import MC_PASSES
@@ -85,6 +86,21 @@ def _plot_confusions(results: dict[str, Any], path: Path) -> None:
     save_figure(fig, path)
 
 
+def _test_row(name: str, m: dict[str, Any]) -> list[str]:
+    """A test set's cells: pair P / R / F1 per class, accuracy, ECE and the graph's recall."""
+    room, wall = m["same-room"], m["same-wall"]
+    return [
+        name,
+        f"{m['scenes']}",
+        f"{room['precision']:.3f} / {room['recall']:.3f} / **{room['f1']:.3f}**",
+        f"{wall['precision']:.3f} / {wall['recall']:.3f} / **{wall['f1']:.3f}**",
+        f"{m['none']['f1']:.3f}",
+        f"{m['accuracy']:.3f}",
+        f"{m['ece']:.3f}",
+        f"{m['graph_recall']['same-room']:.3f} / {m['graph_recall']['same-wall']:.3f}",
+    ]
+
+
 def write_report(
     results: dict[str, Any], history: dict[str, Any], settings: dict[str, Any], command: str, folder: str | Path
 ) -> Path:
@@ -107,18 +123,20 @@ def write_report(
         f"Test sets (never seen in training or model selection), MC-averaged over "
         f"{next(iter(results.values()))['passes']} dropout passes:",
         "",
-        "| test set | scenes | same-room P / R / F1 | same-wall P / R / F1 | none F1 | accuracy | ECE "
-        "| graph recall room / wall |",
-        "|---|---|---|---|---|---|---|---|",
+        *markdown_table(
+            [
+                "test set",
+                "scenes",
+                "same-room P / R / F1",
+                "same-wall P / R / F1",
+                "none F1",
+                "accuracy",
+                "ECE",
+                "graph recall room / wall",
+            ],
+            (_test_row(name, m) for name, m in results.items()),
+        ),
     ]
-    for name, m in results.items():
-        room, wall = m["same-room"], m["same-wall"]
-        lines.append(
-            f"| {name} | {m['scenes']} | {room['precision']:.3f} / {room['recall']:.3f} / **{room['f1']:.3f}** | "
-            f"{wall['precision']:.3f} / {wall['recall']:.3f} / **{wall['f1']:.3f}** | {m['none']['f1']:.3f} | "
-            f"{m['accuracy']:.3f} | {m['ece']:.3f} | "
-            f"{m['graph_recall']['same-room']:.3f} / {m['graph_recall']['same-wall']:.3f} |"
-        )
     lines += [
         "",
         "F1 is measured over the pairs of the proximity graph; the graph recall is the share of ground-truth "

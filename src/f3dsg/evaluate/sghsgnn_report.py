@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from f3dsg.evaluate.result import markdown_table
 from f3dsg.files import write_text
 from f3dsg.plotting import save_figure
 from f3dsg.scene import CONCEPT_KINDS, json_ready, write_json
@@ -59,15 +60,17 @@ def write_sghsgnn_report(
         "Pairs of SghsGnn's 15-NN graph on the test sets (never seen in training or model selection), each "
         "classifier at its threshold:",
         "",
-        "| test set | " + " | ".join(f"same-{k} P / R / F1" for k in CONCEPT_KINDS) + " |",
-        "|---" * (len(CONCEPT_KINDS) + 1) + "|",
+        *markdown_table(
+            ["test set", *(f"same-{k} P / R / F1" for k in CONCEPT_KINDS)],
+            (
+                [
+                    name,
+                    *(f"{m[k]['precision']:.3f} / {m[k]['recall']:.3f} / **{m[k]['f1']:.3f}**" for k in CONCEPT_KINDS),
+                ]
+                for name, m in results.items()
+            ),
+        ),
     ]
-    for name, by_kind in results.items():
-        cells = [
-            f"{by_kind[k]['precision']:.3f} / {by_kind[k]['recall']:.3f} / **{by_kind[k]['f1']:.3f}**"
-            for k in CONCEPT_KINDS
-        ]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "![training curves](curves.png)", ""]
     write_text(folder / "REPORT.md", "\n".join(lines))
     return folder / "REPORT.md"
