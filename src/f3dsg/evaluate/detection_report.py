@@ -14,6 +14,7 @@ from f3dsg.concepts import DetectionSettings, detect
 from f3dsg.concepts.location import Locator
 from f3dsg.evaluate.detection import EntityMetrics, evaluate_graph
 from f3dsg.evaluate.replay import replay
+from f3dsg.evaluate.result import markdown_table
 from f3dsg.files import write_text
 from f3dsg.plotting import save_figure
 from f3dsg.scene import json_ready, write_json
@@ -93,32 +94,58 @@ def write_detection_report(
         "Test scenes only (synthetic test seeds, R2V test split),",
         "corrupted as a front end would see them. Plane-level metrics, one-to-one (Hungarian) matching.",
         "",
-        "| test set | scenes | rooms P / R / **IoU** | walls P / R / **IoU** | baseline rooms IoU "
-        "| baseline walls IoU |",
-        "|---|---|---|---|---|---|",
+        *markdown_table(
+            [
+                "test set",
+                "scenes",
+                "rooms P / R / **IoU**",
+                "walls P / R / **IoU**",
+                "baseline rooms IoU",
+                "baseline walls IoU",
+            ],
+            (
+                [
+                    name,
+                    f"{m['scenes']}",
+                    *(
+                        f"{c.precision:.3f} / {c.recall:.3f} / **{c.iou:.3f}**"
+                        for c in (m["rooms"].total, m["walls"].total)
+                    ),
+                    f"{m['baseline_rooms'].total.iou:.3f}",
+                    f"{m['baseline_walls'].total.iou:.3f}",
+                ]
+                for name, m in results.items()
+            ),
+        ),
     ]
-    for name, m in results.items():
-        r, w = m["rooms"].total, m["walls"].total
-        lines.append(
-            f"| {name} | {m['scenes']} | {r.precision:.3f} / {r.recall:.3f} / **{r.iou:.3f}** | "
-            f"{w.precision:.3f} / {w.recall:.3f} / **{w.iou:.3f}** | {m['baseline_rooms'].total.iou:.3f} | "
-            f"{m['baseline_walls'].total.iou:.3f} |"
-        )
     lines += [
         "",
         "Room IoU by the ground-truth room's number of planes: ![by planes](iou_by_room_planes.png)",
         "",
         "## Online replay (exploration order, a few planes per step)",
         "",
-        "| set | steps | community variance, stabilized | unstabilized | median steps for a room to appear "
-        "| rooms never appeared |",
-        "|---|---|---|---|---|---|",
+        *markdown_table(
+            [
+                "set",
+                "steps",
+                "community variance, stabilized",
+                "unstabilized",
+                "median steps for a room to appear",
+                "rooms never appeared",
+            ],
+            (
+                [
+                    name,
+                    f"{r['steps']:.0f}",
+                    f"{r['variance_stabilized']:.2f}",
+                    f"{r['variance_unstabilized']:.2f}",
+                    f"{r['median_steps_to_appear']}",
+                    f"{r['rooms_never_appeared']}",
+                ]
+                for name, r in replays.items()
+            ),
+        ),
     ]
-    for name, r in replays.items():
-        lines.append(
-            f"| {name} | {r['steps']:.0f} | {r['variance_stabilized']:.2f} | {r['variance_unstabilized']:.2f} | "
-            f"{r['median_steps_to_appear']} | {r['rooms_never_appeared']} |"
-        )
     path = folder / "REPORT.md"
     write_text(path, "\n".join(lines) + "\n")
     return path

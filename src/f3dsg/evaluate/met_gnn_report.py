@@ -22,7 +22,7 @@ from f3dsg.baselines.sgraphs import room_centres
 from f3dsg.convex_hull import hull_centroids
 from f3dsg.datasets import CommunitySet
 from f3dsg.evaluate.detection import rmse
-from f3dsg.evaluate.result import Result
+from f3dsg.evaluate.result import Result, markdown_table
 from f3dsg.files import write_text
 from f3dsg.geometry import ellipse_radius_squared
 from f3dsg.models.mc_dropout import MC_PASSES
@@ -156,25 +156,43 @@ def centroid_metrics(model, sets: CommunitySet, passes: int = MC_PASSES) -> Cent
 
 
 def _table(rows: dict[str, CentroidSummary]) -> list[str]:
-    lines = [
-        "| group | count | learned RMSE (m) | mean-of-planes RMSE (m) | ratio | length-weighted RMSE (m) | "
-        "convex-hull RMSE (m) | ratio to hull | X + Y pairs: count, S-Graphs / learned RMSE (m) | within 1σ / 2σ | "
-        "in 68 / 95 / 99 % ellipse | median σ (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    header = [
+        "group",
+        "count",
+        "learned RMSE (m)",
+        "mean-of-planes RMSE (m)",
+        "ratio",
+        "length-weighted RMSE (m)",
+        "convex-hull RMSE (m)",
+        "ratio to hull",
+        "X + Y pairs: count, S-Graphs / learned RMSE (m)",
+        "within 1σ / 2σ",
+        "in 68 / 95 / 99 % ellipse",
+        "median σ (m)",
     ]
-    for name, r in rows.items():
-        four = (
-            f"{r.four_plane_count}: {r.four_plane_sgraphs_rmse:.3f} / {r.four_plane_rmse:.3f}"
-            if r.four_plane_count
-            else "–"
-        )
-        lines.append(
-            f"| {name} | {r.count} | {r.rmse:.3f} | {r.classic_rmse:.3f} | {r.ratio:.2f} | "
-            f"{r.weighted_rmse:.3f} | {r.hull_rmse:.3f} | {r.hull_ratio:.2f} | {four} | "
-            f"{r.within_1sigma:.2f} / {r.within_2sigma:.2f} | "
-            f"{r.ellipse_68:.2f} / {r.ellipse_95:.2f} / {r.ellipse_99:.2f} | {r.median_sigma:.3f} |"
-        )
-    return lines
+    return markdown_table(header, (_summary_row(name, r) for name, r in rows.items()))
+
+
+def _summary_row(name: str, r: CentroidSummary) -> list[str]:
+    four = (
+        f"{r.four_plane_count}: {r.four_plane_sgraphs_rmse:.3f} / {r.four_plane_rmse:.3f}"
+        if r.four_plane_count
+        else "–"
+    )
+    return [
+        name,
+        f"{r.count}",
+        f"{r.rmse:.3f}",
+        f"{r.classic_rmse:.3f}",
+        f"{r.ratio:.2f}",
+        f"{r.weighted_rmse:.3f}",
+        f"{r.hull_rmse:.3f}",
+        f"{r.hull_ratio:.2f}",
+        four,
+        f"{r.within_1sigma:.2f} / {r.within_2sigma:.2f}",
+        f"{r.ellipse_68:.2f} / {r.ellipse_95:.2f} / {r.ellipse_99:.2f}",
+        f"{r.median_sigma:.3f}",
+    ]
 
 
 def _plot_curves(histories: dict[str, dict[str, Any]], path: Path) -> None:
