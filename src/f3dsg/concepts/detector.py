@@ -437,10 +437,10 @@ def tracked_concepts(
     same concept, not made (and checked) again."""
     out, used = [], {}
     for track in tracker.nodes():
-        members = track.members & planes
+        members = track.members if track.members <= planes else track.members & planes  # no copy when all present
         if len(members) >= 2:
             where, made = track.payload, None if known is None else known.get(track.id)
-            same_place = made is not None and made[2] is where and made[0] == members
+            same_place = made is not None and made[2] is where and (made[0] is members or made[0] == members)
             if not same_place or made[1] != track.confidence:
                 was = made[3] if same_place else None
                 concept = make_concept(
