@@ -108,7 +108,7 @@ def near_pairs(
         return np.zeros((0, 2), dtype=np.int64)
     ends = segment_endpoints(centroids, normals, lengths)
     a, b = ends[:, 0], ends[:, 1]
-    low, high = np.minimum(a, b) - distance, np.maximum(a, b) + distance
+    low, high = segment_boxes(ends, distance)
     if rows is None:
         boxes = shapely.box(low[:, 0], low[:, 1], high[:, 0], high[:, 1])
         i, j = shapely.STRtree(boxes).query(boxes)
@@ -129,6 +129,11 @@ def near_pairs(
     )
     near = np.stack([i[gap <= distance], j[gap <= distance]], axis=1).astype(np.int64)
     return near if rows is None else unique_pairs(near, len(centroids))
+
+
+def segment_boxes(ends: np.ndarray, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The lower and upper corners ``(S, 2)`` of the boxes of segments ``ends (S, 2, 2)``, grown by ``margin``."""
+    return np.minimum(ends[:, 0], ends[:, 1]) - margin, np.maximum(ends[:, 0], ends[:, 1]) + margin
 
 
 BOX_BLOCK = 1_000_000
@@ -176,9 +181,8 @@ def planes_crossed(p: np.ndarray, q: np.ndarray, ends: np.ndarray, src: np.ndarr
         return np.zeros(p.shape[:2], dtype=np.int64)
     corners = np.concatenate([p, q], axis=1)
     diagonals = np.stack([corners.min(axis=1), corners.max(axis=1)], axis=1)
-    (left, bottom), (right, top) = diagonals[:, 0].min(axis=0), diagonals[:, 1].max(axis=0)
-    low, high = np.minimum(ends[:, 0], ends[:, 1]), np.maximum(ends[:, 0], ends[:, 1])
-    near = np.flatnonzero((high[:, 0] >= left) & (high[:, 1] >= bottom) & (low[:, 0] <= right) & (low[:, 1] <= top))
+    whole = diagonals[:, 0].min(axis=0, keepdims=True), diagonals[:, 1].max(axis=0, keepdims=True)
+    _, near = boxes_meeting(*whole, *segment_boxes(ends))
     pair, plane = shapely.STRtree(shapely.linestrings(ends[near])).query(shapely.linestrings(diagonals))
     plane = near[plane]
     other = (plane != src[pair]) & (plane != dst[pair])

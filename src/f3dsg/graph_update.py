@@ -26,6 +26,7 @@ from f3dsg.graph import (
     pair_features,
     plane_graph,
     proximity_pairs,
+    segment_boxes,
     sight_points,
     unique_pairs,
 )
@@ -220,7 +221,7 @@ def _in_sight_of(pairs, centroids, normals, lengths, segments: np.ndarray) -> np
     points = sight_points(centroids, normals, lengths)
     low = np.minimum(np.minimum(points[:, 0], points[:, 1]), np.minimum(points[:, 2], centroids))
     high = np.maximum(np.maximum(points[:, 0], points[:, 1]), np.maximum(points[:, 2], centroids))
-    seg_low, seg_high = segments.min(axis=1), segments.max(axis=1)
+    seg_low, seg_high = segment_boxes(segments)
     (left, bottom), (right, top) = seg_low.min(axis=0), seg_high.max(axis=0)
     sides = (
         (high[:, 0] >= left).astype(np.uint8)

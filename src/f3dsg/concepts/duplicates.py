@@ -20,7 +20,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from f3dsg.geometry import segment_endpoints, tangent
-from f3dsg.graph import boxes_meeting
+from f3dsg.graph import boxes_meeting, segment_boxes
 from f3dsg.scene import Scene
 from f3dsg.sorting import changed_rows, rows_of_ids, sorted_unique
 
@@ -71,8 +71,8 @@ class NearSegments:
         unmoved = np.ones(len(ids), dtype=bool)
         unmoved[moved] = False
         carried = at[np.all((at >= 0) & unmoved[at], axis=1)]
-        low, high = np.minimum(ends[:, 0], ends[:, 1]), np.maximum(ends[:, 0], ends[:, 1])
-        query, other = boxes_meeting(low[moved] - DUPLICATE_OFFSET, high[moved] + DUPLICATE_OFFSET, low, high)
+        low, high = segment_boxes(ends)
+        query, other = boxes_meeting(*segment_boxes(ends[moved], DUPLICATE_OFFSET), low, high)
         query = moved[query]
         within = shapely.dwithin(shapely.linestrings(ends[query]), shapely.linestrings(ends[other]), DUPLICATE_OFFSET)
         i, j = np.concatenate([carried[:, 0], query[within]]), np.concatenate([carried[:, 1], other[within]])
