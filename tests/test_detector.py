@@ -320,3 +320,27 @@ def test_random_plane_sets_with_copies_and_overlaps_detect_in_bounded_memory(tmp
     assert code == 0 and peak < 64 * 2**20, (code, peak / 2**20)  # 200 copies once took 3.3 GiB
     graph = json.loads(out.read_text())
     assert {p for c in graph["rooms"] + graph["walls"] for p in c["planes"]} <= set(range(len(planes)))
+
+
+def _raised(scene: Scene, height: float, first_id: int) -> Scene:
+    """The scene's planes ``height`` higher, their ids from ``first_id`` on: the storey above."""
+    return Scene(
+        tuple(
+            Plane(first_id + p.id, (p.centroid[0], p.centroid[1], p.centroid[2] + height), p.normal, p.length)
+            for p in scene.planes
+        )
+    )
+
+
+def test_a_building_is_detected_storey_by_storey(model, office):
+    # two storeys with the same plan on top of each other: each gets the rooms and walls of the plan alone, and no
+    # room or wall joins planes of both (in 2-D their faces coincide)
+    upper = _raised(office, 3.0, 100_000)
+    alone, building = detect(office, model), detect(Scene(office.planes + upper.planes), model)
+    for kind in ("rooms", "walls"):
+        one, both = getattr(alone, kind), getattr(building, kind)
+        assert len(both) == 2 * len(one) and one
+        for storey, shift in ((both[: len(one)], 0), (both[len(one) :], 100_000)):
+            assert [tuple(p - shift for p in c.planes) for c in storey] == [c.planes for c in one]
+            np.testing.assert_allclose([c.centroid for c in storey], [c.centroid for c in one], atol=1e-9)
+            np.testing.assert_allclose([c.confidence for c in storey], [c.confidence for c in one], atol=1e-9)

@@ -192,6 +192,24 @@ def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
     assert len(incremental.carried.locations) == len(found.rooms) + len(found.walls)
 
 
+def test_online_detector_over_storeys_that_appear_change_and_go_finds_what_a_full_redetect_finds(sem_gat):
+    ground = list(_scene("l-shaped", 4).planes)
+    upper = [
+        dataclasses.replace(p, id=50_000 + p.id, centroid=(p.centroid[0], p.centroid[1], p.centroid[2] + 3.0))
+        for p in _scene("rect", 2).planes
+    ]
+    incremental, full = ConceptDetector(sem_gat), ConceptDetector(sem_gat, incremental=False)
+    steps = (ground, ground + upper[:20], ground + upper, _edited(ground, ("move", 3, 0.05), 0) + upper, upper)
+    for planes in steps:
+        incremental.update(planes)
+        full.update(planes)
+        a, b = incremental.graph, full.graph
+        for mine, theirs in ((a.rooms, b.rooms), (a.walls, b.walls)):
+            assert [(c.id, c.planes) for c in mine] == [(c.id, c.planes) for c in theirs]
+            assert np.allclose([c.confidence for c in mine], [c.confidence for c in theirs], atol=1e-6)
+    assert a.rooms and all(min(c.planes) >= 50_000 for c in a.rooms + a.walls)
+
+
 @pytest.mark.parametrize("environment", ["l-shaped", "mixed"])
 def test_rooms_and_walls_of_steady_pairs_are_carried_and_equal_a_full_redetect(sem_gat, environment):
     planes = list(_scene(environment, 4).planes)

@@ -310,3 +310,18 @@ def test_results_with_non_finite_values_are_written_as_strict_json(tmp_path):
         "floors": ["inf", "-inf", 0.05],
         "count": 3,
     }
+
+
+def _at_heights(heights) -> Scene:
+    return Scene(tuple(Plane(i, (float(i), 0.0, z), (0.0, 1.0, 0.0), 1.0) for i, z in enumerate(heights)))
+
+
+def test_storeys_split_planes_where_their_heights_leap_and_keep_their_order():
+    scene = _at_heights([4.3, 1.2, 7.4, 0.6, 4.0, 1.9])
+    assert [[p.id for p in storey.planes] for storey in scene.storeys()] == [[1, 3, 5], [0, 4], [2]]
+    # one storey, however its planes' heights spread below the gap, is the scene itself (ground truth kept)
+    for heights in ([1.25] * 4, [0.5, 1.25, 2.0, 1.0], [0.0, 1.5, 3.0, 4.5]):
+        one = _at_heights(heights)
+        assert one.storeys() == (one,) and one.storeys()[0] is one
+    assert len(_at_heights([0.0, 1.5 + 1e-9]).storeys()) == 2
+    assert Scene(()).storeys()[0].planes == ()

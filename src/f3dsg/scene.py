@@ -31,6 +31,10 @@ MIN_LENGTH = 1.0e-3
 UNIT_TOLERANCE = 1.0e-3
 MAX_NORMAL_Z = 0.2
 """Planes are vertical: a normal with a larger z component is rejected."""
+STOREY_GAP = 1.5
+"""Least difference (m) between the centroid heights of two planes, with no plane at a height between them, that
+puts them on two storeys (``Scene.storeys``): S-Graphs' floor threshold. One storey's planes sit 0.5–2 m up
+(a full wall at half its height, a railing lower), two storeys' about a storey height (~3 m) apart."""
 
 
 def checked_kind(kind: str) -> str:
@@ -316,6 +320,20 @@ class Scene:
         for array in arrays.values():
             array.flags.writeable = False
         return arrays
+
+    def storeys(self) -> tuple["Scene", ...]:
+        """The planes split into storeys, bottom up, each keeping the scene's order of its planes: a storey breaks
+        wherever the sorted centroid heights leap by more than ``STOREY_GAP``. Rooms and walls are found in 2-D,
+        where a building's storeys lie on top of each other, so detection runs storey by storey. A scene on one
+        storey is returned as it is (with its ground truth)."""
+        z = self._arrays["centroids"][:, 2]
+        if not len(z) or z.max() - z.min() <= STOREY_GAP:
+            return (self,)
+        order = np.argsort(z, kind="stable")
+        breaks = np.flatnonzero(np.diff(z[order]) > STOREY_GAP) + 1
+        if not len(breaks):
+            return (self,)
+        return tuple(Scene(tuple(self.planes[r] for r in np.sort(rows).tolist())) for rows in np.split(order, breaks))
 
     def transformed(self, angle: float, translation: Sequence[float]) -> "Scene":
         """The scene after a rigid motion in the plane: rotation by ``angle`` (rad), then ``translation``."""

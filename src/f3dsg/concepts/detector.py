@@ -145,10 +145,23 @@ def observe(
     carried: "IncrementalState | None" = None,
     clock: StageClock | None = None,
 ) -> Observation:
-    """One pass of the pipeline over a plane set, before tracking: on one plane of each group of copies
-    (``concepts.duplicates``), the others given the same rooms and walls. Sem-GAT scores a freshly built
-    graph, or the pairs that ``carried`` keeps up to date from the step before (``clock`` times the stages)."""
+    """One pass of the pipeline over a plane set, before tracking, storey by storey (``Scene.storeys``; the
+    rooms and walls of the lowest first): on one plane of each group of copies (``concepts.duplicates``), the
+    others given the same rooms and walls. Sem-GAT scores a freshly built graph, or the pairs that ``carried``
+    keeps up to date from the step before (``clock`` times the stages)."""
     clock = StageClock() if clock is None else clock
+    storeys = scene.storeys()
+    if len(storeys) == 1:
+        return _observed_storey(model, scene, settings, carried, clock)
+    states = [None] * len(storeys) if carried is None else carried.of_storeys(storeys)
+    seen = [_observed_storey(model, s, settings, state, clock) for s, state in zip(storeys, states)]
+    return Observation([r for o in seen for r in o.rooms], [w for o in seen for w in o.walls])
+
+
+def _observed_storey(
+    model, scene: Scene, settings: DetectionSettings, carried: "IncrementalState | None", clock: StageClock
+) -> Observation:
+    """``observe`` on the planes of one storey."""
     duplicates = near_duplicates(scene, None if carried is None else carried.duplicates)
     kept = duplicates.kept
     clock.lap("copies")
@@ -292,6 +305,22 @@ class IncrementalState:
         self.locations = KnownLocations()
         self.rooms: dict = {}
         self.walls: dict = {}
+        self.model, self.settings = model, settings
+        self.storeys: list[tuple[frozenset[int], IncrementalState]] = []
+        """On a scene of several storeys, each storey's planes and state (this state serves a scene of one)."""
+
+    def of_storeys(self, storeys: tuple[Scene, ...]) -> list["IncrementalState"]:
+        """A state for each of a scene's storeys: the state of the storey of the step before with which it shares the
+        most planes (a new storey gets a new state). Any state gives the numbers of a full re-detect; one that
+        held the same planes redoes least."""
+        planes = [frozenset(s.arrays()["ids"].tolist()) for s in storeys]
+        free, states = list(self.storeys), []
+        for members in planes:
+            shared = [len(members & before) for before, _ in free]
+            best = max(range(len(free)), key=shared.__getitem__) if free and max(shared) else None
+            states.append(IncrementalState(self.model, self.settings) if best is None else free.pop(best)[1])
+        self.storeys = list(zip(planes, states))
+        return states
 
     def classes(self, scene: Scene, tau_e: float, clock: StageClock) -> PairClasses:
         """The classes of the graph's pairs over the planes of ``scene``, the MC statistics of the pairs that
