@@ -326,7 +326,7 @@ def _raised(scene: Scene, height: float, first_id: int) -> Scene:
     """The scene's planes ``height`` higher, their ids from ``first_id`` on: the storey above."""
     return Scene(
         tuple(
-            Plane(first_id + p.id, (p.centroid[0], p.centroid[1], p.centroid[2] + height), p.normal, p.length)
+            Plane(first_id + p.id, (p.centroid[0], p.centroid[1], p.centroid[2] + height), p.normal, p.length, p.height)
             for p in scene.planes
         )
     )

@@ -312,8 +312,11 @@ def test_results_with_non_finite_values_are_written_as_strict_json(tmp_path):
     }
 
 
-def _at_heights(heights) -> Scene:
-    return Scene(tuple(Plane(i, (float(i), 0.0, z), (0.0, 1.0, 0.0), 1.0) for i, z in enumerate(heights)))
+def _at_heights(heights, tall=None) -> Scene:
+    tall = [None] * len(heights) if tall is None else tall
+    return Scene(
+        tuple(Plane(i, (float(i), 0.0, z), (0.0, 1.0, 0.0), 1.0, h) for i, (z, h) in enumerate(zip(heights, tall)))
+    )
 
 
 def test_storeys_split_planes_where_their_heights_leap_and_keep_their_order():
@@ -324,4 +327,10 @@ def test_storeys_split_planes_where_their_heights_leap_and_keep_their_order():
         one = _at_heights(heights)
         assert one.storeys() == (one,) and one.storeys()[0] is one
     assert len(_at_heights([0.0, 1.5 + 1e-9]).storeys()) == 2
+    # full-height walls of two storeys (2.7 m high, a 0.3 m slab between) are two storeys; a 6 m wall rising from
+    # the lower one, its centroid 1.65 m above the others', stays with it
+    walls = [1.35, 1.35, 4.35, 4.35]
+    assert [len(s.planes) for s in _at_heights(walls, [2.7] * 4).storeys()] == [2, 2]
+    assert [len(s.planes) for s in _at_heights([1.35, 1.35, 3.0], [2.7, 2.7, 6.0]).storeys()] == [3]
+    assert [len(s.planes) for s in _at_heights([1.35, 1.35, 3.0], [2.7, 2.7, None]).storeys()] == [2, 1]
     assert Scene(()).storeys()[0].planes == ()

@@ -32,9 +32,9 @@ UNIT_TOLERANCE = 1.0e-3
 MAX_NORMAL_Z = 0.2
 """Planes are vertical: a normal with a larger z component is rejected."""
 STOREY_GAP = 1.5
-"""Least difference (m) between the centroid heights of two planes, with no plane at a height between them, that
-puts them on two storeys (``Scene.storeys``): S-Graphs' floor threshold. One storey's planes sit 0.5–2 m up
-(a full wall at half its height, a railing lower), two storeys' about a storey height (~3 m) apart."""
+"""Least leap (m) between the sorted centroid heights of the planes that starts a new storey (``Scene.storeys``):
+S-Graphs' floor threshold. One storey's planes sit 0.5–2 m up (a full wall at half its height, a railing lower),
+two storeys' about a storey height (~3 m) apart."""
 
 
 def checked_kind(kind: str) -> str:
@@ -323,14 +323,21 @@ class Scene:
 
     def storeys(self) -> tuple["Scene", ...]:
         """The planes split into storeys, bottom up, each keeping the scene's order of its planes: a storey breaks
-        wherever the sorted centroid heights leap by more than ``STOREY_GAP``. Rooms and walls are found in 2-D,
-        where a building's storeys lie on top of each other, so detection runs storey by storey. A scene on one
-        storey is returned as it is (with its ground truth)."""
+        wherever the sorted centroid heights leap by more than ``STOREY_GAP`` and no plane's vertical extent (its
+        ``height`` about its centroid) spans the leap, so that a double-height wall stays with the storey it
+        rises from. Rooms and walls are found in 2-D, where a building's storeys lie on top of each other, so
+        detection runs storey by storey. A scene on one storey is returned as it is (with its ground truth)."""
         z = self._arrays["centroids"][:, 2]
         if not len(z) or z.max() - z.min() <= STOREY_GAP:
             return (self,)
         order = np.argsort(z, kind="stable")
-        breaks = np.flatnonzero(np.diff(z[order]) > STOREY_GAP) + 1
+        below, above = z[order][:-1], z[order][1:]
+        half = 0.5 * np.fromiter((p.height or 0.0 for p in self.planes), float, len(z))
+        bottoms = np.argsort(z - half, kind="stable")
+        highest_top = np.maximum.accumulate((z + half)[bottoms])  # of the planes whose extent starts lowest
+        starting = np.searchsorted((z - half)[bottoms], below, side="right")  # planes reaching down to `below`
+        spanned = highest_top[np.maximum(starting - 1, 0)] >= above
+        breaks = np.flatnonzero((above - below > STOREY_GAP) & ~spanned) + 1
         if not len(breaks):
             return (self,)
         return tuple(Scene(tuple(self.planes[r] for r in np.sort(rows).tolist())) for rows in np.split(order, breaks))
