@@ -320,17 +320,22 @@ def _at_heights(heights, tall=None) -> Scene:
 
 
 def test_storeys_split_planes_where_their_heights_leap_and_keep_their_order():
-    scene = _at_heights([4.3, 1.2, 7.4, 0.6, 4.0, 1.9])
-    assert [[p.id for p in storey.planes] for storey in scene.storeys()] == [[1, 3, 5], [0, 4], [2]]
+    scene = _at_heights([4.3, 1.2, 7.4, 0.6, 4.0, 1.9, 7.0, 4.2, 1.0, 7.1, 1.3, 4.1, 7.2])
+    storeys = [[p.id for p in storey.planes] for storey in scene.storeys()]
+    assert storeys == [[1, 3, 5, 8, 10], [0, 4, 7, 11], [2, 6, 9, 12]]
+    # a stray plane or two at an odd height stay with the storey next to them
+    assert [len(s.planes) for s in _at_heights([1.2] * 6 + [3.0, 3.1]).storeys()] == [8]
+    assert [len(s.planes) for s in _at_heights([1.2] * 6 + [3.0] * 4).storeys()] == [6, 4]
     # one storey, however its planes' heights spread below the gap, is the scene itself (ground truth kept)
     for heights in ([1.25] * 4, [0.5, 1.25, 2.0, 1.0], [0.0, 1.5, 3.0, 4.5]):
         one = _at_heights(heights)
         assert one.storeys() == (one,) and one.storeys()[0] is one
-    assert len(_at_heights([0.0, 1.5 + 1e-9]).storeys()) == 2
-    # full-height walls of two storeys (2.7 m high, a 0.3 m slab between) are two storeys; a 6 m wall rising from
-    # the lower one, its centroid 1.65 m above the others', stays with it
-    walls = [1.35, 1.35, 4.35, 4.35]
-    assert [len(s.planes) for s in _at_heights(walls, [2.7] * 4).storeys()] == [2, 2]
-    assert [len(s.planes) for s in _at_heights([1.35, 1.35, 3.0], [2.7, 2.7, 6.0]).storeys()] == [3]
-    assert [len(s.planes) for s in _at_heights([1.35, 1.35, 3.0], [2.7, 2.7, None]).storeys()] == [2, 1]
+    assert len(_at_heights([0.0] * 4 + [1.5 + 1e-9] * 4).storeys()) == 2
+    # full-height walls of two storeys (2.7 m high, a 0.3 m slab between) are two storeys; 6 m walls rising from
+    # the lower one, their centroids 1.65 m above the others', stay with it
+    walls = [1.35] * 4 + [4.35] * 4
+    assert [len(s.planes) for s in _at_heights(walls, [2.7] * 8).storeys()] == [4, 4]
+    atrium = [1.35] * 4 + [3.0] * 4
+    assert [len(s.planes) for s in _at_heights(atrium, [2.7] * 4 + [6.0] * 4).storeys()] == [8]
+    assert [len(s.planes) for s in _at_heights(atrium, [2.7] * 4 + [None] * 4).storeys()] == [4, 4]
     assert Scene(()).storeys()[0].planes == ()

@@ -35,6 +35,9 @@ STOREY_GAP = 1.5
 """Least leap (m) between the sorted centroid heights of the planes that starts a new storey (``Scene.storeys``):
 S-Graphs' floor threshold. One storey's planes sit 0.5–2 m up (a full wall at half its height, a railing lower),
 two storeys' about a storey height (~3 m) apart."""
+MIN_STOREY_PLANES = 4
+"""Fewest planes on either side of a storey break: a stray plane or two at an odd height stay on the storey next to
+them, where a room of theirs can still be found, rather than become a storey of their own with no room at all."""
 
 
 def checked_kind(kind: str) -> str:
@@ -325,8 +328,9 @@ class Scene:
         """The planes split into storeys, bottom up, each keeping the scene's order of its planes: a storey breaks
         wherever the sorted centroid heights leap by more than ``STOREY_GAP`` and no plane's vertical extent (its
         ``height`` about its centroid) spans the leap, so that a double-height wall stays with the storey it
-        rises from. Rooms and walls are found in 2-D, where a building's storeys lie on top of each other, so
-        detection runs storey by storey. A scene on one storey is returned as it is (with its ground truth)."""
+        rises from, and every storey holds at least ``MIN_STOREY_PLANES``. Rooms and walls are found in 2-D, where
+        a building's storeys lie on top of each other, so detection runs storey by storey. A scene on one storey is
+        returned as it is (with its ground truth)."""
         z = self._arrays["centroids"][:, 2]
         if not len(z) or z.max() - z.min() <= STOREY_GAP:
             return (self,)
@@ -337,8 +341,12 @@ class Scene:
         highest_top = np.maximum.accumulate((z + half)[bottoms])  # of the planes whose extent starts lowest
         starting = np.searchsorted((z - half)[bottoms], below, side="right")  # planes reaching down to `below`
         spanned = highest_top[np.maximum(starting - 1, 0)] >= above
-        breaks = np.flatnonzero((above - below > STOREY_GAP) & ~spanned) + 1
-        if not len(breaks):
+        breaks, last = [], 0
+        for b in (np.flatnonzero((above - below > STOREY_GAP) & ~spanned) + 1).tolist():
+            if b - last >= MIN_STOREY_PLANES and len(z) - b >= MIN_STOREY_PLANES:
+                breaks.append(b)
+                last = b
+        if not breaks:
             return (self,)
         return tuple(Scene(tuple(self.planes[r] for r in np.sort(rows).tolist())) for rows in np.split(order, breaks))
 
