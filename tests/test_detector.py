@@ -19,7 +19,7 @@ from f3dsg.evaluate.detection import evaluate_graph
 from f3dsg.floorplan import derive_scene
 from f3dsg.floorplan.synthetic import generate_floorplan
 from f3dsg.models.loading import load_sem_gat
-from f3dsg.scene import ConceptGraph, Plane, Scene, write_scene
+from f3dsg.scene import ConceptGraph, Plane, Scene, read_scene, write_scene
 
 
 @pytest.fixture(scope="module")
@@ -344,3 +344,26 @@ def test_a_building_is_detected_storey_by_storey(model, office):
             assert [tuple(p - shift for p in c.planes) for c in storey] == [c.planes for c in one]
             np.testing.assert_allclose([c.centroid for c in storey], [c.centroid for c in one], atol=1e-9)
             np.testing.assert_allclose([c.confidence for c in storey], [c.confidence for c in one], atol=1e-9)
+
+
+def test_detect_finds_a_building_storey_by_storey_with_every_method_that_reads_planes_alone(tmp_path):
+    plan, one = tmp_path / "p.geojson", tmp_path / "one.json"
+    assert run_cli("generate", "rect", "--seed", "5", "-o", str(plan)).returncode == 0
+    assert run_cli("import-floorplan", str(plan), "-o", str(one)).returncode == 0
+    floor = read_scene(one)
+    upper = [replace(p, id=10_000 + p.id, centroid=(*p.centroid[:2], p.centroid[2] + 3.0)) for p in floor.planes]
+    write_scene(Scene(floor.planes + tuple(upper)), tmp_path / "two.json")
+    for method in ("learned", "geometric"):
+        counts = {}
+        for scene in ("one", "two"):
+            out = tmp_path / f"{method}-{scene}.json"
+            result = run_cli("detect", str(tmp_path / f"{scene}.json"), "--method", method, "-o", str(out))
+            assert result.returncode == 0, result.stderr
+            graph = json.loads(out.read_text())
+            counts[scene] = (len(graph["rooms"]), len(graph["walls"]))
+            assert len({c["id"] for c in graph["rooms"]}) == len(graph["rooms"])
+        assert counts["two"] == (2 * counts["one"][0], 2 * counts["one"][1]) and counts["one"][0], method
+        assert "on 2 storeys" in result.stdout
+    two, out = str(tmp_path / "two.json"), str(tmp_path / "g.json")
+    refused = run_cli("detect", two, "--method", "sgraphs", "--floorplan", str(plan), "-o", out)
+    assert refused.returncode == 2 and "2 storeys" in refused.stderr and "Traceback" not in refused.stderr

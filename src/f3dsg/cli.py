@@ -318,7 +318,9 @@ def cmd_detect(args: argparse.Namespace) -> int:
             from f3dsg.plotting import plot_scene
 
             plot_scene(scene, output(args.png), graph=graph)
-    print(f"wrote {args.output}: {len(graph.rooms)} rooms, {len(graph.walls)} walls over {len(scene.planes)} planes")
+    storeys = len(scene.storeys())
+    over = f"{len(scene.planes)} planes" + (f" on {storeys} storeys" if storeys > 1 else "")
+    print(f"wrote {args.output}: {len(graph.rooms)} rooms, {len(graph.walls)} walls over {over}")
     if args.png:
         print(f"wrote {args.png}")
     return 0
@@ -340,12 +342,35 @@ def _detected(scene, args: argparse.Namespace):
             },
         )
         return detect(scene, _sem_gat(args), settings)
-    if args.method == "geometric":
-        return baselines.geometric_concepts(scene)
-    if args.method == "sghsgnn":
-        return baselines.sghsgnn_concepts(scene)
+    if args.method in ("geometric", "sghsgnn"):
+        return _storey_by_storey(scene, getattr(baselines, f"{args.method}_concepts"))
+    storeys = len(scene.storeys())
+    if storeys > 1:
+        raise InvalidInputError(
+            f"--method {args.method} reads the free space of one floor plan, but the scene's planes lie on "
+            f"{storeys} storeys (docs/method.md §6): give it one storey's planes"
+        )
     free = baselines.FreeSpace.of_floorplan(_load_floorplan(Path(args.floorplan), args.units)[0])
     return (baselines.sgraphs_concepts if args.method == "sgraphs" else baselines.hydra_concepts)(scene, free)
+
+
+def _storey_by_storey(scene, detect_one):
+    """A baseline's rooms and walls found on each storey of ``scene`` (``Scene.storeys``), as the learned detector
+    finds them, numbered in order."""
+    from dataclasses import replace
+
+    from f3dsg.scene import ConceptGraph
+
+    storeys = scene.storeys()
+    if len(storeys) == 1:
+        return detect_one(scene)
+    graphs = [detect_one(storey) for storey in storeys]
+    return ConceptGraph(
+        *(
+            tuple(replace(c, id=k) for k, c in enumerate(c for g in graphs for c in getattr(g, kind)))
+            for kind in ("rooms", "walls")
+        )
+    )
 
 
 def _graph_of(path: str, scene, scene_path: str):
