@@ -339,3 +339,23 @@ def test_storeys_split_planes_where_their_heights_leap_and_keep_their_order():
     assert [len(s.planes) for s in _at_heights(atrium, [2.7] * 4 + [6.0] * 4).storeys()] == [8]
     assert [len(s.planes) for s in _at_heights(atrium, [2.7] * 4 + [None] * 4).storeys()] == [4, 4]
     assert Scene(()).storeys()[0].planes == ()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.floats(-20, 20), min_size=0, max_size=40),
+    st.lists(st.one_of(st.none(), st.floats(0.01, 8)), min_size=40, max_size=40),
+)
+def test_storeys_partition_the_planes_in_order(heights, tall):
+    from f3dsg.scene import MIN_STOREY_PLANES, STOREY_GAP
+
+    scene = _at_heights(heights, tall[: len(heights)])
+    storeys = scene.storeys()
+    ids = [[p.id for p in s.planes] for s in storeys]
+    assert sorted(i for part in ids for i in part) == list(range(len(heights)))
+    assert all(part == sorted(part) for part in ids)
+    if len(storeys) > 1:
+        assert all(len(part) >= MIN_STOREY_PLANES for part in ids)
+        for lower, upper in zip(storeys, storeys[1:]):  # bottom up, a leap of more than the gap between them
+            top = max(p.centroid[2] for p in lower.planes)
+            assert min(p.centroid[2] for p in upper.planes) - top > STOREY_GAP
