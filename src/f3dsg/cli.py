@@ -342,8 +342,9 @@ def _detected(scene, args: argparse.Namespace):
             },
         )
         return detect(scene, _sem_gat(args), settings)
-    if args.method in ("geometric", "sghsgnn"):
-        return _storey_by_storey(scene, getattr(baselines, f"{args.method}_concepts"))
+    planes_alone = {"geometric": baselines.geometric_concepts, "sghsgnn": baselines.sghsgnn_concepts}
+    if args.method in planes_alone:
+        return _storey_by_storey(scene, planes_alone[args.method])
     storeys = len(scene.storeys())
     if storeys > 1:
         raise InvalidInputError(

@@ -325,6 +325,11 @@ class Scene:
         return arrays
 
     def storeys(self) -> tuple["Scene", ...]:
+        """``_storeys``, made once per scene (every stage of a detection step asks)."""
+        return self._storeys
+
+    @cached_property
+    def _storeys(self) -> tuple["Scene", ...]:
         """The planes split into storeys, bottom up, each keeping the scene's order of its planes: a storey breaks
         wherever the sorted centroid heights leap by more than ``STOREY_GAP`` and no plane's vertical extent (its
         ``height`` about its centroid) spans the leap, so that a double-height wall stays with the storey it
@@ -339,7 +344,7 @@ class Scene:
         half = 0.5 * np.fromiter((p.height or 0.0 for p in self.planes), float, len(z))
         bottoms = np.argsort(z - half, kind="stable")
         highest_top = np.maximum.accumulate((z + half)[bottoms])  # of the planes whose extent starts lowest
-        starting = np.searchsorted((z - half)[bottoms], below, side="right")  # planes reaching down to `below`
+        starting = np.searchsorted((z - half)[bottoms], below, side="right")  # extents starting at or below it
         spanned = highest_top[np.maximum(starting - 1, 0)] >= above
         breaks, last = [], 0
         for b in (np.flatnonzero((above - below > STOREY_GAP) & ~spanned) + 1).tolist():
