@@ -6,6 +6,7 @@ import argparse
 import json
 from dataclasses import replace
 
+import matplotlib.image
 import numpy as np
 import pytest
 import torch
@@ -364,6 +365,11 @@ def test_detect_finds_a_building_storey_by_storey_with_every_method_that_reads_p
             assert len({c["id"] for c in graph["rooms"]}) == len(graph["rooms"])
         assert counts["two"] == (2 * counts["one"][0], 2 * counts["one"][1]) and counts["one"][0], method
         assert "on 2 storeys" in result.stdout
+    # the picture: a panel per storey, side by side
+    png, two = tmp_path / "two.png", str(tmp_path / "two.json")
+    assert run_cli("detect", two, "-o", str(tmp_path / "g2.json"), "--png", str(png)).returncode == 0
+    height, width = matplotlib.image.imread(png).shape[:2]
+    assert width > 1.7 * height
     two, out = str(tmp_path / "two.json"), str(tmp_path / "g.json")
     refused = run_cli("detect", two, "--method", "sgraphs", "--floorplan", str(plan), "-o", out)
     assert refused.returncode == 2 and "2 storeys" in refused.stderr and "Traceback" not in refused.stderr

@@ -58,19 +58,13 @@ def plot_scene(
     title: str | None = None,
     trajectories: dict[str, np.ndarray] | None = None,
 ) -> Path:
-    """Draw planes coloured by room, normals as ticks, walls as links, centroids and covariance ellipses.
+    """Draw planes coloured by room, normals as ticks, walls as links, centroids and covariance ellipses; a building
+    one panel per storey (``Scene.storeys``), side by side from the lowest.
 
     Rooms and walls come from ``graph`` when given (detections, with the true room centroids as crosses where the
     scene has ground truth), else from the scene's ground truth; ``trajectories`` are keyframe positions ``(K, 2+)``
     by name, drawn as lines (the first one dashed).
     """
-    fig = Figure(figsize=(10, 10))
-    ax = fig.subplots()
-    if floorplan is not None:
-        _fill(ax, floorplan.walls_union(), facecolor="0.82", edgecolor="0.6", linewidth=0.4, zorder=0)
-        for opening in floorplan.openings:
-            _fill(ax, opening.region, facecolor="#f6c28b", edgecolor="none", alpha=0.8, zorder=1)
-
     if graph is not None:
         rooms = [(r.id, r.planes, r.centroid, r.covariance) for r in graph.rooms]
         walls = [(w.planes, w.centroid, w.covariance) for w in graph.walls]
@@ -79,6 +73,32 @@ def plot_scene(
         walls = [(w.planes, w.centroid, None) for w in scene.ground_truth.walls]
     else:
         rooms, walls = [], []
+    truth = []
+    if graph is not None and scene.ground_truth is not None:
+        truth = [(r.planes, r.centroid) for r in scene.ground_truth.rooms]
+    source = "detected" if graph is not None else "ground truth"
+    storeys = scene.storeys()
+    storey_of = {p.id: k for k, storey in enumerate(storeys) for p in storey.planes}
+
+    def on(k: int, concepts: list, planes_at: int) -> list:  # a concept is drawn with the storey of its first plane
+        return [c for c in concepts if storey_of.get(next(iter(c[planes_at]), None), 0) == k]
+
+    fig = Figure(figsize=(10 * len(storeys), 10))
+    for k, (ax, storey) in enumerate(zip(fig.subplots(1, len(storeys), squeeze=False)[0], storeys)):
+        here = on(k, rooms, 1), on(k, walls, 0)
+        _draw_scene(ax, storey, *here, [c for _, c in on(k, truth, 0)], floorplan, trajectories)
+        default = f"{len(storey.planes)} planes, {len(here[0])} rooms, {len(here[1])} walls ({source})"
+        ax.set_title((title or default) + (f", storey {k + 1} of {len(storeys)}" if len(storeys) > 1 else ""))
+    return save_figure(fig, path, bbox_inches="tight")
+
+
+def _draw_scene(ax, scene: Scene, rooms: list, walls: list, truth: list, floorplan, trajectories) -> None:
+    """``plot_scene``'s drawing on one axes: the planes of ``scene``, its ``rooms`` ``(id, planes, centroid,
+    covariance)`` and ``walls`` ``(planes, centroid, covariance)``, the true room centroids ``truth``."""
+    if floorplan is not None:
+        _fill(ax, floorplan.walls_union(), facecolor="0.82", edgecolor="0.6", linewidth=0.4, zorder=0)
+        for opening in floorplan.openings:
+            _fill(ax, opening.region, facecolor="#f6c28b", edgecolor="none", alpha=0.8, zorder=1)
 
     colours = matplotlib.colormaps["tab20"]
     room_colour = {}
@@ -114,11 +134,9 @@ def plot_scene(
                 covariance_ellipse(centroid, covariance, fill=False, edgecolor=colour, linewidth=1.2, zorder=5)
             )
 
-    if graph is not None and scene.ground_truth is not None and scene.ground_truth.rooms:
-        truth = np.array([r.centroid for r in scene.ground_truth.rooms]).reshape(-1, 2)
-        ax.plot(
-            *truth.T, linestyle="none", marker="+", markersize=9, color="black", label="true room centroid", zorder=6
-        )
+    if truth:
+        xy = np.array(truth).reshape(-1, 2)
+        ax.plot(*xy.T, linestyle="none", marker="+", markersize=9, color="black", label="true room centroid", zorder=6)
 
     for k, (name, positions) in enumerate((trajectories or {}).items()):
         positions = np.asarray(positions)
@@ -134,14 +152,11 @@ def plot_scene(
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper right", fontsize=8)
 
-    source = "detected" if graph is not None else "ground truth"
-    ax.set_title(title or f"{len(scene.planes)} planes, {len(rooms)} rooms, {len(walls)} walls ({source})")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.grid(True, linewidth=0.3, alpha=0.5)
     ax.autoscale_view()
-    return save_figure(fig, path, bbox_inches="tight")
 
 
 def plot_bars(values: dict[str, dict[str, float]], path, ylabel: str, title: str, log: bool = False) -> Path:
