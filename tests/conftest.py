@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 
 import pytest
 from shapely.geometry import LineString
@@ -19,6 +20,13 @@ def centreline_plan(lines, doors=(), thickness: float = THICKNESS) -> Floorplan:
     walls = tuple(Wall(wall_footprint(LineString(line), thickness), LineString(line), thickness) for line in lines)
     openings = tuple(Opening.on_centreline(LineString(d), thickness) for d in doors)
     return Floorplan(walls, openings)
+
+
+def storey_above(planes, first_id: int, height: float = 3.0) -> tuple:
+    """The planes ``height`` higher, their ids from ``first_id`` on: the same plan one storey up."""
+    return tuple(
+        replace(p, id=first_id + p.id, centroid=(p.centroid[0], p.centroid[1], p.centroid[2] + height)) for p in planes
+    )
 
 
 def run_cli(*args: str, cwd=None) -> subprocess.CompletedProcess:

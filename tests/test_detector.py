@@ -13,7 +13,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import run_cli
+from conftest import run_cli, storey_above
 from f3dsg.concepts import ConceptDetector, detect
 from f3dsg.corruption import corrupt
 from f3dsg.evaluate.detection import evaluate_graph
@@ -323,21 +323,10 @@ def test_random_plane_sets_with_copies_and_overlaps_detect_in_bounded_memory(tmp
     assert {p for c in graph["rooms"] + graph["walls"] for p in c["planes"]} <= set(range(len(planes)))
 
 
-def _raised(scene: Scene, height: float, first_id: int) -> Scene:
-    """The scene's planes ``height`` higher, their ids from ``first_id`` on: the storey above."""
-    return Scene(
-        tuple(
-            Plane(first_id + p.id, (p.centroid[0], p.centroid[1], p.centroid[2] + height), p.normal, p.length, p.height)
-            for p in scene.planes
-        )
-    )
-
-
 def test_a_building_is_detected_storey_by_storey(model, office):
     # two storeys with the same plan on top of each other: each gets the rooms and walls of the plan alone, and no
     # room or wall joins planes of both (in 2-D their faces coincide)
-    upper = _raised(office, 3.0, 100_000)
-    alone, building = detect(office, model), detect(Scene(office.planes + upper.planes), model)
+    alone, building = detect(office, model), detect(Scene(office.planes + storey_above(office.planes, 100_000)), model)
     for kind in ("rooms", "walls"):
         one, both = getattr(alone, kind), getattr(building, kind)
         assert len(both) == 2 * len(one) and one
@@ -352,8 +341,7 @@ def test_detect_finds_a_building_storey_by_storey_with_every_method_that_reads_p
     assert run_cli("generate", "rect", "--seed", "5", "-o", str(plan)).returncode == 0
     assert run_cli("import-floorplan", str(plan), "-o", str(one)).returncode == 0
     floor = read_scene(one)
-    upper = [replace(p, id=10_000 + p.id, centroid=(*p.centroid[:2], p.centroid[2] + 3.0)) for p in floor.planes]
-    write_scene(Scene(floor.planes + tuple(upper)), tmp_path / "two.json")
+    write_scene(Scene(floor.planes + storey_above(floor.planes, 10_000)), tmp_path / "two.json")
     for method in ("learned", "geometric"):
         counts = {}
         for scene in ("one", "two"):
@@ -370,6 +358,5 @@ def test_detect_finds_a_building_storey_by_storey_with_every_method_that_reads_p
     assert run_cli("detect", two, "-o", str(tmp_path / "g2.json"), "--png", str(png)).returncode == 0
     height, width = matplotlib.image.imread(png).shape[:2]
     assert width > 1.7 * height
-    two, out = str(tmp_path / "two.json"), str(tmp_path / "g.json")
-    refused = run_cli("detect", two, "--method", "sgraphs", "--floorplan", str(plan), "-o", out)
+    refused = run_cli("detect", two, "--method", "sgraphs", "--floorplan", str(plan), "-o", str(tmp_path / "g.json"))
     assert refused.returncode == 2 and "2 storeys" in refused.stderr and "Traceback" not in refused.stderr

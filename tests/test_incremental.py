@@ -11,6 +11,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import storey_above
 from f3dsg.concepts import ConceptDetector
 from f3dsg.concepts.detector import STAGES, DetectionSettings, IncrementalState, StageClock, observe
 from f3dsg.concepts.location import Locator
@@ -194,10 +195,7 @@ def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
 
 def test_online_detector_over_storeys_that_appear_change_and_go_finds_what_a_full_redetect_finds(sem_gat):
     ground = list(_scene("l-shaped", 4).planes)
-    upper = [
-        dataclasses.replace(p, id=50_000 + p.id, centroid=(p.centroid[0], p.centroid[1], p.centroid[2] + 3.0))
-        for p in _scene("rect", 2).planes
-    ]
+    upper = list(storey_above(_scene("rect", 2).planes, 50_000))
     incremental, full = ConceptDetector(sem_gat), ConceptDetector(sem_gat, incremental=False)
     steps = (ground, ground + upper[:20], ground + upper, _edited(ground, ("move", 3, 0.05), 0) + upper, upper)
     for planes in steps:

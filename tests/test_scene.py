@@ -331,13 +331,16 @@ def test_storeys_split_planes_where_their_heights_leap_and_keep_their_order():
         one = _at_heights(heights)
         assert one.storeys() == (one,) and one.storeys()[0] is one
     assert len(_at_heights([0.0] * 4 + [1.5 + 1e-9] * 4).storeys()) == 2
-    # full-height walls of two storeys (2.7 m high, a 0.3 m slab between) are two storeys; 6 m walls rising from
-    # the lower one, their centroids 1.65 m above the others', stay with it
+    # full-height walls of two storeys (2.7 m high, a 0.3 m slab between) are two storeys; 6 m walls, their
+    # centroids 1.65 m above the others', stay with the storey they stand on: an atrium's on a storey of its own,
+    # a stairwell's rising through two storeys
     walls = [1.35] * 4 + [4.35] * 4
     assert [len(s.planes) for s in _at_heights(walls, [2.7] * 8).storeys()] == [4, 4]
     atrium = [1.35] * 4 + [3.0] * 4
     assert [len(s.planes) for s in _at_heights(atrium, [2.7] * 4 + [6.0] * 4).storeys()] == [8]
     assert [len(s.planes) for s in _at_heights(atrium, [2.7] * 4 + [None] * 4).storeys()] == [4, 4]
+    stairwell = _at_heights(walls + [3.0, 6.1], [2.7] * 8 + [6.0, 6.0])
+    assert [[p.id for p in s.planes] for s in stairwell.storeys()] == [[0, 1, 2, 3, 8], [4, 5, 6, 7, 9]]
     assert Scene(()).storeys()[0].planes == ()
 
 
@@ -347,7 +350,7 @@ def test_storeys_split_planes_where_their_heights_leap_and_keep_their_order():
     st.lists(st.one_of(st.none(), st.floats(0.01, 8)), min_size=40, max_size=40),
 )
 def test_storeys_partition_the_planes_in_order(heights, tall):
-    from f3dsg.scene import MIN_STOREY_PLANES, STOREY_GAP
+    from f3dsg.scene import MIN_STOREY_PLANES, STOREY_GAP, TALL_PLANE
 
     scene = _at_heights(heights, tall[: len(heights)])
     storeys = scene.storeys()
@@ -355,7 +358,7 @@ def test_storeys_partition_the_planes_in_order(heights, tall):
     assert sorted(i for part in ids for i in part) == list(range(len(heights)))
     assert all(part == sorted(part) for part in ids)
     if len(storeys) > 1:
-        assert all(len(part) >= MIN_STOREY_PLANES for part in ids)
-        for lower, upper in zip(storeys, storeys[1:]):  # bottom up, a leap of more than the gap between them
-            top = max(p.centroid[2] for p in lower.planes)
-            assert min(p.centroid[2] for p in upper.planes) - top > STOREY_GAP
+        marking = [[p.centroid[2] for p in s.planes if (p.height or 0.0) <= TALL_PLANE] for s in storeys]
+        assert all(len(part) >= MIN_STOREY_PLANES for part in marking)
+        for lower, upper in zip(marking, marking[1:]):  # bottom up, a leap of more than the gap between them
+            assert min(upper) - max(lower) > STOREY_GAP

@@ -362,10 +362,9 @@ def _storey_by_storey(scene, detect_one):
 
     from f3dsg.scene import ConceptGraph
 
-    storeys = scene.storeys()
-    if len(storeys) == 1:
-        return detect_one(scene)
-    graphs = [detect_one(storey) for storey in storeys]
+    graphs = [detect_one(storey) for storey in scene.storeys()]
+    if len(graphs) == 1:
+        return graphs[0]
     return ConceptGraph(
         *(
             tuple(replace(c, id=k) for k, c in enumerate(c for g in graphs for c in getattr(g, kind)))

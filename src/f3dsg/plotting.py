@@ -80,14 +80,15 @@ def plot_scene(
     storeys = scene.storeys()
     storey_of = {p.id: k for k, storey in enumerate(storeys) for p in storey.planes}
 
-    def on(k: int, concepts: list, planes_at: int) -> list:  # a concept is drawn with the storey of its first plane
+    def on_storey(k: int, concepts: list, planes_at: int) -> list:  # drawn with the storey of their first plane
         return [c for c in concepts if storey_of.get(next(iter(c[planes_at]), None), 0) == k]
 
     fig = Figure(figsize=(10 * len(storeys), 10))
     for k, (ax, storey) in enumerate(zip(fig.subplots(1, len(storeys), squeeze=False)[0], storeys)):
-        here = on(k, rooms, 1), on(k, walls, 0)
-        _draw_scene(ax, storey, *here, [c for _, c in on(k, truth, 0)], floorplan, trajectories)
-        default = f"{len(storey.planes)} planes, {len(here[0])} rooms, {len(here[1])} walls ({source})"
+        rooms_here, walls_here = on_storey(k, rooms, 1), on_storey(k, walls, 0)
+        truth_here = [centroid for _, centroid in on_storey(k, truth, 0)]
+        _draw_scene(ax, storey, rooms_here, walls_here, truth_here, floorplan, trajectories)
+        default = f"{len(storey.planes)} planes, {len(rooms_here)} rooms, {len(walls_here)} walls ({source})"
         ax.set_title((title or default) + (f", storey {k + 1} of {len(storeys)}" if len(storeys) > 1 else ""))
     return save_figure(fig, path, bbox_inches="tight")
 

@@ -33,11 +33,14 @@ MAX_NORMAL_Z = 0.2
 """Planes are vertical: a normal with a larger z component is rejected."""
 STOREY_GAP = 1.5
 """Least leap (m) between the sorted centroid heights of the planes that starts a new storey (``Scene.storeys``):
-S-Graphs' floor threshold. One storey's planes sit 0.5–2 m up (a full wall at half its height, a railing lower),
-two storeys' about a storey height (~3 m) apart."""
+S-Graphs' ``floor_vertical_threshold``, the rise that starts a new floor there. One storey's planes sit 0.5–2 m up
+(a full wall at half its height, a railing lower), two storeys' about a storey height (~3 m) apart."""
 MIN_STOREY_PLANES = 4
 """Fewest planes on either side of a storey break: a stray plane or two at an odd height stay on the storey next to
 them, where a room of theirs can still be found, rather than become a storey of their own with no room at all."""
+TALL_PLANE = 3 * STOREY_GAP
+"""Height (m) above which a plane may rise through storeys (a stairwell's or an atrium's wall): its centroid marks no
+storey, and it goes to the storey its bottom stands on."""
 
 
 def checked_kind(kind: str) -> str:
@@ -331,29 +334,27 @@ class Scene:
     @cached_property
     def _storeys(self) -> tuple["Scene", ...]:
         """The planes split into storeys, bottom up, each keeping the scene's order of its planes: a storey breaks
-        wherever the sorted centroid heights leap by more than ``STOREY_GAP`` and no plane's vertical extent (its
-        ``height`` about its centroid) spans the leap, so that a double-height wall stays with the storey it
-        rises from, and every storey holds at least ``MIN_STOREY_PLANES``. Rooms and walls are found in 2-D, where
-        a building's storeys lie on top of each other, so detection runs storey by storey. A scene on one storey is
-        returned as it is (with its ground truth)."""
+        wherever the sorted centroid heights leap by more than ``STOREY_GAP`` with at least ``MIN_STOREY_PLANES``
+        on either side, halfway up the leap; planes taller than ``TALL_PLANE`` mark no break and go with the storey
+        of their bottom. Rooms and walls are found in 2-D, where a building's storeys lie on top of each other, so
+        detection runs storey by storey. A scene on one storey is returned as it is (with its ground truth)."""
         z = self._arrays["centroids"][:, 2]
         if not len(z) or z.max() - z.min() <= STOREY_GAP:
             return (self,)
-        order = np.argsort(z, kind="stable")
-        below, above = z[order][:-1], z[order][1:]
-        half = 0.5 * np.fromiter((p.height or 0.0 for p in self.planes), float, len(z))
-        bottoms = np.argsort(z - half, kind="stable")
-        highest_top = np.maximum.accumulate((z + half)[bottoms])  # of the planes whose extent starts lowest
-        starting = np.searchsorted((z - half)[bottoms], below, side="right")  # extents starting at or below it
-        spanned = highest_top[np.maximum(starting - 1, 0)] >= above
-        breaks, last = [], 0
-        for b in (np.flatnonzero((above - below > STOREY_GAP) & ~spanned) + 1).tolist():
-            if b - last >= MIN_STOREY_PLANES and len(z) - b >= MIN_STOREY_PLANES:
-                breaks.append(b)
-                last = b
-        if not breaks:
+        heights = np.fromiter((p.height or 0.0 for p in self.planes), float, len(z))
+        tall = heights > TALL_PLANE
+        marking = np.sort(z[~tall])
+        cuts, below = [], 0
+        for k in np.flatnonzero(np.diff(marking) > STOREY_GAP).tolist():
+            if k + 1 - below >= MIN_STOREY_PLANES and len(marking) - k - 1 >= MIN_STOREY_PLANES:
+                cuts.append(0.5 * (marking[k] + marking[k + 1]))
+                below = k + 1
+        if not cuts:
             return (self,)
-        return tuple(Scene(tuple(self.planes[r] for r in np.sort(rows).tolist())) for rows in np.split(order, breaks))
+        storey = np.searchsorted(cuts, np.where(tall, z - 0.5 * heights, z))
+        return tuple(
+            Scene(tuple(self.planes[r] for r in np.flatnonzero(storey == k).tolist())) for k in range(len(cuts) + 1)
+        )
 
     def transformed(self, angle: float, translation: Sequence[float]) -> "Scene":
         """The scene after a rigid motion in the plane: rotation by ``angle`` (rad), then ``translation``."""

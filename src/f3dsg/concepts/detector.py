@@ -151,10 +151,10 @@ def observe(
     keeps up to date from the step before (``clock`` times the stages)."""
     clock = StageClock() if clock is None else clock
     storeys = scene.storeys()
-    if len(storeys) == 1:
-        return _observed_storey(model, scene, settings, carried, clock)
     states = [None] * len(storeys) if carried is None else carried.of_storeys(storeys)
     seen = [_observed_storey(model, s, settings, state, clock) for s, state in zip(storeys, states)]
+    if len(seen) == 1:
+        return seen[0]
     return Observation([r for o in seen for r in o.rooms], [w for o in seen for w in o.walls])
 
 
@@ -306,18 +306,20 @@ class IncrementalState:
         self.rooms: dict = {}
         self.walls: dict = {}
         self.model, self.settings = model, settings
-        self.storeys: list[tuple[frozenset[int], IncrementalState]] = []
-        """On a scene of several storeys, each storey's planes and state (this state serves a scene of one)."""
+        self.storeys: list[tuple[frozenset[int], IncrementalState]] = [(frozenset(), self)]
+        """Each storey's planes at the step before (kept only for a scene of several) and state: this one serves the
+        first storey; the locations and concepts above are the whole scene's."""
 
     def of_storeys(self, storeys: tuple[Scene, ...]) -> list["IncrementalState"]:
-        """A state for each of a scene's storeys: the state of the storey of the step before with which it shares the
-        most planes (a new storey gets a new state). Any state gives the numbers of a full re-detect; one that
-        held the same planes redoes least."""
-        planes = [frozenset(s.arrays()["ids"].tolist()) for s in storeys]
+        """A state for each of a scene's storeys, bottom up: the state of the storey of the step before with which it
+        shares the most planes, a new one where none is left. Any state gives the numbers of a full re-detect; one
+        that held the same planes redoes least."""
+        matched = len(storeys) > 1 or len(self.storeys) > 1  # one storey after one: no planes to compare
+        planes = [frozenset(s.arrays()["ids"].tolist()) if matched else frozenset() for s in storeys]
         free, states = list(self.storeys), []
         for members in planes:
             shared = [len(members & before) for before, _ in free]
-            best = max(range(len(free)), key=shared.__getitem__) if free and max(shared) else None
+            best = max(range(len(free)), key=shared.__getitem__) if free else None
             states.append(IncrementalState(self.model, self.settings) if best is None else free.pop(best)[1])
         self.storeys = list(zip(planes, states))
         return states
