@@ -166,6 +166,15 @@ class CountingLocator(Locator):
         return super().locate(kind, communities, *planes, seed=seed)
 
 
+def _same_concepts(mine, theirs):
+    """``mine`` after checking that it holds the rooms and walls of ``theirs``: ids, planes, centroids, confidences."""
+    for a, b in ((mine.rooms, theirs.rooms), (mine.walls, theirs.walls)):
+        assert [(c.id, c.planes) for c in a] == [(c.id, c.planes) for c in b]
+        assert np.allclose([c.centroid for c in a], [c.centroid for c in b], atol=1e-6)
+        assert np.allclose([c.confidence for c in a], [c.confidence for c in b], atol=1e-6)
+    return mine
+
+
 def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
     scene = _scene("l-shaped", 4)
     rng = np.random.default_rng(5)
@@ -181,11 +190,7 @@ def test_online_detector_finds_what_a_full_redetect_finds(sem_gat):
         before = locator.located
         incremental.update(subset)
         full.update(subset)
-        a, b = incremental.graph, full.graph
-        for mine, theirs in ((a.rooms, b.rooms), (a.walls, b.walls)):
-            assert [(c.id, c.planes) for c in mine] == [(c.id, c.planes) for c in theirs]
-            assert np.allclose([c.centroid for c in mine], [c.centroid for c in theirs], atol=1e-6)
-            assert np.allclose([c.confidence for c in mine], [c.confidence for c in theirs], atol=1e-6)
+        a = _same_concepts(incremental.graph, full.graph)
         if step == 4:  # one plane moved: only the concepts it belongs to are located again
             assert 0 < locator.located - before < len(a.rooms) + len(a.walls)
     # pruned to the last step's concepts, each once
@@ -201,10 +206,7 @@ def test_online_detector_over_storeys_that_appear_change_and_go_finds_what_a_ful
     for planes in steps:
         incremental.update(planes)
         full.update(planes)
-        a, b = incremental.graph, full.graph
-        for mine, theirs in ((a.rooms, b.rooms), (a.walls, b.walls)):
-            assert [(c.id, c.planes) for c in mine] == [(c.id, c.planes) for c in theirs]
-            assert np.allclose([c.confidence for c in mine], [c.confidence for c in theirs], atol=1e-6)
+        a = _same_concepts(incremental.graph, full.graph)
     assert a.rooms and all(min(c.planes) >= 50_000 for c in a.rooms + a.walls)
 
 
