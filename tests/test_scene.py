@@ -339,6 +339,8 @@ def test_storeys_split_planes_where_their_heights_leap_and_keep_their_order():
     atrium = [1.35] * 4 + [3.0] * 4
     assert [len(s.planes) for s in _at_heights(atrium, [2.7] * 4 + [6.0] * 4).storeys()] == [8]
     assert [len(s.planes) for s in _at_heights(atrium, [2.7] * 4 + [None] * 4).storeys()] == [4, 4]
+    lobby = _at_heights([0.4] * 4 + [2.1] * 4, [0.8] * 4 + [4.2] * 4)  # 4.2 m walls above their railings
+    assert [len(s.planes) for s in lobby.storeys()] == [8]
     stairwell = _at_heights(walls + [3.0, 6.1], [2.7] * 8 + [6.0, 6.0])
     assert [[p.id for p in s.planes] for s in stairwell.storeys()] == [[0, 1, 2, 3, 8], [4, 5, 6, 7, 9]]
     assert Scene(()).storeys()[0].planes == ()
@@ -358,7 +360,9 @@ def test_storeys_partition_the_planes_in_order(heights, tall):
     assert sorted(i for part in ids for i in part) == list(range(len(heights)))
     assert all(part == sorted(part) for part in ids)
     if len(storeys) > 1:
-        marking = [[p.centroid[2] for p in s.planes if (p.height or 0.0) <= TALL_PLANE] for s in storeys]
+        marking = [[p for p in s.planes if (p.height or 0.0) <= TALL_PLANE] for s in storeys]
         assert all(len(part) >= MIN_STOREY_PLANES for part in marking)
-        for lower, upper in zip(marking, marking[1:]):  # bottom up, a leap of more than the gap between them
-            assert min(upper) - max(lower) > STOREY_GAP
+        for lower, upper in zip(marking, marking[1:]):  # bottom up, a leap between them that no extent crosses
+            top = max(p.centroid[2] for p in lower)
+            assert min(p.centroid[2] for p in upper) - top > STOREY_GAP
+            assert all(p.centroid[2] + 0.5 * (p.height or 0.0) < min(q.centroid[2] for q in upper) for p in lower)

@@ -335,17 +335,25 @@ class Scene:
     def _storeys(self) -> tuple["Scene", ...]:
         """The planes split into storeys, bottom up, each keeping the scene's order of its planes: a storey breaks
         wherever the sorted centroid heights leap by more than ``STOREY_GAP`` with at least ``MIN_STOREY_PLANES``
-        on either side, halfway up the leap; planes taller than ``TALL_PLANE`` mark no break and go with the storey
-        of their bottom. Rooms and walls are found in 2-D, where a building's storeys lie on top of each other, so
-        detection runs storey by storey. A scene on one storey is returned as it is (with its ground truth)."""
+        on either side and no plane's vertical extent (its ``height`` about its centroid) across the leap (a 4 m
+        lobby wall above its railings), halfway up the leap. Planes taller than ``TALL_PLANE`` mark no break and go
+        with the storey of their bottom. Rooms and walls are found in 2-D, where a building's storeys lie on top of
+        each other, so detection runs storey by storey. A scene on one storey is returned as it is (with its ground
+        truth)."""
         z = self._arrays["centroids"][:, 2]
         if not len(z) or z.max() - z.min() <= STOREY_GAP:
             return (self,)
         heights = np.fromiter((p.height or 0.0 for p in self.planes), float, len(z))
         tall = heights > TALL_PLANE
-        marking = np.sort(z[~tall])
+        marking, half = z[~tall], 0.5 * heights[~tall]
+        order = np.argsort(marking, kind="stable")
+        marking, bottom, top = marking[order], (marking - half)[order], (marking + half)[order]
+        lowest = np.argsort(bottom, kind="stable")
+        highest_top = np.maximum.accumulate(top[lowest])  # of the extents that start lowest
+        starting = np.searchsorted(bottom[lowest], marking[:-1], side="right")  # extents starting at or below
+        spanned = highest_top[np.maximum(starting - 1, 0)] >= marking[1:]
         cuts, below = [], 0
-        for k in np.flatnonzero(np.diff(marking) > STOREY_GAP).tolist():
+        for k in np.flatnonzero((np.diff(marking) > STOREY_GAP) & ~spanned).tolist():
             if k + 1 - below >= MIN_STOREY_PLANES and len(marking) - k - 1 >= MIN_STOREY_PLANES:
                 cuts.append(0.5 * (marking[k] + marking[k + 1]))
                 below = k + 1
