@@ -260,6 +260,7 @@ def test_the_demo_is_a_robot_run_with_planes_learned_and_classic_factors(tmp_pat
         and 0.5 < float(rows["learned"][3]) <= 1.0
     )
     assert (tmp_path / "demo" / "demo.png").stat().st_size > 20_000
+    assert "of planes alone" in demo.stdout and "cannot move the trajectory" in demo.stdout
     metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
     assert set(metrics["methods"]) == {"planes", "learned", "classic"} and metrics["keyframes"] > 100
     assert all(m["ate_rmse"] < 0.05 for m in metrics["methods"].values())

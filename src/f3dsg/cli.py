@@ -87,8 +87,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
     write_floorplan(plan, Path(args.out) / "plan.geojson")
     learned = Path(args.out) / "learned" / "map.png"
     (Path(args.out) / "demo.png").write_bytes(learned.read_bytes())
-    best = min(simulation.metrics, key=lambda name: simulation.metrics[name].ate_rmse)
-    print(f"lowest ATE: {best}; wrote plan.geojson, demo.png (the learned map) and the run's files in {args.out}")
+    metrics = {name: m.as_dict() for name, m in simulation.metrics.items()}
+    spread = max(abs(m["ate_rmse"] / metrics["planes"]["ate_rmse"] - 1) for m in metrics.values())
+    rooms = ", ".join(
+        f"{name} {100 * m['rooms_centroid_rmse']:.0f} cm" for name, m in metrics.items() if m["rooms_centroid_rmse"]
+    )
+    print(
+        f"every method's ATE within {spread:.1%} of planes alone: concept factors locate the rooms and walls (room "
+        f"centroids off the plan's by {rooms}), but on free centroids they cannot move the trajectory "
+        "(docs/robot-runs.md §9)"
+    )
+    print(f"wrote plan.geojson, demo.png (the learned map) and the run's files in {args.out}")
     return 0
 
 
