@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import copy
 import json
+import warnings
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import mapping
 
 from f3dsg.errors import InvalidInputError
-from f3dsg.floorplan import read_floorplan
+from f3dsg.floorplan import Floorplan, read_floorplan
 
 
 def _write(tmp_path, data) -> str:
@@ -39,7 +44,10 @@ SQUARE = {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]
             [_feature("wall", {"type": "LineString", "coordinates": [[0, 0], ["a", 0]]}, thickness=0.1)],
             "not \\[x, y\\]",
         ),
-        ([_feature("wall", {"type": "Point", "coordinates": [0, 0]})], "must be a Polygon or LineString"),
+        (
+            [_feature("wall", {"type": "Point", "coordinates": [0, 0]})],
+            "must be a \\(Multi\\)Polygon or \\(Multi\\)LineString",
+        ),
         ([_feature("door", SQUARE)], "properties.kind must be"),
         ([_feature("room", SQUARE)], "no wall features"),
         (
@@ -53,6 +61,18 @@ SQUARE = {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]
         (
             [_feature("wall", {"type": "LineString", "coordinates": [[0, 0], [1, 0]]}, thickness=10**400)],
             "absurdly large",
+        ),
+        (
+            [_feature("wall", {"type": "MultiLineString", "coordinates": []}, thickness=0.1)],
+            "MultiLineString has no parts",
+        ),
+        (
+            [_feature("wall", {"type": "MultiPolygon", "coordinates": [SQUARE["coordinates"], [[[0, 0], [1, 0]]]]})],
+            "feature 0 part 1 ring 0 needs at least 4 positions",
+        ),
+        (
+            [_feature("room", {"type": "MultiLineString", "coordinates": [[[0, 0], [1, 0]]]})],
+            "a room must be a Polygon",
         ),
         # a bow tie whose two lobes cancel: its trouble is the crossing, not the area
         (
@@ -177,3 +197,112 @@ def test_openings_and_rooms_on_no_wall_are_warned_of_by_feature(tmp_path):
         "rooms in no space that the walls enclose name no room: features 4",
     ]
     assert len(read.openings) == 2 and len(read.rooms) == 1
+
+
+def test_multi_part_features_read_as_one_feature_per_part(tmp_path):
+    """GIS and CAD exports draw a plan's walls, doors or a room in several pieces as one Multi* feature: the plan
+    and its planes are those of the same pieces drawn one feature each, and a warning names the feature once."""
+    from f3dsg.floorplan import FloorplanWarning, derive_scene
+
+    apart = _box_plan()
+    apart["features"] += [
+        _feature("opening", {"type": "LineString", "coordinates": [[1, 0], [1.9, 0]]}),
+        _feature("opening", {"type": "LineString", "coordinates": [[0, 1], [0, 1.9]]}),
+        _feature("room", {"type": "Polygon", "coordinates": [[[1, 1], [2, 1], [2, 2], [1, 2], [1, 1]]]}, label="hall"),
+    ]
+    walls = [f["geometry"]["coordinates"] for f in apart["features"][:4]]
+    doors = [f["geometry"]["coordinates"] for f in apart["features"][4:6]]
+    together = {
+        "type": "FeatureCollection",
+        "features": [
+            _feature("wall", {"type": "MultiLineString", "coordinates": walls}, thickness=0.2),
+            _feature("opening", {"type": "MultiLineString", "coordinates": doors}),
+            _feature(
+                "room",
+                {"type": "MultiPolygon", "coordinates": [apart["features"][6]["geometry"]["coordinates"]]},
+                label="hall",
+            ),
+        ],
+    }
+    one, other = read_floorplan(_write(tmp_path, apart)), read_floorplan(_write(tmp_path, together))
+    assert (len(other.walls), len(other.openings), len(other.rooms)) == (4, 2, 1)
+    assert other.walls_union().equals(one.walls_union())
+    assert derive_scene(other).to_dict() == derive_scene(one).to_dict()
+    assert all(a.region.equals(b.region) for a, b in zip(other.openings, one.openings))
+
+    polygons = {
+        "type": "FeatureCollection",
+        "features": [
+            _feature(
+                "wall",
+                {"type": "MultiPolygon", "coordinates": [mapping(w.footprint)["coordinates"] for w in one.walls]},
+            ),
+            _feature(
+                "opening", {"type": "MultiPolygon", "coordinates": [[[[50, 50], [51, 50], [51, 51], [50, 50]]]] * 2}
+            ),
+        ],
+    }
+    with pytest.warns(FloorplanWarning, match="openings that touch no wall open nothing: features 1$"):
+        plan = read_floorplan(_write(tmp_path, polygons))
+    assert len(plan.walls) == 4 and plan.walls_union().equals(one.walls_union())
+
+
+def _door_plan() -> list[dict]:
+    """A box room with a door, drawn in every kind of feature: what the fuzzing below mutates."""
+    return _box_plan()["features"] + [
+        _feature("opening", {"type": "LineString", "coordinates": [[1, 0], [1.9, 0]]}),
+        _feature("room", {"type": "Polygon", "coordinates": [[[1, 1], [2, 1], [2, 2], [1, 2], [1, 1]]]}, label="hall"),
+    ]
+
+
+junk = st.sampled_from([float("nan"), 1e300, -0.0, "1", None, True, [], {}, [[0, 0]]]) | st.floats(-50, 50)
+
+
+def _mutated(plan: list[dict], data) -> list[dict]:
+    """``plan`` with a few random edits: a value anywhere replaced by junk, a geometry made Multi*, a feature
+    repeated or dropped, a position moved."""
+    for _ in range(data.draw(st.integers(1, 3))):
+        edit = data.draw(st.sampled_from(["replace", "multi", "repeat", "drop", "move"]))
+        k = data.draw(st.integers(0, len(plan) - 1)) if plan else None
+        if k is None:
+            return plan
+        feature = plan[k]
+        if edit == "drop":
+            del plan[k]
+        elif edit == "repeat":
+            plan.append(copy.deepcopy(feature))
+        elif edit == "multi" and isinstance(feature.get("geometry"), dict):
+            geometry = feature["geometry"]
+            feature["geometry"] = {
+                "type": "Multi" + str(geometry.get("type")),
+                "coordinates": [geometry.get("coordinates")],
+            }
+        else:
+            node, key = feature, None
+            while isinstance(node, (dict, list)) and node:  # walk down to a leaf's container
+                keys = list(node) if isinstance(node, dict) else list(range(len(node)))
+                key = data.draw(st.sampled_from(keys))
+                if not isinstance(node[key], (dict, list)) or not node[key] or data.draw(st.booleans()):
+                    break
+                node = node[key]
+            if key is not None:
+                value = node[key]
+                moved = isinstance(value, (int, float)) and not isinstance(value, bool) and edit == "move"
+                node[key] = value + data.draw(st.floats(-3, 3)) if moved else copy.deepcopy(data.draw(junk))
+    return plan
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_mutated_plans_never_crash_the_reader_or_the_ground_truth(data):
+    """Whatever a GeoJSON plan's features hold, reading it and deriving its planes either work or raise
+    InvalidInputError."""
+    from f3dsg.floorplan import derive_scene
+
+    features = _mutated(_door_plan(), data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            derive_scene(Floorplan.from_geojson({"type": "FeatureCollection", "features": features}))
+        except InvalidInputError:
+            pass

@@ -138,15 +138,15 @@ class Floorplan:
             raise InvalidInputError(f"'{META_KEY}' must be an object")
         meta = dict(meta)
         height = _positive(meta.pop("height", DEFAULT_HEIGHT), "plan height")
-        parsed = [_parse_feature(f, i) for i, f in enumerate(features)]
-        walls = [p for p in parsed if isinstance(p, Wall)]
+        parsed = [(i, part) for i, f in enumerate(features) for part in _parse_feature(f, i)]
+        walls = [p for _, p in parsed if isinstance(p, Wall)]
         if not walls:
             raise InvalidInputError("floor plan has no wall features")
         drawn = [w.thickness for w in walls if w.thickness is not None]
         depth = max(drawn) if drawn else DEFAULT_OPENING_DEPTH
-        openings = {i: _opening(p, depth) for i, p in enumerate(parsed) if isinstance(p, _DrawnOpening)}
-        rooms = {i: p for i, p in enumerate(parsed) if isinstance(p, Room)}
-        plan = cls(tuple(walls), tuple(openings.values()), tuple(rooms.values()), height, meta)
+        openings = [(i, _opening(p, depth)) for i, p in parsed if isinstance(p, _DrawnOpening)]
+        rooms = [(i, p) for i, p in parsed if isinstance(p, Room)]
+        plan = cls(tuple(walls), tuple(o for _, o in openings), tuple(r for _, r in rooms), height, meta)
         _warn_dropped(plan, openings, rooms)
         return plan
 
@@ -162,19 +162,20 @@ class Floorplan:
         return max(maxx - minx, maxy - miny)
 
 
-def _warn_dropped(plan: Floorplan, openings: dict[int, Opening], rooms: dict[int, Room]) -> None:
+def _warn_dropped(plan: Floorplan, openings: list[tuple[int, Opening]], rooms: list[tuple[int, Room]]) -> None:
     """Warn (``FloorplanWarning``, with the feature numbers) of openings that cut no wall and of rooms that lie
-    in no space the walls enclose: both change nothing, which a user should hear of."""
+    in no space the walls enclose: both change nothing, which a user should hear of. ``openings`` and ``rooms``
+    are ``(feature number, part)``: a multi-part feature is named once."""
     from f3dsg.floorplan.ground_truth import free_space  # derived from this module's plans
 
     walls = plan.walls_union()
-    idle = [i for i, o in openings.items() if not o.region.intersects(walls)]
+    idle = sorted({i for i, o in openings if not o.region.intersects(walls)})
     if idle:
         warnings.warn(
             FloorplanWarning(f"openings that touch no wall open nothing: features {_listed(idle)}"), stacklevel=3
         )
     enclosed = shapely.union_all(free_space(walls)[0]) if rooms else None
-    stray = [i for i, r in rooms.items() if r.polygon.intersection(enclosed).area <= 0.0]
+    stray = sorted({i for i, r in rooms if r.polygon.intersection(enclosed).area <= 0.0})
     if stray:
         warnings.warn(
             FloorplanWarning(f"rooms in no space that the walls enclose name no room: features {_listed(stray)}"),
@@ -304,7 +305,12 @@ def _line(geometry: dict, what: str) -> LineString:
     return line
 
 
-def _parse_feature(feature: Any, index: int):
+MULTI_PARTS = {"MultiPolygon": "Polygon", "MultiLineString": "LineString"}
+"""Multi-part geometries, read as one feature per part (GIS and CAD exports draw a wall's pieces as one)."""
+
+
+def _parse_feature(feature: Any, index: int) -> list:
+    """The walls, drawn openings or rooms of one feature: one, or one per part of a Multi* geometry."""
     what = f"feature {index}"
     if not isinstance(feature, dict) or feature.get("type") != "Feature":
         raise InvalidInputError(f"{what} is not a GeoJSON Feature")
@@ -313,11 +319,24 @@ def _parse_feature(feature: Any, index: int):
         raise InvalidInputError(f"{what}: 'properties' must be an object")
     if "id" in props:
         what = f"feature {index} (id {props['id']!r})"
-    kind = props.get("kind")
     geometry = feature.get("geometry")
     if not isinstance(geometry, dict):
         raise InvalidInputError(f"{what} has no geometry")
     gtype = geometry.get("type")
+    if not (isinstance(gtype, str) and gtype in MULTI_PARTS):
+        return [_parse_part(props, gtype, geometry, what, index)]
+    parts = geometry.get("coordinates")
+    if not isinstance(parts, list) or not parts:
+        raise InvalidInputError(f"{what}: {gtype} has no parts")
+    single = MULTI_PARTS[gtype]
+    return [
+        _parse_part(props, single, {"type": single, "coordinates": part}, f"{what} part {k}", index)
+        for k, part in enumerate(parts)
+    ]
+
+
+def _parse_part(props: dict, gtype: Any, geometry: dict, what: str, index: int):
+    kind = props.get("kind")
     if kind == "wall":
         if gtype == "Polygon":
             return Wall(_polygon(geometry, what))
@@ -327,17 +346,17 @@ def _parse_feature(feature: Any, index: int):
             thickness = _positive(props["thickness"], f"{what} thickness")
             line = _line(geometry, what)
             return Wall(wall_footprint(line, thickness), line, thickness)
-        raise InvalidInputError(f"{what}: a wall must be a Polygon or LineString, got {gtype!r}")
+        raise InvalidInputError(f"{what}: a wall must be a (Multi)Polygon or (Multi)LineString, got {gtype!r}")
     if kind == "opening":
         depth = _positive(props["thickness"], f"{what} thickness") if "thickness" in props else None
         if gtype == "Polygon":
             return _DrawnOpening(index, _polygon(geometry, what), depth)
         if gtype == "LineString":
             return _DrawnOpening(index, _line(geometry, what), depth)
-        raise InvalidInputError(f"{what}: an opening must be a Polygon or LineString, got {gtype!r}")
+        raise InvalidInputError(f"{what}: an opening must be a (Multi)Polygon or (Multi)LineString, got {gtype!r}")
     if kind == "room":
         if gtype != "Polygon":
-            raise InvalidInputError(f"{what}: a room must be a Polygon, got {gtype!r}")
+            raise InvalidInputError(f"{what}: a room must be a Polygon or MultiPolygon, got {gtype!r}")
         label = props.get("label")
         if label is not None and not isinstance(label, str):
             raise InvalidInputError(f"{what}: room label must be a string")
