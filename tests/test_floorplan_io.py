@@ -247,6 +247,44 @@ def test_multi_part_features_read_as_one_feature_per_part(tmp_path):
     assert len(plan.walls) == 4 and plan.walls_union().equals(one.walls_union())
 
 
+def _moved_by(data, dx: float, dy: float):
+    """GeoJSON coordinates (nested lists) moved by ``(dx, dy)``."""
+    if isinstance(data[0], (int, float)):
+        return [data[0] + dx, data[1] + dy]
+    return [_moved_by(part, dx, dy) for part in data]
+
+
+def test_a_plan_in_a_projected_crs_is_read_near_its_origin_and_says_where_that_is(tmp_path):
+    """UTM or a national grid puts a plan thousands of km from its file's origin: it is read in a frame moved to a
+    round corner near it (kept as meta 'origin', with a warning), so its planes are the plan's own, to float."""
+    from f3dsg.floorplan import FloorplanWarning, derive_scene, write_floorplan
+    from f3dsg.floorplan.synthetic import generate_floorplan
+
+    near = generate_floorplan("l-shaped", seed=2)
+    write_floorplan(near, tmp_path / "near.geojson")
+    data = json.loads((tmp_path / "near.geojson").read_text())
+    for feature in data["features"]:
+        feature["geometry"]["coordinates"] = _moved_by(feature["geometry"]["coordinates"], 512345.5, 5123456.25)
+    with pytest.warns(
+        FloorplanWarning, match=r"5149 km from its file's origin .* origin is the file's \(512000, 5123000\)"
+    ):
+        far = read_floorplan(_write(tmp_path, data))
+    assert far.meta["origin"] == [512000.0, 5123000.0]
+    planes, far_planes = derive_scene(near).planes, derive_scene(far).planes
+    assert len(far_planes) == len(planes) > 50
+    for p, q in zip(planes, far_planes):
+        assert q.centroid == pytest.approx((p.centroid[0] + 345.5, p.centroid[1] + 456.25, p.centroid[2]), abs=1e-6)
+        assert q.normal == pytest.approx(p.normal) and q.length == pytest.approx(p.length)
+
+    write_floorplan(far, tmp_path / "local.geojson")  # written in its local frame: read again as it is
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_floorplan(tmp_path / "local.geojson").meta["origin"] == [512000.0, 5123000.0]
+    data["f3dsg"] = {"origin": "north"}
+    with pytest.raises(InvalidInputError, match="'f3dsg' origin has a position that is not \\[x, y\\]"):
+        read_floorplan(_write(tmp_path, data))
+
+
 def _door_plan() -> list[dict]:
     """A box room with a door, drawn in every kind of feature: what the fuzzing below mutates."""
     return _box_plan()["features"] + [

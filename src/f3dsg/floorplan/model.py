@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 import statistics
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import shapely
+import shapely.affinity
 from shapely.geometry import LineString, Polygon, mapping
 
 from f3dsg.errors import InvalidInputError
@@ -32,6 +33,11 @@ PLAUSIBLE_THICKNESS = (0.01, 2.0)
 """Median wall thickness (m) of a plan in metres; outside it, the plan is in another unit."""
 TYPICAL_THICKNESS = 0.2
 """The wall thickness (m) that the unit guess of an implausible plan aims for."""
+MAX_PLAN_COORDINATE = 1.0e8
+"""The farthest (m) a plan's positions may lie from its file's origin: a projected CRS (UTM, a national grid, web
+Mercator) stays within 2·10⁷ m. A plan beyond ``MAX_COORDINATE`` is moved near the origin (``ORIGIN_STEP``)."""
+ORIGIN_STEP = 1000.0
+"""A far plan's new origin is the lower-left corner of its walls' box, rounded down to this (m): a round number."""
 
 
 class FloorplanWarning(UserWarning):
@@ -142,6 +148,12 @@ class Floorplan:
         walls = [p for _, p in parsed if isinstance(p, Wall)]
         if not walls:
             raise InvalidInputError("floor plan has no wall features")
+        before = _positions([meta.get("origin", [0.0, 0.0])], f"'{META_KEY}' origin", 1)[0]
+        origin = _local_origin(walls)
+        if origin is not None:
+            parsed = [(i, _translated(p, -origin[0], -origin[1])) for i, p in parsed]
+            walls = [p for _, p in parsed if isinstance(p, Wall)]
+            meta["origin"] = [origin[0] + before[0], origin[1] + before[1]]
         drawn = [w.thickness for w in walls if w.thickness is not None]
         depth = max(drawn) if drawn else DEFAULT_OPENING_DEPTH
         openings = [(i, _opening(p, depth)) for i, p in parsed if isinstance(p, _DrawnOpening)]
@@ -160,6 +172,31 @@ class Floorplan:
         """The larger side (m) of the walls' bounding box."""
         minx, miny, maxx, maxy = self.walls_union().bounds
         return max(maxx - minx, maxy - miny)
+
+
+def _local_origin(walls: list[Wall]) -> tuple[float, float] | None:
+    """Where to move the origin of a plan that lies farther than ``MAX_COORDINATE`` from it (a plan in a projected
+    CRS), with a warning: the lower-left corner of its walls' box, rounded down to ``ORIGIN_STEP``; None if near."""
+    minx, miny, maxx, maxy = shapely.total_bounds([w.footprint for w in walls])
+    if max(abs(minx), abs(miny), abs(maxx), abs(maxy)) <= MAX_COORDINATE:
+        return None
+    origin = (math.floor(minx / ORIGIN_STEP) * ORIGIN_STEP, math.floor(miny / ORIGIN_STEP) * ORIGIN_STEP)
+    warnings.warn(
+        FloorplanWarning(
+            f"the plan lies {math.hypot(minx, miny) / 1000:.0f} km from its file's origin (a projected CRS?): read in "
+            f"a frame whose origin is the file's ({origin[0]:.0f}, {origin[1]:.0f}), kept as its meta 'origin'; "
+            "planes, rooms and walls come out in that frame"
+        ),
+        stacklevel=4,
+    )
+    return origin
+
+
+def _translated(part, dx: float, dy: float):
+    """A parsed wall, opening or room with every geometry moved by ``(dx, dy)``."""
+    moved = {f.name: getattr(part, f.name) for f in fields(part)}
+    moved = {k: shapely.affinity.translate(v, dx, dy) for k, v in moved.items() if isinstance(v, shapely.Geometry)}
+    return replace(part, **moved)
 
 
 def _warn_dropped(plan: Floorplan, openings: list[tuple[int, Opening]], rooms: list[tuple[int, Room]]) -> None:
@@ -255,8 +292,8 @@ def _positions(coords: Any, what: str, minimum: int) -> list[tuple[float, float]
             raise InvalidInputError(f"{what} has an absurd coordinate {c!r}") from None
         if not (math.isfinite(x) and math.isfinite(y)):
             raise InvalidInputError(f"{what} has a non-finite position {c!r}")
-        if max(abs(x), abs(y)) > MAX_COORDINATE:
-            raise InvalidInputError(f"{what} has an absurd coordinate {c!r} (> {MAX_COORDINATE:g} m)")
+        if max(abs(x), abs(y)) > MAX_PLAN_COORDINATE:
+            raise InvalidInputError(f"{what} has an absurd coordinate {c!r} (> {MAX_PLAN_COORDINATE:g} m)")
         out.append((x, y))
     return out
 
