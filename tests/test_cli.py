@@ -236,6 +236,23 @@ def test_every_environment_generates_converts_and_plots(tmp_path, environment):
     assert scene.summary()["rooms"] >= 10
 
 
+def test_a_tall_building_is_drawn_four_storeys_to_a_row(tmp_path):
+    """Six storeys: two rows of four panels (the last two left blank), not a strip of six."""
+    import matplotlib.image
+
+    from conftest import storey_above
+    from f3dsg.floorplan import derive_scene
+    from f3dsg.floorplan.synthetic import generate_floorplan
+    from f3dsg.plotting import STOREY_COLUMNS, plot_scene
+    from f3dsg.scene import Scene
+
+    floor = derive_scene(generate_floorplan("triangular", seed=2)).planes
+    building = Scene(floor + sum((storey_above(floor, 1000 * k, 3.0 * k) for k in range(1, 6)), ()))
+    assert len(building.storeys()) == 6 and STOREY_COLUMNS == 4
+    height, width = matplotlib.image.imread(plot_scene(building, tmp_path / "b.png")).shape[:2]
+    assert 1.6 < width / height < 2.4
+
+
 def test_generate_import_plot_chain_and_demo(tmp_path):
     plan, scene, png = tmp_path / "p.geojson", tmp_path / "s.json", tmp_path / "s.png"
     assert run_cli("generate", "triangular", "--seed", "4", "-o", str(plan)).returncode == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -20,6 +21,9 @@ NORMAL_TICK = 0.25
 """Length (m) of the tick drawn along each plane's normal."""
 ELLIPSE_SIGMAS = 2.0
 """Covariance ellipses are drawn at this many standard deviations."""
+STOREY_COLUMNS = 4
+"""Storey panels to a row: a tall building's picture stays a page, not a strip (41 storeys made one 35,000 px
+wide); with more storeys than this the panels shrink from 10 to 6 inches."""
 
 
 def save_figure(fig: Figure, path, **options) -> Path:
@@ -59,7 +63,7 @@ def plot_scene(
     trajectories: dict[str, np.ndarray] | None = None,
 ) -> Path:
     """Draw planes coloured by room, normals as ticks, walls as links, centroids and covariance ellipses; a building
-    one panel per storey (``Scene.storeys``), side by side from the lowest.
+    one panel per storey (``Scene.storeys``), from the lowest, ``STOREY_COLUMNS`` to a row.
 
     Rooms and walls come from ``graph`` when given (detections, with the true room centroids as crosses where the
     scene has ground truth), else from the scene's ground truth; ``trajectories`` are keyframe positions ``(K, 2+)``
@@ -83,8 +87,14 @@ def plot_scene(
     def on_storey(k: int, concepts: list, planes_at: int) -> list:  # drawn with the storey of their first plane
         return [c for c in concepts if storey_of.get(next(iter(c[planes_at]), None), 0) == k]
 
-    fig = Figure(figsize=(10 * len(storeys), 10))
-    for k, (ax, storey) in enumerate(zip(fig.subplots(1, len(storeys), squeeze=False)[0], storeys)):
+    columns = min(len(storeys), STOREY_COLUMNS)
+    rows = math.ceil(len(storeys) / columns)
+    side = 10.0 if len(storeys) <= STOREY_COLUMNS else 6.0
+    fig = Figure(figsize=(side * columns, side * rows))
+    panels = fig.subplots(rows, columns, squeeze=False).ravel()
+    for ax in panels[len(storeys) :]:
+        ax.set_axis_off()
+    for k, (ax, storey) in enumerate(zip(panels, storeys)):
         rooms_here, walls_here = on_storey(k, rooms, 1), on_storey(k, walls, 0)
         truth_here = [centroid for _, centroid in on_storey(k, truth, 0)]
         _draw_scene(ax, storey, rooms_here, walls_here, truth_here, floorplan, trajectories)
