@@ -468,3 +468,24 @@ def test_a_training_report_names_the_command_that_reproduces_it(tmp_path):
         ),
     ):
         assert _train_command(build_parser().parse_args(argv)) == command
+
+
+def test_a_shipped_model_report_is_rewritten_from_its_weights_without_training(tmp_path):
+    """`report sem-gat` tests the shipped weights and writes the report `train sem-gat` would, the training's
+    history and settings taken from the checkpoint (here on one plan per environment, no R2V)."""
+    from f3dsg.floorplan.synthetic import ENVIRONMENTS
+    from f3dsg.models.loading import SEM_GAT_WEIGHTS, load_checkpoint
+
+    out = tmp_path / "sem_gat"
+    result = run_cli("report", "sem-gat", "--per-environment", "1", "--r2v", "0", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    checkpoint = load_checkpoint(SEM_GAT_WEIGHTS)
+    assert metrics["history"]["best_val_score"] == checkpoint["history"]["best_val_score"]
+    assert metrics["settings"] == json.loads(json.dumps(checkpoint["training"]))
+    assert sorted(metrics["test"]) == sorted(ENVIRONMENTS)
+    assert all(m["scenes"] == 1 and 0.85 < m["same-room"]["f1"] <= 1.0 for m in metrics["test"].values())
+    report = (out / "REPORT.md").read_text()
+    assert "Reproduce: `f3dsg train sem-gat` (86.2 min" in report and (out / "curves.png").is_file()
+    refused = run_cli("report", "met-gnn", "--replays", "2", "--out", str(tmp_path / "m"))
+    assert refused.returncode == 2 and "--replays applies to detection only" in refused.stderr

@@ -12,6 +12,7 @@ import warnings
 from pathlib import Path
 
 from f3dsg.errors import InvalidInputError, checked_seed
+from f3dsg.evaluate import TEST_PLANS
 from f3dsg.files import staged
 from f3dsg.memory import keep_freed_memory, spare_loaded_objects
 
@@ -471,7 +472,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     _refuse_unused(args, args.what, {"--replays": ("detection",), "--jobs": ("slam",)})
     if args.what == "slam":
         return _slam_report(args)
-    args.per_environment = args.per_environment or 5
+    args.per_environment = args.per_environment or TEST_PLANS
+    if args.what in REPORT_FOLDERS:
+        from f3dsg.training.reproduce import report_shipped
+
+        out = args.out or Path(REPORT_FOLDERS[args.what])
+        print(f"wrote {report_shipped(args.what, out, args.per_environment, args.r2v)}")
+        return 0
     args.replays = args.replays or 2
     args.out = args.out or Path("reports/detection")
     from f3dsg.concepts import DetectionSettings
@@ -808,25 +815,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "report",
-        help="test-split reports: detection accuracy against the baseline with the online "
-        "replay, or robot runs with every method",
+        help="test-split reports: detection accuracy against the baseline with the online replay, robot runs with "
+        "every method, or a shipped model's training report (its test tables, without the training)",
     )
-    p.add_argument("what", choices=["detection", "slam"], help="which report")
+    p.add_argument("what", choices=["detection", "slam", *sorted(REPORT_FOLDERS)], help="which report")
     p.add_argument(
         "--per-environment",
         type=_positive_int,
         default=None,
-        help="test plans per environment (default: 5 for detection, 3 for slam)",
+        help=f"test plans per environment (default: {TEST_PLANS}, for slam 3)",
     )
-    p.add_argument(
-        "--r2v", type=_count, default=None, help="R2V test plans (default: the whole split for detection, 10 for slam)"
-    )
+    p.add_argument("--r2v", type=_count, default=None, help="R2V test plans (default: the whole split, for slam 10)")
     p.add_argument(
         "--replays", type=_positive_int, default=None, help="detection: replayed scenes per test set (default: 2)"
     )
     p.add_argument("--jobs", type=_positive_int, default=None, help="slam: runs in parallel processes (default: 1)")
     p.add_argument(
-        "--out", default=None, type=_output_folder, help="report folder (default: reports/detection or reports/slam)"
+        "--out", default=None, type=_output_folder, help="report folder (default: reports/ and the report's name)"
     )
     p.set_defaults(run=cmd_report)
 

@@ -10,12 +10,10 @@ from __future__ import annotations
 from dataclasses import asdict
 from pathlib import Path
 
+from f3dsg.evaluate import TEST_PLANS
 from f3dsg.training.met_gnn import MetGNNTraining
 from f3dsg.training.sem_gat import SemGATTraining
 from f3dsg.training.sghsgnn import SghsGnnTraining
-
-SEM_GAT_TEST_PLANS = 10
-"""Test plans per environment of the Sem-GAT and Met-GNN reports (with the whole R2V test split)."""
 
 
 def _smoke_run(recipe, seed: int, epochs: int, **extra):
@@ -54,21 +52,38 @@ def reproduce_sem_gat(
 ) -> Path:
     """Train Sem-GAT, write its weights at ``weights`` and its test report in ``report`` (``command``: the line that
     reproduces it); ``quick`` tests on one plan per environment and no R2V. Returns the report's path."""
-    from f3dsg.evaluate.sem_gat_report import evaluate_test_sets, write_report
     from f3dsg.models.loading import save_checkpoint
-    from f3dsg.training.sem_gat import sem_gat_test_sets, train_sem_gat
+    from f3dsg.training.sem_gat import train_sem_gat
 
     model, history = train_sem_gat(settings)
     print(f"best epoch {history['best_epoch'] + 1}: validation mean F1 {history['best_val_score']:.3f}")
     print(f"wrote {save_checkpoint(model, weights, asdict(settings), history)}")
-    test_sets = sem_gat_test_sets(1 if quick else SEM_GAT_TEST_PLANS, settings.k, r2v_limit=0 if quick else None)
+    return report_sem_gat(model, history, asdict(settings), command, report, *_test_plans(quick))
+
+
+def _test_plans(quick: bool) -> tuple[int, int | None]:
+    """Test plans per environment and R2V test plans of a report: ``TEST_PLANS`` and the whole R2V split, or for a
+    smoke run one plan per environment and no R2V."""
+    return (1, 0) if quick else (TEST_PLANS, None)
+
+
+def report_sem_gat(
+    model, history: dict, settings: dict, command: str, report: str | Path, per_environment: int, r2v: int | None
+) -> Path:
+    """Test a trained Sem-GAT on ``per_environment`` test plans of each environment and ``r2v`` R2V test plans
+    (None: all) and write its report in ``report`` (``history`` and ``settings``: its training's, as its
+    checkpoint keeps them)."""
+    from f3dsg.evaluate.sem_gat_report import evaluate_test_sets, write_report
+    from f3dsg.training.sem_gat import sem_gat_test_sets
+
+    test_sets = sem_gat_test_sets(per_environment, settings["k"], r2v_limit=r2v)
     results = evaluate_test_sets(model, test_sets)
     for name, m in results.items():
         print(
             f"  {name:14s} F1 same-room {m['same-room']['f1']:.3f}  same-wall {m['same-wall']['f1']:.3f}  "
             f"ECE {m['ece']:.3f}"
         )
-    return write_report(results, history, asdict(settings), command, report)
+    return write_report(results, history, settings, command, report)
 
 
 def reproduce_met_gnn(
@@ -76,33 +91,38 @@ def reproduce_met_gnn(
 ) -> Path:
     """Train the room and the wall Met-GNN, write ``met_gnn_{kind}.pt`` in ``folder`` and the test report in
     ``report``; ``quick`` tests on one plan per environment and no R2V. Returns the report's path."""
-    from f3dsg.datasets import community_set, r2v_scenes, synthetic_scenes
-    from f3dsg.evaluate.met_gnn_report import centroid_metrics, write_met_gnn_report
+    from f3dsg.datasets import community_set
     from f3dsg.models.loading import save_checkpoint
     from f3dsg.scene import CONCEPT_KINDS
     from f3dsg.training import training_scenes
     from f3dsg.training.met_gnn import train_met_gnn
 
     train, val = training_scenes(settings)
-    test = synthetic_scenes("test", 1 if quick else SEM_GAT_TEST_PLANS) + r2v_scenes("test", limit=0 if quick else None)
-    results, histories, models = {}, {}, {}
+    models, histories = {}, {}
     for kind in CONCEPT_KINDS:
-        model, history = train_met_gnn(
+        models[kind], histories[kind] = train_met_gnn(
             kind, community_set(train, kind, settings.fault_rate, settings.seed), community_set(val, kind), settings
         )
+        history = histories[kind]
         print(f"{kind}: best epoch {history['best_epoch'] + 1}, validation RMSE {history['best_val_rmse']:.3f} m")
-        print(
-            f"wrote {save_checkpoint(model, Path(folder) / f'met_gnn_{kind}.pt', asdict(settings), history, kind=kind)}"
-        )
-        results[kind], histories[kind], models[kind] = (
-            centroid_metrics(model, community_set(test, kind)),
-            history,
-            model,
-        )
-    faulted = centroid_metrics(models["room"], community_set(test, "room", fault_rate=1.0, seed=settings.seed))
+        path = save_checkpoint(models[kind], Path(folder) / f"met_gnn_{kind}.pt", asdict(settings), history, kind=kind)
+        print(f"wrote {path}")
+    return report_met_gnn(models, histories, asdict(settings), command, report, *_test_plans(quick))
+
+
+def report_met_gnn(
+    models: dict, histories: dict, settings: dict, command: str, report: str | Path, per_environment: int, r2v
+) -> Path:
+    """Test the room and wall Met-GNNs ``models`` (by kind) and write their report in ``report``."""
+    from f3dsg.datasets import community_set, r2v_scenes, synthetic_scenes
+    from f3dsg.evaluate.met_gnn_report import centroid_metrics, write_met_gnn_report
+
+    test = synthetic_scenes("test", per_environment) + r2v_scenes("test", limit=r2v)
+    results = {kind: centroid_metrics(model, community_set(test, kind)) for kind, model in models.items()}
+    faulted = centroid_metrics(models["room"], community_set(test, "room", fault_rate=1.0, seed=settings["seed"]))
     for kind, result in results.items():
         print("\n".join(f"  {kind} {line}" for line in str(result).splitlines()))
-    return write_met_gnn_report(results, faulted, histories, asdict(settings), command, report)
+    return write_met_gnn_report(results, faulted, histories, settings, command, report)
 
 
 def reproduce_sghsgnn(
@@ -110,23 +130,53 @@ def reproduce_sghsgnn(
 ) -> Path:
     """Train SghsGnn's same-room and same-wall classifiers, write ``sghsgnn_{kind}.pt`` in ``folder`` and the test
     report in ``report``; ``quick`` tests on one plan per environment and no R2V. Returns the report's path."""
-    from f3dsg.datasets import LabelledScene, scene_sets
-    from f3dsg.evaluate.sghsgnn_report import write_sghsgnn_report
     from f3dsg.models.loading import save_checkpoint
-    from f3dsg.training.sghsgnn import pair_f1, sghsgnn_graphs, train_sghsgnn
+    from f3dsg.training.sghsgnn import train_sghsgnn
 
-    trained = train_sghsgnn(settings)
-    histories = {}
-    for kind, (model, history) in trained.items():
-        histories[kind] = history
+    models, histories = {}, {}
+    for kind, (model, history) in train_sghsgnn(settings).items():
+        models[kind], histories[kind] = model, history
         path = save_checkpoint(model, Path(folder) / f"sghsgnn_{kind}.pt", asdict(settings), history, kind=kind)
         print(f"same-{kind}: best epoch {history['best_epoch'] + 1}, validation F1 {history['best_val_f1']:.3f}")
         print(f"wrote {path}")
+    return report_sghsgnn(models, histories, asdict(settings), command, report, *_test_plans(quick))
+
+
+def report_sghsgnn(
+    models: dict, histories: dict, settings: dict, command: str, report: str | Path, per_environment: int, r2v
+) -> Path:
+    """Test SghsGnn's classifiers ``models`` (by kind) and write their report in ``report``."""
+    from f3dsg.datasets import LabelledScene, scene_sets
+    from f3dsg.evaluate.sghsgnn_report import write_sghsgnn_report
+    from f3dsg.training.sghsgnn import pair_f1, sghsgnn_graphs
+
     results = {}
-    for name, scenes in scene_sets(
-        "test", 1 if quick else SEM_GAT_TEST_PLANS, r2v_limit=0 if quick else None, progress=False
-    ).items():
+    for name, scenes in scene_sets("test", per_environment, r2v_limit=r2v, progress=False).items():
         graphs = sghsgnn_graphs([LabelledScene(name, s) for s in scenes])
-        results[name] = {kind: pair_f1(model, graphs, kind) for kind, (model, _) in trained.items()}
+        results[name] = {kind: pair_f1(model, graphs, kind) for kind, model in models.items()}
         print(f"  {name:14s} " + "  ".join(f"same-{k} F1 {r['f1']:.3f}" for k, r in results[name].items()))
-    return write_sghsgnn_report(results, histories, asdict(settings), command, report)
+    return write_sghsgnn_report(results, histories, settings, command, report)
+
+
+def report_shipped(model: str, report: str | Path, per_environment: int = TEST_PLANS, r2v: int | None = None) -> Path:
+    """The test report of the shipped weights of ``model`` (``sem-gat``, ``met-gnn`` or ``sghsgnn``), with the
+    training settings and history their checkpoints keep: what ``f3dsg train`` writes, without the training."""
+    from f3dsg.models import loading
+    from f3dsg.scene import CONCEPT_KINDS
+
+    command = f"f3dsg train {model}"
+    if model == "sem-gat":
+        checkpoint = loading.load_checkpoint(loading.SEM_GAT_WEIGHTS)
+        weights = loading.load_sem_gat()
+        return report_sem_gat(
+            weights, checkpoint["history"], checkpoint["training"], command, report, per_environment, r2v
+        )
+    load, path = {
+        "met-gnn": (loading.load_met_gnn, loading.met_gnn_weights),
+        "sghsgnn": (loading.load_sghsgnn, loading.sghsgnn_weights),
+    }[model]
+    checkpoints = {kind: loading.load_checkpoint(path(kind)) for kind in CONCEPT_KINDS}
+    models = {kind: load(kind) for kind in CONCEPT_KINDS}
+    histories = {kind: c["history"] for kind, c in checkpoints.items()}
+    write = report_met_gnn if model == "met-gnn" else report_sghsgnn
+    return write(models, histories, checkpoints["room"]["training"], command, report, per_environment, r2v)
