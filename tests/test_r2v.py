@@ -287,11 +287,11 @@ def test_scale_fallback_and_override():
 
 
 def test_a_wall_far_beyond_any_building_is_refused_by_its_line(tmp_path):
-    path = _write(tmp_path, BOX_PLAN + "0\t0\t1e12\t0\twall\t1\t1\n")
+    path = _write(tmp_path, BOX_PLAN + "0\t0\t5e4\t0\twall\t1\t1\n")  # 50 km at 1 m per pixel
     with pytest.raises(
         R2VPlanError, match=r"plan.txt: line 6: the walls span .* more than a building \(10 km\)"
     ) as err:
-        read_r2v(path, metres_per_pixel=0.01)
+        read_r2v(path, metres_per_pixel=1.0)
     assert err.value.reason == "implausible extent"
 
 
@@ -444,6 +444,7 @@ def test_find_root_from_the_working_directory(monkeypatch, tmp_path):
         ("0\t0\t100\t0\twall\t1\t1\n\n0\tabc\t100\t80\twall\t1\t1\n", 3, "field 2 is not a number: 'abc'"),
         ("0\t0\t100\t0\twall\t1\t1\n0\t0\tnan\t80\twall\t1\t1\n", 2, "field 3 is not finite"),
         ("0\t0\t100\t0\twall\t1\t1\n0\t0\t1\tinf\twall\t1\t1\n", 2, "field 4 is not finite"),
+        (BOX_PLAN + "1e308\t1\t2\t2\tkitchen\t1\t1\n", 6, "field 1 is an absurd pixel coordinate: '1e308'"),
         (BOX_PLAN + "1\t1\t2\t2\twindow\t1\t1\n", 6, "unknown category 'window'"),
     ],
 )

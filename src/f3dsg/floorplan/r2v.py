@@ -137,6 +137,8 @@ SPLIT_FRACTIONS = (("train", 80), ("val", 10), ("test", 10))
 """Split of plan ids by ``int(sha256(id)[:8 hex]) % 100``: < 80 train, < 90 val, else test."""
 
 _FIELDS_MIN, _FIELDS_MAX = 5, 7
+MAX_PIXEL = 1.0e5
+"""The largest pixel coordinate (absolute) of a line: the R2V images are a few thousand pixels across."""
 _PLAN_ID = re.compile(r"^[0-9a-f]{32}/\d{4}$")
 
 
@@ -279,8 +281,8 @@ def parse_r2v(path: str | Path) -> list[R2VItem]:
 
     A line has 5 to 7 whitespace-separated fields: four finite pixel coordinates, a category, and the
     two unused ``dump`` fields (a few real lines lack the last one). Blank lines are skipped. An empty
-    file, a wrong field count, a coordinate that is not a finite number (text, NaN, inf) or an unknown
-    category raises :class:`R2VPlanError` naming the file and the line.
+    file, a wrong field count, a coordinate that is not a finite number (text, NaN, inf) or beyond
+    ``MAX_PIXEL``, or an unknown category raises :class:`R2VPlanError` naming the file and the line.
     """
     path = Path(path)
     try:
@@ -311,6 +313,11 @@ def parse_r2v(path: str | Path) -> list[R2VItem]:
                 raise R2VPlanError(f"{where}: field {k + 1} is not a number: {value!r}", "malformed line") from None
             if not math.isfinite(v):
                 raise R2VPlanError(f"{where}: field {k + 1} is not finite: {value!r}", "malformed line")
+            if abs(v) > MAX_PIXEL:
+                raise R2VPlanError(
+                    f"{where}: field {k + 1} is an absurd pixel coordinate: {value!r} (> {MAX_PIXEL:g})",
+                    "malformed line",
+                )
             coords.append(v)
         category = fields[4]
         if category not in known:
