@@ -486,6 +486,11 @@ def test_a_shipped_model_report_is_rewritten_from_its_weights_without_training(t
     assert sorted(metrics["test"]) == sorted(ENVIRONMENTS)
     assert all(m["scenes"] == 1 and 0.85 < m["same-room"]["f1"] <= 1.0 for m in metrics["test"].values())
     report = (out / "REPORT.md").read_text()
-    assert "Reproduce: `f3dsg train sem-gat` (86.2 min" in report and (out / "curves.png").is_file()
+    assert (out / "curves.png").is_file()
+    assert (
+        "Reproduce: `f3dsg train sem-gat`; these tables: `f3dsg report sem-gat --per-environment 1 --r2v 0` (86.2 min"
+        in report
+    )
     refused = run_cli("report", "met-gnn", "--replays", "2", "--out", str(tmp_path / "m"))
     assert refused.returncode == 2 and "--replays applies to detection only" in refused.stderr
+    assert "Traceback" not in refused.stderr

@@ -72,7 +72,7 @@ SQUARE = {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 0.2], [0, 0.2]
         ),
         (
             [_feature("room", {"type": "MultiLineString", "coordinates": [[[0, 0], [1, 0]]]})],
-            "a room must be a Polygon",
+            "a room must be a \\(Multi\\)Polygon, got 'MultiLineString'",
         ),
         # a bow tie whose two lobes cancel: its trouble is the crossing, not the area
         (
@@ -248,9 +248,11 @@ def test_multi_part_features_read_as_one_feature_per_part(tmp_path):
 
 
 def _moved_by(data, dx: float, dy: float):
-    """GeoJSON coordinates (nested lists) moved by ``(dx, dy)``."""
-    if isinstance(data[0], (int, float)):
-        return [data[0] + dx, data[1] + dy]
+    """GeoJSON coordinates (nested lists) moved by ``(dx, dy)``; what is not a list of numbers is left as it is."""
+    if not isinstance(data, list) or not data:
+        return data
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in data[:2]) and len(data) >= 2:
+        return [data[0] + dx, data[1] + dy, *data[2:]]
     return [_moved_by(part, dx, dy) for part in data]
 
 
@@ -266,7 +268,7 @@ def test_a_plan_in_a_projected_crs_is_read_near_its_origin_and_says_where_that_i
     for feature in data["features"]:
         feature["geometry"]["coordinates"] = _moved_by(feature["geometry"]["coordinates"], 512345.5, 5123456.25)
     with pytest.warns(
-        FloorplanWarning, match=r"5149 km from its file's origin .* origin is the file's \(512000, 5123000\)"
+        FloorplanWarning, match=r"5149 km from its file's origin .* whose origin is at \(512000, 5123000\)"
     ):
         far = read_floorplan(_write(tmp_path, data))
     assert far.meta["origin"] == [512000.0, 5123000.0]
@@ -280,9 +282,32 @@ def test_a_plan_in_a_projected_crs_is_read_near_its_origin_and_says_where_that_i
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert read_floorplan(tmp_path / "local.geojson").meta["origin"] == [512000.0, 5123000.0]
+    local = json.loads((tmp_path / "local.geojson").read_text())
+    for feature in local["features"]:  # moved far again: the two moves add up
+        feature["geometry"]["coordinates"] = _moved_by(feature["geometry"]["coordinates"], 3e6, 0.0)
+    with pytest.warns(FloorplanWarning, match=r"whose origin is at \(3512000, 5123000\)"):
+        assert read_floorplan(_write(tmp_path, local)).meta["origin"] == [3512000.0, 5123000.0]
     data["f3dsg"] = {"origin": "north"}
     with pytest.raises(InvalidInputError, match="'f3dsg' origin has a position that is not \\[x, y\\]"):
         read_floorplan(_write(tmp_path, data))
+
+
+def test_only_a_plan_wholly_far_from_its_origin_is_moved(tmp_path):
+    """A plan near its origin that is large in its units (a 90 m building in mm) is not moved, but named in its
+    unit, and one 120 m across is refused as beyond 100 km; one stray wall 50,000 km off is refused, not moved with
+    the rest."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(InvalidInputError, match="it looks like mm"):
+            read_floorplan(_write(tmp_path, _box_plan(0.001, side=90.0)))
+        with pytest.raises(InvalidInputError, match="beyond 100 km of the file's origin: absurd in metres .* --units"):
+            read_floorplan(_write(tmp_path, _box_plan(0.001, side=120.0)))
+    stray = _box_plan()
+    stray["features"].append(
+        _feature("wall", {"type": "LineString", "coordinates": [[5e7, 0], [5e7, 3]]}, thickness=0.2)
+    )
+    with pytest.raises(InvalidInputError, match="feature 4 reaches beyond 100 km of the file's origin: absurd"):
+        read_floorplan(_write(tmp_path, stray), scale=1.0)
 
 
 def _door_plan() -> list[dict]:
@@ -293,19 +318,24 @@ def _door_plan() -> list[dict]:
     ]
 
 
-junk = st.sampled_from([float("nan"), 1e300, -0.0, "1", None, True, [], {}, [[0, 0]]]) | st.floats(-50, 50)
+junk = st.sampled_from([float("nan"), 1e300, 2e5, 9.9e7, -0.0, "1", None, True, [], {}, [[0, 0]]]) | st.floats(-50, 50)
 
 
 def _mutated(plan: list[dict], data) -> list[dict]:
     """``plan`` with a few random edits: a value anywhere replaced by junk, a geometry made Multi*, a feature
-    repeated or dropped, a position moved."""
+    repeated or dropped, a position moved, every feature moved far (as in a projected CRS)."""
     for _ in range(data.draw(st.integers(1, 3))):
-        edit = data.draw(st.sampled_from(["replace", "multi", "repeat", "drop", "move"]))
+        edit = data.draw(st.sampled_from(["replace", "multi", "repeat", "drop", "move", "far"]))
         k = data.draw(st.integers(0, len(plan) - 1)) if plan else None
         if k is None:
             return plan
         feature = plan[k]
-        if edit == "drop":
+        if edit == "far":
+            dx, dy = data.draw(st.sampled_from([(5e5, 0.0), (-3e6, 5e6), (0.0, 9.9e7)]))
+            for f in plan:  # a geometry already made junk stays junk
+                if isinstance(f.get("geometry"), dict) and "coordinates" in f["geometry"]:
+                    f["geometry"]["coordinates"] = _moved_by(f["geometry"]["coordinates"], dx, dy)
+        elif edit == "drop":
             del plan[k]
         elif edit == "repeat":
             plan.append(copy.deepcopy(feature))

@@ -831,7 +831,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--jobs", type=_positive_int, default=None, help="slam: runs in parallel processes (default: 1)")
     p.add_argument(
-        "--out", default=None, type=_output_folder, help="report folder (default: reports/ and the report's name)"
+        "--out",
+        default=None,
+        type=_output_folder,
+        help="report folder (default: reports/detection, reports/slam, reports/sem_gat, reports/met_gnn or "
+        "reports/sghsgnn)",
     )
     p.set_defaults(run=cmd_report)
 

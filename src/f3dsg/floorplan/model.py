@@ -10,6 +10,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import shapely
 import shapely.affinity
 from shapely.geometry import LineString, Polygon, mapping
@@ -149,11 +150,10 @@ class Floorplan:
         if not walls:
             raise InvalidInputError("floor plan has no wall features")
         before = _positions([meta.get("origin", [0.0, 0.0])], f"'{META_KEY}' origin", 1)[0]
-        origin = _local_origin(walls)
-        if origin is not None:
-            parsed = [(i, _translated(p, -origin[0], -origin[1])) for i, p in parsed]
+        parsed, moved = _moved_near(parsed, walls, before)
+        if moved is not None:
             walls = [p for _, p in parsed if isinstance(p, Wall)]
-            meta["origin"] = [origin[0] + before[0], origin[1] + before[1]]
+            meta["origin"] = list(moved)
         drawn = [w.thickness for w in walls if w.thickness is not None]
         depth = max(drawn) if drawn else DEFAULT_OPENING_DEPTH
         openings = [(i, _opening(p, depth)) for i, p in parsed if isinstance(p, _DrawnOpening)]
@@ -174,22 +174,41 @@ class Floorplan:
         return max(maxx - minx, maxy - miny)
 
 
-def _local_origin(walls: list[Wall]) -> tuple[float, float] | None:
-    """Where to move the origin of a plan that lies farther than ``MAX_COORDINATE`` from it (a plan in a projected
-    CRS), with a warning: the lower-left corner of its walls' box, rounded down to ``ORIGIN_STEP``; None if near."""
-    minx, miny, maxx, maxy = shapely.total_bounds([w.footprint for w in walls])
-    if max(abs(minx), abs(miny), abs(maxx), abs(maxy)) <= MAX_COORDINATE:
-        return None
-    origin = (math.floor(minx / ORIGIN_STEP) * ORIGIN_STEP, math.floor(miny / ORIGIN_STEP) * ORIGIN_STEP)
+def _moved_near(parsed: list, walls: list[Wall], origin: tuple[float, float]) -> tuple[list, tuple | None]:
+    """The parsed ``(feature number, part)`` of a plan drawn in a projected CRS (UTM, a national grid) moved near
+    the origin, with a warning, and the file origin's new place (None if not moved; ``origin``: where the file
+    says its own origin lies). An axis is moved when the walls' whole range lies beyond ``MAX_COORDINATE``, to
+    the walls' least coordinate rounded down to ``ORIGIN_STEP``; a part still beyond it after that is refused."""
+    low, high = shapely.total_bounds([w.footprint for w in walls]).reshape(2, 2)
+    far = (low > MAX_COORDINATE) | (high < -MAX_COORDINATE)
+    shift = np.where(far, np.floor(low / ORIGIN_STEP) * ORIGIN_STEP, 0.0)
+    if far.any():
+        parsed = [(i, _translated(p, -shift[0], -shift[1])) for i, p in parsed]
+    for i, part in parsed:
+        bounds = shapely.total_bounds(_geometries(part))
+        if np.abs(bounds).max() > MAX_COORDINATE:
+            frame = "the plan's walls" if far.any() else "the file's origin"
+            raise InvalidInputError(
+                f"feature {i} reaches beyond {MAX_COORDINATE / 1000:g} km of {frame}: absurd in metres (a plan in "
+                "another unit needs --units)"
+            )
+    if not far.any():
+        return parsed, None
+    moved = (origin[0] + float(shift[0]), origin[1] + float(shift[1]))
     warnings.warn(
         FloorplanWarning(
-            f"the plan lies {math.hypot(minx, miny) / 1000:.0f} km from its file's origin (a projected CRS?): read in "
-            f"a frame whose origin is the file's ({origin[0]:.0f}, {origin[1]:.0f}), kept as its meta 'origin'; "
-            "planes, rooms and walls come out in that frame"
+            f"the plan lies {math.hypot(*shift) / 1000:.0f} km from its file's origin (a projected CRS?): read in a "
+            f"frame whose origin is at ({moved[0]:.0f}, {moved[1]:.0f}), kept as its meta 'origin'; planes, rooms "
+            "and walls come out in that frame"
         ),
-        stacklevel=4,
+        stacklevel=3,
     )
-    return origin
+    return parsed, moved
+
+
+def _geometries(part) -> list:
+    """The shapely geometries of a parsed wall, opening or room."""
+    return [v for v in (getattr(part, f.name) for f in fields(part)) if isinstance(v, shapely.Geometry)]
 
 
 def _translated(part, dx: float, dy: float):
@@ -344,10 +363,13 @@ def _line(geometry: dict, what: str) -> LineString:
 
 MULTI_PARTS = {"MultiPolygon": "Polygon", "MultiLineString": "LineString"}
 """Multi-part geometries, read as one feature per part (GIS and CAD exports draw a wall's pieces as one)."""
+FEATURE_GEOMETRIES = {"wall": ("Polygon", "LineString"), "opening": ("Polygon", "LineString"), "room": ("Polygon",)}
+"""The geometry types each kind of feature may be drawn as (or their Multi* forms)."""
 
 
 def _parse_feature(feature: Any, index: int) -> list:
-    """The walls, drawn openings or rooms of one feature: one, or one per part of a Multi* geometry."""
+    """The walls, drawn openings or rooms of one feature: one, or one per part of a Multi* geometry (its kind,
+    thickness and label checked once, for the whole feature)."""
     what = f"feature {index}"
     if not isinstance(feature, dict) or feature.get("type") != "Feature":
         raise InvalidInputError(f"{what} is not a GeoJSON Feature")
@@ -356,69 +378,60 @@ def _parse_feature(feature: Any, index: int) -> list:
         raise InvalidInputError(f"{what}: 'properties' must be an object")
     if "id" in props:
         what = f"feature {index} (id {props['id']!r})"
+    kind = props.get("kind")
+    if not (isinstance(kind, str) and kind in FEATURE_GEOMETRIES):
+        raise InvalidInputError(f"{what}: properties.kind must be 'wall', 'opening' or 'room', got {kind!r}")
     geometry = feature.get("geometry")
     if not isinstance(geometry, dict):
         raise InvalidInputError(f"{what} has no geometry")
-    gtype = geometry.get("type")
-    if not (isinstance(gtype, str) and gtype in MULTI_PARTS):
-        return [_parse_part(props, gtype, geometry, what, index)]
+    drawn = geometry.get("type")
+    single = MULTI_PARTS.get(drawn, drawn) if isinstance(drawn, str) else drawn
+    if single not in FEATURE_GEOMETRIES[kind]:
+        allowed = " or ".join(f"(Multi){t}" for t in FEATURE_GEOMETRIES[kind])
+        raise InvalidInputError(f"{what}: a {kind} must be a {allowed}, got {drawn!r}")
+    thickness = _positive(props["thickness"], f"{what} thickness") if "thickness" in props else None
+    label = props.get("label")
+    if kind == "room" and label is not None and not isinstance(label, str):
+        raise InvalidInputError(f"{what}: room label must be a string")
+    if kind == "wall" and single == "LineString" and thickness is None:
+        raise InvalidInputError(f"{what}: a LineString wall needs properties.thickness")
+    if single == drawn:
+        return [_parsed_part(kind, single, geometry, what, thickness, label)]
     parts = geometry.get("coordinates")
     if not isinstance(parts, list) or not parts:
-        raise InvalidInputError(f"{what}: {gtype} has no parts")
-    single = MULTI_PARTS[gtype]
+        raise InvalidInputError(f"{what}: {drawn} has no parts")
     return [
-        _parse_part(props, single, {"type": single, "coordinates": part}, f"{what} part {k}", index)
+        _parsed_part(kind, single, {"coordinates": part}, f"{what} part {k}", thickness, label)
         for k, part in enumerate(parts)
     ]
 
 
-def _parse_part(props: dict, gtype: Any, geometry: dict, what: str, index: int):
-    kind = props.get("kind")
+def _parsed_part(kind: str, gtype: str, geometry: dict, what: str, thickness: float | None, label: str | None):
+    """One part of a feature whose kind and geometry type ``_parse_feature`` has checked."""
+    shape = _polygon(geometry, what) if gtype == "Polygon" else _line(geometry, what)
     if kind == "wall":
-        if gtype == "Polygon":
-            return Wall(_polygon(geometry, what))
-        if gtype == "LineString":
-            if "thickness" not in props:
-                raise InvalidInputError(f"{what}: a LineString wall needs properties.thickness")
-            thickness = _positive(props["thickness"], f"{what} thickness")
-            line = _line(geometry, what)
-            return Wall(wall_footprint(line, thickness), line, thickness)
-        raise InvalidInputError(f"{what}: a wall must be a (Multi)Polygon or (Multi)LineString, got {gtype!r}")
+        return Wall(shape) if gtype == "Polygon" else Wall(wall_footprint(shape, thickness), shape, thickness)
     if kind == "opening":
-        depth = _positive(props["thickness"], f"{what} thickness") if "thickness" in props else None
-        if gtype == "Polygon":
-            return _DrawnOpening(index, _polygon(geometry, what), depth)
-        if gtype == "LineString":
-            return _DrawnOpening(index, _line(geometry, what), depth)
-        raise InvalidInputError(f"{what}: an opening must be a (Multi)Polygon or (Multi)LineString, got {gtype!r}")
-    if kind == "room":
-        if gtype != "Polygon":
-            raise InvalidInputError(f"{what}: a room must be a Polygon or MultiPolygon, got {gtype!r}")
-        label = props.get("label")
-        if label is not None and not isinstance(label, str):
-            raise InvalidInputError(f"{what}: room label must be a string")
-        return Room(_polygon(geometry, what), label)
-    raise InvalidInputError(f"{what}: properties.kind must be 'wall', 'opening' or 'room', got {kind!r}")
+        return _DrawnOpening(shape, thickness)
+    return Room(shape, label)
 
 
 @dataclass(frozen=True)
 class _DrawnOpening:
     """An opening feature as read, before its depth is known (it may come from the walls)."""
 
-    index: int
     geometry: Polygon | LineString
     depth: float | None
 
 
 def _opening(drawn: _DrawnOpening, default_depth: float) -> Opening:
-    geometry, index = drawn.geometry, drawn.index
+    """An opening from its drawing: a line cuts ``default_depth`` of wall unless it says; a polygon (of positive
+    area, as read) is as wide as the long side of its smallest rectangle."""
+    geometry = drawn.geometry
     if isinstance(geometry, LineString):
         return Opening.on_centreline(geometry, drawn.depth or default_depth)
     rect = geometry.minimum_rotated_rectangle.exterior.coords
-    width = max(math.dist(rect[i], rect[i + 1]) for i in range(2))
-    if width <= 0:
-        raise InvalidInputError(f"feature {index}: opening has no extent")
-    return Opening(geometry, width)
+    return Opening(geometry, max(math.dist(rect[i], rect[i + 1]) for i in range(2)))
 
 
 def read_floorplan(path: str | Path, scale: float | None = None) -> Floorplan:
@@ -435,13 +448,14 @@ def read_floorplan(path: str | Path, scale: float | None = None) -> Floorplan:
 
 
 def _scaled(data: Any, scale: float) -> Any:
-    """GeoJSON data with every length (positions, thicknesses, the plan height) times ``scale``; what is not
+    """GeoJSON data with every length (positions, thicknesses, the plan height and origin) times ``scale``; what is not
     a number is left as it is, for the parser to refuse by name."""
     if not isinstance(data, dict) or not isinstance(data.get("features"), list):
         return data
     out = dict(data)
-    if isinstance(data.get(META_KEY), dict) and "height" in data[META_KEY]:
-        out[META_KEY] = {**data[META_KEY], "height": _times(data[META_KEY]["height"], scale)}
+    if isinstance(data.get(META_KEY), dict):
+        lengths = {k: _times(v, scale) for k, v in data[META_KEY].items() if k in ("height", "origin")}
+        out[META_KEY] = {**data[META_KEY], **lengths}
     out["features"] = [_scaled_feature(f, scale) for f in data["features"]]
     return out
 

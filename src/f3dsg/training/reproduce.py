@@ -111,7 +111,13 @@ def reproduce_met_gnn(
 
 
 def report_met_gnn(
-    models: dict, histories: dict, settings: dict, command: str, report: str | Path, per_environment: int, r2v
+    models: dict,
+    histories: dict,
+    settings: dict,
+    command: str,
+    report: str | Path,
+    per_environment: int,
+    r2v: int | None,
 ) -> Path:
     """Test the room and wall Met-GNNs ``models`` (by kind) and write their report in ``report``."""
     from f3dsg.datasets import community_set, r2v_scenes, synthetic_scenes
@@ -143,7 +149,13 @@ def reproduce_sghsgnn(
 
 
 def report_sghsgnn(
-    models: dict, histories: dict, settings: dict, command: str, report: str | Path, per_environment: int, r2v
+    models: dict,
+    histories: dict,
+    settings: dict,
+    command: str,
+    report: str | Path,
+    per_environment: int,
+    r2v: int | None,
 ) -> Path:
     """Test SghsGnn's classifiers ``models`` (by kind) and write their report in ``report``."""
     from f3dsg.datasets import LabelledScene, scene_sets
@@ -165,6 +177,9 @@ def report_shipped(model: str, report: str | Path, per_environment: int = TEST_P
     from f3dsg.scene import CONCEPT_KINDS
 
     command = f"f3dsg train {model}"
+    if (per_environment, r2v) != (TEST_PLANS, None):  # not the shipped tables: say how these were made
+        command += f"`; these tables: `f3dsg report {model} --per-environment {per_environment}"
+        command += "" if r2v is None else f" --r2v {r2v}"
     if model == "sem-gat":
         checkpoint = loading.load_checkpoint(loading.SEM_GAT_WEIGHTS)
         weights = loading.load_sem_gat()
