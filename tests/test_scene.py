@@ -366,3 +366,28 @@ def test_storeys_partition_the_planes_in_order(heights, tall):
             top = max(p.centroid[2] for p in lower)
             assert min(p.centroid[2] for p in upper) - top > STOREY_GAP
             assert all(p.centroid[2] + 0.5 * (p.height or 0.0) < min(q.centroid[2] for q in upper) for p in lower)
+
+
+@pytest.mark.parametrize("unit, metres", [("mm", 0.001), ("cm", 0.01), ("in", 0.0254)])
+def test_a_plane_set_in_another_unit_is_refused_naming_the_unit(tmp_path, unit, metres):
+    """A map in millimetres used to run through detection and fail at its covariances ('absurd value'); it is now
+    refused up front, by the file and by the detector, naming the unit it looks like."""
+    from f3dsg.concepts.detector import observe
+    from f3dsg.floorplan import derive_scene
+    from f3dsg.floorplan.synthetic import generate_floorplan
+
+    scene = derive_scene(generate_floorplan("rect", seed=1))
+    data = scene.to_dict()
+    data.pop("ground_truth")
+    for p in data["planes"]:
+        p["centroid"] = [v / metres for v in p["centroid"]]
+        p["length"], p["height"] = p["length"] / metres, p["height"] / metres
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(data))
+    result = run_cli("detect", str(path), "-o", str(tmp_path / "graph.json"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert f"{path}: the planes are" in result.stderr and re.search(f"it looks like [^;]*\\b{unit}\\b", result.stderr)
+    with pytest.raises(InvalidInputError, match="implausible in metres .* it looks like"):
+        observe(None, Scene.from_dict(data))
+    path.write_text(json.dumps(scene.to_dict()))
+    assert read_scene(path).planes == scene.planes  # the same plan in metres passes

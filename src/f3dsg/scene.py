@@ -28,6 +28,12 @@ MAX_COORDINATE = 1.0e5
 """Largest coordinate or length accepted (m): anything bigger is a unit or parsing mistake."""
 MIN_LENGTH = 1.0e-3
 """Shortest plane length or height accepted (m): a shorter plane is a degenerate fit, not a surface."""
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
+"""Length units a plan may be drawn in, in metres: ``read_floorplan(..., scale=UNITS["mm"])``."""
+PLAUSIBLE_PLANE_LENGTH = (0.05, 50.0)
+"""Median plane length (m) of a plane set in metres: wall faces run from 0.3 m to tens of metres (``check_metres``)."""
+TYPICAL_PLANE_LENGTH = 2.0
+"""The median plane length (m) that the unit guess of an implausible plane set aims for."""
 UNIT_TOLERANCE = 1.0e-3
 MAX_NORMAL_Z = 0.2
 """Planes are vertical: a normal with a larger z component is rejected."""
@@ -651,7 +657,14 @@ def write_json(data: Any, path: str | Path) -> None:
 
 
 def read_scene(path: str | Path) -> Scene:
-    return _with_path(path, lambda data: Scene.from_dict(data))
+    """A scene file, its planes in metres (``check_metres``)."""
+    return _with_path(path, _scene_in_metres)
+
+
+def _scene_in_metres(data: Any) -> Scene:
+    scene = Scene.from_dict(data)
+    check_metres(scene)
+    return scene
 
 
 def read_graph(path: str | Path) -> ConceptGraph:
@@ -672,3 +685,25 @@ def write_scene(scene: Scene, path: str | Path) -> None:
 
 def write_graph(graph: ConceptGraph, path: str | Path) -> None:
     write_json(graph.to_dict(), path)
+
+
+def check_metres(scene: Scene) -> None:
+    """Refuse a plane set whose median plane length is implausible in metres, naming the unit it looks like: a map in
+    millimetres would otherwise be detected at a thousand times the scale the networks learned, and fail only when
+    its covariances come out absurd."""
+    if len(scene.planes) < 3:
+        return
+    median = float(np.median(scene.arrays()["lengths"]))
+    low, high = PLAUSIBLE_PLANE_LENGTH
+    if low <= median <= high:
+        return
+    fits = sorted(
+        (name for name, metres in UNITS.items() if low <= median * metres <= high),
+        key=lambda name: abs(math.log(median * UNITS[name] / TYPICAL_PLANE_LENGTH)),
+    )
+    guess = "no unit that f3dsg knows makes it plausible" if not fits else f"it looks like {fits[0]}"
+    guess += f" (or {', '.join(fits[1:])})" if len(fits) > 1 else ""
+    raise InvalidInputError(
+        f"the planes are {median:.3g} long at the median, implausible in metres (a wall face is {low:g} to {high:g} m):"
+        f" {guess}; f3dsg reads plane sets in metres"
+    )

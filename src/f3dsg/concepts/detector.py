@@ -40,7 +40,7 @@ from f3dsg.graph_update import IncrementalGraph
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.sem_gat import checked_sampled
 from f3dsg.models.sem_gat_states import SemGATStates
-from f3dsg.scene import Concept, ConceptGraph, Plane, Scene
+from f3dsg.scene import Concept, ConceptGraph, Plane, Scene, check_metres
 from f3dsg.sorting import rows_of_ids
 
 ROOM_METHODS = ("linkage", "modularity")
@@ -148,7 +148,9 @@ def observe(
     """One pass of the pipeline over a plane set, before tracking, storey by storey (``Scene.storeys``; the
     rooms and walls of the lowest first): on one plane of each group of copies (``concepts.duplicates``), the
     others given the same rooms and walls. Sem-GAT scores a freshly built graph, or the pairs that ``carried``
-    keeps up to date from the step before (``clock`` times the stages)."""
+    keeps up to date from the step before (``clock`` times the stages). A plane set that is not in metres is
+    refused (``scene.check_metres``)."""
+    check_metres(scene)
     clock = StageClock() if clock is None else clock
     storeys = scene.storeys()
     states = [None] * len(storeys) if carried is None else carried.of_storeys(storeys)

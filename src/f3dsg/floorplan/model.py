@@ -16,7 +16,7 @@ import shapely.affinity
 from shapely.geometry import LineString, Polygon, mapping
 
 from f3dsg.errors import InvalidInputError
-from f3dsg.scene import MAX_COORDINATE, read_json, write_json
+from f3dsg.scene import MAX_COORDINATE, UNITS, read_json, write_json
 
 DEFAULT_HEIGHT = 2.5
 """Wall height (m) when a plan does not say: the planes' centroids sit at half of it."""
@@ -26,8 +26,6 @@ DEFAULT_OPENING_DEPTH = 0.5
 """Depth (m) across the wall of a LineString opening when neither it nor any centreline wall gives one."""
 META_KEY = "f3dsg"
 """Foreign member of the FeatureCollection that carries plan-level metadata (height, provenance)."""
-UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
-"""Length units a plan may be drawn in, in metres: ``read_floorplan(..., scale=UNITS["mm"])``."""
 PLAUSIBLE_EXTENT = (1.0, 10_000.0)
 """A building in metres is this many metres across (m): a plan outside it is in another unit."""
 PLAUSIBLE_THICKNESS = (0.01, 2.0)
