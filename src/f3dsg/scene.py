@@ -701,9 +701,12 @@ def check_metres(scene: Scene) -> None:
         (name for name, metres in UNITS.items() if low <= median * metres <= high),
         key=lambda name: abs(math.log(median * UNITS[name] / TYPICAL_PLANE_LENGTH)),
     )
-    guess = "no unit that f3dsg knows makes it plausible" if not fits else f"it looks like {fits[0]}"
-    guess += f" (or {', '.join(fits[1:])})" if len(fits) > 1 else ""
+    if fits:
+        others = f" (or {', '.join(fits[1:])})" if len(fits) > 1 else ""
+        fix = f"it looks like {fits[0]}{others}: multiply every centroid, length and height by {UNITS[fits[0]]:g}"
+    else:
+        fix = "no unit that f3dsg knows makes it plausible"
     raise InvalidInputError(
         f"the planes are {median:.3g} long at the median, implausible in metres (a wall face is {low:g} to {high:g} m):"
-        f" {guess}; f3dsg reads plane sets in metres"
+        f" {fix}; f3dsg reads plane sets in metres"
     )
