@@ -29,7 +29,8 @@ MAX_COORDINATE = 1.0e5
 MIN_LENGTH = 1.0e-3
 """Shortest plane length or height accepted (m): a shorter plane is a degenerate fit, not a surface."""
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
-"""Length units a plan may be drawn in, in metres: ``read_floorplan(..., scale=UNITS["mm"])``."""
+"""Length units, in metres, that a plan may be drawn in (``read_floorplan(..., scale=UNITS["mm"])``) and that
+``check_metres`` names for a plane set that is not in metres."""
 PLAUSIBLE_PLANE_LENGTH = (0.05, 50.0)
 """Median plane length (m) of a plane set in metres: wall faces run from 0.3 m to tens of metres (``check_metres``)."""
 TYPICAL_PLANE_LENGTH = 2.0

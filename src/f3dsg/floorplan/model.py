@@ -36,7 +36,8 @@ MAX_PLAN_COORDINATE = 1.0e8
 """The farthest (m) a plan's positions may lie from its file's origin: a projected CRS (UTM, a national grid, web
 Mercator) stays within 2·10⁷ m. A plan beyond ``MAX_COORDINATE`` is moved near the origin (``ORIGIN_STEP``)."""
 ORIGIN_STEP = 1000.0
-"""A far plan's new origin is the lower-left corner of its walls' box, rounded down to this (m): a round number."""
+"""On each axis that a far plan is moved along, its new origin is the walls' least coordinate rounded down to this
+(m): a round number."""
 
 
 class FloorplanWarning(UserWarning):
@@ -183,7 +184,7 @@ def _moved_near(parsed: list, walls: list[Wall], origin: tuple[float, float]) ->
     if far.any():
         parsed = [(i, _translated(p, -shift[0], -shift[1])) for i, p in parsed]
     for i, part in parsed:
-        bounds = shapely.total_bounds(_geometries(part))
+        bounds = shapely.total_bounds(list(_geometries(part).values()))
         if np.abs(bounds).max() > MAX_COORDINATE:
             frame = "the plan's walls" if far.any() else "the file's origin"
             raise InvalidInputError(
@@ -204,16 +205,14 @@ def _moved_near(parsed: list, walls: list[Wall], origin: tuple[float, float]) ->
     return parsed, moved
 
 
-def _geometries(part) -> list:
-    """The shapely geometries of a parsed wall, opening or room."""
-    return [v for v in (getattr(part, f.name) for f in fields(part)) if isinstance(v, shapely.Geometry)]
+def _geometries(part) -> dict[str, shapely.Geometry]:
+    """The shapely geometries of a parsed wall, opening or room, by field."""
+    return {f.name: v for f in fields(part) if isinstance(v := getattr(part, f.name), shapely.Geometry)}
 
 
 def _translated(part, dx: float, dy: float):
     """A parsed wall, opening or room with every geometry moved by ``(dx, dy)``."""
-    moved = {f.name: getattr(part, f.name) for f in fields(part)}
-    moved = {k: shapely.affinity.translate(v, dx, dy) for k, v in moved.items() if isinstance(v, shapely.Geometry)}
-    return replace(part, **moved)
+    return replace(part, **{k: shapely.affinity.translate(v, dx, dy) for k, v in _geometries(part).items()})
 
 
 def _warn_dropped(plan: Floorplan, openings: list[tuple[int, Opening]], rooms: list[tuple[int, Room]]) -> None:
