@@ -688,6 +688,13 @@ def write_graph(graph: ConceptGraph, path: str | Path) -> None:
     write_json(graph.to_dict(), path)
 
 
+def plausible_units(plausible, measure: float, typical: float) -> list[str]:
+    """The names of ``UNITS`` whose metres per unit ``plausible`` accepts, the one that makes ``measure`` (in the
+    file's units) nearest ``typical`` metres first: the unit guess of a plan or a plane set not in metres."""
+    fits = [name for name, metres in UNITS.items() if plausible(metres)]
+    return sorted(fits, key=lambda name: abs(math.log(measure * UNITS[name] / typical)))
+
+
 def check_metres(scene: Scene) -> None:
     """Refuse a plane set whose median plane length is implausible in metres, naming the unit it looks like: a map in
     millimetres would otherwise be detected at a thousand times the scale the networks learned, and fail only when
@@ -698,10 +705,7 @@ def check_metres(scene: Scene) -> None:
     low, high = PLAUSIBLE_PLANE_LENGTH
     if low <= median <= high:
         return
-    fits = sorted(
-        (name for name, metres in UNITS.items() if low <= median * metres <= high),
-        key=lambda name: abs(math.log(median * UNITS[name] / TYPICAL_PLANE_LENGTH)),
-    )
+    fits = plausible_units(lambda metres: low <= median * metres <= high, median, TYPICAL_PLANE_LENGTH)
     if fits:
         others = f" (or {', '.join(fits[1:])})" if len(fits) > 1 else ""
         fix = f"it looks like {fits[0]}{others}: multiply every centroid, length and height by {UNITS[fits[0]]:g}"

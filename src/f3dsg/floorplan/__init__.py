@@ -2,7 +2,6 @@
 
 from f3dsg.floorplan.ground_truth import derive_scene, door_graph
 from f3dsg.floorplan.model import (
-    UNITS,
     Floorplan,
     FloorplanWarning,
     Opening,
@@ -24,6 +23,7 @@ from f3dsg.floorplan.r2v import (
     read_r2v,
 )
 from f3dsg.floorplan.synthetic import ENVIRONMENTS, EnvironmentSpec, GeneratorConfig, generate_floorplan
+from f3dsg.scene import UNITS
 
 __all__ = [
     "ENVIRONMENTS",

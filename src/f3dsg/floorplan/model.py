@@ -16,7 +16,7 @@ import shapely.affinity
 from shapely.geometry import LineString, Polygon, mapping
 
 from f3dsg.errors import InvalidInputError
-from f3dsg.scene import MAX_COORDINATE, UNITS, read_json, write_json
+from f3dsg.scene import MAX_COORDINATE, plausible_units, read_json, write_json
 
 DEFAULT_HEIGHT = 2.5
 """Wall height (m) when a plan does not say: the planes' centroids sit at half of it."""
@@ -145,14 +145,13 @@ class Floorplan:
         meta = dict(meta)
         height = _positive(meta.pop("height", DEFAULT_HEIGHT), "plan height")
         parsed = [(i, part) for i, f in enumerate(features) for part in _parse_feature(f, i)]
-        walls = [p for _, p in parsed if isinstance(p, Wall)]
-        if not walls:
+        if not any(isinstance(p, Wall) for _, p in parsed):
             raise InvalidInputError("floor plan has no wall features")
         before = _positions([meta.get("origin", [0.0, 0.0])], f"'{META_KEY}' origin", 1)[0]
-        parsed, moved = _moved_near(parsed, walls, before)
+        parsed, moved = _moved_near(parsed, before)
         if moved is not None:
-            walls = [p for _, p in parsed if isinstance(p, Wall)]
             meta["origin"] = list(moved)
+        walls = [p for _, p in parsed if isinstance(p, Wall)]
         drawn = [w.thickness for w in walls if w.thickness is not None]
         depth = max(drawn) if drawn else DEFAULT_OPENING_DEPTH
         openings = [(i, _opening(p, depth)) for i, p in parsed if isinstance(p, _DrawnOpening)]
@@ -173,12 +172,12 @@ class Floorplan:
         return max(maxx - minx, maxy - miny)
 
 
-def _moved_near(parsed: list, walls: list[Wall], origin: tuple[float, float]) -> tuple[list, tuple | None]:
+def _moved_near(parsed: list, origin: tuple[float, float]) -> tuple[list, tuple | None]:
     """The parsed ``(feature number, part)`` of a plan drawn in a projected CRS (UTM, a national grid) moved near
     the origin, with a warning, and the file origin's new place (None if not moved; ``origin``: where the file
     says its own origin lies). An axis is moved when the walls' whole range lies beyond ``MAX_COORDINATE``, to
     the walls' least coordinate rounded down to ``ORIGIN_STEP``; a part still beyond it after that is refused."""
-    low, high = shapely.total_bounds([w.footprint for w in walls]).reshape(2, 2)
+    low, high = shapely.total_bounds([p.footprint for _, p in parsed if isinstance(p, Wall)]).reshape(2, 2)
     far = (low > MAX_COORDINATE) | (high < -MAX_COORDINATE)
     shift = np.where(far, np.floor(low / ORIGIN_STEP) * ORIGIN_STEP, 0.0)
     if far.any():
@@ -265,11 +264,10 @@ def _unit_guess(plan: Floorplan, extent: float, thickness: float) -> str:
     minx, miny, maxx, maxy = plan.walls_union().bounds
     if extent < PLAUSIBLE_EXTENT[0] and max(abs(minx), abs(maxx)) <= 180 and max(abs(miny), abs(maxy)) <= 90:
         return "it looks like longitude and latitude in degrees; project it to metres first"
-    fits = [name for name, metres in UNITS.items() if _plausible(extent * metres, thickness * metres)]
+    fits = plausible_units(lambda metres: _plausible(extent * metres, thickness * metres), thickness, TYPICAL_THICKNESS)
     if not fits:
         return "no unit that f3dsg knows makes it plausible; give --units METRES_PER_UNIT"
-    best = min(fits, key=lambda name: abs(math.log(thickness * UNITS[name] / TYPICAL_THICKNESS)))
-    return f"it looks like {best}; give --units {best} (or --units METRES_PER_UNIT)"
+    return f"it looks like {fits[0]}; give --units {fits[0]} (or --units METRES_PER_UNIT)"
 
 
 def _plain(value: Any) -> Any:
