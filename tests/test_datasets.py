@@ -58,3 +58,26 @@ def test_a_robot_run_becomes_labelled_snapshots_and_is_read_back_from_its_cache(
     pairs = [(unturned[p.id], p.normal_2d) for p in turned.planes if p.id in unturned]
     turns = np.degrees([math.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1]) for a, b in pairs])
     assert len(turns) >= 4 and np.ptp(turns) < 1.0 and np.abs(turns).min() > 10.0
+
+
+def test_r2v_plans_with_thick_walls_draw_each_plan_its_own_thickness(monkeypatch):
+    """The ``r2v-thick`` view: the same plans at walls of a drawn thickness; a range of one value gives R2V's own
+    view of a validation plan when that value is R2V's thickness, and two faces of a wall that far apart."""
+    from pathlib import Path
+
+    from f3dsg.datasets import r2v_scenes
+    from f3dsg.floorplan.r2v import R2V_ENV_VAR, WALL_THICKNESS
+
+    monkeypatch.setenv(R2V_ENV_VAR, str(Path(__file__).parent / "fixtures" / "r2v"))
+    standard = r2v_scenes("val", limit=3, progress=False)
+    same = r2v_scenes("val", 3, False, (WALL_THICKNESS, WALL_THICKNESS))
+    assert [s.source for s in same] == ["r2v-thick"] * 3 and [s.scene for s in same] == [s.scene for s in standard]
+    gaps = []  # between the faces' centroids across the wall, the front end's noise on them
+    for item in r2v_scenes("val", 3, False, (0.4, 0.4)):
+        planes = {p.id: p for p in item.scene.planes}
+        for wall in item.scene.ground_truth.walls:
+            a, b = (planes[i] for i in wall.planes)
+            gaps.append(abs(np.dot(np.subtract(b.centroid[:2], a.centroid[:2]), a.normal[:2])))
+    assert len(gaps) > 10 and 0.38 < np.median(gaps) < 0.42
+    drawn = r2v_scenes("train", 6, False, (0.05, 0.6))
+    assert len(drawn) == 6 and drawn == r2v_scenes("train", 6, False, (0.05, 0.6))

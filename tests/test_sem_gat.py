@@ -228,11 +228,17 @@ def test_tiny_model_learns_a_toy_plan():
     assert accuracy > 0.9
 
 
-def test_shipped_weights_come_from_the_default_training_recipe():
-    """`f3dsg train sem-gat` trains with ``SemGATTraining()``: the shipped file must record exactly those
-    settings and the default architecture, or the command no longer reproduces it."""
+def test_shipped_weights_come_from_the_thick_wall_recipe_on_the_default_architecture():
+    """`f3dsg train sem-gat --start` trains with ``thick_walls_sem_gat``: the shipped file must record exactly those
+    settings, and its start the default recipe (``SemGATTraining()`` of ground truth v1: they predate the
+    versions), or the commands no longer reproduce it."""
+    from f3dsg.training.reproduce import thick_walls_sem_gat
+
     checkpoint = load_checkpoint(SEM_GAT_WEIGHTS)
-    assert checkpoint["training"] == asdict(SemGATTraining())
+    start = checkpoint["training"]["start"]
+    assert checkpoint["training"] == asdict(thick_walls_sem_gat(start))
+    before = checkpoint["history"]["start_training"]  # saved before these two settings were
+    assert {**before, "thick_r2v_train": 0, "thick_r2v_val": 0, "start": None} == asdict(SemGATTraining())
     assert checkpoint["config"] == SemGAT().config
 
 
@@ -241,9 +247,37 @@ def test_a_checkpoint_records_the_ground_truth_version_its_labels_came_from(tmp_
     from f3dsg.models.loading import save_checkpoint
 
     path = save_checkpoint(SemGAT(), tmp_path / "s.pt", {}, {})
-    assert load_checkpoint(path)["ground_truth"] == GROUND_TRUTH_VERSION
-    # the shipped weights predate the versions (they learned from version 1, docs/experiments.md)
-    assert "ground_truth" not in load_checkpoint(SEM_GAT_WEIGHTS) and GROUND_TRUTH_VERSION == 2
+    assert (
+        load_checkpoint(path)["ground_truth"]
+        == GROUND_TRUTH_VERSION
+        == load_checkpoint(SEM_GAT_WEIGHTS)["ground_truth"]
+    )
+
+
+def test_training_on_from_weights_keeps_them_unless_an_epoch_scores_better(tmp_path):
+    """A start that no epoch beats on validation is what comes back (here a rate of 0 leaves every epoch level)."""
+    from f3dsg.models.loading import save_checkpoint
+    from f3dsg.training.sem_gat import train_sem_gat
+
+    torch.manual_seed(3)
+    start = save_checkpoint(SemGAT(), tmp_path / "start.pt", {"seed": 3}, {})
+    settings = SemGATTraining(
+        synthetic_train_per_environment=1,
+        synthetic_train_extra={},
+        synthetic_val_per_environment=1,
+        r2v_train=0,
+        r2v_val=0,
+        robot_runs=None,
+        epochs=1,
+        patience=1,
+        learning_rate=0.0,
+        start=str(start),
+    )
+    model, history = train_sem_gat(settings, progress=False)
+    assert history["best_epoch"] == -1 and history["start_training"] == {"seed": 3}
+    assert history["best_val_score"] == history["start_val_score"] == history["val_score"][0]
+    kept = load_sem_gat(start).state_dict()
+    assert all(torch.equal(kept[name], value) for name, value in model.state_dict().items())
 
 
 def test_a_schedule_that_cannot_train_is_refused():

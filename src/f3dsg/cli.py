@@ -487,7 +487,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from f3dsg.models.loading import load_sem_gat
 
     model, settings = load_sem_gat(), DetectionSettings()
-    sets = scene_sets("test", args.per_environment, args.r2v)
+    sets = scene_sets("test", args.per_environment, args.r2v, thick_r2v=True)
     results = detection_metrics(model, sets, settings)
     replays = replay_metrics(model, sets, per_set=args.replays, settings=settings)
     command = f"f3dsg report detection --per-environment {args.per_environment} --replays {args.replays}" + (
@@ -530,6 +530,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         reproduce_met_gnn,
         reproduce_sem_gat,
         reproduce_sghsgnn,
+        thick_walls_sem_gat,
     )
     from f3dsg.training.sem_gat import SemGATTraining
     from f3dsg.training.sghsgnn import SghsGnnTraining
@@ -538,12 +539,22 @@ def cmd_train(args: argparse.Namespace) -> int:
     problem = args.output and _writable(Path(args.output), folder=not sem_gat)
     if problem:
         raise InvalidInputError(f"cannot write {args.output!r}: {problem}")
+    if args.start is not None:
+        from f3dsg.models.loading import load_sem_gat
+
+        if not sem_gat or args.quick:
+            raise InvalidInputError("--start goes on training a Sem-GAT (not with --quick)")
+
+        load_sem_gat(args.start)  # a file that is no Sem-GAT is refused now, not after the data are made
     own = _own_folder(args)
     report = args.report or (
         own / ("" if sem_gat else args.model.replace("-", "_")) if own else REPORT_FOLDERS[args.model]
     )
     if sem_gat:
-        settings = quick_sem_gat(args.seed) if args.quick else SemGATTraining(seed=args.seed)
+        if args.start is not None:
+            settings = thick_walls_sem_gat(args.start, args.seed)
+        else:
+            settings = quick_sem_gat(args.seed) if args.quick else SemGATTraining(seed=args.seed)
         weights = args.output or (own / "sem_gat.pt" if own else SEM_GAT_WEIGHTS)
         written = reproduce_sem_gat(settings, weights, report, _train_command(args), quick=args.quick)
     else:
@@ -568,7 +579,9 @@ def _own_folder(args: argparse.Namespace) -> Path | None:
 
 def _train_command(args: argparse.Namespace) -> str:
     """The command line that reproduces a training run, for its report."""
-    given = [f" --{name} {getattr(args, name)}" for name in ("output", "report") if getattr(args, name) is not None]
+    given = [
+        f" --{name} {getattr(args, name)}" for name in ("start", "output", "report") if getattr(args, name) is not None
+    ]
     flags = (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
     return f"f3dsg train {args.model}{flags}" + "".join(given)
 
@@ -859,6 +872,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick",
         action="store_true",
         help="a seconds-long smoke run on a handful of plans, written to f3dsg-train-quick/",
+    )
+    p.add_argument(
+        "--start",
+        default=None,
+        help="sem-gat: go on training these weights for 8 epochs with R2V's walls 0.05-0.6 m thick (the shipped "
+        "weights' recipe, from the ones before them: docs/method.md)",
     )
     p.set_defaults(run=cmd_train)
 

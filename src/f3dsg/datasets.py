@@ -128,8 +128,18 @@ def training_variant(config, split: str, index: int, seed: int):
     return training_config(config, seed, walls=index % 2 == 1, fixtures=index % 4 >= 2)
 
 
-def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> list[LabelledScene]:
-    """The imported R2V plans of ``split`` (rejected plans are counted in the import report, not here)."""
+R2V_WALL_RANGE = (0.05, 0.6)
+"""Range (m) of the wall thickness drawn for each R2V plan of a thick-walled view (``r2v_scenes``): R2V draws
+centrelines only, of Japanese partitions (``floorplan.r2v.WALL_THICKNESS``, 0.12 m); real floors elsewhere run from
+thin partitions to 0.6 m walls, which a detector that saw R2V at 0.12 m alone does not take for walls."""
+
+
+def r2v_scenes(
+    split: str, limit: int | None = None, progress: bool = True, wall_range: tuple[float, float] | None = None
+) -> list[LabelledScene]:
+    """The imported R2V plans of ``split`` (rejected plans are counted in the import report, not here), at R2V's
+    assumed wall thickness, or with ``wall_range`` each at a thickness drawn from it by a stream of the plan's
+    own: the set ``r2v-thick``, where a plan that a thickness rejects is left out."""
     from f3dsg.floorplan.r2v import import_r2v_dataset
 
     _checked_split(split)
@@ -137,12 +147,36 @@ def r2v_scenes(split: str, limit: int | None = None, progress: bool = True) -> l
         raise InvalidInputError(f"the number of R2V plans must be a non-negative integer or None, got {limit!r}")
     if limit == 0:
         return []
+    if wall_range is not None:
+        return _thick_r2v_scenes(split, limit, progress, wall_range)
     report = import_r2v_dataset(split=split, progress=progress)
     ids = sorted(report.scenes)[:limit]
     return [
         LabelledScene("r2v", _front_end_view(report.scenes[i], split, R2V_PROFILE, SPLIT_SEEDS[split] + k, "r2v"))
         for k, i in enumerate(ids)
     ]
+
+
+def _thick_r2v_scenes(
+    split: str, limit: int | None, progress: bool, wall_range: tuple[float, float]
+) -> list[LabelledScene]:
+    """``r2v_scenes`` with each plan's walls as thick as its own draw from ``wall_range``."""
+    from f3dsg.floorplan.r2v import find_r2v_root, import_r2v_plan, r2v_plan_ids, r2v_plan_path, r2v_split
+
+    root = find_r2v_root()
+    ids = [i for i in r2v_plan_ids(root) if r2v_split(i) == split]
+    out = []
+    for plan_id in tqdm(ids, desc=f"R2V {split}, thick walls", unit="plan", disable=not progress):
+        if limit is not None and len(out) == limit:
+            break
+        rng = np.random.default_rng([SPLIT_SEEDS[split], zlib.crc32(plan_id.encode("utf-8"))])
+        try:
+            _, scene = import_r2v_plan(r2v_plan_path(root, plan_id), plan_id, thickness=float(rng.uniform(*wall_range)))
+        except InvalidInputError:  # R2VPlanError is one: a plan that these walls close or leave open
+            continue
+        seed = SPLIT_SEEDS[split] + len(out)
+        out.append(LabelledScene("r2v-thick", _front_end_view(scene, split, R2V_PROFILE, seed, "r2v-thick")))
+    return out
 
 
 def train_and_val_scenes(
@@ -153,21 +187,26 @@ def train_and_val_scenes(
     train_extra: dict[str, int] | None = None,
     progress: bool = True,
     robot_runs: "RobotRunData | None" = None,
+    thick_r2v: tuple[int | None, int | None] = (0, 0),
 ) -> tuple[list[LabelledScene], list[LabelledScene]]:
     """Training scenes (``train_per_environment`` plans of every environment, ``train_extra[name]`` more
     of some, then R2V's training plans, then the ``robot_runs``' snapshots) and validation scenes (the same
     kinds); with R2V plans asked for, a missing data set fails at once, not after the synthetic plans are
-    made. ``None``: every R2V plan."""
+    made. ``None``: every R2V plan; ``thick_r2v``: how many training and validation R2V plans come again with
+    walls of ``R2V_WALL_RANGE`` (``r2v_scenes``)."""
     from f3dsg.floorplan.r2v import find_r2v_root
 
-    if r2v_train != 0 or r2v_val != 0 or (robot_runs and (robot_runs.r2v_train or robot_runs.r2v_val)):
+    asked = (r2v_train, r2v_val, *thick_r2v, *((robot_runs.r2v_train, robot_runs.r2v_val) if robot_runs else ()))
+    if any(n != 0 for n in asked):
         find_r2v_root()
     train = synthetic_scenes("train", train_per_environment, progress=progress)
     for name, extra in (train_extra or {}).items():
         train += synthetic_scenes("train", extra, [name], progress, first=train_per_environment)
     train += r2v_scenes("train", limit=r2v_train, progress=progress)
+    train += r2v_scenes("train", thick_r2v[0], progress, R2V_WALL_RANGE)
     val = synthetic_scenes("val", val_per_environment, progress=progress)
     val += r2v_scenes("val", limit=r2v_val, progress=progress)
+    val += r2v_scenes("val", thick_r2v[1], progress, R2V_WALL_RANGE)
     if robot_runs is not None:
         train += robot_run_scenes("train", robot_runs.train_per_environment, robot_runs.r2v_train, robot_runs, progress)
         val += robot_run_scenes("val", robot_runs.val_per_environment, robot_runs.r2v_val, robot_runs, progress)
@@ -318,14 +357,22 @@ def _front_end_view(scene: Scene, split: str, profile: str, seed: int, source: s
 
 
 def scene_sets(
-    split: str, per_environment: int, r2v_limit: int | None = None, progress: bool = True, environments=None
+    split: str,
+    per_environment: int,
+    r2v_limit: int | None = None,
+    progress: bool = True,
+    environments=None,
+    thick_r2v: bool = False,
 ) -> dict[str, list[Scene]]:
     """The scenes of ``split`` grouped by source: one list per reference environment (``environments``:
-    all by default), and ``r2v``."""
+    all by default), ``r2v``, and with ``thick_r2v`` the same R2V plans with walls of ``R2V_WALL_RANGE``
+    (``r2v-thick``)."""
     sets: dict[str, list[Scene]] = {}
     items = synthetic_scenes(split, per_environment, environments, progress=progress) + r2v_scenes(
         split, limit=r2v_limit, progress=progress
     )
+    if thick_r2v:
+        items += r2v_scenes(split, r2v_limit, progress, R2V_WALL_RANGE)
     for item in items:
         sets.setdefault(item.source, []).append(item.scene)
     return sets

@@ -47,6 +47,28 @@ def quick_sghsgnn(seed: int = 0) -> SghsGnnTraining:
     return _smoke_run(SghsGnnTraining, seed, 2)
 
 
+def thick_walls_sem_gat(start: str | Path, seed: int = 0) -> SemGATTraining:
+    """Sem-GAT at ``start`` trained on for a short schedule with half the R2V training plans and all the validation
+    plans also at walls 0.05–0.6 m thick (``datasets.R2V_WALL_RANGE``; having seen R2V's 0.12 m alone, it took two
+    faces 0.4 m apart for a wall in two cases of three): the recipe of the shipped weights, from the ones before."""
+    return SemGATTraining(
+        seed=seed,
+        start=str(start),
+        thick_r2v_train=THICK_R2V_TRAIN,
+        thick_r2v_val=None,
+        epochs=THICK_WALL_EPOCHS,
+        patience=THICK_WALL_EPOCHS,
+        learning_rate=THICK_WALL_LEARNING_RATE,
+    )
+
+
+THICK_R2V_TRAIN = 500
+THICK_WALL_EPOCHS = 8
+THICK_WALL_LEARNING_RATE = 5e-4
+"""A sixth of the first schedule's starting rate: the weights move to thick walls, not away from thin ones (at
+10⁻³ the first epoch lost R2V's thin walls, 0.951 → 0.930 validation IoU)."""
+
+
 def reproduce_sem_gat(
     settings: SemGATTraining, weights: str | Path, report: str | Path, command: str, quick: bool = False
 ) -> Path:
@@ -177,11 +199,14 @@ def report_shipped(model: str, report: str | Path, per_environment: int = TEST_P
     from f3dsg.scene import CONCEPT_KINDS
 
     command = f"f3dsg train {model}"
+    if model == "sem-gat":
+        checkpoint = loading.load_checkpoint(loading.SEM_GAT_WEIGHTS)
+        start = checkpoint["training"].get("start")
+        command += "" if start is None else f" --start {start}"
     if (per_environment, r2v) != (TEST_PLANS, None):  # not the shipped tables: say how these were made
         command += f"`; these tables: `f3dsg report {model} --per-environment {per_environment}"
         command += "" if r2v is None else f" --r2v {r2v}"
     if model == "sem-gat":
-        checkpoint = loading.load_checkpoint(loading.SEM_GAT_WEIGHTS)
         weights = loading.load_sem_gat()
         return report_sem_gat(
             weights, checkpoint["history"], checkpoint["training"], command, report, per_environment, r2v

@@ -15,6 +15,7 @@ from f3dsg.datasets import LabelledScene, RobotRunData, scene_sets
 from f3dsg.errors import InvalidInputError
 from f3dsg.evaluate.classification import classification_metrics
 from f3dsg.graph import SAME_ROOM, SAME_WALL, TRAINING_K, build_proximity_graph, pair_labels
+from f3dsg.models.loading import load_checkpoint, load_sem_gat
 from f3dsg.models.sem_gat import SemGAT
 from f3dsg.training import check_schedule, training_scenes
 
@@ -33,8 +34,15 @@ class SemGATTraining:
     r2v_train: int | None = None
     """R2V training plans to use (None: the whole training split)."""
     r2v_val: int | None = None
+    thick_r2v_train: int | None = 0
+    thick_r2v_val: int | None = 0
+    """R2V training and validation plans that come again with walls 0.05–0.6 m thick (``datasets.R2V_WALL_RANGE``;
+    None: all): R2V draws 0.12 m walls only."""
     robot_runs: RobotRunData | None = field(default_factory=RobotRunData)
     """Robot runs whose map planes are training and validation scenes too (what a front end delivers)."""
+    start: str | None = None
+    """A Sem-GAT weights file to go on training from (its network, ``model`` ignored), kept if no epoch scores
+    better on validation; None: from a random start."""
     k: int = TRAINING_K
     epochs: int = 36
     """Length of the cosine schedule: what fits the 64 / 96-wide model in about an hour on 2 cores."""
@@ -109,7 +117,12 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     data_seconds = time.perf_counter() - start
 
     weights = class_weights(train_graphs, settings.class_weight_power)
-    model = SemGAT(edge_in=train_graphs[0].edge_attr.shape[1], **settings.model)
+    if settings.start is None:
+        model, best_score = SemGAT(edge_in=train_graphs[0].edge_attr.shape[1], **settings.model), -1.0
+    else:
+        model = load_sem_gat(settings.start)
+        best_score = _evaluate(model, val_graphs, weights)["score"]
+        start_training = load_checkpoint(settings.start).get("training")
     optimiser = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=settings.epochs)
     loader = DataLoader(
@@ -119,7 +132,7 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
         generator=torch.Generator().manual_seed(settings.seed),
     )
     history: dict[str, Any] = {"train_loss": [], "val_loss": [], "val_score": [], "epoch_seconds": []}
-    best_state, best_score, best_epoch, stale = None, -1.0, -1, 0
+    best_state, best_epoch, stale, start_score = copy.deepcopy(model.state_dict()), -1, 0, best_score
     epochs = tqdm(range(settings.epochs), desc="Sem-GAT", unit="epoch", disable=not progress)
     for epoch in epochs:
         t0 = time.perf_counter()
@@ -149,6 +162,7 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     history.update(
         best_epoch=best_epoch,
         best_val_score=best_score,
+        **({} if settings.start is None else {"start_val_score": start_score, "start_training": start_training}),
         data_seconds=data_seconds,
         total_seconds=time.perf_counter() - start,
         class_weights=weights.tolist(),
@@ -166,8 +180,9 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
 def sem_gat_test_sets(
     per_environment: int, k: int = TRAINING_K, r2v_limit: int | None = None, progress: bool = True
 ) -> dict[str, list]:
-    """Labelled ``(graph, scene)`` test sets: one per reference environment, and the R2V test split."""
-    sets = scene_sets("test", per_environment, r2v_limit, progress)
+    """Labelled ``(graph, scene)`` test sets: one per reference environment, and the R2V test split at R2V's wall
+    thickness and with thick walls (``r2v-thick``)."""
+    sets = scene_sets("test", per_environment, r2v_limit, progress, thick_r2v=True)
     return {
         name: list(zip(labelled_graphs([LabelledScene(name, s) for s in scenes], k), scenes))
         for name, scenes in sets.items()
