@@ -149,7 +149,8 @@ def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat, sampled
             build_proximity_graph(Scene(tuple(planes))), passes=10, seed=7, sampled=sampled
         )
         assert probabilities.shape == full.shape
-        assert (probabilities - full).abs().max() <= 1e-6
+        # blocks of 5 or 7 rows sum their float32 products in another order than one block: 2e-6 there
+        assert (probabilities - full).abs().max() <= (2e-6 if small else 1e-6)
         if step:
             assert (change.pair_from >= 0).any()  # most pairs were carried, not recomputed
 
