@@ -78,7 +78,8 @@ def reproduce_sem_gat(
     from f3dsg.training.sem_gat import train_sem_gat
 
     model, history = train_sem_gat(settings)
-    print(f"best epoch {history['best_epoch'] + 1}: validation mean F1 {history['best_val_score']:.3f}")
+    best = "the start" if history["best_epoch"] < 0 else f"epoch {history['best_epoch'] + 1}"
+    print(f"best: {best}, validation mean F1 {history['best_val_score']:.3f}")
     print(f"wrote {save_checkpoint(model, weights, asdict(settings), history)}")
     return report_sem_gat(model, history, asdict(settings), command, report, *_test_plans(quick))
 

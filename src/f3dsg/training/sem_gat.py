@@ -102,7 +102,8 @@ def train_sem_gat(settings: SemGATTraining = SemGATTraining(), progress: bool = 
     """Train Sem-GAT on synthetic and R2V training scenes, early-stopped on the validation score.
 
     The validation score is the mean of the same-room and same-wall F1; the best epoch's weights are
-    returned with the history (losses, scores, timings).
+    returned with the history (losses, scores, timings); with ``settings.start``, training goes on from those
+    weights, which come back unchanged (``best_epoch`` −1) if no epoch beats them.
     """
     torch.manual_seed(settings.seed)
     torch.set_num_threads(settings.threads)
