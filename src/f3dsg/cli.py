@@ -417,21 +417,22 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from f3dsg.models.loading import load_sem_gat
 
     _refuse_unused(args, args.what, {"--png": ("detection",), "--jobs": ("slam",)})
-    set_names = [*ENVIRONMENTS, "r2v"]
+    set_names = [*ENVIRONMENTS, "r2v"] + (["r2v-thick"] if args.what != "slam" else [])
     unknown = sorted(set(args.sets or ()) - set(set_names))
     if unknown:
         raise InvalidInputError(f"unknown validation set(s) {', '.join(unknown)}; valid: {', '.join(set_names)}")
-    chosen = args.sets or set_names
+    chosen = args.sets or [*ENVIRONMENTS, "r2v"]
     if args.what == "slam":
         return _tune_slam(args, chosen)
     args.per_environment = args.per_environment or 24
     sets = scene_sets(
         "val",
         args.per_environment,
-        args.r2v if "r2v" in chosen else 0,
+        args.r2v if {"r2v", "r2v-thick"} & set(chosen) else 0,
         environments=[name for name in ENVIRONMENTS if name in chosen],
+        thick_r2v="r2v-thick" in chosen,
     )
-    scenes = [s for found in sets.values() for s in found]
+    scenes = [s for name, found in sets.items() if name in chosen for s in found]
     result = (tune_tracker if args.what == "tracker" else tune_detection)(load_sem_gat(), scenes)
     print(result)
     _write_grid([point.row() for point in result.grid], args.grid)
@@ -810,7 +811,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs", type=_positive_int, default=None, help="slam: validation runs in parallel processes (default: 1)"
     )
     p.add_argument(
-        "--sets", nargs="+", default=None, metavar="SET", help="only these validation sets (environment names, r2v)"
+        "--sets",
+        nargs="+",
+        default=None,
+        metavar="SET",
+        help="only these validation sets (environment names, r2v; for detection and tracker also r2v-thick, "
+        "the R2V plans with walls 0.05-0.6 m thick; default: every environment and r2v)",
     )
     p.add_argument(
         "--png",
