@@ -257,6 +257,7 @@ def test_a_checkpoint_records_the_ground_truth_version_its_labels_came_from(tmp_
 def test_training_on_from_weights_keeps_them_unless_an_epoch_scores_better(tmp_path):
     """A start that no epoch beats on validation is what comes back (here a rate of 0 leaves every epoch level)."""
     from f3dsg.models.loading import save_checkpoint
+    from f3dsg.training.reproduce import report_sem_gat
     from f3dsg.training.sem_gat import train_sem_gat
 
     torch.manual_seed(3)
@@ -278,6 +279,8 @@ def test_training_on_from_weights_keeps_them_unless_an_epoch_scores_better(tmp_p
     assert history["best_val_score"] == history["start_val_score"] == history["val_score"][0]
     kept = load_sem_gat(start).state_dict()
     assert all(torch.equal(kept[name], value) for name, value in model.state_dict().items())
+    report = report_sem_gat(model, history, asdict(settings), "f3dsg train sem-gat --start start.pt", tmp_path, 1, 0)
+    assert "the start kept (no epoch of 1 beat its validation score)" in report.read_text()
 
 
 def test_a_schedule_that_cannot_train_is_refused():

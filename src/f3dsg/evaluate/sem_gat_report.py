@@ -37,6 +37,14 @@ def evaluate_test_sets(model, test_sets: dict[str, list], passes: int = MC_PASSE
     return out
 
 
+def _selected(history: dict[str, Any]) -> str:
+    """Which weights the training kept: its best epoch, or the start that no epoch beat (``best_epoch`` −1)."""
+    epochs = len(history["train_loss"])
+    if history["best_epoch"] < 0:
+        return f"the start kept (no epoch of {epochs} beat its validation score)"
+    return f"best epoch {history['best_epoch'] + 1} of {epochs}"
+
+
 def _plot_curves(history: dict[str, Any], path: Path) -> None:
     fig = Figure(figsize=(11, 4))
     ax_loss, ax_score = fig.subplots(1, 2)
@@ -47,7 +55,7 @@ def _plot_curves(history: dict[str, Any], path: Path) -> None:
     ax_loss.set_ylabel("weighted cross-entropy")
     ax_loss.legend()
     ax_score.plot(epochs, history["val_score"], color="tab:green")
-    ax_score.axvline(history["best_epoch"] + 1, color="0.5", linestyle=":", label="selected")
+    ax_score.axvline(history["best_epoch"] + 1, color="0.5", linestyle=":", label="selected (0: the start)")
     ax_score.set_xlabel("epoch")
     ax_score.set_ylabel("validation mean F1 (same-room, same-wall)")
     ax_score.legend()
@@ -117,8 +125,8 @@ def write_report(
         f"{settings['threads']} CPU threads; data {history['data_seconds']:.0f} s). "
         f"Training graphs: {history['train_graphs']} ({history['train_pairs']} pairs: "
         + ", ".join(f"{k} {v}" for k, v in history["train_pairs_by_class"].items())
-        + f"), validation graphs: {history['val_graphs']}; best epoch {history['best_epoch'] + 1} of "
-        f"{len(history['train_loss'])}, validation mean F1 {history['best_val_score']:.3f}.",
+        + f"), validation graphs: {history['val_graphs']}; {_selected(history)}, validation mean F1 "
+        f"{history['best_val_score']:.3f}.",
         "",
         f"Test sets (never seen in training or model selection), MC-averaged over "
         f"{next(iter(results.values()))['passes']} dropout passes:",
