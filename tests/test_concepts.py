@@ -156,6 +156,8 @@ def _planes(*rows):
         (((0.0, 2.0), (0, -1), 3.0), False),  # facing each other across a 2 m room
         (((0.0, 0.2), (0, -1), 3.0), False),  # 0.2 m in front, facing away: across free space
         (((0.0, -1.5), (0, -1), 3.0), False),  # too thick for a wall
+        (((0.0, -0.64), (0, -1), 3.0), True),  # a 0.6 m wall, its faces 2 cm off each way
+        (((0.0, -0.7), (0, -1), 3.0), False),  # thicker than any wall under that noise
         (((2.9, -0.2), (0, -1), 3.0), False),  # overlap 0.1 m < 0.3 m
     ],
 )
@@ -164,7 +166,7 @@ def test_wall_check(b, ok):
     fo = _wall(c, n, length)
     assert (fo is not None) == ok
     if ok:
-        assert fo.centroid == pytest.approx([0.0, -0.1])
+        assert fo.centroid == pytest.approx([0.0, b[0][1] / 2])
         swapped = _wall(c[::-1].copy(), n[::-1].copy(), length[::-1].copy())
         assert swapped.centroid == pytest.approx(fo.centroid)  # the order of the two faces does not matter
 

@@ -10,8 +10,8 @@ The gap is measured where the two faces overlap, not at the planes' centroids: a
 are off by a few degrees, and at a centroid metres away along the wall that tilt alone moves the gap by
 tens of centimetres (putting a thin wall's other face in front, a thick wall's beyond its bound). It may
 go down to ``MIN_GAP``: position noise of 3–5 cm on each face can turn a 0.1 m wall into a small negative
-gap. How these bounds were chosen, with the validation numbers: ``docs/experiments.md`` and the detection
-report.
+gap, and up to ``MAX_GAP``, a little over the thickest wall, for the same reason. How these bounds were
+chosen, with the validation numbers: ``docs/experiments.md`` and the detection report.
 """
 
 from __future__ import annotations
@@ -27,7 +27,11 @@ MAX_ANTIPARALLEL_DEG = 20.0
 MIN_GAP = -0.1
 """Least gap (m) between the two faces at their overlap: a thin wall's faces under position noise can come out
 slightly in front of each other; two planes facing each other more than this apart are across free space."""
-THICKNESS_RANGE = (MIN_GAP, MAX_WALL_THICKNESS)
+MAX_GAP = MAX_WALL_THICKNESS + 0.05
+"""Most gap (m) between the two faces at their overlap: the same noise on the faces of a 0.6 m wall puts them up to
+0.67 m apart (chosen on validation among 0.6–0.8 m: R2V plans at walls 0.05–0.6 m, walls IoU 0.908 → 0.924 against
+0.6 m, where every one of their GT walls the check rejected lay 0.60–0.67 m apart; R2V's 0.12 m walls 0.939 → 0.937)."""
+THICKNESS_RANGE = (MIN_GAP, MAX_GAP)
 """Accepted gap between the two faces at the middle of their overlap (m); thicker is not one wall."""
 WALL_OVERLAP = -2.0
 """Detection's least signed overlap (m): two faces seen each only in part may be up to 2 m apart along the wall
