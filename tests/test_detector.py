@@ -262,6 +262,21 @@ def test_a_map_far_from_its_origin_gets_the_same_rooms_walls_centroids_and_covar
         np.testing.assert_allclose([np.diag(c.covariance) for c in b], [np.diag(c.covariance) for c in a], rtol=1e-3)
 
 
+@pytest.mark.parametrize("angle", [0.65, -2.4])
+def test_a_turned_map_gets_the_same_rooms_and_walls_and_centroids_turned_with_it(model, office, angle):
+    """A SLAM map's heading is wherever the robot started. The graph's features do not see it, so the rooms and walls
+    are the same; the Met-GNN learned rotations from turned training sets, so its centroids turn with the map to well
+    inside their own 1σ ellipses (R2V test rooms at 15°, 37° and 90°: RMSE 0.152–0.153 m, 0.152 m as drawn)."""
+    rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    drawn, turned = detect(office, model), detect(office.transformed(angle, (3.0, -7.0)), model)
+    for kind in ("rooms", "walls"):
+        a, b = getattr(drawn, kind), getattr(turned, kind)
+        assert [c.planes for c in a] == [c.planes for c in b] and a
+        shifts = (np.array([c.centroid for c in b]) - (3.0, -7.0)) @ rotation - [c.centroid for c in a]
+        mahalanobis = [np.sqrt(d @ np.linalg.solve(c.covariance, d)) for d, c in zip(shifts, a)]
+        assert max(mahalanobis) < 1.0
+
+
 @pytest.fixture(scope="module")
 def warm_cli(tmp_path_factory):
     """``f3dsg detect`` run once, so that the imports it makes on first use are not counted as its memory."""
