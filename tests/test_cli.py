@@ -461,6 +461,9 @@ def test_training_on_from_weights_is_refused_at_once_where_it_cannot_run(tmp_pat
         (["sem-gat", "--start", "nowhere.pt"], "nowhere.pt: no such weights file"),
         (["met-gnn", "--start", "nowhere.pt"], "--start goes on training a Sem-GAT"),
         (["sem-gat", "--quick", "--start", "nowhere.pt"], "--start goes on training a Sem-GAT"),
+        (["met-gnn", "--r2v-runs", "600"], "--r2v-runs sets a Sem-GAT's robot runs"),
+        (["sem-gat", "--quick", "--r2v-runs", "600"], "--r2v-runs sets a Sem-GAT's robot runs"),
+        (["sem-gat", "--r2v-runs", "0"], "must be at least 1"),
     ):
         result = run_cli("train", *argv, cwd=tmp_path)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
@@ -473,6 +476,10 @@ def test_a_training_report_names_the_command_that_reproduces_it(tmp_path):
     for argv, command in (
         (["train", "sem-gat"], "f3dsg train sem-gat"),
         (["train", "sem-gat", "--start", "before.pt"], "f3dsg train sem-gat --start before.pt"),
+        (
+            ["train", "sem-gat", "--start", "before.pt", "--r2v-runs", "600"],
+            "f3dsg train sem-gat --start before.pt --r2v-runs 600",
+        ),
         (
             ["train", "met-gnn", "--seed", "3", "--output", str(w), "--report", str(r)],
             f"f3dsg train met-gnn --seed 3 --output {w} --report {r}",
@@ -499,8 +506,8 @@ def test_a_shipped_model_report_is_rewritten_from_its_weights_without_training(t
     report = (out / "REPORT.md").read_text()
     assert (out / "curves.png").is_file()
     assert (
-        "Reproduce: `f3dsg train sem-gat --start sem_gat_v1.pt`; these tables: `f3dsg report sem-gat "
-        "--per-environment 1 --r2v 0` (20.1 min" in report
+        "Reproduce: `f3dsg train sem-gat --start sem_gat_thick.pt --r2v-runs 600`; these tables: `f3dsg report "
+        "sem-gat --per-environment 1 --r2v 0` (38.4 min" in report
     )
     refused = run_cli("report", "met-gnn", "--replays", "2", "--out", str(tmp_path / "m"))
     assert refused.returncode == 2 and "--replays applies to detection only" in refused.stderr

@@ -228,17 +228,17 @@ def test_tiny_model_learns_a_toy_plan():
     assert accuracy > 0.9
 
 
-def test_shipped_weights_come_from_the_thick_wall_recipe_on_the_default_architecture():
-    """`f3dsg train sem-gat --start` trains with ``thick_walls_sem_gat``: the shipped file must record exactly those
-    settings, and its start the default recipe (``SemGATTraining()`` of ground truth v1: they predate the
-    versions), or the commands no longer reproduce it."""
-    from f3dsg.training.reproduce import thick_walls_sem_gat
+def test_shipped_weights_come_from_their_recipe_on_the_default_architecture():
+    """The shipped file must record exactly the settings of `f3dsg train sem-gat --start W --r2v-runs 600`
+    (``thick_walls_sem_gat`` with ``SHIPPED_R2V_RUNS``), and its start those of `--start` alone, the thick-wall
+    recipe, or the commands of docs/method.md §5 no longer reproduce it."""
+    from f3dsg.training.reproduce import SHIPPED_R2V_RUNS, thick_walls_sem_gat, with_r2v_runs
 
     checkpoint = load_checkpoint(SEM_GAT_WEIGHTS)
     start = checkpoint["training"]["start"]
-    assert checkpoint["training"] == asdict(thick_walls_sem_gat(start))
-    before = checkpoint["history"]["start_training"]  # saved before these two settings were
-    assert {**before, "thick_r2v_train": 0, "thick_r2v_val": 0, "start": None} == asdict(SemGATTraining())
+    assert checkpoint["training"] == asdict(with_r2v_runs(thick_walls_sem_gat(start), SHIPPED_R2V_RUNS))
+    before = checkpoint["history"]["start_training"]
+    assert before == asdict(thick_walls_sem_gat(before["start"]))
     assert checkpoint["config"] == SemGAT().config
 
 

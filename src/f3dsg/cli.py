@@ -532,6 +532,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         reproduce_sem_gat,
         reproduce_sghsgnn,
         thick_walls_sem_gat,
+        with_r2v_runs,
     )
     from f3dsg.training.sem_gat import SemGATTraining
     from f3dsg.training.sghsgnn import SghsGnnTraining
@@ -547,6 +548,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise InvalidInputError("--start goes on training a Sem-GAT (not with --quick)")
 
         load_sem_gat(args.start)  # a file that is no Sem-GAT is refused now, not after the data are made
+    if args.r2v_runs is not None and (not sem_gat or args.quick):
+        raise InvalidInputError("--r2v-runs sets a Sem-GAT's robot runs (not with --quick, which drives none)")
     own = _own_folder(args)
     report = args.report or (
         own / ("" if sem_gat else args.model.replace("-", "_")) if own else REPORT_FOLDERS[args.model]
@@ -556,6 +559,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             settings = thick_walls_sem_gat(args.start, args.seed)
         else:
             settings = quick_sem_gat(args.seed) if args.quick else SemGATTraining(seed=args.seed)
+        if args.r2v_runs is not None:
+            settings = with_r2v_runs(settings, args.r2v_runs)
         weights = args.output or (own / "sem_gat.pt" if own else SEM_GAT_WEIGHTS)
         written = reproduce_sem_gat(settings, weights, report, _train_command(args), quick=args.quick)
     else:
@@ -581,7 +586,9 @@ def _own_folder(args: argparse.Namespace) -> Path | None:
 def _train_command(args: argparse.Namespace) -> str:
     """The command line that reproduces a training run, for its report."""
     given = [
-        f" --{name} {getattr(args, name)}" for name in ("start", "output", "report") if getattr(args, name) is not None
+        f" --{name.replace('_', '-')} {getattr(args, name)}"
+        for name in ("start", "r2v_runs", "output", "report")
+        if getattr(args, name) is not None
     ]
     flags = (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
     return f"f3dsg train {args.model}{flags}" + "".join(given)
@@ -883,7 +890,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--start",
         default=None,
         help="sem-gat: go on training these weights for 8 epochs with R2V's walls 0.05-0.6 m thick (the shipped "
-        "weights' recipe, from the ones before them: docs/method.md)",
+        "weights' recipe, from the ones before them, with --r2v-runs 600: docs/method.md)",
+    )
+    p.add_argument(
+        "--r2v-runs",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="sem-gat: R2V training plans driven as robot runs, whose map planes it learns from (default: 200)",
     )
     p.set_defaults(run=cmd_train)
 

@@ -7,9 +7,10 @@ A notebook user calls ``reproduce_sem_gat(SemGATTraining())`` or ``reproduce_met
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
+from f3dsg.datasets import RobotRunData
 from f3dsg.evaluate import TEST_PLANS
 from f3dsg.training.met_gnn import MetGNNTraining
 from f3dsg.training.sem_gat import SemGATTraining
@@ -60,6 +61,16 @@ def thick_walls_sem_gat(start: str | Path, seed: int = 0) -> SemGATTraining:
         patience=THICK_WALL_EPOCHS,
         learning_rate=THICK_WALL_LEARNING_RATE,
     )
+
+
+SHIPPED_R2V_RUNS = 600
+"""R2V training plans driven as robot runs in the shipped Sem-GAT's last training (``--r2v-runs``), on from the
+thick-wall weights: a front end's R2V maps were the set those found hardest (docs/method.md §5)."""
+
+
+def with_r2v_runs(settings: SemGATTraining, runs: int) -> SemGATTraining:
+    """``settings`` with ``runs`` R2V training plans driven as robot runs (``RobotRunData.r2v_train``)."""
+    return replace(settings, robot_runs=replace(settings.robot_runs, r2v_train=runs))
 
 
 THICK_R2V_TRAIN = 500
@@ -202,8 +213,9 @@ def report_shipped(model: str, report: str | Path, per_environment: int = TEST_P
     command = f"f3dsg train {model}"
     if model == "sem-gat":
         checkpoint = loading.load_checkpoint(loading.SEM_GAT_WEIGHTS)
-        start = checkpoint["training"].get("start")
+        start, runs = checkpoint["training"].get("start"), checkpoint["training"]["robot_runs"]["r2v_train"]
         command += "" if start is None else f" --start {start}"
+        command += "" if runs == RobotRunData.r2v_train else f" --r2v-runs {runs}"
     if (per_environment, r2v) != (TEST_PLANS, None):  # not the shipped tables: say how these were made
         command += f"`; these tables: `f3dsg report {model} --per-environment {per_environment}"
         command += "" if r2v is None else f" --r2v {r2v}"
