@@ -417,11 +417,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from f3dsg.models.loading import load_sem_gat
 
     _refuse_unused(args, args.what, {"--png": ("detection",), "--jobs": ("slam",)})
-    set_names = [*ENVIRONMENTS, "r2v"] + (["r2v-thick"] if args.what != "slam" else [])
+    default_sets = [*ENVIRONMENTS, "r2v"]
+    set_names = default_sets + (["r2v-thick"] if args.what != "slam" else [])
     unknown = sorted(set(args.sets or ()) - set(set_names))
     if unknown:
         raise InvalidInputError(f"unknown validation set(s) {', '.join(unknown)}; valid: {', '.join(set_names)}")
-    chosen = args.sets or [*ENVIRONMENTS, "r2v"]
+    chosen = args.sets or default_sets
     if args.what == "slam":
         return _tune_slam(args, chosen)
     args.per_environment = args.per_environment or 24

@@ -37,7 +37,7 @@ def evaluate_test_sets(model, test_sets: dict[str, list], passes: int = MC_PASSE
     return out
 
 
-def _selected(history: dict[str, Any]) -> str:
+def selected_weights(history: dict[str, Any]) -> str:
     """Which weights the training kept: its best epoch, or the start that no epoch beat (``best_epoch`` −1)."""
     epochs = len(history["train_loss"])
     if history["best_epoch"] < 0:
@@ -125,7 +125,7 @@ def write_report(
         f"{settings['threads']} CPU threads; data {history['data_seconds']:.0f} s). "
         f"Training graphs: {history['train_graphs']} ({history['train_pairs']} pairs: "
         + ", ".join(f"{k} {v}" for k, v in history["train_pairs_by_class"].items())
-        + f"), validation graphs: {history['val_graphs']}; {_selected(history)}, validation mean F1 "
+        + f"), validation graphs: {history['val_graphs']}; {selected_weights(history)}, validation mean F1 "
         f"{history['best_val_score']:.3f}.",
         "",
         f"Test sets (never seen in training or model selection), MC-averaged over "

@@ -85,12 +85,12 @@ def reproduce_sem_gat(
 ) -> Path:
     """Train Sem-GAT, write its weights at ``weights`` and its test report in ``report`` (``command``: the line that
     reproduces it); ``quick`` tests on one plan per environment and no R2V. Returns the report's path."""
+    from f3dsg.evaluate.sem_gat_report import selected_weights
     from f3dsg.models.loading import save_checkpoint
     from f3dsg.training.sem_gat import train_sem_gat
 
     model, history = train_sem_gat(settings)
-    best = "the start" if history["best_epoch"] < 0 else f"epoch {history['best_epoch'] + 1}"
-    print(f"best: {best}, validation mean F1 {history['best_val_score']:.3f}")
+    print(f"{selected_weights(history)}, validation mean F1 {history['best_val_score']:.3f}")
     print(f"wrote {save_checkpoint(model, weights, asdict(settings), history)}")
     return report_sem_gat(model, history, asdict(settings), command, report, *_test_plans(quick))
 
