@@ -153,6 +153,12 @@ def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat, sampled
         assert (probabilities - full).abs().max() <= (2e-6 if small else 1e-6)
         if step:
             assert (change.pair_from >= 0).any()  # most pairs were carried, not recomputed
+        if sampled == "decoder":  # kept edge states: one slot per pair, its two rows for the pair's two edges
+            rows, pairs = states.edge_rows, len(change.pair_from)
+            assert len(np.unique(rows)) == len(rows) == 2 * pairs
+            assert np.array_equal(rows[:pairs] // 2, rows[pairs:] // 2)
+            most_pairs = max(most_pairs, pairs) if step else pairs
+            assert len(states.edges[0]) <= 2 * (most_pairs * 5 // 4 + 1)  # freed slots are taken again
 
 
 class CountingLocator(Locator):

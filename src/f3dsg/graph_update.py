@@ -36,8 +36,9 @@ from f3dsg.sorting import rows_of_ids
 @dataclass(frozen=True)
 class GraphChange:
     """A graph and how it differs from the one before: ``node_from (N,)`` and ``pair_from (P,)`` give each node's
-    row and each pair's index in the previous graph (−1: new, or, for a pair, its features changed);
-    ``node_to`` gives each previous node's row here (−1: gone); ``new_lengths (N,)`` marks the nodes whose input
+    row and each pair's index in the previous graph (−1: new, or, for a pair, its features changed), and
+    ``edge_from (2P,)`` each directed edge's (−1 where its pair's is); ``node_to`` gives each previous node's row
+    here (−1: gone); ``new_lengths (N,)`` marks the nodes whose input
     feature (the length) is new, ``touched (N,)`` those with
     an edge that is new, gone or changed, ``moved (N,)`` those whose centroid, normal or length is new (a
     pair's features are relative, so a pair can keep them while both its planes move)."""
@@ -46,6 +47,7 @@ class GraphChange:
     node_from: np.ndarray
     node_to: np.ndarray
     pair_from: np.ndarray
+    edge_from: np.ndarray
     new_lengths: np.ndarray
     touched: np.ndarray
     moved: np.ndarray
@@ -121,8 +123,10 @@ class IncrementalGraph:
         pair_from[fresh[~unchanged]] = -1
         fresh, computed = fresh[~unchanged], computed[:, ~unchanged]
         # every pair's features from the previous ones (np.take: several times numpy's fancy index), the fresh redone
-        features = np.take(old.features, np.concatenate(_directions(old, kept_old, np.maximum(pair_from, 0))), axis=0)
+        edge_from = np.concatenate(_directions(old, kept_old, np.maximum(pair_from, 0)))
+        features = np.take(old.features, edge_from, axis=0)
         features[fresh], features[fresh + len(pairs)] = computed[0], computed[1]
+        edge_from[np.concatenate([fresh, fresh + len(pairs)])] = -1
         reused = np.flatnonzero(pair_from >= 0)
 
         touched = np.zeros(n, dtype=bool)
@@ -135,7 +139,7 @@ class IncrementalGraph:
         new_lengths[known] = old.lengths[node_from[known]] != lengths[known]
         self.last = _Planes(ids, centroids, normals, lengths, neighbours, reach, tied, near, pairs, features)
         graph = plane_graph(ids, lengths, pairs, features)
-        return GraphChange(graph, node_from, to_new, pair_from, new_lengths, touched, ~same)
+        return GraphChange(graph, node_from, to_new, pair_from, edge_from, new_lengths, touched, ~same)
 
     def _neighbours(self, old: _Planes, node_from, same, kept_old, moved, centroids):
         """Each row's k + 1 nearest rows, re-queried where the previous answer may no longer hold."""
@@ -175,6 +179,7 @@ class IncrementalGraph:
             np.full(n, -1),
             np.full(before, -1),
             np.full(len(pairs), -1),
+            np.full(2 * len(pairs), -1),
             everything,
             everything,
             everything,

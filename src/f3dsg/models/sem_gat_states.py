@@ -5,8 +5,12 @@ the graph: recorded once, they let a forward run in pieces give the numbers of a
 state of node i when the state of i or of a neighbour changed at hop ``l − 1`` or an edge into i is new, gone or
 has new features; so with ``D_1`` the changed lengths, their neighbours and the touched nodes, and ``D_l`` the
 nodes within one hop of ``D_{l−1}``, only the pairs with an end in ``D_L`` get new probabilities. Node states of
-every hop are kept (``(M, N, hv)`` each, or ``(1, N, hv)`` when only the decoder is sampled); edge states are
-recomputed along the edges of those pairs, which hold every edge that the renewed nodes read.
+every hop are kept (``(M, N, hv)`` each, or ``(1, N, hv)`` when only the decoder is sampled). The edges of those
+pairs hold every edge that the renewed nodes read. Where the hops run once (only the decoder sampled), every hop's
+edge states are kept too, in slots that a pair holds for as long as it lasts (so that carrying them to the next
+graph moves no state), and hop ``l`` renews only the edges whose inputs changed: the new ones and those at a new
+length for ``l = 1``, and those with an end in ``D_{l−1}`` after. With M sampled copies they would take M times the
+memory (1.1 GB for a 5,000-plane map's two hops), so there they are recomputed along the renewed pairs.
 """
 
 from __future__ import annotations
@@ -31,6 +35,10 @@ class SemGATStates:
         self.model, self.passes, self.seed, self.sampled = model, passes, seed, sampled
         self.masks: dict = {}
         self.nodes: list[torch.Tensor] = []
+        self.edges: list[torch.Tensor] = []
+        """Each hop's edge states ``(2S, he)`` by slot rows (kept only where the hops run once)."""
+        self.edge_rows = np.zeros(0, dtype=np.int64)
+        """Each directed edge's row in ``edges`` ``(2P,)``: a pair's two edges hold the two rows of one slot."""
         self.renewed = np.zeros(0, dtype=bool)
         """Which pairs ``(P,)`` the last update recomputed (the others' probabilities were carried as they were)."""
         self.probabilities = torch.zeros((0, passes, 3))
@@ -78,10 +86,31 @@ class SemGATStates:
             probabilities = self.probabilities.index_select(0, torch.as_tensor(np.maximum(change.pair_from, 0)))
         else:
             probabilities = torch.zeros((p, self.passes, 3))
+        if self.copies == 1:
+            self._carry_edges(change.edge_from)
         if len(pairs):
-            probabilities[pairs] = self._recomputed(graph, reached, pairs).transpose(0, 1)
+            probabilities[pairs] = self._recomputed(graph, change, reached, pairs).transpose(0, 1)
         self.probabilities = probabilities
         return probabilities.transpose(0, 1)
+
+    def _carry_edges(self, edge_from: np.ndarray) -> None:
+        """Each edge's slot row: a carried edge keeps its row, a new pair takes the two rows of a free slot (the
+        state tensors grown where none is free)."""
+        half, capacity = len(edge_from) // 2, len(self.edges[0]) // 2 if self.edges else 0
+        rows, carried = np.full(len(edge_from), -1), edge_from >= 0
+        rows[carried] = self.edge_rows[edge_from[carried]]
+        used = np.zeros(capacity, dtype=bool)
+        used[rows[carried] // 2] = True
+        fresh, free = np.flatnonzero(~carried[:half]), np.flatnonzero(~used)
+        extra = max(0, len(fresh) - len(free))
+        slots = np.concatenate([free[: len(fresh)], capacity + np.arange(extra)])
+        rows[fresh], rows[fresh + half] = 2 * slots, 2 * slots + 1
+        if extra or not self.edges:
+            grown = 2 * max(capacity + extra, capacity * 5 // 4)
+            width, hops = self.model.config["hidden_edges"], len(self.model.hops)
+            before = self.edges or [torch.zeros((0, width), dtype=self.model.dtype)] * hops
+            self.edges = [torch.cat([e, e.new_zeros((grown - len(e), width))]) for e in before]
+        self.edge_rows = rows
 
     @staticmethod
     def _reached(graph: PlaneGraph, change: GraphChange, hops: int) -> list[torch.Tensor]:
@@ -98,12 +127,24 @@ class SemGATStates:
             out.append(grown)
         return out
 
-    def _recomputed(self, graph: PlaneGraph, reached: list[torch.Tensor], pairs: torch.Tensor) -> torch.Tensor:
-        """Probabilities ``(M, len(pairs), 3)`` of ``pairs``, renewing the node states of ``reached`` on the way."""
+    def _recomputed(
+        self, graph: PlaneGraph, change: GraphChange, reached: list[torch.Tensor], pairs: torch.Tensor
+    ) -> torch.Tensor:
+        """Probabilities ``(M, len(pairs), 3)`` of ``pairs``, renewing the node (and kept edge) states of
+        ``reached`` on the way."""
         model, count = self.model, len(pairs)
         edges = torch.cat([graph.pair_edges[0, pairs], graph.pair_edges[1, pairs]])
         rows = [torch.nonzero(r).view(-1) for r in reached]
-        local, ends = torch.unique(torch.cat([graph.edge_index[:, edges].reshape(-1), *rows]), return_inverse=True)
+        edge_ends = graph.edge_index[:, edges]
+        local, ends = torch.unique(torch.cat([edge_ends.reshape(-1), *rows]), return_inverse=True)
+        slot_rows, renewed_edges = None, []
+        if self.edges:
+            slot_rows = torch.as_tensor(self.edge_rows).index_select(0, edges)
+            changed = torch.as_tensor(change.edge_from).index_select(0, edges) < 0
+            changed = [changed | torch.as_tensor(change.new_lengths)[edge_ends].any(dim=0)]
+            for hop_reach in reached[:-1]:
+                changed.append(changed[-1] | hop_reach[edge_ends].any(dim=0))
+            renewed_edges = [torch.nonzero(c).view(-1) for c in changed]
         part = _Part(
             local,
             ends[: len(edges)],
@@ -112,6 +153,8 @@ class SemGATStates:
             graph.edge_attr[edges].to(model.dtype),
             [torch.searchsorted(local, r) for r in rows],
             count,
+            slot_rows,
+            renewed_edges,
         )
         out = torch.empty((self.passes, count, 3))
         with model.sampling():
@@ -143,7 +186,7 @@ class SemGATStates:
         v = model.encode_nodes(part.x.repeat(copies, 1))
         e = model.encode_edges(part.edge_attr.repeat(copies, 1))
         every_src, every_dst = stacked(part.src, width), stacked(part.dst, width)
-        for hop, states, targets in zip(model.hops, self.nodes, part.targets):
+        for hop_number, (hop, states, targets) in enumerate(zip(model.hops, self.nodes, part.targets)):
             dropped = hop.drop_nodes(v)
             for target in targets.split(NODE_BLOCK):
                 incoming = torch.nonzero(torch.isin(part.dst, target)).view(-1)
@@ -153,7 +196,12 @@ class SemGATStates:
                 along = e.view(copies, -1, e.shape[1])[:, incoming].reshape(-1, e.shape[1])
                 renewed = hop.new_nodes(dropped, dropped[rows], v[rows], along, edge_index)
                 states[copies_of[:, None], part.local[target][None, :]] = renewed.view(copies, len(target), -1)
-            e = hop.new_edges(v, e, every_src, every_dst)
+            if part.slot_rows is None:
+                e = hop.new_edges(v, e, every_src, every_dst)
+            else:  # one copy: the kept states, the edges whose inputs changed renewed
+                kept, renewed = self.edges[hop_number], part.renewed_edges[hop_number]
+                kept[part.slot_rows[renewed]] = hop.new_edges(v, e[renewed], part.src[renewed], part.dst[renewed])
+                e = kept.index_select(0, part.slot_rows)
             v = states[copies_of][:, part.local].reshape(-1, states.shape[2])
         return v.view(copies, width, -1), e.view(copies, -1, e.shape[1])
 
@@ -186,7 +234,8 @@ def _pair_input(v: torch.Tensor, e: torch.Tensor, part: "_Part", block: torch.Te
 class _Part(NamedTuple):
     """The part of a graph that a step recomputes: the nodes it reads (``local``, graph rows), the forward and then
     the backward edges of its ``count`` pairs as rows of ``local`` (``src``, ``dst``), their inputs, and each
-    hop's renewed nodes (``targets``, rows of ``local``)."""
+    hop's renewed nodes (``targets``, rows of ``local``); where edge states are kept, the edges' slot rows and per
+    hop the edges whose states change (rows of ``src``)."""
 
     local: torch.Tensor
     src: torch.Tensor
@@ -195,3 +244,5 @@ class _Part(NamedTuple):
     edge_attr: torch.Tensor
     targets: list[torch.Tensor]
     count: int
+    slot_rows: torch.Tensor | None
+    renewed_edges: list[torch.Tensor]
