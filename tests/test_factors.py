@@ -268,8 +268,14 @@ def test_covariance_grows_as_confidence_falls():
     for bad in ([np.nan, 1.0], [-1.0, 1.0], [1.0]):
         with pytest.raises(InvalidInputError, match="variance"):
             factor_covariance(bad, 0.5)
+        with pytest.raises(InvalidInputError, match="variance"):  # a location checks its variance once, when read
+            Location(np.zeros(2), np.array(bad), True).variances(0.5)
     with pytest.raises(InvalidInputError, match="confidence"):
         factor_covariance(variance, 1.5)
+    with pytest.raises(InvalidInputError, match="confidence"):
+        learned.variances(-0.1)
+    for q in (1.0, 0.37, 0.01):  # the location's floored variance, kept, gives the factor's numbers exactly
+        assert np.array_equal(learned.covariance(q), factor_covariance(variance, q))
 
 
 def test_factor_refuses_bad_plane_sets(functions):

@@ -133,6 +133,7 @@ def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat, sampled
     rng = np.random.default_rng(3)
     planes = list(_scene("eight-plane", 2).planes)
     states, graph, new_id = SemGATStates(sem_gat, passes=10, seed=7, sampled=sampled), IncrementalGraph(), 10_000
+    most_pairs = 0
     for step in range(5):
         if step:
             # a keyframe's worth of change around one spot: the planes nearest to a random plane
@@ -157,7 +158,7 @@ def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat, sampled
             rows, pairs = states.edge_rows, len(change.pair_from)
             assert len(np.unique(rows)) == len(rows) == 2 * pairs
             assert np.array_equal(rows[:pairs] // 2, rows[pairs:] // 2)
-            most_pairs = max(most_pairs, pairs) if step else pairs
+            most_pairs = max(most_pairs, pairs)
             assert len(states.edges[0]) <= 2 * (most_pairs * 5 // 4 + 1)  # freed slots are taken again
 
 

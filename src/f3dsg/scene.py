@@ -476,15 +476,13 @@ class Concept:
         another confidence: an online step remakes hundreds of concepts whose tracked confidence alone moved, so
         plain floats in range are told by comparisons alone, anything else by the checks of a new concept."""
         out = object.__new__(Concept)
-        for name in ("id", "planes", "centroid"):
-            object.__setattr__(out, name, getattr(self, name))
         sx, sy = variances
         covariance = ((sx, 0.0), (0.0, sy))
         plain = type(sx) is float and type(sy) is float and type(confidence) is float
         if plain and 0.0 <= sx <= MAX_COORDINATE and 0.0 <= sy <= MAX_COORDINATE and 0.0 <= confidence <= 1.0:
-            object.__setattr__(out, "covariance", covariance)
-            object.__setattr__(out, "confidence", confidence)
+            out.__dict__.update(self.__dict__, covariance=covariance, confidence=confidence)
         else:
+            out.__dict__.update(self.__dict__)
             out._set_belief(covariance, confidence)
         return out
 

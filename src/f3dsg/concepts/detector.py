@@ -423,15 +423,13 @@ def located(
     known.step(arrays["ids"], np.column_stack(planes))
     out = []
     for kind, concepts in (("room", found.rooms), ("wall", found.walls)):
-        keys = [(kind, members) for members, _, _ in concepts]
-        missing = [k for k, key in enumerate(keys) if key not in known.locations]
-        members = [sorted(keys[k][1]) for k in missing]
+        missing = known.missing(kind, concepts)
+        members = [sorted(concepts[k].planes) for k in missing]
         flat = rows_of_ids(arrays["ids"], [plane for m in members for plane in m])
         rows = np.split(flat, np.cumsum([len(m) for m in members[:-1]])) if members else []
-        for k, where in zip(missing, locator.locate(kind, rows, *planes, seed=seed)):
-            known.add(keys[k], where)
-        out.append([Found(members, q, known.locations[key]) for (members, q, _), key in zip(concepts, keys)])
-    known.keep_only({(kind, c.planes) for kind, concepts in zip(("room", "wall"), out) for c in concepts})
+        located = dict(zip(missing, locator.locate(kind, rows, *planes, seed=seed)))
+        where = known.keep(kind, concepts, located)
+        out.append([Found(m, q, w) for (m, q, _), w in zip(concepts, where)])
     return Observation(*out)
 
 

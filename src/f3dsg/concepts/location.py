@@ -10,10 +10,11 @@ geometric baseline reports.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON, factor_variances
+from f3dsg.concepts.covariance import ALPHA, CLASSIC_VARIANCE, EPSILON, floored_variances, weakened_variances
 from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.sorting import changed_rows
 
@@ -35,9 +36,15 @@ class Location:
         """The covariance's diagonal: ``α·σ²/max(q, ε)`` for a learned location, the fixed ``CLASSIC_VARIANCE`` for
         a classic one."""
         if self.learned:
-            return factor_variances(self.variance, confidence, alpha, epsilon)
+            return weakened_variances(self.floored, confidence, alpha, epsilon)
         sx, sy = self.variance.tolist()
         return sx, sy
+
+    @cached_property
+    def floored(self) -> tuple[float, float]:
+        """The variance floored and checked once (``covariance.floored_variances``): the concept of a location is
+        remade at every step that its tracked confidence moves."""
+        return floored_variances(self.variance)
 
     def covariance(self, confidence: float, alpha: float = ALPHA, epsilon: float = EPSILON) -> np.ndarray:
         """``diag(variances(…))``, 2 × 2."""
@@ -77,35 +84,37 @@ class KnownLocations:
     """Each concept's Met-GNN location, kept from step to step while none of its planes moves: a concept's
     location depends on its planes' geometry alone (its passes do not depend on the other concepts'), so a
     concept whose planes kept their geometry keeps its location, the same numbers. A step compares the planes'
-    geometry with the step before's in one vectorised pass and forgets the locations of the concepts of the
-    planes that moved."""
+    geometry with the step before's in one vectorised pass; a concept with a plane that moved is located again."""
 
     def __init__(self) -> None:
         self.ids = np.zeros(0, dtype=np.int64)
         self.geometry = np.zeros((0, 5))
-        self.locations: dict[tuple[str, frozenset[int]], Location] = {}
-        self.of_plane: dict[int, set[tuple[str, frozenset[int]]]] = {}
+        self.moved: frozenset[int] = frozenset()
+        """The planes that are new or whose geometry changed at this step."""
+        self.locations: dict[str, dict[frozenset[int], Location]] = {"room": {}, "wall": {}}
+        """Per concept type, the location of each concept of the last step, by its planes."""
 
     def __len__(self) -> int:
-        return len(self.locations)
+        return sum(len(table) for table in self.locations.values())
 
     def step(self, ids: np.ndarray, geometry: np.ndarray) -> None:
-        """Forget the locations of the concepts of the planes ``ids`` that are new or whose ``geometry`` (rows of
-        centroid, normal, length) changed since the last step."""
+        """Note the planes ``ids`` that are new or whose ``geometry`` (rows of centroid, normal, length) changed
+        since the last step."""
         ids = np.asarray(ids, dtype=np.int64)
-        for plane in ids[changed_rows(ids, geometry, self.ids, self.geometry)].tolist():
-            for key in self.of_plane.pop(plane, ()):
-                self.locations.pop(key, None)
+        self.moved = frozenset(ids[changed_rows(ids, geometry, self.ids, self.geometry)].tolist())
         self.ids, self.geometry = ids.copy(), geometry.copy()
 
-    def keep_only(self, keys: set) -> None:
-        """Forget every location but those of ``keys`` (this step's concepts)."""
-        for key in self.locations.keys() - keys:
-            del self.locations[key]
-            for plane in key[1]:
-                self.of_plane.get(plane, set()).discard(key)
+    def missing(self, kind: str, concepts: list) -> list[int]:
+        """Which of this step's ``concepts`` (``(members, …)``) of ``kind`` have no location that still holds."""
+        table, moved = self.locations[kind], self.moved
+        if not moved:
+            return [k for k, (members, *_) in enumerate(concepts) if members not in table]
+        return [k for k, (members, *_) in enumerate(concepts) if members not in table or not moved.isdisjoint(members)]
 
-    def add(self, key: tuple[str, frozenset[int]], where: Location) -> None:
-        self.locations[key] = where
-        for plane in key[1]:
-            self.of_plane.setdefault(plane, set()).add(key)
+    def keep(self, kind: str, concepts: list, located: dict[int, Location]) -> list[Location]:
+        """The location of each of this step's ``concepts`` of ``kind``, ``located`` (by position) where they were
+        missing; only these are kept for the next step."""
+        table = self.locations[kind]
+        table.update((concepts[k][0], where) for k, where in located.items())
+        self.locations[kind] = kept = {members: table[members] for members, *_ in concepts}
+        return [kept[members] for members, *_ in concepts]
