@@ -211,15 +211,23 @@ def sight_points(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray
     )
 
 
+def sight_lines(
+    centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: np.ndarray, j: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The starts and ends ``(P, 10, 2)`` of the lines of pairs ``(i, j)`` whose crossings ``pair_crossings``
+    counts: the centroid-to-centroid line, then the 3 × 3 lines between their sight points."""
+    a, b = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
+    p = np.concatenate([centroids[i][:, None], sight_points(centroids[i], normals[i], lengths[i])[:, a]], axis=1)
+    q = np.concatenate([centroids[j][:, None], sight_points(centroids[j], normals[j], lengths[j])[:, b]], axis=1)
+    return p, q
+
+
 def pair_crossings(
     centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: np.ndarray, j: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """``planes_between`` and ``clearest_sight`` counts ``(P,)`` of pairs ``(i, j)``: planes crossed by the
     centroid-to-centroid line, and the fewest crossed by any of the 3 × 3 lines between their sight points."""
-    points = sight_points(centroids, normals, lengths)
-    a, b = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
-    p = np.concatenate([centroids[i][:, None], points[i][:, a]], axis=1)
-    q = np.concatenate([centroids[j][:, None], points[j][:, b]], axis=1)
+    p, q = sight_lines(centroids, normals, lengths, i, j)
     crossed = planes_crossed(p, q, segment_endpoints(centroids, normals, lengths), i, j)
     return crossed[:, 0], crossed[:, 1:].min(axis=1)
 

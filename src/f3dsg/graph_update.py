@@ -3,9 +3,9 @@
 A step re-queries the k nearest neighbours only of the planes whose neighbourhood can have changed (a changed
 plane among them or now within their reach, or a tie at their k-th neighbour, which a rebuilt tree may break
 otherwise), the near pairs only of the changed planes, and the features only of the pairs that read a changed
-plane: one of their own two, or one whose segment lies in the box of their sight lines (``graph.planes_crossed``
-counts the segments there). ``GraphChange`` says what changed, so that Sem-GAT redoes only the states that read it
-(``models.sem_gat_states``).
+plane: one of their own two, or those that a sight line of theirs crosses another number of times than before
+(``graph.planes_crossed`` counts them). ``GraphChange`` says what changed, so that Sem-GAT redoes only the states
+that read it (``models.sem_gat_states``).
 """
 
 from __future__ import annotations
@@ -25,8 +25,10 @@ from f3dsg.graph import (
     neighbour_pairs,
     pair_features,
     plane_graph,
+    planes_crossed,
     proximity_pairs,
     segment_boxes,
+    sight_lines,
     sight_points,
     unique_pairs,
 )
@@ -105,17 +107,13 @@ class IncrementalGraph:
         previous, valid = _carried_pairs(old.pairs, kept_old)
         pair_from = rows_of_ids(previous[:, 0] * n + previous[:, 1], pairs[:, 0] * n + pairs[:, 1])
         pair_from[pair_from >= 0] = valid[pair_from[pair_from >= 0]]
-        changed_segments = np.concatenate(
-            [
-                segment_endpoints(centroids[moved], normals[moved], lengths[moved]),
-                _old_segments(old, np.flatnonzero(kept_old < 0)),
-            ]
-        )
+        now = segment_endpoints(centroids[moved], normals[moved], lengths[moved])
+        before = _old_segments(old, np.flatnonzero(kept_old < 0))
         p = len(old.pairs)
-        fresh = np.flatnonzero((pair_from < 0) | _in_sight_of(pairs, centroids, normals, lengths, changed_segments))
+        fresh = np.flatnonzero((pair_from < 0) | _recounted(pairs, centroids, normals, lengths, now, before))
         width = old.features.shape[1]
         computed = pair_features(centroids, normals, lengths, pairs[fresh]).reshape(2, len(fresh), width)
-        # a sight line that the changed planes' boxes meet but that no changed plane crosses keeps its features
+        # a recounted pair whose counts stay at their cap keeps its features
         was = pair_from[fresh]
         forward, backward = _directions(old, kept_old, np.maximum(was, 0))
         unchanged = (was >= 0) & np.all(old.features[forward] == computed[0], axis=1)
@@ -215,12 +213,15 @@ def _old_segments(old: _Planes, rows: np.ndarray) -> np.ndarray:
     return segment_endpoints(old.centroids[rows], old.normals[rows], old.lengths[rows])
 
 
-def _in_sight_of(pairs, centroids, normals, lengths, segments: np.ndarray) -> np.ndarray:
-    """Which pairs ``(P, 2)`` have one of ``segments (S, 2, 2)`` meeting the box of their sight lines (the box
-    ``graph.planes_crossed`` queries), ``(P,)``. A pair's box is the union of its planes' boxes, so it reaches past
-    a side of the segments' whole box only if one of its planes' boxes does: four bits per plane leave the few
-    pairs near the change, whose boxes alone are made."""
+def _recounted(pairs, centroids, normals, lengths, now: np.ndarray, before: np.ndarray) -> np.ndarray:
+    """Which pairs ``(P, 2)`` of unchanged planes cross another number of the changed planes on a line of
+    ``graph.pair_crossings``, ``(P,)``: the segments of the changed planes where they are now ``(S, 2, 2)`` against
+    where they were ``(S', 2, 2)`` (a plane that stayed is crossed the same). Only a pair whose sight-line box meets
+    one of those segments' boxes can be (the box ``graph.planes_crossed`` queries): a pair's box is the union of its
+    planes' boxes, so it reaches past a side of the segments' whole box only if one of its planes' boxes does: four
+    bits per plane leave the few pairs near the change, whose boxes alone are made and whose lines are counted."""
     hit = np.zeros(len(pairs), dtype=bool)
+    segments = np.concatenate([now, before])
     if not len(segments) or not len(pairs):
         return hit
     points = sight_points(centroids, normals, lengths)
@@ -237,5 +238,9 @@ def _in_sight_of(pairs, centroids, normals, lengths, segments: np.ndarray) -> np
     candidates = np.flatnonzero((sides[pairs[:, 0]] | sides[pairs[:, 1]]) == 15)
     i, j = pairs[candidates, 0], pairs[candidates, 1]
     meeting, _ = boxes_meeting(np.minimum(low[i], low[j]), np.maximum(high[i], high[j]), seg_low, seg_high)
-    hit[candidates[meeting]] = True
+    candidates = np.unique(candidates[meeting])
+    lines = sight_lines(centroids, normals, lengths, pairs[candidates, 0], pairs[candidates, 1])
+    nobody = np.full(len(candidates), -1)
+    counts = [planes_crossed(*lines, ends, nobody, nobody) for ends in (now, before)]
+    hit[candidates[np.any(counts[0] != counts[1], axis=1)]] = True
     return hit
