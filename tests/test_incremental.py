@@ -129,7 +129,8 @@ def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat, sampled
     small = pair_block < PAIR_BLOCK
     monkeypatch.setattr("f3dsg.models.sem_gat_states.PAIR_BLOCK", pair_block)
     monkeypatch.setattr("f3dsg.models.sem_gat_states.NODE_BLOCK", pair_block if small else NODE_BLOCK)
-    monkeypatch.setattr("f3dsg.models.sem_gat.EDGE_BLOCK", pair_block if small else EDGE_BLOCK)
+    for module in ("sem_gat", "sem_gat_states"):
+        monkeypatch.setattr(f"f3dsg.models.{module}.EDGE_BLOCK", pair_block if small else EDGE_BLOCK)
     rng = np.random.default_rng(3)
     planes = list(_scene("eight-plane", 2).planes)
     states, graph, new_id = SemGATStates(sem_gat, passes=10, seed=7, sampled=sampled), IncrementalGraph(), 10_000
@@ -159,7 +160,7 @@ def test_sem_gat_states_equal_a_full_forward_after_random_edits(sem_gat, sampled
             assert len(np.unique(rows)) == len(rows) == 2 * pairs
             assert np.array_equal(rows[:pairs] // 2, rows[pairs:] // 2)
             most_pairs = max(most_pairs, pairs)
-            assert len(states.edges[0]) <= 2 * (most_pairs * 5 // 4 + 1)  # freed slots are taken again
+            assert len(states.edges[0]) <= 2 * (most_pairs * 9 // 8 + 1)  # freed slots are taken again
 
 
 class CountingLocator(Locator):

@@ -23,7 +23,7 @@ import torch
 from f3dsg.graph import PlaneGraph
 from f3dsg.graph_update import GraphChange
 from f3dsg.models.mc_dropout import MC_PASSES, kept_passes
-from f3dsg.models.sem_gat import SemGAT, pair_input, pass_batches, pass_probabilities
+from f3dsg.models.sem_gat import EDGE_BLOCK, SemGAT, pair_input, pass_batches, pass_probabilities
 
 
 class SemGATStates:
@@ -105,11 +105,14 @@ class SemGATStates:
         extra = max(0, len(fresh) - len(free))
         slots = np.concatenate([free[: len(fresh)], capacity + np.arange(extra)])
         rows[fresh], rows[fresh + half] = 2 * slots, 2 * slots + 1
-        if extra or not self.edges:
-            grown = 2 * max(capacity + extra, capacity * 5 // 4)
-            width, hops = self.model.config["hidden_edges"], len(self.model.hops)
-            before = self.edges or [torch.zeros((0, width), dtype=self.model.dtype)] * hops
-            self.edges = [torch.cat([e, e.new_zeros((grown - len(e), width))]) for e in before]
+        if extra or not self.edges:  # an eighth more than needed, so that a few new pairs seldom grow them
+            grown = 2 * (capacity + extra + (capacity + extra) // 8)
+            width = self.model.config["hidden_edges"]
+            if not self.edges:
+                self.edges = [torch.zeros((0, width), dtype=self.model.dtype) for _ in self.model.hops]
+            for hop, states in enumerate(self.edges):  # one hop's at a time: the old states go as the new come
+                self.edges[hop] = torch.cat([states, states.new_zeros((grown - len(states), width))])
+                del states
         self.edge_rows = rows
 
     @staticmethod
@@ -173,10 +176,10 @@ class SemGATStates:
                     out[:, block] = model.sampled_probabilities(states, self.passes, self.seed, self.masks)
         return out
 
-    def _final_states(self, part: "_Part", copies_of: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The last hop's states of the part's nodes ``(copies, local, hv)`` and edges ``(copies, 2 · count, he)``
-        for the state copies ``copies_of`` (the passes of a batch, or the one copy of unsampled hops); the node
-        states of each hop's targets are renewed in ``self.nodes`` on the way."""
+    def _final_states(self, part: "_Part", copies_of: torch.Tensor) -> tuple[torch.Tensor, "_EdgeStates"]:
+        """The last hop's states of the part's nodes ``(copies, local, hv)`` and edges for the state copies
+        ``copies_of`` (the passes of a batch, or the one copy of unsampled hops); the node states of each hop's
+        targets, and the kept edge states, are renewed on the way."""
         model, copies, width = self.model, len(copies_of), len(part.local)
         offsets = torch.arange(copies)[:, None]
 
@@ -184,8 +187,7 @@ class SemGATStates:
             return (rows[None, :] + offsets * size).reshape(-1)
 
         v = model.encode_nodes(part.x.repeat(copies, 1))
-        e = model.encode_edges(part.edge_attr.repeat(copies, 1))
-        every_src, every_dst = stacked(part.src, width), stacked(part.dst, width)
+        e = _EdgeStates(model.encode_edges(part.edge_attr.repeat(copies, 1)).view(copies, 2 * part.count, -1))
         for hop_number, (hop, states, targets) in enumerate(zip(model.hops, self.nodes, part.targets)):
             dropped = hop.drop_nodes(v)
             for target in targets.split(NODE_BLOCK):
@@ -193,17 +195,33 @@ class SemGATStates:
                 rows = stacked(target, width)
                 position = torch.searchsorted(target, part.dst[incoming])
                 edge_index = torch.stack([stacked(part.src[incoming], width), stacked(position, len(target))])
-                along = e.view(copies, -1, e.shape[1])[:, incoming].reshape(-1, e.shape[1])
-                renewed = hop.new_nodes(dropped, dropped[rows], v[rows], along, edge_index)
+                renewed = hop.new_nodes(dropped, dropped[rows], v[rows], e.of(incoming), edge_index)
                 states[copies_of[:, None], part.local[target][None, :]] = renewed.view(copies, len(target), -1)
             if part.slot_rows is None:
-                e = hop.new_edges(v, e, every_src, every_dst)
-            else:  # one copy: the kept states, the edges whose inputs changed renewed
-                kept, renewed = self.edges[hop_number], part.renewed_edges[hop_number]
-                kept[part.slot_rows[renewed]] = hop.new_edges(v, e[renewed], part.src[renewed], part.dst[renewed])
-                e = kept.index_select(0, part.slot_rows)
+                every = e.states.reshape(-1, e.states.shape[2])
+                every = hop.new_edges(v, every, stacked(part.src, width), stacked(part.dst, width))
+                e = _EdgeStates(every.view(copies, 2 * part.count, -1))
+            else:  # one copy: the kept states, the edges whose inputs changed renewed, a block at a time
+                kept = self.edges[hop_number]
+                for block in part.renewed_edges[hop_number].split(EDGE_BLOCK):
+                    src, dst = part.src[block], part.dst[block]
+                    kept[part.slot_rows[block]] = hop.new_edges(v, e.of(block), src, dst)
+                e = _EdgeStates(kept[None], part.slot_rows)
             v = states[copies_of][:, part.local].reshape(-1, states.shape[2])
-        return v.view(copies, width, -1), e.view(copies, -1, e.shape[1])
+        return v.view(copies, width, -1), e
+
+
+class _EdgeStates(NamedTuple):
+    """A hop's states of the part's edges: ``states (copies, E, he)``, the part's edge k at row k, or at row
+    ``rows[k]`` of the kept states (one copy)."""
+
+    states: torch.Tensor
+    rows: torch.Tensor | None = None
+
+    def of(self, edges: torch.Tensor) -> torch.Tensor:
+        """The states ``(copies · len(edges), he)`` of the part's ``edges``, copy-major."""
+        at = edges if self.rows is None else self.rows[edges]
+        return self.states[:, at].reshape(-1, self.states.shape[2])
 
 
 NODE_BLOCK = 1_024
@@ -219,15 +237,15 @@ def _blocks(count: int) -> list[torch.Tensor]:
     return list(torch.arange(count).split(PAIR_BLOCK))
 
 
-def _pair_input(v: torch.Tensor, e: torch.Tensor, part: "_Part", block: torch.Tensor) -> torch.Tensor:
+def _pair_input(v: torch.Tensor, e: _EdgeStates, part: "_Part", block: torch.Tensor) -> torch.Tensor:
     """The decoder's input ``(copies · len(block), F)`` of the part's pairs ``block``, copy-major, from the last
     hop's states (``SemGATStates._final_states``)."""
-    hv, he = v.shape[2], e.shape[2]
+    hv = v.shape[2]
     return pair_input(
         v[:, part.src[block]].reshape(-1, hv),
         v[:, part.dst[block]].reshape(-1, hv),
-        e[:, block].reshape(-1, he),
-        e[:, block + part.count].reshape(-1, he),
+        e.of(block),
+        e.of(block + part.count),
     )
 
 
