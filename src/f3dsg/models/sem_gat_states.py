@@ -195,7 +195,9 @@ class SemGATStates:
                 rows = stacked(target, width)
                 position = torch.searchsorted(target, part.dst[incoming])
                 edge_index = torch.stack([stacked(part.src[incoming], width), stacked(position, len(target))])
-                renewed = hop.new_nodes(dropped, dropped[rows], v[rows], e.of(incoming), edge_index)
+                renewed = hop.new_nodes(
+                    dropped, dropped.index_select(0, rows), v.index_select(0, rows), e.of(incoming), edge_index
+                )
                 states[copies_of[:, None], part.local[target][None, :]] = renewed.view(copies, len(target), -1)
             if part.slot_rows is None:
                 every = e.states.reshape(-1, e.states.shape[2])
@@ -207,7 +209,7 @@ class SemGATStates:
                     src, dst = part.src[block], part.dst[block]
                     kept[part.slot_rows[block]] = hop.new_edges(v, e.of(block), src, dst)
                 e = _EdgeStates(kept[None], part.slot_rows)
-            v = states[copies_of][:, part.local].reshape(-1, states.shape[2])
+            v = states.index_select(0, copies_of).index_select(1, part.local).reshape(-1, states.shape[2])
         return v.view(copies, width, -1), e
 
 
@@ -220,8 +222,8 @@ class _EdgeStates(NamedTuple):
 
     def of(self, edges: torch.Tensor) -> torch.Tensor:
         """The states ``(copies · len(edges), he)`` of the part's ``edges``, copy-major."""
-        at = edges if self.rows is None else self.rows[edges]
-        return self.states[:, at].reshape(-1, self.states.shape[2])
+        at = edges if self.rows is None else self.rows.index_select(0, edges)
+        return self.states.index_select(1, at).reshape(-1, self.states.shape[2])
 
 
 NODE_BLOCK = 1_024
@@ -242,8 +244,8 @@ def _pair_input(v: torch.Tensor, e: _EdgeStates, part: "_Part", block: torch.Ten
     hop's states (``SemGATStates._final_states``)."""
     hv = v.shape[2]
     return pair_input(
-        v[:, part.src[block]].reshape(-1, hv),
-        v[:, part.dst[block]].reshape(-1, hv),
+        v.index_select(1, part.src[block]).reshape(-1, hv),
+        v.index_select(1, part.dst[block]).reshape(-1, hv),
         e.of(block),
         e.of(block + part.count),
     )
