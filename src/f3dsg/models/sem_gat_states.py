@@ -143,8 +143,8 @@ class SemGATStates:
         slot_rows, renewed_edges = None, []
         if self.edges:
             slot_rows = torch.as_tensor(self.edge_rows).index_select(0, edges)
-            changed = torch.as_tensor(change.edge_from).index_select(0, edges) < 0
-            changed = [changed | torch.as_tensor(change.new_lengths)[edge_ends].any(dim=0)]
+            fresh = torch.as_tensor(change.edge_from).index_select(0, edges) < 0
+            changed = [fresh | torch.as_tensor(change.new_lengths)[edge_ends].any(dim=0)]
             for hop_reach in reached[:-1]:
                 changed.append(changed[-1] | hop_reach[edge_ends].any(dim=0))
             renewed_edges = [torch.nonzero(c).view(-1) for c in changed]
