@@ -215,10 +215,16 @@ def sight_lines(
     centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: np.ndarray, j: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The starts and ends ``(P, 10, 2)`` of the lines of pairs ``(i, j)`` whose crossings ``pair_crossings``
-    counts: the centroid-to-centroid line, then the 3 × 3 lines between their sight points."""
+    counts: the centroid-to-centroid line, then the 3 × 3 lines between their sight points (made for every plane
+    where the pairs have more ends than there are planes, as a whole graph's do, else for their ends only)."""
     a, b = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
-    p = np.concatenate([centroids[i][:, None], sight_points(centroids[i], normals[i], lengths[i])[:, a]], axis=1)
-    q = np.concatenate([centroids[j][:, None], sight_points(centroids[j], normals[j], lengths[j])[:, b]], axis=1)
+    if 2 * len(i) > len(centroids):
+        points = sight_points(centroids, normals, lengths)
+        at_i, at_j = points[i], points[j]
+    else:
+        at_i, at_j = (sight_points(centroids[k], normals[k], lengths[k]) for k in (i, j))
+    p = np.concatenate([centroids[i][:, None], at_i[:, a]], axis=1)
+    q = np.concatenate([centroids[j][:, None], at_j[:, b]], axis=1)
     return p, q
 
 
