@@ -375,3 +375,19 @@ def test_detect_finds_a_building_storey_by_storey_with_every_method_that_reads_p
     assert width > 1.7 * height
     refused = run_cli("detect", two, "--method", "sgraphs", "--floorplan", str(plan), "-o", str(tmp_path / "g.json"))
     assert refused.returncode == 2 and "2 storeys" in refused.stderr and "Traceback" not in refused.stderr
+
+
+def test_graph_changes_tell_added_updated_and_removed_concepts_by_id():
+    from f3dsg.concepts.detector import graph_changes
+    from f3dsg.scene import Concept
+
+    def room(cid, confidence=0.8, x=1.0):
+        return Concept(cid, (1, 2, 3), (x, 0.0), ((0.1, 0.0), (0.0, 0.1)), confidence)
+
+    kept, same, doubted, moved, gone = room(0), room(1), room(2), room(3), room(4)
+    before = ConceptGraph((kept, same, doubted, moved, gone))
+    after = ConceptGraph((kept, room(1), room(2, confidence=0.5), room(3, x=2.0), room(5)))
+    diff = graph_changes(before, after)
+    assert [c.id for c in diff.added.rooms] == [5] and [c.id for c in diff.removed.rooms] == [4]
+    updated = [(c.id, c.confidence, c.centroid) for c in diff.updated.rooms]
+    assert updated == [(2, 0.5, (1.0, 0.0)), (3, 0.8, (2.0, 0.0))]  # an equal copy is not updated

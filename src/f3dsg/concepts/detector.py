@@ -571,11 +571,16 @@ def graph_changes(before: ConceptGraph, after: ConceptGraph) -> ConceptDiff:
 
 def _changes(before: tuple[Concept, ...], after: tuple[Concept, ...]):
     """``(added, updated, removed)`` concepts between two versions, matched by id (a concept carried as the same
-    object is not compared)."""
+    object is not compared, and one whose confidence moved, most of an online step's, is updated without comparing
+    its other fields: 0.8 → 0.1 µs a concept)."""
     old = {c.id: c for c in before}
     new = {c.id: c for c in after}
     return (
         tuple(c for i, c in new.items() if i not in old),
-        tuple(c for i, c in new.items() if i in old and c is not old[i] and c != old[i]),
+        tuple(
+            c
+            for i, c in new.items()
+            if i in old and c is not old[i] and (c.confidence != old[i].confidence or c != old[i])
+        ),
         tuple(c for i, c in old.items() if i not in new),
     )
