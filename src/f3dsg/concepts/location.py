@@ -107,8 +107,6 @@ class KnownLocations:
     def missing(self, kind: str, concepts: list) -> list[int]:
         """Which of this step's ``concepts`` (``(members, …)``) of ``kind`` have no location that still holds."""
         table, moved = self.locations[kind], self.moved
-        if not moved:
-            return [k for k, (members, *_) in enumerate(concepts) if members not in table]
         return [k for k, (members, *_) in enumerate(concepts) if members not in table or not moved.isdisjoint(members)]
 
     def keep(self, kind: str, concepts: list, located: dict[int, Location]) -> list[Location]:
