@@ -212,14 +212,21 @@ def sight_points(centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray
 
 
 def sight_lines(
-    centroids: np.ndarray, normals: np.ndarray, lengths: np.ndarray, i: np.ndarray, j: np.ndarray
+    centroids: np.ndarray,
+    normals: np.ndarray,
+    lengths: np.ndarray,
+    i: np.ndarray,
+    j: np.ndarray,
+    points: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The starts and ends ``(P, 10, 2)`` of the lines of pairs ``(i, j)`` whose crossings ``pair_crossings``
-    counts: the centroid-to-centroid line, then the 3 × 3 lines between their sight points (made for every plane
-    where the pairs have more ends than there are planes, as a whole graph's do, else for their ends only)."""
+    counts: the centroid-to-centroid line, then the 3 × 3 lines between their sight points (``points``, every
+    plane's ``sight_points`` where the caller has them; else made for every plane where the pairs have more ends
+    than there are planes, as a whole graph's do, and for their ends only where they have fewer)."""
     a, b = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
-    if 2 * len(i) > len(centroids):
+    if points is None and 2 * len(i) > len(centroids):
         points = sight_points(centroids, normals, lengths)
+    if points is not None:
         at_i, at_j = points[i], points[j]
     else:
         at_i, at_j = (sight_points(centroids[k], normals[k], lengths[k]) for k in (i, j))

@@ -239,7 +239,7 @@ def _recounted(pairs, centroids, normals, lengths, now: np.ndarray, before: np.n
     i, j = pairs[candidates, 0], pairs[candidates, 1]
     meeting, _ = boxes_meeting(np.minimum(low[i], low[j]), np.maximum(high[i], high[j]), seg_low, seg_high)
     candidates = np.unique(candidates[meeting])
-    lines = sight_lines(centroids, normals, lengths, pairs[candidates, 0], pairs[candidates, 1])
+    lines = sight_lines(centroids, normals, lengths, pairs[candidates, 0], pairs[candidates, 1], points)
     nobody = np.full(len(candidates), -1)
     counts = [planes_crossed(*lines, ends, nobody, nobody) for ends in (now, before)]
     hit[candidates[np.any(counts[0] != counts[1], axis=1)]] = True
