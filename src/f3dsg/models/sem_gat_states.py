@@ -141,7 +141,7 @@ class SemGATStates:
         edge_ends = graph.edge_index[:, edges]
         local, ends = torch.unique(torch.cat([edge_ends.reshape(-1), *rows]), return_inverse=True)
         slot_rows, renewed_edges = None, []
-        if self.edges:
+        if self.copies == 1:  # edge states kept (``_carry_edges``)
             slot_rows = torch.as_tensor(self.edge_rows).index_select(0, edges)
             fresh = torch.as_tensor(change.edge_from).index_select(0, edges) < 0
             changed = [fresh | torch.as_tensor(change.new_lengths)[edge_ends].any(dim=0)]
