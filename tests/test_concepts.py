@@ -133,6 +133,9 @@ def test_linkage_rooms_equal_brute_force_average_linkage(rows, threshold, weight
         weights=np.array(weights) if weighted else None,
     )
     assert sorted(sorted(r) for r, _ in found) == _naive_average_linkage(pairs, p, threshold, weights)
+    for room, confidence in found:  # the weighted mean P(same-room) of the pairs inside the room
+        inside = [(q, w) for (i, j), q, w in zip(pairs, p, weights) if i in room and j in room]
+        assert confidence == pytest.approx(sum(q * w for q, w in inside) / sum(w for _, w in inside))
 
 
 def _wall(c, n, length):

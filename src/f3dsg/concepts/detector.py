@@ -383,7 +383,9 @@ class IncrementalState:
         changed = np.flatnonzero(~kept)
         if len(changed):
             redo = np.concatenate([rows[starts[c] : starts[c] + counts[c]] for c in changed])
-            made = agglomerated(pairs[redo], same_room[redo], weights[redo], settings.linkage)
+            made = agglomerated(
+                pairs[redo], same_room[redo], weights[redo], settings.linkage, component[pairs[redo, 0]]
+            )
             placed = planes_at_their_means(arrays["ids"], arrays["centroids"][:, :2], [m for m, _ in made])
             number = np.full(component.max() + 1, -1)
             number[labels[starts]] = np.arange(len(starts))
@@ -423,13 +425,15 @@ def located(
     known.step(arrays["ids"], np.column_stack(planes))
     out = []
     for kind, concepts in (("room", found.rooms), ("wall", found.walls)):
-        missing = known.missing(kind, concepts)
+        where = known.held(kind, concepts)
+        missing = [k for k, held in enumerate(where) if held is None]
         members = [sorted(concepts[k].planes) for k in missing]
         flat = rows_of_ids(arrays["ids"], [plane for m in members for plane in m])
         rows = np.split(flat, np.cumsum([len(m) for m in members[:-1]])) if members else []
-        located = dict(zip(missing, locator.locate(kind, rows, *planes, seed=seed)))
-        where = known.keep(kind, concepts, located)
-        out.append([Found(m, q, w) for (m, q, _), w in zip(concepts, where)])
+        for k, location in zip(missing, locator.locate(kind, rows, *planes, seed=seed)):
+            where[k] = Found(concepts[k].planes, concepts[k].confidence, location)
+        known.keep(kind, where)
+        out.append(where)
     return Observation(*out)
 
 

@@ -91,11 +91,12 @@ class KnownLocations:
         self.geometry = np.zeros((0, 5))
         self.moved: frozenset[int] = frozenset()
         """The planes that are new or whose geometry changed at this step."""
-        self.locations: dict[str, dict[frozenset[int], Location]] = {"room": {}, "wall": {}}
-        """Per concept type, the location of each concept of the last step, by its planes."""
+        self.located: dict[str, dict[frozenset[int], tuple]] = {"room": {}, "wall": {}}
+        """Per concept type, each concept of the last step as located (``(planes, confidence, Location)``), by its
+        planes."""
 
     def __len__(self) -> int:
-        return sum(len(table) for table in self.locations.values())
+        return sum(len(table) for table in self.located.values())
 
     def step(self, ids: np.ndarray, geometry: np.ndarray) -> None:
         """Note the planes ``ids`` that are new or whose ``geometry`` (rows of centroid, normal, length) changed
@@ -104,15 +105,21 @@ class KnownLocations:
         self.moved = frozenset(ids[changed_rows(ids, geometry, self.ids, self.geometry)].tolist())
         self.ids, self.geometry = ids.copy(), geometry.copy()
 
-    def missing(self, kind: str, concepts: list) -> list[int]:
-        """Which of this step's ``concepts`` (``(members, …)``) of ``kind`` have no location that still holds."""
-        table, moved = self.locations[kind], self.moved
-        return [k for k, (members, *_) in enumerate(concepts) if members not in table or not moved.isdisjoint(members)]
+    def held(self, kind: str, concepts: list) -> list:
+        """This step's ``concepts`` of ``kind`` (named tuples ``(planes, confidence, location)``) at the locations
+        held for them, None where none holds: one with the planes and confidence of a concept of the last step is
+        that concept (the same object), one with its planes at another confidence takes its location."""
+        table, moved = self.located[kind], self.moved
+        out = []
+        for concept in concepts:
+            planes, confidence, _ = concept
+            was = table.get(planes)
+            if was is None or not moved.isdisjoint(planes):
+                out.append(None)
+            else:
+                out.append(was if was[1] == confidence else type(concept)(planes, confidence, was[2]))
+        return out
 
-    def keep(self, kind: str, concepts: list, located: dict[int, Location]) -> list[Location]:
-        """The location of each of this step's ``concepts`` of ``kind``, ``located`` (by position) where they were
-        missing; only these are kept for the next step."""
-        table = self.locations[kind]
-        table.update((concepts[k][0], where) for k, where in located.items())
-        self.locations[kind] = kept = {members: table[members] for members, *_ in concepts}
-        return [kept[members] for members, *_ in concepts]
+    def keep(self, kind: str, located: list) -> None:
+        """Keep this step's ``located`` concepts of ``kind``, and only these, for the next step."""
+        self.located[kind] = {concept[0]: concept for concept in located}

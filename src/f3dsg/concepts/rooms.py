@@ -58,10 +58,12 @@ def linkage_rooms(
         )
     if not np.all(np.isfinite(weights) & (weights > 0)):
         raise InvalidInputError("linkage weights must be positive and finite")
+    component = np.zeros(0, dtype=np.int64)
     if len(pairs):
-        _, inside = linkage_components(pairs, same_room, threshold)
+        node_component, inside = linkage_components(pairs, same_room, threshold)
         pairs, same_room, weights = pairs[inside], same_room[inside], weights[inside]
-    out = agglomerated(pairs, same_room, weights, threshold)
+        component = node_component[pairs[:, 0]]
+    out = agglomerated(pairs, same_room, weights, threshold, component)
     out.sort(key=lambda c: min(c[0]))
     return out
 
@@ -79,8 +81,34 @@ def linkage_components(pairs: np.ndarray, same_room: np.ndarray, threshold: floa
     return component, component[pairs[:, 0]] == component[pairs[:, 1]]
 
 
-def agglomerated(pairs, same_room, weights, threshold) -> list[tuple[frozenset[int], float]]:
-    """The average-linkage clusters of at least two nodes over ``pairs`` (of node rows), unordered."""
+def agglomerated(pairs, same_room, weights, threshold, component) -> list[tuple[frozenset[int], float]]:
+    """The average-linkage clusters of at least two nodes over ``pairs`` (of node rows) that lie inside linkage
+    components (``component (P,)``: each pair's, from ``linkage_components``), unordered. A component whose pairs
+    all reach the threshold is one cluster (every mean over its pairs does, and its pairs connect it), with the
+    weighted mean of its pairs: most components, taken without the heap."""
+    if not len(pairs):
+        return []
+    weak = np.zeros(int(component.max()) + 1, dtype=bool)
+    weak[component[same_room < threshold]] = True
+    strong = np.flatnonzero(~weak[component])
+    strong = strong[np.argsort(component[strong], kind="stable")]
+    labels = component[strong]
+    starts = np.flatnonzero(np.concatenate([[True], labels[1:] != labels[:-1]])) if len(strong) else strong
+    weight = np.where(pairs[strong, 0] != pairs[strong, 1], weights[strong], 0.0)  # a node with itself: no link
+    sums, totals = np.add.reduceat(weight * same_room[strong], starts), np.add.reduceat(weight, starts)
+    ends = np.split(pairs[strong].reshape(-1), 2 * starts[1:]) if len(strong) else []
+    whole = [
+        (frozenset(nodes), s / n if n else 0.0)
+        for nodes, s, n in zip(map(np.ndarray.tolist, ends), sums.tolist(), totals.tolist())
+    ]
+    rest = np.flatnonzero(weak[component])
+    return [c for c in whole if len(c[0]) >= 2] + _agglomerated_by_heap(
+        pairs[rest], same_room[rest], weights[rest], threshold
+    )
+
+
+def _agglomerated_by_heap(pairs, same_room, weights, threshold) -> list[tuple[frozenset[int], float]]:
+    """``agglomerated`` merge by merge: a heap of the links between clusters, the highest mean first."""
     links: dict[int, dict[int, list[float]]] = {}  # cluster → neighbour cluster → [sum of w·P, sum of w]
     inner: dict[int, list[float]] = {}
     members: dict[int, set[int]] = {}
