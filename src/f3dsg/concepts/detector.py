@@ -278,6 +278,11 @@ def wall_decisions(
     return out
 
 
+def _objects(items: list) -> np.ndarray:
+    """``items`` as a 1-D object array (``np.array`` would make rows of the tuples), for gathers by index."""
+    return np.fromiter(items, dtype=object, count=len(items))
+
+
 class IncrementalState:
     """What an online detector carries from one step to the next so that a step redoes only what its change
     reaches, with the results of a full re-detect: the near segments of the copies, the proximity graph
@@ -296,12 +301,15 @@ class IncrementalState:
         """The previous step's plane rows as rows of this one's (−1: gone)."""
         self.order_kept = False
         """Whether the planes that stayed kept their order (the linkage breaks its ties by row)."""
-        self.wall_of_pair: dict[int, Found | None] = {}
+        self.wall_of_pair = np.full(0, None, dtype=object)
+        """Each pair's wall (a ``Found``; None where it is none)."""
         self.component_of_pair = np.zeros(0, dtype=np.int64)
         """Each pair's linkage component (−1: between two), by the step's numbering of the components."""
         self.component_pairs = np.zeros(0, dtype=np.int64)
-        self.rooms_of_component: list[list[tuple[int, Found]]] = []
-        """Each component's rooms with their least plane row."""
+        self.room_component = np.zeros(0, dtype=np.int64)
+        self.room_least = np.zeros(0, dtype=np.int64)
+        self.room_found = np.full(0, None, dtype=object)
+        """The rooms (``Found``), ordered by their least plane row, with that row and their component."""
         self.mean, self.spread = np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32)
         """The MC statistics of the pairs (``concepts.pairs.pass_statistics``), carried where they stay."""
         self.locations = KnownLocations()
@@ -372,14 +380,16 @@ class IncrementalState:
         if len(self.component_of_pair):
             was[carried] = self.component_of_pair[self.pair_from[rows][carried]]
         kept = np.zeros(len(starts), dtype=bool)
+        first = np.minimum.reduceat(was, starts) if len(starts) else starts
         if len(starts) and self.order_kept:
-            first = np.minimum.reduceat(was, starts)
             kept = np.logical_and.reduceat(self.steady[rows], starts) & (first >= 0)
             kept &= first == np.maximum.reduceat(was, starts)
             kept[kept] &= self.component_pairs[first[kept]] == counts[kept]
-        rooms_of: list[list[tuple[int, Found]]] = [[] for _ in starts]
-        for c in np.flatnonzero(kept).tolist():
-            rooms_of[c] = [(int(self.row_to_new[row]), room) for row, room in self.rooms_of_component[first[c]]]
+        new_component = np.full(len(self.component_pairs), -1)
+        new_component[first[kept]] = np.flatnonzero(kept)
+        kept_rooms = np.flatnonzero(new_component[self.room_component] >= 0)
+        component_of = [new_component[self.room_component[kept_rooms]]]
+        least, found = [self.row_to_new[self.room_least[kept_rooms]]], [self.room_found[kept_rooms]]
         changed = np.flatnonzero(~kept)
         if len(changed):
             redo = np.concatenate([rows[starts[c] : starts[c] + counts[c]] for c in changed])
@@ -389,29 +399,29 @@ class IncrementalState:
             placed = planes_at_their_means(arrays["ids"], arrays["centroids"][:, :2], [m for m, _ in made])
             number = np.full(component.max() + 1, -1)
             number[labels[starts]] = np.arange(len(starts))
-            for (members, q), (planes, where) in zip(made, placed):
-                least = min(members)
-                rooms_of[number[component[least]]].append((least, Found(frozenset(planes), q, where)))
-        self.component_of_pair, self.component_pairs, self.rooms_of_component = of_pair, counts, rooms_of
-        return [room for _, room in sorted((r for rooms in rooms_of for r in rooms), key=lambda r: r[0])]
+            made_least = np.array([min(members) for members, _ in made], dtype=np.int64)
+            least.append(made_least)
+            component_of.append(number[component[made_least]])
+            found.append(_objects([Found(frozenset(p), q, w) for (p, w), (_, q) in zip(placed, made)]))
+        least = np.concatenate(least)
+        order = np.argsort(least)
+        self.component_of_pair, self.component_pairs = of_pair, counts
+        self.room_least, self.room_component = least[order], np.concatenate(component_of)[order]
+        self.room_found = np.concatenate(found)[order]
+        return self.room_found.tolist()
 
     def found_walls(self, arrays: dict, classes: PairClasses, settings: DetectionSettings) -> list[Found]:
         """``found_walls``, with the wall check redone only for the pairs that are not steady: a steady pair has
         the class, confidence and planes it had, so it is the wall it was (or still fails the check)."""
         candidates = np.flatnonzero(classes.classes == SAME_WALL)
         steady = self.steady[candidates]
-        decided: list[Found | None] = [None] * len(candidates)
-        fresh = np.flatnonzero(~steady)
-        rows = candidates[fresh]
-        for k, wall in zip(
-            fresh.tolist(), wall_decisions(arrays, classes.pairs[rows], classes.confidence[rows], settings)
-        ):
-            decided[k] = wall
-        before = self.wall_of_pair
-        for k, was in zip(np.flatnonzero(steady).tolist(), self.pair_from[candidates[steady]].tolist()):
-            decided[k] = before[was]
-        self.wall_of_pair = dict(zip(candidates.tolist(), decided))
-        return [wall for wall in decided if wall is not None]
+        decided = np.full(len(candidates), None, dtype=object)
+        decided[steady] = self.wall_of_pair[self.pair_from[candidates[steady]]]
+        rows = candidates[~steady]
+        decided[~steady] = _objects(wall_decisions(arrays, classes.pairs[rows], classes.confidence[rows], settings))
+        self.wall_of_pair = np.full(len(classes.pairs), None, dtype=object)
+        self.wall_of_pair[candidates] = decided
+        return decided[np.not_equal(decided, None)].tolist()
 
 
 def located(
