@@ -297,12 +297,12 @@ def test_the_fast_assignment_is_the_dense_optimum(communities, others, unchanged
     from f3dsg.concepts.tracker import assignment, iou
 
     tracks = others + communities[:unchanged]  # some communities equal to a track, as online
-    pairs = assignment(communities, tracks)
+    rows, cols, weights = assignment(communities, tracks)
     dense = np.array([[iou(c, t) for t in tracks] for c in communities]).reshape(len(communities), len(tracks))
     best = dense[linear_sum_assignment(dense, maximize=True)].sum() if dense.size else 0.0
-    assert sum(w for _, _, w in pairs) == pytest.approx(best)
-    assert len({r for r, _, _ in pairs}) == len({c for _, c, _ in pairs}) == len(pairs)  # one to one
-    assert all(w == iou(communities[r], tracks[c]) > 0 for r, c, w in pairs)
+    assert weights.sum() == pytest.approx(best)
+    assert len(set(rows.tolist())) == len(set(cols.tolist())) == len(rows)  # one to one
+    assert all(w == iou(communities[r], tracks[c]) > 0 for r, c, w in zip(rows, cols, weights))
 
 
 @pytest.mark.parametrize(

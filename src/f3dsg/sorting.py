@@ -1,4 +1,4 @@
-"""Distinct values and groups of large integer arrays."""
+"""Distinct values and groups of large integer arrays, and objects in arrays for gathers by index."""
 
 from __future__ import annotations
 
@@ -44,3 +44,9 @@ def changed_rows(ids: np.ndarray, values: np.ndarray, before_ids: np.ndarray, be
     changed = was < 0
     changed[~changed] = np.any(before_values[was[~changed]] != values[~changed], axis=1)
     return changed
+
+
+def object_array(items) -> np.ndarray:
+    """``items`` (a sized sequence) as a 1-D object array, one item per element (``np.array`` would make rows of
+    tuples or sets), for gathers and scatters by index at C speed."""
+    return np.fromiter(items, dtype=object, count=len(items))

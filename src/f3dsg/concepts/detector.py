@@ -41,7 +41,7 @@ from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.sem_gat import checked_sampled
 from f3dsg.models.sem_gat_states import SemGATStates
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene, check_metres
-from f3dsg.sorting import rows_of_ids
+from f3dsg.sorting import object_array, rows_of_ids
 
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 2
@@ -278,11 +278,6 @@ def wall_decisions(
     return out
 
 
-def _objects(items: list) -> np.ndarray:
-    """``items`` as a 1-D object array (``np.array`` would make rows of the tuples), for gathers by index."""
-    return np.fromiter(items, dtype=object, count=len(items))
-
-
 class IncrementalState:
     """What an online detector carries from one step to the next so that a step redoes only what its change
     reaches, with the results of a full re-detect: the near segments of the copies, the proximity graph
@@ -402,7 +397,7 @@ class IncrementalState:
             made_least = np.array([min(members) for members, _ in made], dtype=np.int64)
             least.append(made_least)
             component_of.append(number[component[made_least]])
-            found.append(_objects([Found(frozenset(p), q, w) for (p, w), (_, q) in zip(placed, made)]))
+            found.append(object_array([Found(frozenset(p), q, w) for (p, w), (_, q) in zip(placed, made)]))
         least = np.concatenate(least)
         order = np.argsort(least)
         self.component_of_pair, self.component_pairs = of_pair, counts
@@ -418,7 +413,7 @@ class IncrementalState:
         decided = np.full(len(candidates), None, dtype=object)
         decided[steady] = self.wall_of_pair[self.pair_from[candidates[steady]]]
         rows = candidates[~steady]
-        decided[~steady] = _objects(wall_decisions(arrays, classes.pairs[rows], classes.confidence[rows], settings))
+        decided[~steady] = object_array(wall_decisions(arrays, classes.pairs[rows], classes.confidence[rows], settings))
         self.wall_of_pair = np.full(len(classes.pairs), None, dtype=object)
         self.wall_of_pair[candidates] = decided
         return decided[np.not_equal(decided, None)].tolist()
@@ -481,18 +476,23 @@ def tracked_concepts(
     they were, at the same location (the one object ``KnownLocations`` keeps while its planes stay put), is the
     same concept, not made (and checked) again."""
     out, used = [], {}
-    for track in tracker.nodes():
-        members = track.members if track.members <= planes else track.members & planes  # no copy when all present
+    rows = tracker.node_rows()
+    for track, members, where, confidence in zip(
+        tracker.ids[rows].tolist(),
+        tracker.members[rows].tolist(),
+        tracker.payloads[rows].tolist(),
+        tracker.confidence[rows].tolist(),
+    ):
+        if not members <= planes:  # no copy when all are present
+            members = members & planes
         if len(members) >= 2:
-            where, made = track.payload, None if known is None else known.get(track.id)
+            made = None if known is None else known.get(track)
             same_place = made is not None and made[2] is where and (made[0] is members or made[0] == members)
-            if not same_place or made[1] != track.confidence:
+            if not same_place or made[1] != confidence:
                 was = made[3] if same_place else None
-                concept = make_concept(
-                    track.id, members, track.confidence, where, settings.alpha, settings.epsilon, was
-                )
-                made = (members, track.confidence, where, concept)
-            used[track.id] = made
+                concept = make_concept(track, members, confidence, where, settings.alpha, settings.epsilon, was)
+                made = (members, confidence, where, concept)
+            used[track] = made
             out.append(made[3])
     if known is not None:
         known.clear()
