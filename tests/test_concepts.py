@@ -305,6 +305,51 @@ def test_the_fast_assignment_is_the_dense_optimum(communities, others, unchanged
     assert all(w == iou(communities[r], tracks[c]) > 0 for r, c, w in zip(rows, cols, weights))
 
 
+def _tracks_one_by_one(steps, settings):
+    """The tracker's rules track by track (the reference for its arrays), matched by the same ``assignment``."""
+    from f3dsg.concepts.tracker import assignment
+
+    tracks, next_id = [], 0  # [id, members, confidence, hits, misses, payload]
+    for communities in steps:
+        matched, taken = {}, set()
+        if tracks and communities:
+            for r, c, w in zip(*assignment([m for m, _, _ in communities], [t[1] for t in tracks])):
+                if w >= settings.tau_j:
+                    matched[int(c)] = int(r)
+                    taken.add(int(r))
+        for c, track in enumerate(tracks):
+            if c in matched:
+                members, q, payload = communities[matched[c]]
+                track[1:] = [members, settings.beta * track[2] + (1 - settings.beta) * q, track[3] + 1, 0, payload]
+            else:
+                track[2] *= settings.beta
+                track[4] += 1
+        tracks = [t for t in tracks if t[4] <= settings.max_misses]
+        for r, (members, q, payload) in enumerate(communities):
+            if r not in taken:
+                tracks.append([next_id, members, q, 1, 0, payload])
+                next_id += 1
+        yield [tuple(t) for t in tracks]
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    st.lists(
+        st.lists(st.tuples(st.frozensets(st.integers(0, 9), min_size=1, max_size=4), st.floats(0, 1)), max_size=5),
+        max_size=8,
+    ),
+    st.sampled_from([TrackerSettings(), TrackerSettings(tau_j=0.5, max_misses=0, beta=0.25)]),
+)
+def test_the_tracker_arrays_follow_its_rules_track_by_track(steps, tracking):
+    steps = [[(members, q, (k, r)) for r, (members, q) in enumerate(step)] for k, step in enumerate(steps)]
+    tracker = CommunityTracker(tracking)
+    for communities, expected in zip(steps, _tracks_one_by_one(steps, tracking)):
+        tracker.update(communities)
+        assert [(t.id, t.members, t.confidence, t.hits, t.misses, t.payload) for t in tracker.tracks] == expected
+        nodes = [t[0] for t in expected if t[3] >= tracking.confirm_hits and t[2] > tracking.tau_sn]
+        assert [t.id for t in tracker.nodes()] == nodes
+
+
 @pytest.mark.parametrize(
     "bad, message",
     [

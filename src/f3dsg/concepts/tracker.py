@@ -121,8 +121,8 @@ def assignment(communities: list[frozenset], tracks: list[frozenset]) -> tuple[n
 
 @dataclass
 class CommunityTracker:
-    """The tracks as arrays, one row per track, oldest first: ids, EMA confidences, hits and misses in a row, with
-    each track's latest members and payload in object arrays, so that a step's updates of thousands of tracks are a few
+    """The tracks as arrays, one row per track, oldest first: ids, EMA confidences, hits and misses in a row, and
+    each track's latest members and payload in object arrays, so that a step updates thousands of tracks in a few
     array operations."""
 
     settings: TrackerSettings = field(default_factory=TrackerSettings)
