@@ -14,8 +14,11 @@ outlive their step (the concepts of every track). ``spare_loaded_objects()`` mov
 called out of the collector's reach (``gc.freeze``), so a full collection walks only what came after (14 ms). A
 step on a 5,000-plane map also makes and drops some 40,000 small containers (pairs, rooms, walls, keys), and
 Python's young collection every 700 net allocations ran 60 times a step with 6 older ones (20 ms of a 270 ms
-step); every ``YOUNG_COLLECTION_THRESHOLD`` instead, 5 a step (5 ms) for 50 MB more at the peak. The CLI calls
-it before the commands that run detectors over many steps; a library user can call it once after loading.
+step); every 5,000, 5 a step (5 ms) for 50 MB more at the peak. With the tracks and the carried rooms and walls
+in arrays, a step's containers alive at once stay under 20,000 (a step keeps some 400 more than it frees), so at
+``YOUNG_COLLECTION_THRESHOLD`` one young collection comes every few dozen steps (over 60 steps of 10 changed planes
+on 5,186: 1 of 55 ms against 89 young and older ones, 8.5 ms a step, at 5,000), at the same peak memory. The CLI
+calls it before the commands that run detectors over many steps; a library user can call it once after loading.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_MAX = -1, -2, -4
 """``mallopt`` parameters (glibc ``malloc.h``)."""
 TRIM_THRESHOLD = 1 << 30
 TOP_PAD = 512 << 20
-YOUNG_COLLECTION_THRESHOLD = 5_000
+YOUNG_COLLECTION_THRESHOLD = 20_000
 """Net container allocations between two young collections once loaded objects are spared (Python's is 700)."""
 
 
