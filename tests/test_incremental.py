@@ -272,3 +272,22 @@ def test_pair_classes_carried_from_step_to_step_equal_those_of_a_full_forward(se
         assert np.allclose(mine.mean, theirs.mean, atol=1e-6) and np.allclose(mine.spread, theirs.spread, atol=1e-6)
         assert np.allclose(mine.confidence, theirs.confidence, atol=1e-6)
     assert 0 < carried.states.renewed.sum() < len(carried.states.renewed)  # some pairs' statistics were carried
+
+
+def test_a_dropped_detector_and_its_plane_sets_are_freed_without_the_cyclic_collector(sem_gat):
+    # a robot run makes a plane set every step and may drop a detector: no reference cycle may keep either (and their
+    # states, 125 MB on 5,000 planes) alive until a collection
+    import gc
+    import weakref
+
+    detector = ConceptDetector(sem_gat, locator=Locator())
+    scenes = [NOISY, Scene(NOISY.planes[:-3])]
+    for scene in scenes:
+        detector.update(scene)
+    gone = [weakref.ref(detector.carried), weakref.ref(scenes[1])]
+    gc.disable()
+    try:
+        del detector, scenes, scene
+        assert [ref() for ref in gone] == [None, None]
+    finally:
+        gc.enable()

@@ -335,8 +335,10 @@ class Scene:
         return arrays
 
     def storeys(self) -> tuple["Scene", ...]:
-        """``_storeys``, made once per scene (every stage of a detection step asks)."""
-        return self._storeys
+        """``_storeys``, made once per scene (every stage of a detection step asks); a scene on one storey is
+        returned as it is (with its ground truth), not kept in its own cache: that cycle left each step's plane set
+        to the cyclic collector (2–3 MB a scene on 5,000 planes)."""
+        return self._storeys or (self,)
 
     @cached_property
     def _storeys(self) -> tuple["Scene", ...]:
@@ -345,11 +347,10 @@ class Scene:
         on either side and no plane's vertical extent (its ``height`` about its centroid) across the leap (a 4 m
         lobby wall above its railings), halfway up the leap. Planes taller than ``TALL_PLANE`` mark no break and go
         with the storey of their bottom. Rooms and walls are found in 2-D, where a building's storeys lie on top of
-        each other, so detection runs storey by storey. A scene on one storey is returned as it is (with its ground
-        truth)."""
+        each other, so detection runs storey by storey. Empty for a scene on one storey."""
         z = self._arrays["centroids"][:, 2]
         if not len(z) or z.max() - z.min() <= STOREY_GAP:
-            return (self,)
+            return ()
         heights = np.fromiter((p.height or 0.0 for p in self.planes), float, len(z))
         tall = heights > TALL_PLANE
         marking, half = z[~tall], 0.5 * heights[~tall]
@@ -365,7 +366,7 @@ class Scene:
                 cuts.append(0.5 * (marking[k] + marking[k + 1]))
                 below = k + 1
         if not cuts:
-            return (self,)
+            return ()
         storey = np.searchsorted(cuts, np.where(tall, z - 0.5 * heights, z))
         return tuple(
             Scene(tuple(self.planes[r] for r in np.flatnonzero(storey == k).tolist())) for k in range(len(cuts) + 1)

@@ -311,9 +311,10 @@ class IncrementalState:
         self.rooms: dict = {}
         self.walls: dict = {}
         self.model, self.settings = model, settings
-        self.storeys: list[tuple[frozenset[int], IncrementalState]] = [(frozenset(), self)]
-        """Each storey's planes at the step before (kept only for a scene of several) and state: this one serves the
-        first storey; the locations and concepts above are the whole scene's."""
+        self.storeys: list[tuple[frozenset[int], IncrementalState | None]] = [(frozenset(), None)]
+        """Each storey's planes at the step before (kept only for a scene of several) and state, None for this one
+        (not itself: that cycle left a dropped detector's states, 125 MB on 5,000 planes, to the cyclic collector).
+        This one serves the first storey at the start; the locations and concepts above are the whole scene's."""
 
     def of_storeys(self, storeys: tuple[Scene, ...]) -> list["IncrementalState"]:
         """A state for each of a scene's storeys, bottom up: the state of the storey of the step before with which it
@@ -321,12 +322,12 @@ class IncrementalState:
         that held the same planes redoes least."""
         matched = len(storeys) > 1 or len(self.storeys) > 1  # one storey after one: no planes to compare
         planes = [frozenset(s.arrays()["ids"].tolist()) if matched else frozenset() for s in storeys]
-        free, states = list(self.storeys), []
+        free, states = [(before, self if state is None else state) for before, state in self.storeys], []
         for members in planes:
             shared = [len(members & before) for before, _ in free]
             best = max(range(len(free)), key=shared.__getitem__) if free else None
             states.append(IncrementalState(self.model, self.settings) if best is None else free.pop(best)[1])
-        self.storeys = list(zip(planes, states))
+        self.storeys = [(members, None if state is self else state) for members, state in zip(planes, states)]
         return states
 
     def classes(self, scene: Scene, tau_e: float, clock: StageClock) -> PairClasses:
