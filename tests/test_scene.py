@@ -391,3 +391,25 @@ def test_a_plane_set_in_another_unit_is_refused_naming_the_unit(tmp_path, unit, 
         observe(None, Scene.from_dict(data))
     path.write_text(json.dumps(scene.to_dict()))
     assert read_scene(path).planes == scene.planes  # the same plan in metres passes
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_arrays_reused_from_the_step_before_equal_arrays_made_anew(data):
+    import dataclasses
+
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**16)))
+    before = Scene(tuple(Plane(k, tuple(rng.normal(size=3).tolist()), (0.6, 0.8, 0.0), 3.0) for k in range(12)))
+    before.arrays()
+    planes = list(before.planes)
+    for k in data.draw(st.sets(st.integers(0, 11))):  # moved: a new object
+        planes[k] = dataclasses.replace(planes[k], centroid=(float(rng.normal()), 0.0, 1.0), length=2.0)
+    for k in data.draw(st.sets(st.integers(0, 11), max_size=4)):  # the same values in a new object
+        planes[k] = dataclasses.replace(planes[k])
+    planes = [p for k, p in enumerate(planes) if k not in data.draw(st.sets(st.integers(0, 11), max_size=4))]
+    planes += [Plane(100 + k, (1.0, 2.0, 1.25), (0.0, -1.0, 0.0), 1.5) for k in range(data.draw(st.integers(0, 3)))]
+    planes = data.draw(st.permutations(planes))
+    after, anew = Scene(tuple(planes)), Scene(tuple(planes))
+    after.reuse_arrays(before)
+    for name, values in anew.arrays().items():
+        assert np.array_equal(after.arrays()[name], values) and not after.arrays()[name].flags.writeable

@@ -20,6 +20,7 @@ import numpy as np
 from f3dsg.errors import InvalidInputError
 from f3dsg.files import write_text
 from f3dsg.geometry import segment_endpoints
+from f3dsg.sorting import rows_of_ids
 
 SCENE_FORMAT = "f3dsg.scene/1"
 GRAPH_FORMAT = "f3dsg.graph/1"
@@ -285,6 +286,25 @@ def _require(data: Any, keys: Sequence[str], what: str) -> None:
             raise InvalidInputError(f"{what} has no '{key}'")
 
 
+def _plane_arrays(planes: Sequence[Plane]) -> dict[str, np.ndarray]:
+    """``Scene.arrays`` of ``planes``, read-only."""
+    n = len(planes)
+
+    def flat(values, width: int = 1, dtype=float) -> np.ndarray:  # fromiter: twice as fast as nested lists
+        return np.fromiter(itertools.chain.from_iterable(values) if width > 1 else values, dtype, n * width)
+
+    normals = flat([p.normal for p in planes], 3).reshape(n, 3)[:, :2]
+    arrays = {
+        "ids": flat([p.id for p in planes], dtype=np.int64),
+        "centroids": flat([p.centroid for p in planes], 3).reshape(n, 3),
+        "normals": normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-12),
+        "lengths": flat([p.length for p in planes]),
+    }
+    for array in arrays.values():
+        array.flags.writeable = False
+    return arrays
+
+
 @dataclass(frozen=True)
 class Scene:
     """The planes a SLAM backend mapped, optionally with ground-truth rooms and walls."""
@@ -318,21 +338,27 @@ class Scene:
 
     @cached_property
     def _arrays(self) -> dict[str, np.ndarray]:
-        n, planes = len(self.planes), self.planes
+        return _plane_arrays(self.planes)
 
-        def flat(values, width: int = 1, dtype=float) -> np.ndarray:  # fromiter: twice as fast as nested lists
-            return np.fromiter(itertools.chain.from_iterable(values) if width > 1 else values, dtype, n * width)
-
-        normals = flat([p.normal for p in planes], 3).reshape(n, 3)[:, :2]
-        arrays = {
-            "ids": flat([p.id for p in planes], dtype=np.int64),
-            "centroids": flat([p.centroid for p in planes], 3).reshape(n, 3),
-            "normals": normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-12),
-            "lengths": flat([p.length for p in planes]),
-        }
-        for array in arrays.values():
-            array.flags.writeable = False
-        return arrays
+    def reuse_arrays(self, before: "Scene") -> None:
+        """Make this scene's ``arrays`` from ``before``'s where both hold the same plane object (the same row values),
+        reading only the other planes: an online step's plane set is mostly the step before's planes, and reading
+        5,000 planes into arrays took 4–7 ms a step. Nothing changes where the arrays are made already or
+        ``before``'s are not."""
+        if "_arrays" in self.__dict__ or "_arrays" not in before.__dict__:
+            return
+        planes, old, kept = self.planes, before.planes, before._arrays
+        ids = np.fromiter((p.id for p in planes), np.int64, len(planes))
+        was = rows_of_ids(kept["ids"], ids)
+        same = np.fromiter((r >= 0 and p is old[r] for p, r in zip(planes, was.tolist())), bool, len(planes))
+        fresh = np.flatnonzero(~same)
+        made = _plane_arrays([planes[k] for k in fresh.tolist()])
+        arrays = {}
+        for name, values in kept.items():
+            arrays[name] = values[np.where(same, was, 0)]
+            arrays[name][fresh] = made[name]
+            arrays[name].flags.writeable = False
+        self.__dict__["_arrays"] = arrays
 
     def storeys(self) -> tuple["Scene", ...]:
         """``_storeys``, made once per scene (every stage of a detection step asks); a scene on one storey is

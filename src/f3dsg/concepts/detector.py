@@ -552,10 +552,15 @@ class ConceptDetector:
         self.stage_seconds: dict[str, float] = {}
         """The last update's seconds per stage (``STAGES``)."""
         self.carried = IncrementalState(self.model, self.settings) if self.incremental else None
+        self.scene: Scene | None = None
+        """The last update's plane set."""
 
     def update(self, planes: Scene | list[Plane]) -> ConceptDiff:
         """Detect on the current plane set, track, and return what changed since the last update."""
         scene = planes if isinstance(planes, Scene) else Scene(tuple(planes))
+        if self.scene is not None:
+            scene.reuse_arrays(self.scene)
+        self.scene = scene
         settings, carried = self.settings, self.carried
         locations, rooms, walls = (None,) * 3 if carried is None else (carried.locations, carried.rooms, carried.walls)
         clock = StageClock()
