@@ -413,3 +413,15 @@ def test_arrays_reused_from_the_step_before_equal_arrays_made_anew(data):
     after.reuse_arrays(before)
     for name, values in anew.arrays().items():
         assert np.array_equal(after.arrays()[name], values) and not after.arrays()[name].flags.writeable
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.integers(0, 11), unique=True))
+def test_a_subset_cuts_the_arrays_that_its_planes_give(rows):
+    rng = np.random.default_rng(len(rows))
+    scene = Scene(tuple(Plane(k, tuple(rng.normal(size=3).tolist()), (0.6, -0.8, 0.0), 1.0 + k) for k in range(12)))
+    part = scene.subset(np.array(rows, dtype=np.int64), {"from": "test"})
+    anew = Scene(tuple(scene.planes[r] for r in rows))
+    assert part.planes == anew.planes and part.meta == {"from": "test"} and part.ground_truth is None
+    for name, values in anew.arrays().items():
+        assert np.array_equal(part.arrays()[name], values) and not part.arrays()[name].flags.writeable

@@ -394,9 +394,17 @@ class Scene:
         if not cuts:
             return ()
         storey = np.searchsorted(cuts, np.where(tall, z - 0.5 * heights, z))
-        return tuple(
-            Scene(tuple(self.planes[r] for r in np.flatnonzero(storey == k).tolist())) for k in range(len(cuts) + 1)
-        )
+        return tuple(self.subset(np.flatnonzero(storey == k)) for k in range(len(cuts) + 1))
+
+    def subset(self, rows: np.ndarray, meta: dict[str, Any] | None = None) -> "Scene":
+        """The scene of the planes at ``rows`` (in that order; no ground truth), its ``arrays`` cut from this
+        scene's, not read from the planes again."""
+        rows = np.asarray(rows, dtype=np.int64)
+        out = Scene(tuple(self.planes[r] for r in rows.tolist()), None, {} if meta is None else meta)
+        out.__dict__["_arrays"] = arrays = {name: values[rows] for name, values in self._arrays.items()}
+        for values in arrays.values():
+            values.flags.writeable = False
+        return out
 
     def transformed(self, angle: float, translation: Sequence[float]) -> "Scene":
         """The scene after a rigid motion in the plane: rotation by ``angle`` (rad), then ``translation``."""

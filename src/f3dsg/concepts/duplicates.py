@@ -127,8 +127,5 @@ def near_duplicates(scene: Scene, near: NearSegments | None = None) -> Duplicate
         kept = representative[int(group[row])]
         if kept != row:
             copies.setdefault(int(ids[kept]), []).append(int(ids[row]))
-    keep = set(representative.values())
-    return Duplicates(
-        Scene(tuple(p for r, p in enumerate(scene.planes) if r in keep), None, scene.meta),
-        {k: tuple(sorted(v)) for k, v in copies.items()},
-    )
+    keep = np.sort(np.fromiter(representative.values(), np.int64, len(representative)))
+    return Duplicates(scene.subset(keep, scene.meta), {k: tuple(sorted(v)) for k, v in copies.items()})
