@@ -300,6 +300,11 @@ def _plane_arrays(planes: Sequence[Plane]) -> dict[str, np.ndarray]:
         "normals": normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-12),
         "lengths": flat([p.length for p in planes]),
     }
+    return _read_only(arrays)
+
+
+def _read_only(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``arrays`` made read-only, as every stage of a step shares a scene's."""
     for array in arrays.values():
         array.flags.writeable = False
     return arrays
@@ -353,12 +358,10 @@ class Scene:
         same = np.fromiter((r >= 0 and p is old[r] for p, r in zip(planes, was.tolist())), bool, len(planes))
         fresh = np.flatnonzero(~same)
         made = _plane_arrays([planes[k] for k in fresh.tolist()])
-        arrays = {}
-        for name, values in kept.items():
-            arrays[name] = values[np.where(same, was, 0)]
-            arrays[name][fresh] = made[name]
-            arrays[name].flags.writeable = False
-        self.__dict__["_arrays"] = arrays
+        arrays = {name: values[np.where(same, was, 0)] for name, values in kept.items()}
+        for name, values in arrays.items():
+            values[fresh] = made[name]
+        self.__dict__["_arrays"] = _read_only(arrays)
 
     def storeys(self) -> tuple["Scene", ...]:
         """``_storeys``, made once per scene (every stage of a detection step asks); a scene on one storey is
@@ -401,9 +404,7 @@ class Scene:
         scene's, not read from the planes again."""
         rows = np.asarray(rows, dtype=np.int64)
         out = Scene(tuple(self.planes[r] for r in rows.tolist()), None, {} if meta is None else meta)
-        out.__dict__["_arrays"] = arrays = {name: values[rows] for name, values in self._arrays.items()}
-        for values in arrays.values():
-            values.flags.writeable = False
+        out.__dict__["_arrays"] = _read_only({name: values[rows] for name, values in self._arrays.items()})
         return out
 
     def transformed(self, angle: float, translation: Sequence[float]) -> "Scene":

@@ -14,6 +14,15 @@ def sorted_unique(values: np.ndarray) -> np.ndarray:
     return ordered[np.concatenate([[True], ordered[1:] != ordered[:-1]])]
 
 
+def grouped(rows: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``rows`` ordered by their ``labels`` (stably: in row order within a label), their labels in that order, and
+    where each label's run starts among them."""
+    order = np.argsort(labels, kind="stable")
+    rows, labels = rows[order], labels[order]
+    starts = np.flatnonzero(np.concatenate([[True], labels[1:] != labels[:-1]])) if len(rows) else order
+    return rows, labels, starts
+
+
 def rows_of_sets(batch: np.ndarray, sets: int) -> list[np.ndarray]:
     """The rows of each of ``sets`` sets that ``batch (N,)`` names, in row order within a set (an empty array for a
     set with none)."""

@@ -41,7 +41,7 @@ from f3dsg.models.mc_dropout import MC_PASSES
 from f3dsg.models.sem_gat import checked_sampled
 from f3dsg.models.sem_gat_states import SemGATStates
 from f3dsg.scene import Concept, ConceptGraph, Plane, Scene, check_metres
-from f3dsg.sorting import object_array, rows_of_ids
+from f3dsg.sorting import grouped, object_array, rows_of_ids
 
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 2
@@ -365,9 +365,7 @@ class IncrementalState:
         weights = linkage_weights(classes.spread[:, SAME_ROOM], settings.spread_floor)
         component, inside = linkage_components(pairs, same_room, settings.linkage)
         rows = np.flatnonzero(inside)
-        rows = rows[np.argsort(component[pairs[rows, 0]], kind="stable")]
-        labels = component[pairs[rows, 0]]
-        starts = np.flatnonzero(np.concatenate([[True], labels[1:] != labels[:-1]])) if len(rows) else rows
+        rows, labels, starts = grouped(rows, component[pairs[rows, 0]])
         counts = np.diff(np.append(starts, len(rows)))
         of_pair = np.full(len(pairs), -1)
         of_pair[rows] = np.repeat(np.arange(len(starts)), counts)

@@ -23,6 +23,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from f3dsg.errors import InvalidInputError
+from f3dsg.sorting import grouped
 
 LINKAGE_THRESHOLD = 0.4
 """Least weighted mean P(same-room) over the proximity-graph pairs between two clusters for them to
@@ -91,9 +92,7 @@ def agglomerated(pairs, same_room, weights, threshold, component) -> list[tuple[
     weak = np.zeros(int(component.max()) + 1, dtype=bool)
     weak[component[same_room < threshold]] = True
     strong = np.flatnonzero(~weak[component])
-    strong = strong[np.argsort(component[strong], kind="stable")]
-    labels = component[strong]
-    starts = np.flatnonzero(np.concatenate([[True], labels[1:] != labels[:-1]])) if len(strong) else strong
+    strong, _, starts = grouped(strong, component[strong])
     weight = np.where(pairs[strong, 0] != pairs[strong, 1], weights[strong], 0.0)  # a node with itself: no link
     sums, totals = np.add.reduceat(weight * same_room[strong], starts), np.add.reduceat(weight, starts)
     ends = np.split(pairs[strong].reshape(-1), 2 * starts[1:]) if len(strong) else []
