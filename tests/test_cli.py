@@ -464,6 +464,8 @@ def test_training_on_from_weights_is_refused_at_once_where_it_cannot_run(tmp_pat
         (["met-gnn", "--r2v-runs", "600"], "--r2v-runs sets a Sem-GAT's robot runs"),
         (["sem-gat", "--quick", "--r2v-runs", "600"], "--r2v-runs sets a Sem-GAT's robot runs"),
         (["sem-gat", "--r2v-runs", "0"], "must be at least 1"),
+        (["sem-gat", "--scaled-r2v"], "--scaled-r2v scales the thick-walled R2V plans of a Sem-GAT --start"),
+        (["met-gnn", "--scaled-r2v"], "--scaled-r2v scales the thick-walled R2V plans of a Sem-GAT --start"),
     ):
         result = run_cli("train", *argv, cwd=tmp_path)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
@@ -479,6 +481,10 @@ def test_a_training_report_names_the_command_that_reproduces_it(tmp_path):
         (
             ["train", "sem-gat", "--start", "before.pt", "--r2v-runs", "600"],
             "f3dsg train sem-gat --start before.pt --r2v-runs 600",
+        ),
+        (
+            ["train", "sem-gat", "--start", "before.pt", "--r2v-runs", "600", "--scaled-r2v"],
+            "f3dsg train sem-gat --start before.pt --r2v-runs 600 --scaled-r2v",
         ),
         (
             ["train", "met-gnn", "--seed", "3", "--output", str(w), "--report", str(r)],

@@ -4,6 +4,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from f3dsg.datasets import (
     TRAINING_FIXTURES,
@@ -13,6 +14,7 @@ from f3dsg.datasets import (
     _robot_run,
     training_variant,
 )
+from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan import derive_scene, write_floorplan
 from f3dsg.floorplan.ground_truth import GROUND_TRUTH_VERSION
 from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
@@ -81,3 +83,29 @@ def test_r2v_plans_with_thick_walls_draw_each_plan_its_own_thickness(monkeypatch
     assert len(gaps) > 10 and 0.38 < np.median(gaps) < 0.42
     drawn = r2v_scenes("train", 6, False, (0.05, 0.6))
     assert len(drawn) == 6 and drawn == r2v_scenes("train", 6, False, (0.05, 0.6))
+
+
+def test_scaled_r2v_plans_are_the_thick_walled_plans_drawn_larger(monkeypatch):
+    """The ``r2v-scaled`` view: each thick-walled plan at its estimated scale times a drawn factor, its walls as
+    thick as in ``r2v-thick``: a factor of one gives that view's planes, 1.5 a plan half as large again."""
+    from pathlib import Path
+
+    from f3dsg.datasets import r2v_scenes
+    from f3dsg.floorplan.r2v import R2V_ENV_VAR
+
+    monkeypatch.setenv(R2V_ENV_VAR, str(Path(__file__).parent / "fixtures" / "r2v"))
+    thick = r2v_scenes("val", 3, False, (0.05, 0.6))
+    same = r2v_scenes("val", 3, False, (0.05, 0.6), (1.0, 1.0))
+    assert [s.source for s in same] == ["r2v-scaled"] * 3
+    assert [s.scene.planes for s in same] == [s.scene.planes for s in thick]
+
+    def extent(scene) -> float:
+        return float(np.ptp([p.centroid[:2] for p in scene.planes], axis=0).sum())
+
+    # the first two plans import at both scales (a plan whose walls leave a room open may close when larger)
+    for large, plain in zip(r2v_scenes("val", 2, False, (0.05, 0.6), (1.5, 1.5)), thick):
+        assert 1.45 < extent(large.scene) / extent(plain.scene) < 1.55
+    drawn = r2v_scenes("train", 4, False, (0.05, 0.6), (0.8, 1.6))
+    assert drawn == r2v_scenes("train", 4, False, (0.05, 0.6), (0.8, 1.6))
+    with pytest.raises(InvalidInputError, match="needs a wall range"):
+        r2v_scenes("val", 3, False, None, (0.8, 1.6))

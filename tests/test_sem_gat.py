@@ -234,10 +234,13 @@ def test_shipped_weights_come_from_their_recipe_on_the_default_architecture():
     recipe, or the commands of docs/method.md §5 no longer reproduce it."""
     from f3dsg.training.reproduce import SHIPPED_R2V_RUNS, thick_walls_sem_gat, with_r2v_runs
 
+    def recorded(training: dict) -> dict:
+        return {"r2v_scale_range": None, **training}  # saved before the setting existed: plans as estimated
+
     checkpoint = load_checkpoint(SEM_GAT_WEIGHTS)
     start = checkpoint["training"]["start"]
-    assert checkpoint["training"] == asdict(with_r2v_runs(thick_walls_sem_gat(start), SHIPPED_R2V_RUNS))
-    before = checkpoint["history"]["start_training"]
+    assert recorded(checkpoint["training"]) == asdict(with_r2v_runs(thick_walls_sem_gat(start), SHIPPED_R2V_RUNS))
+    before = recorded(checkpoint["history"]["start_training"])
     assert before == asdict(thick_walls_sem_gat(before["start"]))
     assert checkpoint["config"] == SemGAT().config
 
@@ -290,6 +293,9 @@ def test_a_schedule_that_cannot_train_is_refused():
     for make, message in (
         (lambda: SemGATTraining(epochs=0), "epochs must be a positive integer, got 0"),
         (lambda: SemGATTraining(patience=2.5), "patience must be"),
+        (lambda: SemGATTraining(r2v_scale_range=(1.6, 0.8)), "r2v_scale_range must be a range 0 < low <= high"),
+        (lambda: SemGATTraining(r2v_scale_range=(0.0, 1.6)), "r2v_scale_range must be a range"),
+        (lambda: SemGATTraining(r2v_scale_range=(0.8, math.inf)), "r2v_scale_range must be a range"),
         (lambda: MetGNNTraining(batch_size=0), "batch_size must be"),
         (lambda: MetGNNTraining(huber_delta={"room": 0.0}), "huber_delta of the room model must be positive"),
         (lambda: MetGNNTraining(huber_delta={"wall": math.nan}), "huber_delta of the wall model must be positive"),

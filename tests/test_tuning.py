@@ -199,17 +199,19 @@ def test_scene_sets_name_a_bad_split_and_take_only_the_environments_asked_for():
     assert sets["triangular"][0].meta["corruption"]["profile"] == "frontend"  # recorded by name, not "custom"
 
 
-def test_detection_tune_on_thick_walled_r2v_plans_alone(tmp_path, monkeypatch):
-    """``--sets r2v-thick`` tunes on the R2V plans at drawn wall thicknesses only, not also at R2V's own."""
+@pytest.mark.parametrize("view, progress", [("r2v-thick", "thick walls: "), ("r2v-scaled", "thick walls, scaled")])
+def test_detection_tune_on_thick_walled_r2v_plans_alone(tmp_path, monkeypatch, view, progress):
+    """``--sets r2v-thick`` (or ``r2v-scaled``) tunes on the R2V plans at drawn wall thicknesses (and scales) only,
+    not also at R2V's own, nor on the other view."""
     from pathlib import Path
 
     from f3dsg.floorplan.r2v import R2V_ENV_VAR
 
     monkeypatch.setenv(R2V_ENV_VAR, str(Path(__file__).parent / "fixtures" / "r2v"))
     grid = tmp_path / "grid.json"
-    result = run_cli("tune", "--sets", "r2v-thick", "--r2v", "2", "--grid", str(grid))
+    result = run_cli("tune", "--sets", view, "--r2v", "2", "--grid", str(grid))
     assert result.returncode == 0, result.stderr
-    assert "R2V val, thick walls" in result.stderr and "validation MC passes, k = 25: 100%|██████████| 2/2" in (
+    assert f"R2V val, {progress}" in result.stderr and "validation MC passes, k = 25: 100%|██████████| 2/2" in (
         result.stderr
     )
     assert {r["k"] for r in json.loads(grid.read_text())} == set(K) and "best: k " in result.stdout

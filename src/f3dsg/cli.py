@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 import math
@@ -418,7 +419,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     _refuse_unused(args, args.what, {"--png": ("detection",), "--jobs": ("slam",)})
     default_sets = [*ENVIRONMENTS, "r2v"]
-    set_names = default_sets + (["r2v-thick"] if args.what != "slam" else [])
+    views = ["r2v-thick", "r2v-scaled"]
+    set_names = default_sets + (views if args.what != "slam" else [])
     unknown = sorted(set(args.sets or ()) - set(set_names))
     if unknown:
         raise InvalidInputError(f"unknown validation set(s) {', '.join(unknown)}; valid: {', '.join(set_names)}")
@@ -429,9 +431,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     sets = scene_sets(
         "val",
         args.per_environment,
-        args.r2v if {"r2v", "r2v-thick"} & set(chosen) else 0,
+        args.r2v if {"r2v", *views} & set(chosen) else 0,
         environments=[name for name in ENVIRONMENTS if name in chosen],
-        thick_r2v="r2v-thick" in chosen,
+        thick_r2v=bool(set(views) & set(chosen)),
     )
     scenes = [s for name, found in sets.items() if name in chosen for s in found]
     result = (tune_tracker if args.what == "tracker" else tune_detection)(load_sem_gat(), scenes)
@@ -523,6 +525,7 @@ def _slam_report(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from f3dsg.datasets import R2V_SCALE_RANGE
     from f3dsg.models.loading import SEM_GAT_WEIGHTS, WEIGHTS_DIR
     from f3dsg.training.met_gnn import MetGNNTraining
     from f3dsg.training.reproduce import (
@@ -551,6 +554,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         load_sem_gat(args.start)  # a file that is no Sem-GAT is refused now, not after the data are made
     if args.r2v_runs is not None and (not sem_gat or args.quick):
         raise InvalidInputError("--r2v-runs sets a Sem-GAT's robot runs (not with --quick, which drives none)")
+    if args.scaled_r2v and args.start is None:
+        raise InvalidInputError("--scaled-r2v scales the thick-walled R2V plans of a Sem-GAT --start")
     own = _own_folder(args)
     report = args.report or (
         own / ("" if sem_gat else args.model.replace("-", "_")) if own else REPORT_FOLDERS[args.model]
@@ -562,6 +567,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             settings = quick_sem_gat(args.seed) if args.quick else SemGATTraining(seed=args.seed)
         if args.r2v_runs is not None:
             settings = with_r2v_runs(settings, args.r2v_runs)
+        if args.scaled_r2v:
+            settings = dataclasses.replace(settings, r2v_scale_range=R2V_SCALE_RANGE)
         weights = args.output or (own / "sem_gat.pt" if own else SEM_GAT_WEIGHTS)
         written = reproduce_sem_gat(settings, weights, report, _train_command(args), quick=args.quick)
     else:
@@ -587,9 +594,9 @@ def _own_folder(args: argparse.Namespace) -> Path | None:
 def _train_command(args: argparse.Namespace) -> str:
     """The command line that reproduces a training run, for its report."""
     given = [
-        f" --{name.replace('_', '-')} {getattr(args, name)}"
-        for name in ("start", "r2v_runs", "output", "report")
-        if getattr(args, name) is not None
+        f" --{name.replace('_', '-')}" + ("" if getattr(args, name) is True else f" {getattr(args, name)}")
+        for name in ("start", "r2v_runs", "scaled_r2v", "output", "report")
+        if getattr(args, name) not in (None, False)
     ]
     flags = (" --quick" if args.quick else "") + (f" --seed {args.seed}" if args.seed else "")
     return f"f3dsg train {args.model}{flags}" + "".join(given)
@@ -824,7 +831,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="SET",
         help="only these validation sets (environment names, r2v; for detection and tracker also r2v-thick, "
-        "the R2V plans with walls 0.05-0.6 m thick; default: every environment and r2v)",
+        "the R2V plans with walls 0.05-0.6 m thick, and r2v-scaled, those also at 0.8-1.6x their scale; default: "
+        "every environment and r2v)",
     )
     p.add_argument(
         "--png",
@@ -899,6 +907,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="N",
         help="sem-gat: R2V training plans driven as robot runs, whose map planes it learns from (default: 200)",
+    )
+    p.add_argument(
+        "--scaled-r2v",
+        action="store_true",
+        help="sem-gat with --start: the thick-walled R2V plans each also at 0.8-1.6x its estimated scale (R2V's "
+        "rooms are small)",
     )
     p.set_defaults(run=cmd_train)
 

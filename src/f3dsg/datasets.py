@@ -132,14 +132,23 @@ R2V_WALL_RANGE = (0.05, 0.6)
 """Range (m) of the wall thickness drawn for each R2V plan of a thick-walled view (``r2v_scenes``): R2V draws
 centrelines only, of Japanese partitions (``floorplan.r2v.WALL_THICKNESS``, 0.12 m); real floors elsewhere run from
 thin partitions to 0.6 m walls, which a detector that saw R2V at 0.12 m alone does not take for walls."""
+R2V_SCALE_RANGE = (0.8, 1.6)
+"""Range of the factor on each R2V plan's estimated metres per pixel in a scaled view (``r2v_scenes``):
+R2V's Japanese apartments have small rooms, and the same plans 1.25× / 1.5× as large (walls as thick) cost
+the Sem-GAT that saw them at their own scale alone room IoU 0.880 → 0.845 / 0.825 on the test split."""
 
 
 def r2v_scenes(
-    split: str, limit: int | None = None, progress: bool = True, wall_range: tuple[float, float] | None = None
+    split: str,
+    limit: int | None = None,
+    progress: bool = True,
+    wall_range: tuple[float, float] | None = None,
+    scale_range: tuple[float, float] | None = None,
 ) -> list[LabelledScene]:
     """The imported R2V plans of ``split`` (rejected plans are counted in the import report, not here), at R2V's
     assumed wall thickness, or with ``wall_range`` each at a thickness drawn from it by a stream of the plan's
-    own: the set ``r2v-thick``, where a plan that a thickness rejects is left out."""
+    own: the set ``r2v-thick``, where a plan that a thickness rejects is left out; with ``scale_range`` too, each
+    also at its estimated scale times a factor drawn from it (after the thickness): the set ``r2v-scaled``."""
     from f3dsg.floorplan.r2v import import_r2v_dataset
 
     _checked_split(split)
@@ -148,7 +157,9 @@ def r2v_scenes(
     if limit == 0:
         return []
     if wall_range is not None:
-        return _thick_r2v_scenes(split, limit, progress, wall_range)
+        return _thick_r2v_scenes(split, limit, progress, wall_range, scale_range)
+    if scale_range is not None:
+        raise InvalidInputError("a scaled R2V view needs a wall range too")
     report = import_r2v_dataset(split=split, progress=progress)
     ids = sorted(report.scenes)[:limit]
     return [
@@ -158,24 +169,40 @@ def r2v_scenes(
 
 
 def _thick_r2v_scenes(
-    split: str, limit: int | None, progress: bool, wall_range: tuple[float, float]
+    split: str,
+    limit: int | None,
+    progress: bool,
+    wall_range: tuple[float, float],
+    scale_range: tuple[float, float] | None,
 ) -> list[LabelledScene]:
-    """``r2v_scenes`` with each plan's walls as thick as its own draw from ``wall_range``."""
-    from f3dsg.floorplan.r2v import find_r2v_root, import_r2v_plan, r2v_plan_ids, r2v_plan_path, r2v_split
+    """``r2v_scenes`` with each plan's walls as thick as its own draw from ``wall_range``, and its scale drawn from
+    ``scale_range`` (None: as estimated)."""
+    from f3dsg.floorplan.r2v import (
+        estimate_scale,
+        find_r2v_root,
+        import_r2v_plan,
+        parse_r2v,
+        r2v_plan_ids,
+        r2v_plan_path,
+        r2v_split,
+    )
 
-    root = find_r2v_root()
+    root, name = find_r2v_root(), "r2v-thick" if scale_range is None else "r2v-scaled"
     ids = [i for i in r2v_plan_ids(root) if r2v_split(i) == split]
-    out = []
-    for plan_id in tqdm(ids, desc=f"R2V {split}, thick walls", unit="plan", disable=not progress):
+    out, view = [], "thick walls" if scale_range is None else "thick walls, scaled"
+    for plan_id in tqdm(ids, desc=f"R2V {split}, {view}", unit="plan", disable=not progress):
         if limit is not None and len(out) == limit:
             break
+        path = r2v_plan_path(root, plan_id)
         rng = np.random.default_rng([SPLIT_SEEDS[split], zlib.crc32(plan_id.encode("utf-8"))])
+        thickness = float(rng.uniform(*wall_range))
         try:
-            _, scene = import_r2v_plan(r2v_plan_path(root, plan_id), plan_id, thickness=float(rng.uniform(*wall_range)))
+            scale = None if scale_range is None else estimate_scale(parse_r2v(path))[0] * rng.uniform(*scale_range)
+            _, scene = import_r2v_plan(path, plan_id, thickness=thickness, metres_per_pixel=scale)
         except InvalidInputError:  # R2VPlanError is one: a plan that these walls close or leave open
             continue
         seed = SPLIT_SEEDS[split] + len(out)
-        out.append(LabelledScene("r2v-thick", _front_end_view(scene, split, R2V_PROFILE, seed, "r2v-thick")))
+        out.append(LabelledScene(name, _front_end_view(scene, split, R2V_PROFILE, seed, name)))
     return out
 
 
@@ -188,12 +215,13 @@ def train_and_val_scenes(
     progress: bool = True,
     robot_runs: "RobotRunData | None" = None,
     thick_r2v: tuple[int | None, int | None] = (0, 0),
+    r2v_scale_range: tuple[float, float] | None = None,
 ) -> tuple[list[LabelledScene], list[LabelledScene]]:
     """Training scenes (``train_per_environment`` plans of every environment, ``train_extra[name]`` more
     of some, then R2V's training plans, then the ``robot_runs``' snapshots) and validation scenes (the same
     kinds); with R2V plans asked for, a missing data set fails at once, not after the synthetic plans are
     made. ``None``: every R2V plan; ``thick_r2v``: how many training and validation R2V plans come again with
-    walls of ``R2V_WALL_RANGE`` (``r2v_scenes``)."""
+    walls of ``R2V_WALL_RANGE`` (``r2v_scenes``), each also at a scale drawn from ``r2v_scale_range`` if given."""
     from f3dsg.floorplan.r2v import find_r2v_root
 
     asked = (r2v_train, r2v_val, *thick_r2v, *((robot_runs.r2v_train, robot_runs.r2v_val) if robot_runs else ()))
@@ -203,10 +231,10 @@ def train_and_val_scenes(
     for name, extra in (train_extra or {}).items():
         train += synthetic_scenes("train", extra, [name], progress, first=train_per_environment)
     train += r2v_scenes("train", limit=r2v_train, progress=progress)
-    train += r2v_scenes("train", thick_r2v[0], progress, R2V_WALL_RANGE)
+    train += r2v_scenes("train", thick_r2v[0], progress, R2V_WALL_RANGE, r2v_scale_range)
     val = synthetic_scenes("val", val_per_environment, progress=progress)
     val += r2v_scenes("val", limit=r2v_val, progress=progress)
-    val += r2v_scenes("val", thick_r2v[1], progress, R2V_WALL_RANGE)
+    val += r2v_scenes("val", thick_r2v[1], progress, R2V_WALL_RANGE, r2v_scale_range)
     if robot_runs is not None:
         train += robot_run_scenes("train", robot_runs.train_per_environment, robot_runs.r2v_train, robot_runs, progress)
         val += robot_run_scenes("val", robot_runs.val_per_environment, robot_runs.r2v_val, robot_runs, progress)
@@ -366,13 +394,14 @@ def scene_sets(
 ) -> dict[str, list[Scene]]:
     """The scenes of ``split`` grouped by source: one list per reference environment (``environments``:
     all by default), ``r2v``, and with ``thick_r2v`` the same R2V plans with walls of ``R2V_WALL_RANGE``
-    (``r2v-thick``)."""
+    (``r2v-thick``) and those at scales of ``R2V_SCALE_RANGE`` too (``r2v-scaled``)."""
     sets: dict[str, list[Scene]] = {}
     items = synthetic_scenes(split, per_environment, environments, progress=progress) + r2v_scenes(
         split, limit=r2v_limit, progress=progress
     )
     if thick_r2v:
         items += r2v_scenes(split, r2v_limit, progress, R2V_WALL_RANGE)
+        items += r2v_scenes(split, r2v_limit, progress, R2V_WALL_RANGE, R2V_SCALE_RANGE)
     for item in items:
         sets.setdefault(item.source, []).append(item.scene)
     return sets

@@ -9,7 +9,8 @@ from f3dsg.errors import checked_count
 def training_scenes(settings, progress: bool = True):
     """The training and validation scenes a recipe names (``datasets.train_and_val_scenes``): its
     ``synthetic_train_per_environment``, ``synthetic_val_per_environment``, ``r2v_train``, ``r2v_val``, ``robot_runs``
-    and, where it has them, ``synthetic_train_extra`` and ``thick_r2v_train`` / ``thick_r2v_val``."""
+    and, where it has them, ``synthetic_train_extra``, ``thick_r2v_train`` / ``thick_r2v_val`` and
+    ``r2v_scale_range``."""
     from f3dsg.datasets import train_and_val_scenes
 
     return train_and_val_scenes(
@@ -21,6 +22,7 @@ def training_scenes(settings, progress: bool = True):
         progress,
         settings.robot_runs,
         (getattr(settings, "thick_r2v_train", 0), getattr(settings, "thick_r2v_val", 0)),
+        getattr(settings, "r2v_scale_range", None),
     )
 
 

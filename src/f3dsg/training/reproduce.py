@@ -214,8 +214,9 @@ def report_shipped(model: str, report: str | Path, per_environment: int = TEST_P
     if model == "sem-gat":
         checkpoint = loading.load_checkpoint(loading.SEM_GAT_WEIGHTS)
         start, runs = checkpoint["training"].get("start"), checkpoint["training"]["robot_runs"]["r2v_train"]
-        command += "" if start is None else f" --start {start}"
+        command += "" if start is None else f" --start {Path(start).name}"  # the folder was the training machine's
         command += "" if runs == RobotRunData.r2v_train else f" --r2v-runs {runs}"
+        command += " --scaled-r2v" if checkpoint["training"].get("r2v_scale_range") else ""
     if (per_environment, r2v) != (TEST_PLANS, None):  # not the shipped tables: say how these were made
         command += f"`; these tables: `f3dsg report {model} --per-environment {per_environment}"
         command += "" if r2v is None else f" --r2v {r2v}"

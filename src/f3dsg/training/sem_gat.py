@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,6 +39,9 @@ class SemGATTraining:
     thick_r2v_val: int | None = 0
     """R2V training and validation plans that come again with walls 0.05–0.6 m thick (``datasets.R2V_WALL_RANGE``;
     None: all): R2V draws 0.12 m walls only."""
+    r2v_scale_range: tuple[float, float] | None = None
+    """The factor on the estimated scale of each of those thick-walled plans, drawn per plan
+    (``datasets.R2V_SCALE_RANGE``; None: as estimated): R2V's rooms are small."""
     robot_runs: RobotRunData | None = field(default_factory=RobotRunData)
     """Robot runs whose map planes are training and validation scenes too (what a front end delivers)."""
     start: str | None = None
@@ -62,6 +66,10 @@ class SemGATTraining:
 
     def __post_init__(self) -> None:
         check_schedule(self)
+        if self.r2v_scale_range is not None:
+            low, high = self.r2v_scale_range
+            if not (math.isfinite(low) and math.isfinite(high) and 0 < low <= high):
+                raise InvalidInputError(f"r2v_scale_range must be a range 0 < low <= high, got {self.r2v_scale_range}")
 
 
 def labelled_graphs(scenes: list[LabelledScene], k: int = TRAINING_K) -> list:
@@ -182,7 +190,7 @@ def sem_gat_test_sets(
     per_environment: int, k: int = TRAINING_K, r2v_limit: int | None = None, progress: bool = True
 ) -> dict[str, list]:
     """Labelled ``(graph, scene)`` test sets: one per reference environment, and the R2V test split at R2V's wall
-    thickness and with thick walls (``r2v-thick``)."""
+    thickness, with thick walls (``r2v-thick``) and with thick walls at larger scales (``r2v-scaled``)."""
     sets = scene_sets("test", per_environment, r2v_limit, progress, thick_r2v=True)
     return {
         name: list(zip(labelled_graphs([LabelledScene(name, s) for s in scenes], k), scenes))
