@@ -391,3 +391,31 @@ def test_graph_changes_tell_added_updated_and_removed_concepts_by_id():
     assert [c.id for c in diff.added.rooms] == [5] and [c.id for c in diff.removed.rooms] == [4]
     updated = [(c.id, c.confidence, c.centroid) for c in diff.updated.rooms]
     assert updated == [(2, 0.5, (1.0, 0.0)), (3, 0.8, (2.0, 0.0))]  # an equal copy is not updated
+
+
+@pytest.mark.parametrize("decimals", [4, 16])
+def test_a_steady_map_updates_no_concept_once_its_confidences_settle(model, office, monkeypatch, decimals):
+    """After a few planes move, the tracked confidences of the communities they reach settle towards their new
+    values by the EMA. To ``CONFIDENCE_DECIMALS`` a concept is remade and listed as updated only while its
+    confidence moves by a reportable amount; at full precision (16 decimals) the EMA is still moving in its last
+    digits, and the concepts with it, steps after the map stopped changing."""
+    import f3dsg.concepts.detector as detector_module
+
+    monkeypatch.setattr(detector_module, "CONFIDENCE_DECIMALS", decimals)
+    detector = ConceptDetector(model)
+    for _ in range(3):
+        detector.update(office)
+    moved = [
+        replace(p, centroid=(p.centroid[0] + 0.03 * p.normal[0], p.centroid[1] + 0.03 * p.normal[1], p.centroid[2]))
+        if k < 4
+        else p
+        for k, p in enumerate(office.planes)
+    ]
+    steps = [detector.update(moved) for _ in range(25)]
+    settled = steps[-1].updated.rooms + steps[-1].updated.walls
+    assert steps[0].updated.rooms + steps[0].updated.walls  # the move reached some confidences
+    graph = detector.graph
+    for tracker, concepts in ((detector.room_tracks, graph.rooms), (detector.wall_tracks, graph.walls)):
+        ema = {t.id: t.confidence for t in tracker.tracks}
+        assert all(c.confidence == np.round(ema[c.id], decimals) for c in concepts)
+    assert (settled == ()) == (decimals == 4)

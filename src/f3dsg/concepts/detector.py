@@ -45,6 +45,10 @@ from f3dsg.sorting import grouped, object_array, rows_of_ids
 
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 2
+CONFIDENCE_DECIMALS = 4
+"""Decimals of a tracked concept's confidence. After its input moves, the tracker's EMA moves in its last digits
+for some 130 steps, so at full precision an online step on 1,032 planes (10 changed a step) remade, and listed as
+updated, 831 of its 890 concepts by step 30; to 4 decimals, 50–70, those whose confidence really moved."""
 """Fewer planes than this give an empty graph (0 and 1 plane are valid input). Two planes back to back are a
 wall when they are all a front end has mapped: they are judged by the wall rule alone (``lone_pair``)."""
 
@@ -467,10 +471,11 @@ def tracked_concepts(
     settings: DetectionSettings = DetectionSettings(),
     known: dict | None = None,
 ) -> tuple[Concept, ...]:
-    """A tracker's current nodes as concepts, with their track ids and tracked confidences. A node missed
-    this step keeps its last members and location; members that are no longer among ``planes`` (merged or
-    removed by the SLAM front end) are left out, and a node left with fewer than two planes is not a
-    concept. Its centroid stays the one located from its last observed planes until it is seen again.
+    """A tracker's current nodes as concepts, with their track ids and tracked confidences (to
+    ``CONFIDENCE_DECIMALS``). A node missed this step keeps its last members and location; members that are no
+    longer among ``planes`` (merged or removed by the SLAM front end) are left out, and a node left with fewer than
+    two planes is not a concept. Its centroid stays the one located from its last observed planes until it is seen
+    again.
     ``known`` keeps the concepts made from call to call, by track: a node whose members and confidence are as
     they were, at the same location (the one object ``KnownLocations`` keeps while its planes stay put), is the
     same concept, not made (and checked) again."""
@@ -480,7 +485,7 @@ def tracked_concepts(
         tracker.ids[rows].tolist(),
         tracker.members[rows].tolist(),
         tracker.payloads[rows].tolist(),
-        tracker.confidence[rows].tolist(),
+        tracker.confidence[rows].round(CONFIDENCE_DECIMALS).tolist(),
     ):
         if not members <= planes:  # no copy when all are present
             members = members & planes
