@@ -187,9 +187,9 @@ def _thick_r2v_scenes(
         r2v_split,
     )
 
-    root, name = find_r2v_root(), "r2v-thick" if scale_range is None else "r2v-scaled"
+    root, out = find_r2v_root(), []
     ids = [i for i in r2v_plan_ids(root) if r2v_split(i) == split]
-    out, view = [], "thick walls" if scale_range is None else "thick walls, scaled"
+    name, view = ("r2v-thick", "thick walls") if scale_range is None else ("r2v-scaled", "thick walls, scaled")
     for plan_id in tqdm(ids, desc=f"R2V {split}, {view}", unit="plan", disable=not progress):
         if limit is not None and len(out) == limit:
             break

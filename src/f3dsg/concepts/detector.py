@@ -45,12 +45,12 @@ from f3dsg.sorting import grouped, object_array, rows_of_ids
 
 ROOM_METHODS = ("linkage", "modularity")
 MIN_PLANES = 2
+"""Fewer planes than this give an empty graph (0 and 1 plane are valid input). Two planes back to back are a
+wall when they are all a front end has mapped: they are judged by the wall rule alone (``lone_pair``)."""
 CONFIDENCE_DECIMALS = 4
 """Decimals of a tracked concept's confidence. After its input moves, the tracker's EMA moves in its last digits
 for some 130 steps, so at full precision an online step on 1,032 planes (10 changed a step) remade, and listed as
-updated, 831 of its 890 concepts by step 30; to 4 decimals, 50–70, those whose confidence really moved."""
-"""Fewer planes than this give an empty graph (0 and 1 plane are valid input). Two planes back to back are a
-wall when they are all a front end has mapped: they are judged by the wall rule alone (``lone_pair``)."""
+updated, 835 of its 890 concepts by step 30; to 4 decimals, 58, those whose confidence really moved."""
 
 
 @dataclass(frozen=True)
