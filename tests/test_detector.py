@@ -66,6 +66,17 @@ def test_online_ids_are_stable_and_nodes_need_two_sightings(model, office):
     assert detector.graph.rooms == () and detector.graph.walls == ()
 
 
+def test_an_online_run_may_start_with_no_planes(model, office):
+    """A robot's first map can be empty: the next update with planes detects them (as a fresh detector would)."""
+    detector = ConceptDetector(model)
+    assert detector.update([]).added.rooms == ()
+    detector.update(office)
+    second = detector.update(office)
+    fresh = ConceptDetector(model)
+    fresh.update(office)
+    assert [r.planes for r in second.added.rooms] == [r.planes for r in fresh.update(office).added.rooms] != []
+
+
 def test_online_graph_refers_only_to_the_current_planes(model, office):
     # the front end merges or drops planes: a node missed for a step keeps its id but loses the gone planes
     detector = ConceptDetector(model)

@@ -398,15 +398,16 @@ def test_a_plane_set_in_another_unit_is_refused_naming_the_unit(tmp_path, unit, 
 def test_arrays_reused_from_the_step_before_equal_arrays_made_anew(data):
     import dataclasses
 
-    rng = np.random.default_rng(data.draw(st.integers(0, 2**16)))
-    before = Scene(tuple(Plane(k, tuple(rng.normal(size=3).tolist()), (0.6, 0.8, 0.0), 3.0) for k in range(12)))
-    before.arrays()
+    rng, count = np.random.default_rng(data.draw(st.integers(0, 2**16))), data.draw(st.integers(0, 12))
+    before = Scene(tuple(Plane(k, tuple(rng.normal(size=3).tolist()), (0.6, 0.8, 0.0), 3.0) for k in range(count)))
+    before.arrays()  # an empty step before too: a robot run's first map may have no planes
     planes = list(before.planes)
-    for k in data.draw(st.sets(st.integers(0, 11))):  # moved: a new object
+    for k in data.draw(st.sets(st.integers(0, count - 1))) if count else ():  # moved: a new object
         planes[k] = dataclasses.replace(planes[k], centroid=(float(rng.normal()), 0.0, 1.0), length=2.0)
-    for k in data.draw(st.sets(st.integers(0, 11), max_size=4)):  # the same values in a new object
+    for k in data.draw(st.sets(st.integers(0, count - 1), max_size=4)) if count else ():  # same values, new object
         planes[k] = dataclasses.replace(planes[k])
-    planes = [p for k, p in enumerate(planes) if k not in data.draw(st.sets(st.integers(0, 11), max_size=4))]
+    gone = data.draw(st.sets(st.integers(0, count - 1), max_size=4)) if count else set()
+    planes = [p for k, p in enumerate(planes) if k not in gone]
     planes += [Plane(100 + k, (1.0, 2.0, 1.25), (0.0, -1.0, 0.0), 1.5) for k in range(data.draw(st.integers(0, 3)))]
     planes = data.draw(st.permutations(planes))
     after, anew = Scene(tuple(planes)), Scene(tuple(planes))

@@ -348,14 +348,16 @@ class Scene:
     def reuse_arrays(self, before: "Scene") -> None:
         """Make this scene's ``arrays`` from ``before``'s where both hold the same plane object (the same row values),
         reading only the other planes: an online step's plane set is mostly the step before's planes, and reading
-        5,000 planes into arrays took 4–7 ms a step. Nothing changes where the arrays are made already or
-        ``before``'s are not."""
+        5,000 planes into arrays took 4–7 ms a step. Nothing changes where the arrays are made already, ``before``'s
+        are not, or the two share no plane (``before`` may have none)."""
         if "_arrays" in self.__dict__ or "_arrays" not in before.__dict__:
             return
         planes, old, kept = self.planes, before.planes, before._arrays
         ids = np.fromiter((p.id for p in planes), np.int64, len(planes))
         was = rows_of_ids(kept["ids"], ids)
         same = np.fromiter((r >= 0 and p is old[r] for p, r in zip(planes, was.tolist())), bool, len(planes))
+        if not same.any():
+            return
         fresh = np.flatnonzero(~same)
         made = _plane_arrays([planes[k] for k in fresh.tolist()])
         arrays = {name: values[np.where(same, was, 0)] for name, values in kept.items()}
