@@ -87,13 +87,14 @@ def test_r2v_plans_with_thick_walls_draw_each_plan_its_own_thickness(monkeypatch
 
 def test_scaled_r2v_plans_are_the_thick_walled_plans_drawn_larger(monkeypatch):
     """The ``r2v-scaled`` view: each thick-walled plan at its estimated scale times a drawn factor, its walls as
-    thick as in ``r2v-thick``: a factor of one gives that view's planes, 1.5 a plan half as large again."""
+    thick as in ``r2v-thick``: a factor of one gives that view's planes, 1.5 a plan half as large again with doors
+    as wide as before."""
     from pathlib import Path
 
     from f3dsg.datasets import r2v_scenes
-    from f3dsg.floorplan.r2v import R2V_ENV_VAR
+    from f3dsg.floorplan import r2v
 
-    monkeypatch.setenv(R2V_ENV_VAR, str(Path(__file__).parent / "fixtures" / "r2v"))
+    monkeypatch.setenv(r2v.R2V_ENV_VAR, str(Path(__file__).parent / "fixtures" / "r2v"))
     thick = r2v_scenes("val", 3, False, (0.05, 0.6))
     same = r2v_scenes("val", 3, False, (0.05, 0.6), (1.0, 1.0))
     assert [s.source for s in same] == ["r2v-scaled"] * 3
@@ -102,9 +103,19 @@ def test_scaled_r2v_plans_are_the_thick_walled_plans_drawn_larger(monkeypatch):
     def extent(scene) -> float:
         return float(np.ptp([p.centroid[:2] for p in scene.planes], axis=0).sum())
 
-    # the first two plans import at both scales (a plan whose walls leave a room open may close when larger)
+    read = r2v.read_r2v
+    door_scales = []
+
+    def reading(*args, **options):
+        door_scales.append(options.get("door_scale"))
+        return read(*args, **options)
+
+    monkeypatch.setattr(r2v, "read_r2v", reading)
+    # the first two plans import at both scales (a plan whose walls leave a room open may close when larger),
+    # their doors as wide as at the estimated scale (test_r2v: door_scale)
     for large, plain in zip(r2v_scenes("val", 2, False, (0.05, 0.6), (1.5, 1.5)), thick):
         assert 1.45 < extent(large.scene) / extent(plain.scene) < 1.55
+    assert door_scales and all(d == pytest.approx(1 / 1.5) for d in door_scales)
     drawn = r2v_scenes("train", 4, False, (0.05, 0.6), (0.8, 1.6))
     assert drawn == r2v_scenes("train", 4, False, (0.05, 0.6), (0.8, 1.6))
     with pytest.raises(InvalidInputError, match="needs a wall range"):

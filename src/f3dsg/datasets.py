@@ -133,9 +133,9 @@ R2V_WALL_RANGE = (0.05, 0.6)
 centrelines only, of Japanese partitions (``floorplan.r2v.WALL_THICKNESS``, 0.12 m); real floors elsewhere run from
 thin partitions to 0.6 m walls, which a detector that saw R2V at 0.12 m alone does not take for walls."""
 R2V_SCALE_RANGE = (0.8, 1.6)
-"""Range of the factor on each R2V plan's estimated metres per pixel in a scaled view (``r2v_scenes``):
-R2V's Japanese apartments have small rooms, and the same plans 1.25× / 1.5× as large (walls as thick) cost
-the Sem-GAT that saw them at their own scale alone room IoU 0.880 → 0.845 / 0.825 on the test split."""
+"""Range of the factor on each R2V plan's estimated metres per pixel in a scaled view (``r2v_scenes``), its doors
+kept as wide: R2V's Japanese apartments have small rooms, and larger flats have larger rooms, not wider doors (the
+test plans 1.25× / 1.5× as large score rooms 0.923 / 0.928 against 0.880; with the doors scaled too, 0.849 / 0.813)."""
 
 
 def r2v_scenes(
@@ -148,7 +148,8 @@ def r2v_scenes(
     """The imported R2V plans of ``split`` (rejected plans are counted in the import report, not here), at R2V's
     assumed wall thickness, or with ``wall_range`` each at a thickness drawn from it by a stream of the plan's
     own: the set ``r2v-thick``, where a plan that a thickness rejects is left out; with ``scale_range`` too, each
-    also at its estimated scale times a factor drawn from it (after the thickness): the set ``r2v-scaled``."""
+    also at its estimated scale times a factor drawn from it (after the thickness), its doors as wide as at the
+    estimated scale: the set ``r2v-scaled``."""
     from f3dsg.floorplan.r2v import import_r2v_dataset
 
     _checked_split(split)
@@ -176,7 +177,8 @@ def _thick_r2v_scenes(
     scale_range: tuple[float, float] | None,
 ) -> list[LabelledScene]:
     """``r2v_scenes`` with each plan's walls as thick as its own draw from ``wall_range``, and its scale drawn from
-    ``scale_range`` (None: as estimated)."""
+    ``scale_range`` (None: as estimated) with doors as wide as at the estimated scale: larger rooms, not wider
+    doors (scaling the doors too merges rooms through them, which a larger flat's doors do not)."""
     from f3dsg.floorplan.r2v import (
         estimate_scale,
         find_r2v_root,
@@ -196,9 +198,12 @@ def _thick_r2v_scenes(
         path = r2v_plan_path(root, plan_id)
         rng = np.random.default_rng([SPLIT_SEEDS[split], zlib.crc32(plan_id.encode("utf-8"))])
         thickness = float(rng.uniform(*wall_range))
+        larger = 1.0 if scale_range is None else float(rng.uniform(*scale_range))
         try:
-            scale = None if scale_range is None else estimate_scale(parse_r2v(path))[0] * rng.uniform(*scale_range)
-            _, scene = import_r2v_plan(path, plan_id, thickness=thickness, metres_per_pixel=scale)
+            scale = None if scale_range is None else estimate_scale(parse_r2v(path))[0] * larger
+            _, scene = import_r2v_plan(
+                path, plan_id, thickness=thickness, metres_per_pixel=scale, door_scale=1.0 / larger
+            )
         except InvalidInputError:  # R2VPlanError is one: a plan that these walls close or leave open
             continue
         seed = SPLIT_SEEDS[split] + len(out)

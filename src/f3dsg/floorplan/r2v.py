@@ -474,13 +474,16 @@ def read_r2v(
     *,
     thickness: float = WALL_THICKNESS,
     metres_per_pixel: float | None = None,
+    door_scale: float = 1.0,
     snap_tolerance: float = SNAP_TOLERANCE,
     plan_id: str | None = None,
 ) -> Floorplan:
     """One R2V plan file → :class:`Floorplan` in metres (see the module docstring for the rules).
 
-    ``metres_per_pixel`` overrides the estimated scale. Zero-length wall or door segments (6 in the
-    dataset) carry no geometry and are left out, counted in ``meta['zero_length_segments']``.
+    ``metres_per_pixel`` overrides the estimated scale. ``door_scale`` draws each door that many times its
+    width about its midpoint: a plan read larger than its estimated scale keeps doors of a door's width with
+    ``door_scale = estimated / metres_per_pixel`` (larger rooms, not wider doors). Zero-length wall or door
+    segments (6 in the dataset) carry no geometry and are left out, counted in ``meta['zero_length_segments']``.
     Raises :class:`R2VPlanError` (an :class:`InvalidInputError`) naming the file, and the line where one
     is to blame, for malformed files and for plans without walls or room labels.
 
@@ -494,6 +497,8 @@ def read_r2v(
     path = Path(path)
     if not (math.isfinite(thickness) and thickness > 0):
         raise InvalidInputError(f"wall thickness must be positive, got {thickness!r}")
+    if not (math.isfinite(door_scale) and door_scale > 0):
+        raise InvalidInputError(f"door_scale must be positive, got {door_scale!r}")
     items = parse_r2v(path)
     plan_id = plan_id or r2v_plan_id(path) or path.stem
     zero = Counter(it.category for it in items if it.category in ("wall", "door") and it.length == 0)
@@ -525,10 +530,8 @@ def read_r2v(
 
     lines, snapped = snap_wall_ends([segment(it) for it in walls_px], snap_tolerance)
     walls = tuple(Wall(wall_footprint(line, thickness), line, thickness) for line in lines)
-    openings = []
-    for it in doors_px:
-        line = segment(it)
-        openings.append(Opening.on_centreline(line, thickness))
+    doors = [shapely.affinity.scale(segment(it), door_scale, door_scale, origin="centroid") for it in doors_px]
+    openings = [Opening.on_centreline(line, thickness) for line in doors]
     centrelines = shapely.union_all(lines)
     off_wall = sum(o.line.interpolate(0.5, normalized=True).distance(centrelines) > 0.5 * thickness for o in openings)
     rooms = []
