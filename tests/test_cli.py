@@ -188,6 +188,8 @@ def test_missing_file_and_bad_arguments_exit_2(tmp_path):
         (["tune", "--what", "slam", "--sets", "atlantis"], "unknown validation set(s) atlantis"),
         (["report", "detection", "--jobs", "2"], "--jobs applies to slam only"),
         (["report", "slam", "--replays", "2"], "--replays applies to detection only"),
+        (["report", "sem-gat", "--draws", "2"], "--draws applies to detection only"),
+        (["report", "detection", "--draws", "0"], "--draws"),
         (["benchmark", "factor", "--bf16"], "--bf16 applies to sem-gat, detect and online only, not to factor"),
         (["benchmark", "detect", "--rooms", "3"], "--rooms applies to floorplan only"),
         (["benchmark", "online", "--sampled", "hops"], "sampled must be one of all, decoder, got 'hops'"),
@@ -492,6 +494,41 @@ def test_a_training_report_names_the_command_that_reproduces_it(tmp_path):
         ),
     ):
         assert _train_command(build_parser().parse_args(argv)) == command
+
+
+def test_the_detection_report_pools_front_end_draws(tmp_path, monkeypatch):
+    """`report detection --draws 2`: every test plan under two front-end draws, counted together, with each draw's
+    IoU beside (the pooled IoU, a mediant of the draws', lies between them)."""
+    from f3dsg.floorplan.r2v import R2V_ENV_VAR
+
+    monkeypatch.setenv(R2V_ENV_VAR, str(Path(__file__).parent / "fixtures" / "r2v"))
+    out = tmp_path / "detection"
+    result = run_cli(
+        "report",
+        "detection",
+        "--per-environment",
+        "1",
+        "--r2v",
+        "1",
+        "--replays",
+        "1",
+        "--draws",
+        "2",
+        "--out",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr
+    assert "front-end draw 1 of 2" in result.stdout and "front-end draw 2 of 2" in result.stdout
+    report = (out / "REPORT.md").read_text()
+    assert "--r2v 1 --draws 2`" in report and "Each test plan under 2 draws of the front end" in report
+    assert "| rooms IoU by draw, mean ± sd | walls IoU by draw, mean ± sd |" in report
+    detection = json.loads((out / "metrics.json").read_text())["detection"]
+    assert {"rect", "mixed", "r2v", "r2v-thick", "r2v-scaled"} <= set(detection)
+    for m in detection.values():
+        assert m["scenes"] == 1 and m["draws"] == 2
+        for entity in ("rooms", "walls"):
+            by_draw = m["draw_iou"][entity]
+            assert len(by_draw) == 2 and min(by_draw) - 1e-12 <= m[entity]["iou"] <= max(by_draw) + 1e-12
 
 
 def test_a_shipped_model_report_is_rewritten_from_its_weights_without_training(tmp_path):

@@ -12,6 +12,7 @@ from f3dsg.datasets import (
     PlanSource,
     _front_end_view,
     _robot_run,
+    scene_sets,
     training_variant,
 )
 from f3dsg.errors import InvalidInputError
@@ -39,6 +40,27 @@ def test_each_environment_draws_its_own_corruption_for_one_seed():
     a, b = (_front_end_view(scene, "train", "frontend", 1_000_005, source) for source in ("rect", "mixed"))
     assert a != b and a == _front_end_view(scene, "train", "frontend", 1_000_005, "rect")
     assert _front_end_view(scene, "val", "frontend", 7, "rect") == _front_end_view(scene, "val", "frontend", 7, "mixed")
+
+
+def test_another_front_end_draw_corrupts_the_same_plans_anew(monkeypatch):
+    """``draw``: each test plan, synthetic and R2V, under other corruption seeds (the ground truth's rooms the
+    same); draw 0 is the plain view, and a draw that is no non-negative integer is refused."""
+    from pathlib import Path
+
+    from f3dsg.floorplan.r2v import R2V_ENV_VAR
+
+    monkeypatch.setenv(R2V_ENV_VAR, str(Path(__file__).parent / "fixtures" / "r2v"))
+    plain = scene_sets("test", 1, 2, False, ["rect", "mixed"], thick_r2v=True)
+    assert scene_sets("test", 1, 2, False, ["rect", "mixed"], thick_r2v=True, draw=0) == plain
+    other = scene_sets("test", 1, 2, False, ["rect", "mixed"], thick_r2v=True, draw=1)
+    assert list(other) == list(plain) == ["rect", "mixed", "r2v", "r2v-thick", "r2v-scaled"]
+    for name in plain:
+        for a, b in zip(plain[name], other[name], strict=True):
+            assert a.planes != b.planes
+            assert [r.polygon for r in a.ground_truth.rooms] == [r.polygon for r in b.ground_truth.rooms]
+    for draw in (-1, 1.5, True):
+        with pytest.raises(InvalidInputError, match="a front-end draw must be a non-negative integer"):
+            scene_sets("test", 1, 0, False, ["rect"], draw=draw)
 
 
 def test_a_robot_run_becomes_labelled_snapshots_and_is_read_back_from_its_cache(tmp_path, monkeypatch, two_room_plan):

@@ -45,6 +45,22 @@ def test_metrics_accumulate_over_scenes():
     assert (m.total.tp, m.total.fp, m.total.fn) == (3, 0, 1)
 
 
+def test_draws_of_a_test_set_pool_their_counts_and_keep_each_draws_iou():
+    """``pooled_draws``: two draws of one set count as one set of both draws' entities (by size too), and each
+    draw's own IoU is kept for the spread between draws."""
+    from f3dsg.evaluate.detection_report import ENTITIES, pooled_draws
+
+    def draw(predicted: list[set[int]]) -> dict:
+        return {"rect": {"scenes": 1, **{entity: entity_metrics(predicted, [{1, 2, 3, 4}]) for entity in ENTITIES}}}
+
+    one, two = draw([{1, 2, 3, 4}]), draw([{1, 2}])
+    pooled = pooled_draws([one, two])["rect"]
+    assert (pooled["rooms"].total.tp, pooled["rooms"].total.fp, pooled["rooms"].total.fn) == (6, 0, 2)
+    assert pooled["walls"].by_size[4].iou == pytest.approx(6 / 8)
+    assert pooled["scenes"] == 1 and pooled["draws"] == 2 and pooled["draw_iou"]["rooms"] == [1.0, 0.5]
+    assert (one["rect"]["rooms"].total.tp, one["rect"]["rooms"].total.fn) == (4, 0)  # the draws are left as they were
+
+
 def test_community_variance():
     snapshots = [{1: {1, 2}}, {1: {1, 2, 3}}, {1: {1, 3}, 2: {5, 6}}]
     # step 1: plane 3 joins (1); step 2: plane 2 leaves track 1, track 2 appears with 2 planes (3)

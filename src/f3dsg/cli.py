@@ -473,7 +473,7 @@ SLAM_REPORT = {"per_environment": 3, "r2v": 10, "out": "reports/slam"}
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    _refuse_unused(args, args.what, {"--replays": ("detection",), "--jobs": ("slam",)})
+    _refuse_unused(args, args.what, {"--replays": ("detection",), "--draws": ("detection",), "--jobs": ("slam",)})
     if args.what == "slam":
         return _slam_report(args)
     args.per_environment = args.per_environment or TEST_PLANS
@@ -487,16 +487,22 @@ def cmd_report(args: argparse.Namespace) -> int:
     args.out = args.out or Path("reports/detection")
     from f3dsg.concepts import DetectionSettings
     from f3dsg.datasets import scene_sets
-    from f3dsg.evaluate.detection_report import detection_metrics, replay_metrics, write_detection_report
+    from f3dsg.evaluate.detection_report import detection_metrics, pooled_draws, replay_metrics, write_detection_report
     from f3dsg.models.loading import load_sem_gat
 
-    model, settings = load_sem_gat(), DetectionSettings()
-    sets = scene_sets("test", args.per_environment, args.r2v, thick_r2v=True)
-    results = detection_metrics(model, sets, settings)
-    replays = replay_metrics(model, sets, per_set=args.replays, settings=settings)
+    model, settings, draws = load_sem_gat(), DetectionSettings(), []
+    for draw in range(args.draws or 1):
+        if args.draws:
+            print(f"front-end draw {draw + 1} of {args.draws}", flush=True)
+        sets = scene_sets("test", args.per_environment, args.r2v, thick_r2v=True, draw=draw)
+        draws.append(detection_metrics(model, sets, settings))
+        if draw == 0:
+            replays = replay_metrics(model, sets, per_set=args.replays, settings=settings)
+    results = pooled_draws(draws)
     command = f"f3dsg report detection --per-environment {args.per_environment} --replays {args.replays}" + (
         f" --r2v {args.r2v}" if args.r2v is not None else ""
     )
+    command += f" --draws {args.draws}" if args.draws else ""
     path = write_detection_report(results, replays, settings, command, args.out)
     for name, m in results.items():
         print(
@@ -863,6 +869,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--r2v", type=_count, default=None, help="R2V test plans (default: the whole split, for slam 10)")
     p.add_argument(
         "--replays", type=_positive_int, default=None, help="detection: replayed scenes per test set (default: 2)"
+    )
+    p.add_argument(
+        "--draws",
+        type=_positive_int,
+        default=None,
+        help="detection: each test plan under this many draws of the front end, pooled, with each draw's IoU "
+        "(default: 1)",
     )
     p.add_argument("--jobs", type=_positive_int, default=None, help="slam: runs in parallel processes (default: 1)")
     p.add_argument(

@@ -34,6 +34,9 @@ from f3dsg.floorplan.ground_truth import GROUND_TRUTH_VERSION, room_shape
 from f3dsg.scene import Scene, checked_kind
 
 SPLIT_SEEDS = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
+DRAW_SEED_STRIDE = 10_000
+"""Seeds between two front-end draws of one plan (``draw`` of the scene functions): more than a split holds plans,
+so no draw of one plan takes the seed of another's, and draw 0 is the plan's own seed."""
 """First generator seed of each split; split ``s`` uses seeds ``SPLIT_SEEDS[s] + i``."""
 R2V_PROFILE = "frontend"
 STRAY_CANDIDATES = 4
@@ -67,9 +70,10 @@ def _checked_split(split: str) -> str:
 
 
 def synthetic_scenes(
-    split: str, per_environment: int, environments=None, progress: bool = True, first: int = 0
+    split: str, per_environment: int, environments=None, progress: bool = True, first: int = 0, draw: int = 0
 ) -> list[LabelledScene]:
-    """``per_environment`` plans of each environment for ``split`` (the ``first``-th on), derived and corrupted."""
+    """``per_environment`` plans of each environment for ``split`` (the ``first``-th on), derived and corrupted
+    (``draw``: the same plans under another draw of the front end)."""
     from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
 
     _checked_split(split)
@@ -80,7 +84,8 @@ def synthetic_scenes(
         seed = SPLIT_SEEDS[split] + i
         config = training_variant(ENVIRONMENTS[name].config, split, i, seed)
         scene = derive_scene(generate_floorplan(name, seed=seed, config=config))
-        out.append(LabelledScene(name, _front_end_view(scene, split, ENVIRONMENTS[name].corruption, seed, name)))
+        view = _front_end_view(scene, split, ENVIRONMENTS[name].corruption, seed, name, draw)
+        out.append(LabelledScene(name, view))
     return out
 
 
@@ -144,12 +149,13 @@ def r2v_scenes(
     progress: bool = True,
     wall_range: tuple[float, float] | None = None,
     scale_range: tuple[float, float] | None = None,
+    draw: int = 0,
 ) -> list[LabelledScene]:
     """The imported R2V plans of ``split`` (rejected plans are counted in the import report, not here), at R2V's
     assumed wall thickness, or with ``wall_range`` each at a thickness drawn from it by a stream of the plan's
     own: the set ``r2v-thick``, where a plan that a thickness rejects is left out; with ``scale_range`` too, each
     also at its estimated scale times a factor drawn from it (after the thickness), its doors as wide as at the
-    estimated scale: the set ``r2v-scaled``."""
+    estimated scale: the set ``r2v-scaled``. ``draw``: the same plans under another draw of the front end."""
     from f3dsg.floorplan.r2v import import_r2v_dataset
 
     _checked_split(split)
@@ -158,13 +164,13 @@ def r2v_scenes(
     if limit == 0:
         return []
     if wall_range is not None:
-        return _thick_r2v_scenes(split, limit, progress, wall_range, scale_range)
+        return _thick_r2v_scenes(split, limit, progress, wall_range, scale_range, draw)
     if scale_range is not None:
         raise InvalidInputError("a scaled R2V view needs a wall range too")
     report = import_r2v_dataset(split=split, progress=progress)
     ids = sorted(report.scenes)[:limit]
     return [
-        LabelledScene("r2v", _front_end_view(report.scenes[i], split, R2V_PROFILE, SPLIT_SEEDS[split] + k, "r2v"))
+        LabelledScene("r2v", _front_end_view(report.scenes[i], split, R2V_PROFILE, SPLIT_SEEDS[split] + k, "r2v", draw))
         for k, i in enumerate(ids)
     ]
 
@@ -175,6 +181,7 @@ def _thick_r2v_scenes(
     progress: bool,
     wall_range: tuple[float, float],
     scale_range: tuple[float, float] | None,
+    draw: int,
 ) -> list[LabelledScene]:
     """``r2v_scenes`` with each plan's walls as thick as its own draw from ``wall_range``, and its scale drawn from
     ``scale_range`` (None: as estimated) with doors as wide as at the estimated scale: larger rooms, not wider
@@ -207,7 +214,7 @@ def _thick_r2v_scenes(
         except InvalidInputError:  # R2VPlanError is one: a plan that these walls close or leave open
             continue
         seed = SPLIT_SEEDS[split] + len(out)
-        out.append(LabelledScene(name, _front_end_view(scene, split, R2V_PROFILE, seed, name)))
+        out.append(LabelledScene(name, _front_end_view(scene, split, R2V_PROFILE, seed, name, draw)))
     return out
 
 
@@ -379,9 +386,13 @@ def _robot_run(job) -> list[dict]:
     return scenes
 
 
-def _front_end_view(scene: Scene, split: str, profile: str, seed: int, source: str = "") -> Scene:
+def _front_end_view(scene: Scene, split: str, profile: str, seed: int, source: str = "", draw: int = 0) -> Scene:
     """Validation and test scenes under the documented profile; training scenes under a random one drawn
-    from a stream of the plan's own (its seed and the name of its ``source``)."""
+    from a stream of the plan's own (its seed and the name of its ``source``); ``draw`` shifts the seed by
+    ``DRAW_SEED_STRIDE`` a draw."""
+    if isinstance(draw, bool) or not isinstance(draw, int) or draw < 0:
+        raise InvalidInputError(f"a front-end draw must be a non-negative integer, got {draw!r}")
+    seed += draw * DRAW_SEED_STRIDE
     if split != "train":
         return corrupt(scene, profile, seed=seed)
     rng = np.random.default_rng([seed, zlib.crc32(source.encode("utf-8"))])
@@ -396,17 +407,18 @@ def scene_sets(
     progress: bool = True,
     environments=None,
     thick_r2v: bool = False,
+    draw: int = 0,
 ) -> dict[str, list[Scene]]:
     """The scenes of ``split`` grouped by source: one list per reference environment (``environments``:
     all by default), ``r2v``, and with ``thick_r2v`` the same R2V plans with walls of ``R2V_WALL_RANGE``
-    (``r2v-thick``) and those at scales of ``R2V_SCALE_RANGE`` too (``r2v-scaled``)."""
+    (``r2v-thick``) and those at scales of ``R2V_SCALE_RANGE`` too (``r2v-scaled``); ``draw``: the same plans
+    under another draw of the front end."""
     sets: dict[str, list[Scene]] = {}
-    items = synthetic_scenes(split, per_environment, environments, progress=progress) + r2v_scenes(
-        split, limit=r2v_limit, progress=progress
-    )
+    items = synthetic_scenes(split, per_environment, environments, progress, draw=draw)
+    items += r2v_scenes(split, r2v_limit, progress, draw=draw)
     if thick_r2v:
-        items += r2v_scenes(split, r2v_limit, progress, R2V_WALL_RANGE)
-        items += r2v_scenes(split, r2v_limit, progress, R2V_WALL_RANGE, R2V_SCALE_RANGE)
+        items += r2v_scenes(split, r2v_limit, progress, R2V_WALL_RANGE, draw=draw)
+        items += r2v_scenes(split, r2v_limit, progress, R2V_WALL_RANGE, R2V_SCALE_RANGE, draw)
     for item in items:
         sets.setdefault(item.source, []).append(item.scene)
     return sets

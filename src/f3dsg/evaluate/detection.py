@@ -67,6 +67,12 @@ class EntityMetrics:
     def as_dict(self) -> dict:
         return {**self.total.as_dict(), "by_planes": {str(k): v.as_dict() for k, v in sorted(self.by_size.items())}}
 
+    def add(self, other: "EntityMetrics") -> None:
+        """Count ``other``'s entities too (several draws of one test set pooled)."""
+        self.total.add(other.total.tp, other.total.fp, other.total.fn)
+        for size, counts in other.by_size.items():
+            self.by_size.setdefault(size, Counts()).add(counts.tp, counts.fp, counts.fn)
+
 
 def match_entities(predicted: Sequence[frozenset], truth: Sequence[frozenset]) -> list[tuple[int, int]]:
     """One-to-one ``(predicted index, truth index)`` pairs maximising the shared planes (none sharing zero)."""

@@ -6,12 +6,14 @@ from __future__ import annotations
 import statistics
 from pathlib import Path
 
+import numpy as np
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
 from f3dsg.baselines import geometric_concepts
 from f3dsg.concepts import DetectionSettings, detect
 from f3dsg.concepts.location import Locator
+from f3dsg.datasets import DRAW_SEED_STRIDE
 from f3dsg.evaluate.detection import EntityMetrics, evaluate_graph
 from f3dsg.evaluate.replay import replay
 from f3dsg.evaluate.result import markdown_table
@@ -37,6 +39,28 @@ def detection_metrics(
             "walls": learned[1],
             "baseline_rooms": baseline[0],
             "baseline_walls": baseline[1],
+        }
+    return out
+
+
+ENTITIES = ("rooms", "walls", "baseline_rooms", "baseline_walls")
+
+
+def pooled_draws(draws: list[dict]) -> dict:
+    """``detection_metrics`` of several front-end draws of the same test sets as one: each set's counts summed over
+    the draws, with their number (``draws``) and each draw's room and wall IoU (``draw_iou``). One draw of a plan
+    is one sample of what a front end misses: the R2V test rooms IoU varies by 0.005 (sd) from draw to draw."""
+    out = {}
+    for name, first in draws[0].items():
+        pooled = {entity: EntityMetrics() for entity in ENTITIES}
+        for draw in draws:
+            for entity in ENTITIES:
+                pooled[entity].add(draw[name][entity])
+        out[name] = {
+            "scenes": first["scenes"],
+            **pooled,
+            "draws": len(draws),
+            "draw_iou": {entity: [draw[name][entity].total.iou for draw in draws] for entity in ("rooms", "walls")},
         }
     return out
 
@@ -74,6 +98,10 @@ def _plot_by_planes(results: dict, path: Path) -> None:
     save_figure(fig, path)
 
 
+def _mean_and_sd(values: list[float]) -> str:
+    return f"{np.mean(values):.3f} ± {np.std(values, ddof=1):.3f}"
+
+
 def write_detection_report(
     results: dict, replays: dict, settings: DetectionSettings, command: str, folder: str | Path
 ) -> Path:
@@ -87,12 +115,22 @@ def write_detection_report(
     write_json(
         json_ready({"detection": plain, "replay": replays, "settings": settings.__dict__}), folder / "metrics.json"
     )
+    draws = max(m.get("draws", 1) for m in results.values())
+    by_draw = ["rooms IoU by draw, mean ± sd", "walls IoU by draw, mean ± sd"] if draws > 1 else []
     lines = [
         "# Detection report",
         "",
         f"Reproduce: `{command}`. Settings: {settings.__dict__}. "
         "Test scenes only (synthetic test seeds, R2V test split),",
         "corrupted as a front end would see them. Plane-level metrics, one-to-one (Hungarian) matching.",
+        *(
+            [
+                f"Each test plan under {draws} draws of the front end (draw d: corruption seeds shifted by "
+                f"d × {DRAW_SEED_STRIDE:,}), counted together."
+            ]
+            if draws > 1
+            else []
+        ),
         "",
         *markdown_table(
             [
@@ -102,6 +140,7 @@ def write_detection_report(
                 "walls P / R / **IoU**",
                 "baseline rooms IoU",
                 "baseline walls IoU",
+                *by_draw,
             ],
             (
                 [
@@ -113,6 +152,7 @@ def write_detection_report(
                     ),
                     f"{m['baseline_rooms'].total.iou:.3f}",
                     f"{m['baseline_walls'].total.iou:.3f}",
+                    *(_mean_and_sd(m["draw_iou"][entity]) for entity in ("rooms", "walls") if by_draw),
                 ]
                 for name, m in results.items()
             ),
