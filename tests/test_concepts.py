@@ -174,6 +174,18 @@ def test_wall_check(b, ok):
         assert swapped.centroid == pytest.approx(fo.centroid)  # the order of the two faces does not matter
 
 
+@pytest.mark.parametrize("tilt, ok", [(0.0, True), (25.0, True), (29.0, True), (31.0, False), (45.0, False)])
+def test_a_short_face_whose_normal_is_off_by_up_to_30_degrees_is_still_a_face_of_the_wall(tilt, ok):
+    """A robot-run map's 0.4 m plane on a wall end, its normal turned by ``tilt`` from the 2 m face's reversed one,
+    0.12 m behind it: one wall up to ``MAX_ANTIPARALLEL_DEG`` (30°), two unrelated planes beyond."""
+    turn = np.radians(tilt)
+    c, n, length = _planes(((0.0, 0.0), (0, 1), 2.0), ((0.6, -0.12), (np.sin(turn), -np.cos(turn)), 0.4))
+    fo = _wall(c, n, length)
+    assert (fo is not None) == ok
+    if ok:
+        assert fo.gap == pytest.approx(0.12, abs=0.02)
+
+
 def test_wall_gap_is_measured_where_the_faces_overlap():
     # a 6 m face and a 1 m face 0.1 m behind its far end, the short one's normal off by 5 deg: extended to the
     # long face's centroid 2.5 m away, the tilted line puts that centroid 0.12 m in front of it; at the shared

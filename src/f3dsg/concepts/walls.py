@@ -23,7 +23,12 @@ import numpy as np
 from f3dsg.floorplan.ground_truth import MIN_OVERLAP
 from f3dsg.geometry import MAX_WALL_THICKNESS, FacingOverlap, facing_overlap
 
-MAX_ANTIPARALLEL_DEG = 20.0
+MAX_ANTIPARALLEL_DEG = 30.0
+"""Most angle (degrees) between one face's normal and the other's reversed. A robot-run map's short planes (a wall
+end, a jamb: 0.3–0.5 m of scan) come out 20–30° off; at 20° their walls failed the check (47 of the 73 GT walls
+of 59 validation R2V robot-run maps that it refused). At 30°, validation walls IoU on robot-run maps R2V 0.746
+→ 0.765, rect 0.927 → 0.947, the mean over ten sets 0.925 → 0.930, and on corrupted plans the same to four places;
+40° gained 0.001 more and cost corrupted non-manhattan 0.001."""
 MIN_GAP = -0.1
 """Least gap (m) between the two faces at their overlap: a thin wall's faces under position noise can come out
 slightly in front of each other; two planes facing each other more than this apart are across free space."""
