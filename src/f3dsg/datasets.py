@@ -34,10 +34,10 @@ from f3dsg.floorplan.ground_truth import GROUND_TRUTH_VERSION, room_shape
 from f3dsg.scene import Scene, checked_kind
 
 SPLIT_SEEDS = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
+"""First generator seed of each split; split ``s`` uses seeds ``SPLIT_SEEDS[s] + i``."""
 DRAW_SEED_STRIDE = 10_000
 """Seeds between two front-end draws of one plan (``draw`` of the scene functions): more than a split holds plans,
 so no draw of one plan takes the seed of another's, and draw 0 is the plan's own seed."""
-"""First generator seed of each split; split ``s`` uses seeds ``SPLIT_SEEDS[s] + i``."""
 R2V_PROFILE = "frontend"
 STRAY_CANDIDATES = 4
 """A stray plane is drawn from this many planes nearest to the room that are not in it."""

@@ -49,7 +49,7 @@ ENTITIES = ("rooms", "walls", "baseline_rooms", "baseline_walls")
 def pooled_draws(draws: list[dict]) -> dict:
     """``detection_metrics`` of several front-end draws of the same test sets as one: each set's counts summed over
     the draws, with their number (``draws``) and each draw's room and wall IoU (``draw_iou``). One draw of a plan
-    is one sample of what a front end misses: the R2V test rooms IoU varies by 0.005 (sd) from draw to draw."""
+    is one sample of what a front end misses: the R2V test rooms IoU varies by 0.005–0.007 (sd) from draw to draw."""
     out = {}
     for name, first in draws[0].items():
         pooled = {entity: EntityMetrics() for entity in ENTITIES}
