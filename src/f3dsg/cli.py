@@ -837,8 +837,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="SET",
         help="only these validation sets (environment names, r2v; for detection and tracker also r2v-thick, "
-        "the R2V plans with walls 0.05-0.6 m thick, and r2v-scaled, those also at 0.8-1.6x their scale; default: "
-        "every environment and r2v)",
+        "the R2V plans with walls 0.05-0.6 m thick, and r2v-scaled, those also at 0.8-1.6x their scale with doors "
+        "as wide; default: every environment and r2v)",
     )
     p.add_argument(
         "--png",
@@ -924,8 +924,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--scaled-r2v",
         action="store_true",
-        help="sem-gat with --start: the thick-walled R2V plans each also at 0.8-1.6x its estimated scale (R2V's "
-        "rooms are small)",
+        help="sem-gat with --start: the thick-walled R2V plans each also at 0.8-1.6x its estimated scale, doors "
+        "as wide (R2V's rooms are small)",
     )
     p.set_defaults(run=cmd_train)
 
