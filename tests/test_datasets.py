@@ -126,18 +126,18 @@ def test_scaled_r2v_plans_are_the_thick_walled_plans_drawn_larger(monkeypatch):
         return float(np.ptp([p.centroid[:2] for p in scene.planes], axis=0).sum())
 
     read = r2v.read_r2v
-    door_scales = []
+    enlarged = []
 
     def reading(*args, **options):
-        door_scales.append(options.get("door_scale"))
+        enlarged.append(options.get("enlarge"))
         return read(*args, **options)
 
     monkeypatch.setattr(r2v, "read_r2v", reading)
     # the first two plans import at both scales (a plan whose walls leave a room open may close when larger),
-    # their doors as wide as at the estimated scale (test_r2v: door_scale)
+    # their doors as wide as at the estimated scale (test_r2v: enlarge)
     for large, plain in zip(r2v_scenes("val", 2, False, (0.05, 0.6), (1.5, 1.5)), thick):
         assert 1.45 < extent(large.scene) / extent(plain.scene) < 1.55
-    assert door_scales and all(d == pytest.approx(1 / 1.5) for d in door_scales)
+    assert enlarged and all(e == 1.5 for e in enlarged)
     drawn = r2v_scenes("train", 4, False, (0.05, 0.6), (0.8, 1.6))
     assert drawn == r2v_scenes("train", 4, False, (0.05, 0.6), (0.8, 1.6))
     with pytest.raises(InvalidInputError, match="needs a wall range"):

@@ -284,18 +284,20 @@ def test_scale_fallback_and_override():
         read_r2v(path, metres_per_pixel=0.0)
     with pytest.raises(InvalidInputError):
         read_r2v(path, thickness=float("nan"))
-    with pytest.raises(InvalidInputError, match="door_scale must be positive"):
-        read_r2v(path, door_scale=-1.0)
+    with pytest.raises(InvalidInputError, match="enlarge must be positive"):
+        read_r2v(path, enlarge=-1.0)
 
 
-def test_a_plan_read_larger_keeps_its_doors_as_wide_with_door_scale():
-    """Twice the scale with ``door_scale`` 0.5: every door as wide as at the estimated scale, at twice the
-    distance from the origin (larger rooms, not wider doors); without it, doors twice as wide."""
+def test_a_plan_enlarged_keeps_its_doors_as_wide():
+    """``enlarge`` 2: the plan at twice its estimated scale, every door as wide as at that scale, at twice the
+    distance from the origin (larger rooms, not wider doors); at twice the scale given, doors twice as wide."""
     path = r2v_plan_path(FIXTURES, "005792699c92c6bf4bf1595200b63ab7/0001")
     plain = read_r2v(path)
     s = plain.meta["metres_per_pixel"]
-    larger = read_r2v(path, metres_per_pixel=2 * s, door_scale=0.5)
+    larger = read_r2v(path, enlarge=2.0)
     wider = read_r2v(path, metres_per_pixel=2 * s)
+    assert larger.meta["metres_per_pixel"] == 2 * s and larger.meta["scale_rule"] == plain.meta["scale_rule"]
+    assert (larger.meta["enlarged"], plain.meta["enlarged"]) == (2.0, 1.0)
     assert len(plain.openings) == len(larger.openings) > 3
     for a, b, c in zip(plain.openings, larger.openings, wider.openings):
         assert b.width == pytest.approx(a.width) and c.width == pytest.approx(2 * a.width)

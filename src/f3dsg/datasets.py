@@ -183,18 +183,10 @@ def _thick_r2v_scenes(
     scale_range: tuple[float, float] | None,
     draw: int,
 ) -> list[LabelledScene]:
-    """``r2v_scenes`` with each plan's walls as thick as its own draw from ``wall_range``, and its scale drawn from
-    ``scale_range`` (None: as estimated) with doors as wide as at the estimated scale: larger rooms, not wider
-    doors (scaling the doors too merges rooms through them, which a larger flat's doors do not)."""
-    from f3dsg.floorplan.r2v import (
-        estimate_scale,
-        find_r2v_root,
-        import_r2v_plan,
-        parse_r2v,
-        r2v_plan_ids,
-        r2v_plan_path,
-        r2v_split,
-    )
+    """``r2v_scenes`` with each plan's walls as thick as its own draw from ``wall_range``, and drawn as many times
+    as large as its estimated scale as a draw from ``scale_range`` (None: once) with its doors as wide: larger
+    rooms, not wider doors (scaling the doors too merges rooms through them, which a larger flat's doors do not)."""
+    from f3dsg.floorplan.r2v import find_r2v_root, import_r2v_plan, r2v_plan_ids, r2v_plan_path, r2v_split
 
     root, out = find_r2v_root(), []
     ids = [i for i in r2v_plan_ids(root) if r2v_split(i) == split]
@@ -202,15 +194,11 @@ def _thick_r2v_scenes(
     for plan_id in tqdm(ids, desc=f"R2V {split}, {view}", unit="plan", disable=not progress):
         if limit is not None and len(out) == limit:
             break
-        path = r2v_plan_path(root, plan_id)
         rng = np.random.default_rng([SPLIT_SEEDS[split], zlib.crc32(plan_id.encode("utf-8"))])
         thickness = float(rng.uniform(*wall_range))
         larger = 1.0 if scale_range is None else float(rng.uniform(*scale_range))
         try:
-            scale = None if scale_range is None else estimate_scale(parse_r2v(path))[0] * larger
-            _, scene = import_r2v_plan(
-                path, plan_id, thickness=thickness, metres_per_pixel=scale, door_scale=1.0 / larger
-            )
+            _, scene = import_r2v_plan(r2v_plan_path(root, plan_id), plan_id, thickness=thickness, enlarge=larger)
         except InvalidInputError:  # R2VPlanError is one: a plan that these walls close or leave open
             continue
         seed = SPLIT_SEEDS[split] + len(out)

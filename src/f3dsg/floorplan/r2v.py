@@ -474,21 +474,22 @@ def read_r2v(
     *,
     thickness: float = WALL_THICKNESS,
     metres_per_pixel: float | None = None,
-    door_scale: float = 1.0,
+    enlarge: float = 1.0,
     snap_tolerance: float = SNAP_TOLERANCE,
     plan_id: str | None = None,
 ) -> Floorplan:
     """One R2V plan file → :class:`Floorplan` in metres (see the module docstring for the rules).
 
-    ``metres_per_pixel`` overrides the estimated scale. ``door_scale`` draws each door that many times its
-    width about its midpoint: a plan read larger than its estimated scale keeps doors of a door's width with
-    ``door_scale = estimated / metres_per_pixel`` (larger rooms, not wider doors). Zero-length wall or door
+    ``metres_per_pixel`` overrides the estimated scale. ``enlarge`` draws the plan that many times as large as at
+    that scale with each door as wide as there (about its midpoint): larger rooms, not wider doors, since a
+    larger flat's doors are a door's width. Zero-length wall or door
     segments (6 in the dataset) carry no geometry and are left out, counted in ``meta['zero_length_segments']``.
     Raises :class:`R2VPlanError` (an :class:`InvalidInputError`) naming the file, and the line where one
     is to blame, for malformed files and for plans without walls or room labels.
 
-    ``meta`` (it travels into the scene): ``source``, ``plan_id``, ``split``, ``metres_per_pixel``,
-    ``scale_rule`` (``'cues'``, ``'extent fallback'`` or ``'given'``), ``scale_cues`` (m/px per cue),
+    ``meta`` (it travels into the scene): ``source``, ``plan_id``, ``split``, ``metres_per_pixel`` (as drawn,
+    ``enlarge`` included), ``enlarged``, ``scale_rule`` (of the scale before ``enlarge``: ``'cues'``,
+    ``'extent fallback'`` or ``'given'``), ``scale_cues`` (m/px per cue),
     ``origin_px`` (the pixel at the map origin: map = ((x − x0)·s, (y0 − y)·s)), ``wall_thickness``,
     ``snap_tolerance``, ``snapped_wall_ends``, ``doors_off_wall`` (doors whose midpoint is more than half
     a wall thickness from every wall centreline: kept, but they cut no wall), ``label_lines`` (the file
@@ -497,8 +498,8 @@ def read_r2v(
     path = Path(path)
     if not (math.isfinite(thickness) and thickness > 0):
         raise InvalidInputError(f"wall thickness must be positive, got {thickness!r}")
-    if not (math.isfinite(door_scale) and door_scale > 0):
-        raise InvalidInputError(f"door_scale must be positive, got {door_scale!r}")
+    if not (math.isfinite(enlarge) and enlarge > 0):
+        raise InvalidInputError(f"enlarge must be positive, got {enlarge!r}")
     items = parse_r2v(path)
     plan_id = plan_id or r2v_plan_id(path) or path.stem
     zero = Counter(it.category for it in items if it.category in ("wall", "door") and it.length == 0)
@@ -518,6 +519,7 @@ def read_r2v(
         if not (math.isfinite(metres_per_pixel) and metres_per_pixel > 0):
             raise InvalidInputError(f"metres_per_pixel must be positive, got {metres_per_pixel!r}")
         scale, rule, cues = float(metres_per_pixel), "given", {}
+    scale *= enlarge
     _check_extent(path, walls_px, scale)
     x0 = min(min(it.x1, it.x2) for it in walls_px)
     y0 = max(max(it.y1, it.y2) for it in walls_px)
@@ -530,7 +532,7 @@ def read_r2v(
 
     lines, snapped = snap_wall_ends([segment(it) for it in walls_px], snap_tolerance)
     walls = tuple(Wall(wall_footprint(line, thickness), line, thickness) for line in lines)
-    doors = [shapely.affinity.scale(segment(it), door_scale, door_scale, origin="centroid") for it in doors_px]
+    doors = [shapely.affinity.scale(segment(it), 1 / enlarge, 1 / enlarge, origin="centroid") for it in doors_px]
     openings = [Opening.on_centreline(line, thickness) for line in doors]
     centrelines = shapely.union_all(lines)
     off_wall = sum(o.line.interpolate(0.5, normalized=True).distance(centrelines) > 0.5 * thickness for o in openings)
@@ -544,6 +546,7 @@ def read_r2v(
         "plan_id": plan_id,
         "split": r2v_split(plan_id),
         "metres_per_pixel": scale,
+        "enlarged": enlarge,
         "scale_rule": rule,
         "scale_cues": cues,
         "origin_px": [x0, y0],
