@@ -183,8 +183,8 @@ def _thick_r2v_scenes(
     scale_range: tuple[float, float] | None,
     draw: int,
 ) -> list[LabelledScene]:
-    """``r2v_scenes`` with each plan's walls as thick as its own draw from ``wall_range``, and drawn as many times
-    as large as its estimated scale as a draw from ``scale_range`` (None: once) with its doors as wide: larger
+    """``r2v_scenes`` with each plan's walls as thick as its own draw from ``wall_range``, and the plan drawn as
+    many times as large as its own draw from ``scale_range`` (None: as estimated) with its doors as wide: larger
     rooms, not wider doors (scaling the doors too merges rooms through them, which a larger flat's doors do not)."""
     from f3dsg.floorplan.r2v import find_r2v_root, import_r2v_plan, r2v_plan_ids, r2v_plan_path, r2v_split
 

@@ -482,8 +482,8 @@ def read_r2v(
 
     ``metres_per_pixel`` overrides the estimated scale. ``enlarge`` draws the plan that many times as large as at
     that scale with each door as wide as there (about its midpoint): larger rooms, not wider doors, since a
-    larger flat's doors are a door's width. Zero-length wall or door
-    segments (6 in the dataset) carry no geometry and are left out, counted in ``meta['zero_length_segments']``.
+    larger flat's doors are a door's width. Zero-length wall or door segments (6 in the dataset) carry no
+    geometry and are left out, counted in ``meta['zero_length_segments']``.
     Raises :class:`R2VPlanError` (an :class:`InvalidInputError`) naming the file, and the line where one
     is to blame, for malformed files and for plans without walls or room labels.
 
