@@ -367,6 +367,32 @@ def test_a_segment_joins_the_plane_it_overlaps_not_the_one_it_only_continues():
     assert converged_pairs(overlapping, FrontEndSettings()) == [(0, 1)]
 
 
+def test_a_short_plane_that_lies_on_a_longer_one_merges_into_it_though_its_normal_is_degrees_off():
+    """A 0.5 m plane turned 6° (a wall end's few scan points) on a 4 m plane's line merges into it; 10 cm in
+    front of it, or mostly beyond its end, it does not; two long planes 6° apart do not converge."""
+
+    def planes(*rows):  # (centroid, angle of the normal from -y, length) per plane
+        normals = np.array([[math.sin(a), -math.cos(a)] for _, a, _ in rows])
+        centroids = np.array([c for c, _, _ in rows])
+        middle = np.einsum("ki,ki->k", centroids, np.stack([-normals[:, 1], normals[:, 0]], axis=1))
+        lengths = np.array([length for *_, length in rows])
+        return MapPlanes(
+            np.arange(len(rows)),
+            normals,
+            -np.einsum("ki,ki->k", centroids, normals),
+            middle - lengths / 2,
+            middle + lengths / 2,
+        )
+
+    wall, tilt = ((0.0, 3.0), 0.0, 4.0), math.radians(6.0)
+    assert converged_pairs(planes(wall, ((1.0, 3.0), tilt, 0.5)), FrontEndSettings()) == [(0, 1)]
+    assert converged_pairs(planes(((1.0, 3.0), tilt, 0.5), wall), FrontEndSettings()) == [(0, 1)]
+    assert converged_pairs(planes(wall, ((1.0, 2.9), tilt, 0.5)), FrontEndSettings()) == []
+    assert converged_pairs(planes(wall, ((2.15, 3.0), tilt, 0.5)), FrontEndSettings()) == []
+    assert converged_pairs(planes(wall, ((1.0, 3.0), tilt, 0.5)), FrontEndSettings(lie_on_angle=0.05)) == []
+    assert converged_pairs(planes(wall, ((0.5, 3.0), tilt, 3.0)), FrontEndSettings()) == []
+
+
 def test_the_ate_alignment_removes_a_rigid_motion():
     truth = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.5], [0, 2, 1.0]], dtype=float)
     c, s = math.cos(0.3), math.sin(0.3)

@@ -32,6 +32,7 @@ from f3dsg.files import write_text
 from f3dsg.floorplan import derive_scene
 from f3dsg.floorplan.ground_truth import GROUND_TRUTH_VERSION, room_shape
 from f3dsg.scene import Scene, checked_kind
+from f3dsg.slam.frontend import FRONT_END_VERSION
 
 SPLIT_SEEDS = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
 """First generator seed of each split; split ``s`` uses seeds ``SPLIT_SEEDS[s] + i``."""
@@ -345,7 +346,8 @@ def _robot_run(job) -> list[dict]:
     """The snapshot scenes of one run, as scene dicts (read from the cache when it has them)."""
     source, seed, split, snapshots, cache = job
     name_crc = zlib.crc32(source.name.encode("utf-8"))
-    key = f"{source.set_name}-{name_crc:08x}-{seed}-{'-'.join(map(str, snapshots))}-gt{GROUND_TRUTH_VERSION}"
+    versions = f"gt{GROUND_TRUTH_VERSION}-fe{FRONT_END_VERSION}"
+    key = f"{source.set_name}-{name_crc:08x}-{seed}-{'-'.join(map(str, snapshots))}-{versions}"
     path = Path(cache) / split / f"{key}.json" if cache else None
     if path is not None and path.is_file():
         return json.loads(path.read_text(encoding="utf-8"))

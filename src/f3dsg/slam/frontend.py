@@ -14,7 +14,10 @@ starts a new one.
 pose estimates and projected on the current plane estimate; a 2-D LiDAR measures no height.
 
 *Merges.* Map planes that have converged onto one (normals within ``merge_angle``, offsets within
-``merge_offset``, extents overlapping by ``min_overlap``) become the oldest of them.
+``merge_offset``, extents overlapping by ``min_overlap``) become the oldest of them, and so does a shorter plane
+that lies on a longer one: both its ends within ``merge_offset`` of the longer's line, at least half of it (and
+``min_overlap``) on the longer's extent, normals within ``lie_on_angle``. A short plane's normal is a few scan
+points' (a wall end, a corner), so it comes out degrees off the surface it is part of and never converges.
 
 *Provenance, for evaluation only.* Each segment counts the ground-truth faces its points hit; a map plane's
 face is the majority of its points. No method reads it.
@@ -32,6 +35,10 @@ from f3dsg.errors import checked_numbers
 from f3dsg.slam.extraction import Segment
 from f3dsg.slam.world import NO_FACE
 
+FRONT_END_VERSION = 2
+"""Revision of the association and the merges, raised whenever they change a robot run's map: caches of robot
+runs key on it. 2: a shorter plane merges into a longer one it lies on."""
+
 
 @dataclass(frozen=True)
 class FrontEndSettings:
@@ -43,10 +50,21 @@ class FrontEndSettings:
     map_offset_sigma: float = 0.03
     merge_angle: float = math.radians(2.0)
     merge_offset: float = 0.05
+    lie_on_angle: float = math.radians(15.0)
+    """Most angle between the normals of a shorter plane and the longer one it lies on, for them to merge."""
 
     def __post_init__(self) -> None:
         checked_numbers(
-            self, ("gate", "min_overlap", "map_normal_sigma", "map_offset_sigma", "merge_angle", "merge_offset")
+            self,
+            (
+                "gate",
+                "min_overlap",
+                "map_normal_sigma",
+                "map_offset_sigma",
+                "merge_angle",
+                "merge_offset",
+                "lie_on_angle",
+            ),
         )
 
 
@@ -222,13 +240,15 @@ def associate(
 
 def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> list[tuple[int, int]]:
     """Pairs ``(older, newer)`` of map plane ids that lie on one another (``merge_angle``, ``merge_offset``,
-    extents overlapping by ``min_overlap``), oldest first. Candidates are the pairs whose segments come within
-    ``merge_offset`` of each other (an R-tree query), so the cost follows the planes that are close."""
+    extents overlapping by ``min_overlap``) or of which the shorter lies on the longer (``lie_on_angle``; the
+    module docstring), oldest first. Candidates are the pairs whose segments come within ``merge_offset`` of each
+    other (an R-tree query), so the cost follows the planes that are close."""
     if len(planes.ids) < 2:
         return []
     centroids, t = planes.centroids, np.stack([-planes.normals[:, 1], planes.normals[:, 0]], axis=1)
     half = 0.5 * planes.lengths
-    segments = shapely.linestrings(np.stack([centroids - half[:, None] * t, centroids + half[:, None] * t], axis=1))
+    ends = np.stack([centroids - half[:, None] * t, centroids + half[:, None] * t], axis=1)
+    segments = shapely.linestrings(ends)
     i, j = shapely.STRtree(segments).query(segments, predicate="dwithin", distance=settings.merge_offset)
     i, j = i[i < j], j[i < j]
     cos = np.einsum("ki,ki->k", planes.normals[i], planes.normals[j])
@@ -243,6 +263,17 @@ def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> list[tuple
         (cos > math.cos(settings.merge_angle))
         & (np.maximum(off_ij, off_ji) < settings.merge_offset)
         & (np.minimum(overlap_ij, overlap_ji) >= settings.min_overlap)
+    )
+    short = np.where(planes.lengths[i] <= planes.lengths[j], i, j)
+    long = np.where(short == i, j, i)
+    # how far the shorter one's ends lie from the longer one's line, and how much of it lies on the longer one
+    off_ends = np.abs(np.einsum("kpi,ki->kp", ends[short], planes.normals[long]) + planes.offsets[long][:, None])
+    along = np.einsum("kpi,ki->kp", ends[short], t[long])
+    shared = np.minimum(along.max(axis=1), planes.hi[long]) - np.maximum(along.min(axis=1), planes.lo[long])
+    close |= (
+        (cos > math.cos(settings.lie_on_angle))
+        & (off_ends.max(axis=1) < settings.merge_offset)
+        & (shared >= np.maximum(settings.min_overlap, 0.5 * planes.lengths[short]))
     )
     return sorted(
         (int(min(planes.ids[a], planes.ids[b])), int(max(planes.ids[a], planes.ids[b])))
