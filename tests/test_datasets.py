@@ -20,6 +20,7 @@ from f3dsg.floorplan import derive_scene, write_floorplan
 from f3dsg.floorplan.ground_truth import GROUND_TRUTH_VERSION
 from f3dsg.floorplan.synthetic import ENVIRONMENTS, generate_floorplan
 from f3dsg.scene import Scene
+from f3dsg.slam.frontend import FRONT_END_VERSION
 
 
 def test_training_plans_have_walls_from_thin_partitions_to_thick_exteriors_and_fixtures_in_every_layout():
@@ -69,8 +70,10 @@ def test_a_robot_run_becomes_labelled_snapshots_and_is_read_back_from_its_cache(
     source = PlanSource("two rooms", path="plan.geojson")
     cache = tmp_path / "cache"
     scenes = _robot_run((source, 3, "val", (0.5, 1.0), str(cache)))
-    # the file is named for the ground truth's version: a run cached under an older definition is not read back
-    assert len(scenes) == 2 and [f.name[-9:] for f in cache.glob("val/*.json")] == [f"-gt{GROUND_TRUTH_VERSION}.json"]
+    # the file is named for the versions of the ground truth and the front end: a run cached under an older one of
+    # either is not read back
+    versions = f"-gt{GROUND_TRUTH_VERSION}-fe{FRONT_END_VERSION}.json"
+    assert len(scenes) == 2 and [f.name[-len(versions) :] for f in cache.glob("val/*.json")] == [versions]
     first, last = (Scene.from_dict(s) for s in scenes)
     assert len(first.planes) <= len(last.planes) and min(len(r.planes) for r in last.ground_truth.rooms) >= 4
     assert last.ground_truth.walls  # the partition's two faces
