@@ -230,8 +230,9 @@ def test_tiny_model_learns_a_toy_plan():
 
 def test_shipped_weights_come_from_their_recipe_on_the_default_architecture():
     """The shipped file must record exactly the settings of `f3dsg train sem-gat --start W --r2v-runs 600`
-    (``thick_walls_sem_gat`` with ``SHIPPED_R2V_RUNS``), and its start those of `--start` alone, the thick-wall
-    recipe, or the commands of docs/method.md §5 no longer reproduce it."""
+    (``thick_walls_sem_gat`` with ``SHIPPED_R2V_RUNS``), and so must its start (the same recipe on the robot runs of
+    the front end before its merge of short planes, from the thick-wall weights), or the commands of
+    docs/method.md §5 no longer reproduce it."""
     from f3dsg.training.reproduce import SHIPPED_R2V_RUNS, thick_walls_sem_gat, with_r2v_runs
 
     def recorded(training: dict) -> dict:
@@ -241,7 +242,7 @@ def test_shipped_weights_come_from_their_recipe_on_the_default_architecture():
     start = checkpoint["training"]["start"]
     assert recorded(checkpoint["training"]) == asdict(with_r2v_runs(thick_walls_sem_gat(start), SHIPPED_R2V_RUNS))
     before = recorded(checkpoint["history"]["start_training"])
-    assert before == asdict(thick_walls_sem_gat(before["start"]))
+    assert before == asdict(with_r2v_runs(thick_walls_sem_gat(before["start"]), SHIPPED_R2V_RUNS))
     assert checkpoint["config"] == SemGAT().config
 
 
