@@ -32,6 +32,7 @@ import numpy as np
 import shapely
 
 from f3dsg.errors import checked_numbers
+from f3dsg.geometry import segment_endpoints
 from f3dsg.slam.extraction import Segment
 from f3dsg.slam.world import NO_FACE
 
@@ -247,7 +248,7 @@ def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> list[tuple
         return []
     centroids, t = planes.centroids, np.stack([-planes.normals[:, 1], planes.normals[:, 0]], axis=1)
     half = 0.5 * planes.lengths
-    ends = np.stack([centroids - half[:, None] * t, centroids + half[:, None] * t], axis=1)
+    ends = segment_endpoints(centroids, planes.normals, planes.lengths)
     segments = shapely.linestrings(ends)
     i, j = shapely.STRtree(segments).query(segments, predicate="dwithin", distance=settings.merge_offset)
     i, j = i[i < j], j[i < j]
