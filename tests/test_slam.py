@@ -360,16 +360,17 @@ def test_a_segment_joins_the_plane_it_overlaps_not_the_one_it_only_continues():
         FrontEndSettings(),
     )
     assert found == [0, 1, None, None]
-    assert converged_pairs(planes, FrontEndSettings()) == []
+    assert converged_pairs(planes, FrontEndSettings()) == ([], [])
     overlapping = MapPlanes(
         np.array([0, 1]), planes.normals, np.array([3.0, 3.01]), np.array([-4.0, -1.0]), np.array([0.0, 4.0])
     )
-    assert converged_pairs(overlapping, FrontEndSettings()) == [(0, 1)]
+    assert converged_pairs(overlapping, FrontEndSettings()) == ([(0, 1)], [])
 
 
 def test_a_short_plane_that_lies_on_a_longer_one_merges_into_it_though_its_normal_is_degrees_off():
-    """A 0.5 m plane turned 6° (a wall end's few scan points) on a 4 m plane's line merges into it; 10 cm in
-    front of it, or mostly beyond its end, it does not; two long planes 6° apart do not converge."""
+    """A 0.5 m plane turned 6° (a wall end's few scan points) on a 4 m plane's line merges into it, named as the
+    plane that lies on the other, older or not; 10 cm in front of it, or mostly beyond its end, it does not; two
+    long planes 6° apart do not converge."""
 
     def planes(*rows):  # (centroid, angle of the normal from -y, length) per plane
         normals = np.array([[math.sin(a), -math.cos(a)] for _, a, _ in rows])
@@ -385,12 +386,36 @@ def test_a_short_plane_that_lies_on_a_longer_one_merges_into_it_though_its_norma
         )
 
     wall, tilt = ((0.0, 3.0), 0.0, 4.0), math.radians(6.0)
-    assert converged_pairs(planes(wall, ((1.0, 3.0), tilt, 0.5)), FrontEndSettings()) == [(0, 1)]
-    assert converged_pairs(planes(((1.0, 3.0), tilt, 0.5), wall), FrontEndSettings()) == [(0, 1)]
-    assert converged_pairs(planes(wall, ((1.0, 2.9), tilt, 0.5)), FrontEndSettings()) == []
-    assert converged_pairs(planes(wall, ((2.15, 3.0), tilt, 0.5)), FrontEndSettings()) == []
-    assert converged_pairs(planes(wall, ((1.0, 3.0), tilt, 0.5)), FrontEndSettings(lie_on_angle=0.05)) == []
-    assert converged_pairs(planes(wall, ((0.5, 3.0), tilt, 3.0)), FrontEndSettings()) == []
+    assert converged_pairs(planes(wall, ((1.0, 3.0), tilt, 0.5)), FrontEndSettings()) == ([(0, 1)], [1])
+    assert converged_pairs(planes(((1.0, 3.0), tilt, 0.5), wall), FrontEndSettings()) == ([(0, 1)], [0])
+    assert converged_pairs(planes(wall, ((1.0, 2.9), tilt, 0.5)), FrontEndSettings()) == ([], [])
+    assert converged_pairs(planes(wall, ((2.15, 3.0), tilt, 0.5)), FrontEndSettings()) == ([], [])
+    assert converged_pairs(planes(wall, ((1.0, 3.0), tilt, 0.5)), FrontEndSettings(lie_on_angle=0.05)) == ([], [])
+    assert converged_pairs(planes(wall, ((0.5, 3.0), tilt, 3.0)), FrontEndSettings()) == ([], [])
+
+
+def test_a_plane_that_lies_on_a_longer_one_shapes_the_merged_extent_but_measures_it_no_more(world):
+    """Seed 0's run merges a short plane into a longer one it lies on (its normal degrees off): its segments leave
+    the backend but stay in the map, every other segment still measures its plane, and a replay of the run's
+    decisions gives the same trajectory."""
+    recording = record(world, RunSettings(), seed=0)
+    association = Association()
+    mapper = Mapper(recording, "planes", RunSettings(), association, None)
+    for k in range(len(recording.trajectory.poses)):
+        mapper.step(k)
+    run = mapper.result()
+    assert [p for planes in association.lying.values() for p in planes] == [10]
+    shaping, segments = mapper.shaping, range(len(mapper.map.plane))
+    assert shaping and all(mapper.map.plane[m] != 10 for m in shaping)
+    assert all(
+        mapper.backend.has(("plane", mapper.map.keyframe[m], mapper.map.index[m])) != (m in shaping) for m in segments
+    )
+    planes = mapper._map_planes()
+    for m in shaping:
+        row = int(np.searchsorted(planes.ids, mapper.map.plane[m]))
+        along = mapper.map.placed.view()[m] @ np.array([-planes.normals[row, 1], planes.normals[row, 0]])
+        assert planes.lo[row] - 1e-9 <= along.min() and along.max() <= planes.hi[row] + 1e-9
+    assert np.array_equal(run_method(recording, "planes", association=association).poses, run.poses)
 
 
 def test_the_ate_alignment_removes_a_rigid_motion():

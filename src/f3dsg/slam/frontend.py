@@ -17,7 +17,9 @@ pose estimates and projected on the current plane estimate; a 2-D LiDAR measures
 ``merge_offset``, extents overlapping by ``min_overlap``) become the oldest of them, and so does a shorter plane
 that lies on a longer one: both its ends within ``merge_offset`` of the longer's line, at least half of it (and
 ``min_overlap``) on the longer's extent, normals within ``lie_on_angle``. A short plane's normal is a few scan
-points' (a wall end, a corner), so it comes out degrees off the surface it is part of and never converges.
+points' (a wall end, a corner), so it comes out degrees off the surface it is part of and never converges; its
+segments then shape the merged plane's extent but measure no more (their tilt would bend the surface and, through
+it, the poses that see it).
 
 *Provenance, for evaluation only.* Each segment counts the ground-truth faces its points hit; a map plane's
 face is the majority of its points. No method reads it.
@@ -36,9 +38,10 @@ from f3dsg.geometry import segment_endpoints
 from f3dsg.slam.extraction import Segment
 from f3dsg.slam.world import NO_FACE
 
-FRONT_END_VERSION = 2
+FRONT_END_VERSION = 3
 """Revision of the association and the merges, raised whenever they change a robot run's map: caches of robot
-runs key on it. 2: a shorter plane merges into a longer one it lies on."""
+runs key on it. 2: a shorter plane merges into a longer one it lies on. 3: that shorter plane's segments then
+shape the extent only."""
 
 
 @dataclass(frozen=True)
@@ -239,13 +242,14 @@ def associate(
     return out
 
 
-def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> list[tuple[int, int]]:
+def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> tuple[list[tuple[int, int]], list[int]]:
     """Pairs ``(older, newer)`` of map plane ids that lie on one another (``merge_angle``, ``merge_offset``,
     extents overlapping by ``min_overlap``) or of which the shorter lies on the longer (``lie_on_angle``; the
-    module docstring), oldest first. Candidates are the pairs whose segments come within ``merge_offset`` of each
-    other (an R-tree query), so the cost follows the planes that are close."""
+    module docstring), oldest first, and the ids of the shorter planes of the pairs that merge only by lying on
+    the longer (sorted): their segments shape the extent only. Candidates are the pairs whose segments come within
+    ``merge_offset`` of each other (an R-tree query), so the cost follows the planes that are close."""
     if len(planes.ids) < 2:
-        return []
+        return [], []
     centroids, t = planes.centroids, np.stack([-planes.normals[:, 1], planes.normals[:, 0]], axis=1)
     half = 0.5 * planes.lengths
     ends = segment_endpoints(centroids, planes.normals, planes.lengths)
@@ -260,7 +264,7 @@ def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> list[tuple
     along_ji = np.einsum("ki,ki->k", centroids[j], t[i])
     overlap_ij = np.minimum(along_ij + half[i], planes.hi[j]) - np.maximum(along_ij - half[i], planes.lo[j])
     overlap_ji = np.minimum(along_ji + half[j], planes.hi[i]) - np.maximum(along_ji - half[j], planes.lo[i])
-    close = (
+    converged = (
         (cos > math.cos(settings.merge_angle))
         & (np.maximum(off_ij, off_ji) < settings.merge_offset)
         & (np.minimum(overlap_ij, overlap_ji) >= settings.min_overlap)
@@ -271,12 +275,15 @@ def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> list[tuple
     off_ends = np.abs(np.einsum("kpi,ki->kp", ends[short], planes.normals[long]) + planes.offsets[long][:, None])
     along = np.einsum("kpi,ki->kp", ends[short], t[long])
     shared = np.minimum(along.max(axis=1), planes.hi[long]) - np.maximum(along.min(axis=1), planes.lo[long])
-    close |= (
-        (cos > math.cos(settings.lie_on_angle))
+    lying = (
+        ~converged
+        & (cos > math.cos(settings.lie_on_angle))
         & (off_ends.max(axis=1) < settings.merge_offset)
         & (shared >= np.maximum(settings.min_overlap, 0.5 * planes.lengths[short]))
     )
-    return sorted(
+    close = converged | lying
+    pairs = sorted(
         (int(min(planes.ids[a], planes.ids[b])), int(max(planes.ids[a], planes.ids[b])))
         for a, b in zip(i[close], j[close])
     )
+    return pairs, sorted(set(planes.ids[short[lying]].tolist()))

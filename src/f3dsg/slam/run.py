@@ -126,11 +126,13 @@ def _progress(items, progress, description: str):
 
 @dataclass
 class Association:
-    """The reference front end's decisions: the map plane id of each segment at each keyframe, and the plane
-    merges ``(into, other)`` made at each concept step."""
+    """The reference front end's decisions: the map plane id of each segment at each keyframe, the plane
+    merges ``(into, other)`` made at each concept step, and the planes whose segments stop measuring then: they
+    merge by lying on a longer plane (``frontend.converged_pairs``)."""
 
     planes: list[list[int]] = field(default_factory=list)
     merges: dict[int, list[tuple[int, int]]] = field(default_factory=dict)
+    lying: dict[int, list[int]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -264,6 +266,8 @@ class Mapper:
         self.map_planes: list[int] = []
         self.reported: dict[int, Plane] = {}
         """The map planes as the concept layer was last given them."""
+        self.shaping: set[int] = set()
+        """Positions of the map's segments that shape their plane's extent only (``_shape_only``)."""
 
     def step(self, k: int) -> None:
         """Keyframe ``k`` (in order from 0): its odometry and plane measurements, then merges and the concept
@@ -418,11 +422,14 @@ class Mapper:
         concept factor, which iSAM2 found indeterminate)."""
         self.map.place(self.backend.poses(k + 1))
         if self.replay:
-            merges = self.association.merges.get(k, [])
+            merges, lying = self.association.merges.get(k, []), self.association.lying.get(k, [])
         else:
-            merges = _merge_order(converged_pairs(self._map_planes(), self.settings.frontend))
+            pairs, lying = converged_pairs(self._map_planes(), self.settings.frontend)
+            merges = _merge_order(pairs)
             if merges:
-                self.association.merges[k] = merges
+                self.association.merges[k], self.association.lying[k] = merges, lying
+        for plane in lying:
+            self._shape_only(plane)
         for into, other in merges:
             self._merge(into, other)
         if self.concepts is None:
@@ -463,11 +470,22 @@ class Mapper:
             np.any((ratio > self.settings.refresh_ratio) | (ratio < 1.0 / self.settings.refresh_ratio))
         )
 
+    def _shape_only(self, plane: int) -> None:
+        """The segments of ``plane`` so far shape its extent but measure no more: a short plane's normal is degrees
+        off the longer one it lies on and merges into, and its segments would bend that surface (and the poses that
+        see it)."""
+        for m in self.map.members[plane]:
+            if m not in self.shaping:
+                self.backend.remove(("plane", self.map.keyframe[m], self.map.index[m]))
+                self.shaping.add(m)
+
     def _merge(self, into: int, other: int) -> None:
         """Plane ``other`` becomes ``into``: its measurement factors move to ``into``'s variable, and its own
         variable keeps a weak prior."""
         self.backend.hold(plane_key(other))
         for m in self.map.merge(into, other):
+            if m in self.shaping:
+                continue
             k, index = self.map.keyframe[m], self.map.index[m]
             segment = self.recording.segments[k][index]
             self.backend.remove(("plane", k, index))
