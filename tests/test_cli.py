@@ -550,7 +550,7 @@ def test_a_shipped_model_report_is_rewritten_from_its_weights_without_training(t
     assert (out / "curves.png").is_file()
     assert (
         "Reproduce: `f3dsg train sem-gat --start sem_gat_runs.pt --r2v-runs 600`; these tables: `f3dsg report "
-        "sem-gat --per-environment 1 --r2v 0` (31.0 min" in report
+        "sem-gat --per-environment 1 --r2v 0` (32.8 min" in report
     )
     refused = run_cli("report", "met-gnn", "--replays", "2", "--out", str(tmp_path / "m"))
     assert refused.returncode == 2 and "--replays applies to detection only" in refused.stderr
