@@ -13,7 +13,7 @@ from f3dsg.errors import InvalidInputError
 from f3dsg.evaluate.slam import aligned, run_metrics
 from f3dsg.factors import ConceptFactors, plane_key, room_key
 from f3dsg.floorplan.model import Floorplan, Opening, Wall, wall_footprint
-from f3dsg.geometry import segment_endpoints
+from f3dsg.geometry import segment_endpoints, tangent
 from f3dsg.scene import Concept, ConceptGraph
 from f3dsg.slam.backend import Backend, odometry_factor, plane_factor, pose_key, start_prior
 from f3dsg.slam.extraction import extract_segments
@@ -375,7 +375,7 @@ def test_a_short_plane_that_lies_on_a_longer_one_merges_into_it_though_its_norma
     def planes(*rows):  # (centroid, angle of the normal from -y, length) per plane
         normals = np.array([[math.sin(a), -math.cos(a)] for _, a, _ in rows])
         centroids = np.array([c for c, _, _ in rows])
-        middle = np.einsum("ki,ki->k", centroids, np.stack([-normals[:, 1], normals[:, 0]], axis=1))
+        middle = np.einsum("ki,ki->k", centroids, tangent(normals))
         lengths = np.array([length for *_, length in rows])
         return MapPlanes(
             np.arange(len(rows)),
@@ -413,7 +413,7 @@ def test_a_plane_that_lies_on_a_longer_one_shapes_the_merged_extent_but_measures
     planes = mapper._map_planes()
     for m in shaping:
         row = int(np.searchsorted(planes.ids, mapper.map.plane[m]))
-        along = mapper.map.placed.view()[m] @ np.array([-planes.normals[row, 1], planes.normals[row, 0]])
+        along = mapper.map.placed.view()[m] @ tangent(planes.normals[row])
         assert planes.lo[row] - 1e-9 <= along.min() and along.max() <= planes.hi[row] + 1e-9
     assert np.array_equal(run_method(recording, "planes", association=association).poses, run.poses)
 

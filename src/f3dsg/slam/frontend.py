@@ -34,7 +34,7 @@ import numpy as np
 import shapely
 
 from f3dsg.errors import checked_numbers
-from f3dsg.geometry import segment_endpoints
+from f3dsg.geometry import segment_endpoints, tangent
 from f3dsg.slam.extraction import Segment
 from f3dsg.slam.world import NO_FACE
 
@@ -142,7 +142,7 @@ class PlaneMap:
         if not self.plane:
             return lo, hi
         row = np.searchsorted(ids, np.asarray(self.plane))
-        t = np.stack([-normals[:, 1], normals[:, 0]], axis=1)[row]
+        t = tangent(normals)[row]
         along = np.einsum("mki,mi->mk", self.placed.view(), t)
         np.minimum.at(lo, row, along.min(axis=1))
         np.maximum.at(hi, row, along.max(axis=1))
@@ -187,7 +187,7 @@ class MapPlanes:
     @property
     def centroids(self) -> np.ndarray:
         """Middle of each extent on its line ``(N, 2)``."""
-        t = np.stack([-self.normals[:, 1], self.normals[:, 0]], axis=1)
+        t = tangent(self.normals)
         return -self.offsets[:, None] * self.normals + 0.5 * (self.lo + self.hi)[:, None] * t
 
     @property
@@ -208,7 +208,7 @@ def associate(
     predicted_normals = planes.normals @ rotation  # Rᵀn per plane, (N, 2)
     predicted_offsets = planes.offsets + planes.normals @ pose[:2]
     predicted_angles = np.arctan2(predicted_normals[:, 1], predicted_normals[:, 0])
-    t_world = np.stack([-planes.normals[:, 1], planes.normals[:, 0]], axis=1)
+    t_world = tangent(planes.normals)
     out: list[int | None] = []
     for segment in segments:
         d_angle = (
@@ -250,7 +250,7 @@ def converged_pairs(planes: MapPlanes, settings: FrontEndSettings) -> tuple[list
     ``merge_offset`` of each other (an R-tree query), so the cost follows the planes that are close."""
     if len(planes.ids) < 2:
         return [], []
-    centroids, t = planes.centroids, np.stack([-planes.normals[:, 1], planes.normals[:, 0]], axis=1)
+    centroids, t = planes.centroids, tangent(planes.normals)
     half = 0.5 * planes.lengths
     ends = segment_endpoints(centroids, planes.normals, planes.lengths)
     segments = shapely.linestrings(ends)
