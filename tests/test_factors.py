@@ -30,14 +30,20 @@ ROOM = room_key(0)
 
 @pytest.fixture(scope="module")
 def models():
-    """The shipped Met-GNNs (their reference is the hull) and an untrained one on the mean of the planes, as
-    weights from before the hull were."""
+    """The shipped Met-GNNs (their reference is the hull), an untrained one on the mean of the planes in the map's
+    frame, as weights from before the hull and the frame were, and an untrained one on the hull in the longest
+    plane's frame."""
     import torch
 
     from f3dsg.models.met_gnn import MetGNN
 
     torch.manual_seed(0)
-    return {"room": load_met_gnn("room"), "wall": load_met_gnn("wall"), "mean-reference": MetGNN(reference="mean")}
+    return {
+        "room": load_met_gnn("room"),
+        "wall": load_met_gnn("wall"),
+        "mean-reference": MetGNN(reference="mean", frame="map"),
+        "longest-frame": MetGNN(),
+    }
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +103,7 @@ def _max_relative_jacobian_error(factor, values, planes):
 
 
 @pytest.mark.parametrize("count", [3, 4, 5, 6, 7, 8])
-@pytest.mark.parametrize("which", ["room", "classic", "mean-reference"])
+@pytest.mark.parametrize("which", ["room", "classic", "mean-reference", "longest-frame"])
 def test_room_factor_jacobians_match_numerical_derivatives(functions, count, which):
     rng = np.random.default_rng(count)
     planes, extents = _random_room(rng, count)
@@ -153,11 +159,11 @@ def test_wall_factor_jacobians_match_numerical_derivatives(functions):
         assert _max_relative_jacobian_error(factor, _values(base[:2], planes), planes) <= 1e-6
 
 
-@pytest.mark.parametrize("kind", ["room", "wall", "mean-reference"])
+@pytest.mark.parametrize("kind", ["room", "wall", "mean-reference", "longest-frame"])
 def test_the_factor_centroid_is_the_met_gnn_without_dropout(models, functions, kind):
     import torch
 
-    from f3dsg.models.met_gnn import POSITION_SCALE, plane_features
+    from f3dsg.models.met_gnn import POSITION_SCALE, plane_features, turned
 
     model = models[kind]
     rng = np.random.default_rng(3)
@@ -166,9 +172,11 @@ def test_the_factor_centroid_is_the_met_gnn_without_dropout(models, functions, k
         n /= np.linalg.norm(n, axis=1, keepdims=True)
         batch = torch.zeros(count, dtype=torch.long)
         planes = [torch.tensor(a, dtype=torch.float32) for a in (c, n, length)]
-        x, reference = plane_features(*planes, batch, 1, model.references(*planes, batch, 1))
+        turns = model.turns(planes[1], planes[2], batch, 1)
+        x, reference = plane_features(*planes, batch, 1, model.references(*planes, batch, 1), turns)
         with torch.no_grad():
-            expected = (reference + POSITION_SCALE * model(x, batch, 1))[0].numpy()
+            offset = model(x, batch, 1)
+            expected = (reference + POSITION_SCALE * (offset if turns is None else turned(offset, turns)))[0].numpy()
         rho, d_centroids, d_normals = functions[kind](c, n, length)
         np.testing.assert_allclose(rho, expected, atol=1e-5)
         alone, none_c, none_n = functions[kind](c, n, length, jacobians=False)

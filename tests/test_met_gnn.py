@@ -12,7 +12,7 @@ from f3dsg.datasets import CommunitySet, LabelledScene, community_set, synthetic
 from f3dsg.errors import InvalidInputError
 from f3dsg.floorplan.ground_truth import room_shape
 from f3dsg.models.loading import load_met_gnn, load_sem_gat
-from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
+from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, frame_turns, plane_features, turned
 from f3dsg.training.met_gnn import MetGNNTraining, calibrated_variance_scale, centroid_loss, train_met_gnn
 
 
@@ -44,6 +44,32 @@ def test_prediction_moves_with_a_translation_and_ignores_plane_order():
     np.testing.assert_allclose(shuffled.numpy(), mean.numpy(), atol=1e-5)
 
 
+def test_in_the_longest_planes_frame_the_centroid_turns_with_the_room():
+    """Turning a room about the origin turns its predicted centroid with it (any angle, not only those the training
+    turns drew), and its variance like a covariance's diagonal; in the map's frame the model does not know turns."""
+    torch.manual_seed(0)
+    c, n, length = _room(seed=2, count=7)
+    batch = np.zeros(len(c), dtype=int)
+    turn = np.array([[np.cos(0.7), -np.sin(0.7)], [np.sin(0.7), np.cos(0.7)]])
+    for frame, equal in (("longest", True), ("map", False)):
+        model = MetGNN(frame=frame).eval()
+        mean, _ = model.predict(c, n, length, batch, 1, passes=4)
+        turned_mean, _ = model.predict(c @ turn.T, n @ turn.T, length, batch, 1, passes=4)
+        assert np.allclose(turned_mean.numpy(), mean.numpy() @ turn.T, atol=1e-5) == equal
+    quarter = np.array([[0.0, -1.0], [1.0, 0.0]])
+    model = MetGNN().eval()
+    _, variance = model.predict(c, n, length, batch, 1, passes=4)
+    _, quarter_variance = model.predict(c @ quarter.T, n @ quarter.T, length, batch, 1, passes=4)
+    np.testing.assert_allclose(quarter_variance.numpy(), variance.numpy()[:, ::-1], rtol=1e-4)
+
+
+def test_the_frame_is_set_by_each_sets_longest_plane_and_the_first_of_a_tie():
+    normals = torch.tensor([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [0.6, 0.8]])
+    lengths = torch.tensor([2.0, 3.0, 3.0, 1.0, 0.5])
+    turns = frame_turns(normals, lengths, torch.tensor([0, 0, 0, 1, 1]), 2)
+    torch.testing.assert_close(turns, torch.tensor([math.pi / 2, -math.pi / 2]))
+
+
 def test_batched_monte_carlo_equals_separate_seeded_passes():
     torch.manual_seed(0)
     model = MetGNN().eval()
@@ -52,12 +78,16 @@ def test_batched_monte_carlo_equals_separate_seeded_passes():
     batch = np.repeat(np.arange(3), [4, 7, 3])
     mean, variance = model.predict(c, n, length, batch, 3, passes=6, seed=11)
     planes = [torch.tensor(a, dtype=torch.float32) for a in (c, n, length)]
-    x, reference = plane_features(*planes, torch.tensor(batch), 3, model.references(*planes, torch.tensor(batch), 3))
+    turns = model.turns(planes[1], planes[2], torch.tensor(batch), 3)
+    x, reference = plane_features(
+        *planes, torch.tensor(batch), 3, model.references(*planes, torch.tensor(batch), 3), turns
+    )
     samples = []
     for m in range(6):
         model.monte_carlo.start(1, 11 + m)
         with torch.no_grad():
-            samples.append(reference.double() + POSITION_SCALE * model(x, torch.tensor(batch), 3).double())
+            offsets = turned(model(x, torch.tensor(batch), 3).double(), turns)
+            samples.append(reference.double() + POSITION_SCALE * offsets)
         model.monte_carlo.stop()
     samples = torch.stack(samples)
     np.testing.assert_allclose(mean.numpy(), samples.mean(0).numpy(), atol=1e-5)
@@ -237,18 +267,21 @@ def test_a_hull_centroid_needs_planes():
         hull_centroids(*one, np.array([0]), 2)
 
 
-def test_weights_from_before_the_hull_reference_load_on_the_mean_as_trained(tmp_path):
+def test_weights_from_before_the_hull_reference_and_the_frame_load_as_trained(tmp_path):
     from f3dsg.models.loading import save_checkpoint
 
     torch.manual_seed(0)
-    model = MetGNN(reference="mean").eval()
+    model = MetGNN(reference="mean", frame="map").eval()
     path = save_checkpoint(model, tmp_path / "old.pt", {}, {}, kind="room")
     checkpoint = torch.load(path, weights_only=True)
-    del checkpoint["config"]["reference"]  # as every checkpoint saved before the setting existed
+    del checkpoint["config"]["reference"], checkpoint["config"]["frame"]  # as saved before the settings existed
     torch.save(checkpoint, path)
     loaded = load_met_gnn("room", path)
     c, n, length = _room()
     batch = np.zeros(len(c), dtype=np.int64)
-    assert loaded.reference == "mean" and MetGNN().reference == "hull"
+    assert (loaded.reference, loaded.frame) == ("mean", "map") and (MetGNN().reference, MetGNN().frame) == (
+        "hull",
+        "longest",
+    )
     for mine, theirs in zip(model.predict(c, n, length, batch, 1), loaded.predict(c, n, length, batch, 1)):
         torch.testing.assert_close(mine, theirs)

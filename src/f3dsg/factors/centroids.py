@@ -1,14 +1,16 @@
 """A concept's centroid as a function of its planes, with exact Jacobians, fast enough to linearise often.
 
-``ρ = m + S·g(x)``: m is the Met-GNN's reference point (the convex hull's area centroid,
+``ρ = m + S·R(θ)·g(x)``: m is the Met-GNN's reference point (the convex hull's area centroid,
 ``f3dsg.convex_hull``, or for older weights the mean of the plane centroids), g the Met-GNN without dropout
 (the usual deterministic stand-in for the MC mean, differentiable and repeatable) on the plane features x
-relative to m, and S its length scale. With no network, g = 0 and ρ is the mean of the plane centroids: the
+relative to m and turned by −θ into the set's frame, θ the angle of its longest plane's normal (0 for weights of
+the map's frame), and S its length scale. With no network, g = 0 and ρ is the mean of the plane centroids: the
 classic factor's centroid (the paper's Ours-CF). The learned function is one compiled kernel (numba, float64):
-the hull and its Jacobians, the features, the forward pass, a reverse pass for the two outputs and the chain
-rule back to every plane's centroid and normal. NumPy costs about 70 µs for this on 8 planes (some 90 calls on
-tiny arrays), torch with autograd milliseconds, the kernel about 20 µs. Its features are those of
-``models.met_gnn.plane_features`` and its layers those of the Met-GNN (tests keep them equal).
+the hull and its Jacobians, the frame, the features, the forward pass, a reverse pass for the two outputs and the
+chain rule back to every plane's centroid and normal (θ moves with its plane's normal, which so carries ∂ρ/∂θ).
+NumPy costs about 70 µs for this on 8 planes (some 90 calls on tiny arrays), torch with autograd milliseconds,
+the kernel about 20 µs. Its features are those of ``models.met_gnn.plane_features`` and its layers those of the
+Met-GNN (tests keep them equal).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ class CentroidFunction:
                     f"Met-GNN takes {model.f_n[0].in_features} features, the factor computes {len(PLANE_FEATURES)}"
                 )
             self.hull = model.reference == "hull"
+            self.longest_frame = model.frame == "longest"
             plane, head = model.linear_layers()
             as_array = lambda t: np.ascontiguousarray(t.detach().double().numpy())  # noqa: E731
             self.layers = (
@@ -45,12 +48,14 @@ class CentroidFunction:
         """Centroid ``(2,)`` and its Jacobians ``(N, 2, 2)`` with respect to each plane's centroid and normal
         (None without ``jacobians``: an optimiser's trial steps need the error only)."""
         if self.learned:
+            lengths = np.ascontiguousarray(lengths, dtype=float)
             rho, d_centroids, d_normals = _learned_centroid(
                 np.ascontiguousarray(centroids, dtype=float),
                 np.ascontiguousarray(normals, dtype=float),
-                np.ascontiguousarray(lengths, dtype=float),
+                lengths,
                 *self.layers,
                 self.hull,
+                int(np.argmax(lengths)) if self.longest_frame else -1,
                 jacobians,
             )
             return (rho, d_centroids, d_normals) if jacobians else (rho, None, None)
@@ -70,9 +75,22 @@ def _silu(a):
 
 
 @numba.njit(cache=True)
+def _to_map_frame(jacobian, cos, sin, out):
+    """``out = R(θ)·jacobian·R(−θ)`` for 2 × 2 matrices: a Jacobian in the set's frame, in the map's."""
+    left = np.empty((2, 2))
+    for c in range(2):
+        left[0, c] = cos * jacobian[0, c] - sin * jacobian[1, c]
+        left[1, c] = sin * jacobian[0, c] + cos * jacobian[1, c]
+    for r in range(2):
+        out[r, 0] = cos * left[r, 0] - sin * left[r, 1]
+        out[r, 1] = sin * left[r, 0] + cos * left[r, 1]
+
+
+@numba.njit(cache=True)
 def _learned_centroid(
-    centroids, normals, lengths, plane_weights, plane_biases, head_weights, head_biases, hull, jacobians
+    centroids, normals, lengths, plane_weights, plane_biases, head_weights, head_biases, hull, frame_plane, jacobians
 ):
+    """``frame_plane``: the row whose normal sets the set's frame, −1 for the map's frame."""
     count = centroids.shape[0]
     scale = POSITION_SCALE
     if hull:
@@ -86,12 +104,23 @@ def _learned_centroid(
         reference_d_normals = np.zeros((count, 2, 2))
         for j in range(count):
             reference_d_centroids[j, 0, 0] = reference_d_centroids[j, 1, 1] = 1.0 / count
+    # the set's frame: u and n turned by −θ, Q = R(−θ)
+    cos, sin = 1.0, 0.0
+    if frame_plane >= 0:
+        theta = np.arctan2(normals[frame_plane, 1], normals[frame_plane, 0])
+        cos, sin = np.cos(theta), np.sin(theta)
+    u = np.empty((count, 2))
+    frame_normals = np.empty((count, 2))
+    for j in range(count):
+        dx, dy = (centroids[j, 0] - reference[0]) / scale, (centroids[j, 1] - reference[1]) / scale
+        u[j, 0], u[j, 1] = cos * dx + sin * dy, -sin * dx + cos * dy
+        frame_normals[j, 0] = cos * normals[j, 0] + sin * normals[j, 1]
+        frame_normals[j, 1] = -sin * normals[j, 0] + cos * normals[j, 1]
     # features in PLANE_FEATURES order: u, n, ℓ/S, the segment's ends u ∓ ℓ/(2S)·t with t = (−n_y, n_x), n·u
-    u = (centroids - reference) / scale
     half = 0.5 * lengths / scale
     x = np.empty((count, 10))
     for j in range(count):
-        nx, ny = normals[j, 0], normals[j, 1]
+        nx, ny = frame_normals[j, 0], frame_normals[j, 1]
         x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4] = u[j, 0], u[j, 1], nx, ny, lengths[j] / scale
         x[j, 5], x[j, 6] = u[j, 0] + half[j] * ny, u[j, 1] - half[j] * nx
         x[j, 7], x[j, 8] = u[j, 0] - half[j] * ny, u[j, 1] + half[j] * nx
@@ -107,7 +136,10 @@ def _learned_centroid(
     for k in range(last):
         pooled, slope = _silu(pooled @ head_weights[k] + head_biases[k])
         head_slopes.append(slope)
-    rho = reference + scale * (pooled @ head_weights[last] + head_biases[last])
+    offset = pooled @ head_weights[last] + head_biases[last]
+    rho = reference.copy()
+    rho[0] += scale * (cos * offset[0] - sin * offset[1])
+    rho[1] += scale * (sin * offset[0] + cos * offset[1])
     d_centroids = np.zeros((count, 2, 2))
     d_normals = np.zeros((count, 2, 2))
     if not jacobians:
@@ -117,22 +149,42 @@ def _learned_centroid(
     for k in range(last - 1, -1, -1):
         grad = (grad * head_slopes[k]) @ head_weights[k].T
     grad /= count
+    # ∂(S·R(θ)·g)/∂θ: the output turned (S·J·R(θ)·g, J the quarter turn), and every u', n' turned by −θ
+    d_theta = np.empty(2)
+    d_theta[0] = -scale * (sin * offset[0] + cos * offset[1])
+    d_theta[1] = scale * (cos * offset[0] - sin * offset[1])
+    frame_d_theta = np.zeros(2)  # in the set's frame, before R(θ)
     total_d_u = np.zeros((2, 2))
     for j in range(count):
         d_x = grad
         for k in range(len(plane_weights) - 1, -1, -1):
             d_x = (d_x * plane_slopes[k][j]) @ plane_weights[k].T
-        # chain rule from the features to u_j and n_j, holding the reference m (its share is added below)
+        # chain rule from the features to u'_j and n'_j in the set's frame, holding the reference m and θ
+        d_u = np.empty((2, 2))
+        d_n = np.empty((2, 2))
         for r in range(2):
             d_start_x, d_start_y, d_end_x, d_end_y = d_x[r, 5], d_x[r, 6], d_x[r, 7], d_x[r, 8]
-            d_centroids[j, r, 0] = d_x[r, 0] + d_start_x + d_end_x + d_x[r, 9] * normals[j, 0]
-            d_centroids[j, r, 1] = d_x[r, 1] + d_start_y + d_end_y + d_x[r, 9] * normals[j, 1]
-            d_normals[j, r, 0] = scale * (d_x[r, 2] + half[j] * (d_end_y - d_start_y) + d_x[r, 9] * u[j, 0])
-            d_normals[j, r, 1] = scale * (d_x[r, 3] - half[j] * (d_end_x - d_start_x) + d_x[r, 9] * u[j, 1])
+            d_u[r, 0] = d_x[r, 0] + d_start_x + d_end_x + d_x[r, 9] * frame_normals[j, 0]
+            d_u[r, 1] = d_x[r, 1] + d_start_y + d_end_y + d_x[r, 9] * frame_normals[j, 1]
+            d_n[r, 0] = scale * (d_x[r, 2] + half[j] * (d_end_y - d_start_y) + d_x[r, 9] * u[j, 0])
+            d_n[r, 1] = scale * (d_x[r, 3] - half[j] * (d_end_x - d_start_x) + d_x[r, 9] * u[j, 1])
+            # u' and n' turn by −J·u' and −J·n' as θ grows: −J·(a, b) = (b, −a)
+            frame_d_theta[r] += scale * (d_u[r, 0] * u[j, 1] - d_u[r, 1] * u[j, 0])
+            frame_d_theta[r] += d_n[r, 0] * frame_normals[j, 1] - d_n[r, 1] * frame_normals[j, 0]
+        _to_map_frame(d_u, cos, sin, d_centroids[j])
+        _to_map_frame(d_n, cos, sin, d_normals[j])
         total_d_u += d_centroids[j]
-    # ρ = m + S·g((p − m)/S, n): ∂ρ/∂m = I − Σ_j ∂(S·g)/∂p_j, through m's own Jacobians
+    # ρ = m + S·R(θ)·g(R(−θ)(p − m)/S, R(−θ)n): ∂ρ/∂m = I − Σ_j ∂ρ/∂p_j, through m's own Jacobians
     through_reference = np.eye(2) - total_d_u
     for j in range(count):
         d_centroids[j] += through_reference @ reference_d_centroids[j]
         d_normals[j] += through_reference @ reference_d_normals[j]
+    if frame_plane >= 0:
+        d_theta[0] += cos * frame_d_theta[0] - sin * frame_d_theta[1]
+        d_theta[1] += sin * frame_d_theta[0] + cos * frame_d_theta[1]
+        nx, ny = normals[frame_plane, 0], normals[frame_plane, 1]
+        squared = nx * nx + ny * ny  # θ = atan2(n_y, n_x): ∂θ/∂n = (−n_y, n_x)/|n|²
+        for r in range(2):
+            d_normals[frame_plane, r, 0] += d_theta[r] * -ny / squared
+            d_normals[frame_plane, r, 1] += d_theta[r] * nx / squared
     return rho, d_centroids, d_normals

@@ -96,8 +96,10 @@ def native_bfloat16() -> bool:
 
 def load_met_gnn(kind: str, path: str | Path | None = None) -> MetGNN:
     """The shipped Met-GNN of ``kind`` (``room`` or ``wall``), or the one at ``path``, in eval mode (weights saved
-    before the hull reference was a setting: relative to the mean of the planes, as trained)."""
-    return _built_of_kind(MetGNN, kind, met_gnn_weights(kind) if path is None else path, {"reference": "mean"})
+    before the hull reference or the frame was a setting: relative to the mean of the planes, in the map's frame, as
+    trained)."""
+    older = {"reference": "mean", "frame": "map"}
+    return _built_of_kind(MetGNN, kind, met_gnn_weights(kind) if path is None else path, older)
 
 
 def load_sghsgnn(kind: str, path: str | Path | None = None) -> SghsGnn:

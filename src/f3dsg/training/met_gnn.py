@@ -4,7 +4,8 @@ Communities come from synthetic plans of every reference environment and from th
 as the front end sees them (noise, occlusion, splits, dropout). Training rooms also get the faults that
 detection makes: with probability ``fault_rate`` a room loses one plane or gains a stray neighbour.
 Targets are the docs/method.md §2 centroids: the area centroid of a room's cell, the middle of a wall's
-overlap. Each batch turns every community by a random angle about its mean plane centroid. The loss is the
+overlap. Each batch turns every community by a random angle about its mean plane centroid (which a model in the
+``longest`` frame does not see, and a model in the map's frame learns from). The loss is the
 squared error, for rooms up to ``huber_delta`` and linear beyond, so that rooms no plane set can place do not rule
 it.
 ``variance_scale`` is then fitted on the validation split so that the 95 % ellipse of σ² holds 95 % of
@@ -30,7 +31,7 @@ from f3dsg.datasets import CommunitySet, RobotRunData
 from f3dsg.errors import InvalidInputError
 from f3dsg.geometry import ellipse_radius_squared
 from f3dsg.models.mc_dropout import MC_PASSES
-from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features
+from f3dsg.models.met_gnn import POSITION_SCALE, MetGNN, plane_features, turned
 from f3dsg.scene import checked_kind
 from f3dsg.training import check_schedule
 
@@ -101,28 +102,27 @@ def _tensors(sets: CommunitySet) -> dict[str, torch.Tensor]:
     }
 
 
-def _batch(data: dict[str, torch.Tensor], chosen: torch.Tensor, generator: torch.Generator | None, reference: str):
-    """Features, batch vector and target offsets (units of S) from the ``reference`` point of the ``chosen``
-    communities, each turned by a random angle about its mean centroid (no turn when ``generator`` is None)."""
+def _batch(data: dict[str, torch.Tensor], chosen: torch.Tensor, generator: torch.Generator | None, model: MetGNN):
+    """Features, batch vector and target offsets (units of S, in each set's frame) from ``model``'s reference point
+    for the ``chosen`` communities, each turned by a random angle about its mean centroid (no turn when
+    ``generator`` is None)."""
     starts = data["starts"]
     counts = starts[chosen + 1] - starts[chosen]
     batch = torch.repeat_interleave(torch.arange(len(chosen)), counts)
     first_row = torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)  # of each plane's set, in the batch
     rows = starts[chosen][batch] + torch.arange(len(batch)) - first_row
     relative, normals, offsets = data["relative"][rows], data["normals"][rows], data["offsets"][chosen]
-    hulls = data["hulls"][chosen]
+    hulls, lengths = data["hulls"][chosen], data["lengths"][rows]
     if generator is not None:
         angle = (torch.rand(len(chosen), generator=generator) * 2 - 1) * math.pi
-        cos, sin = torch.cos(angle), torch.sin(angle)
-        rotation = torch.stack([torch.stack([cos, -sin], 1), torch.stack([sin, cos], 1)], 1)
-        relative = torch.einsum("bij,bj->bi", rotation[batch], relative)
-        normals = torch.einsum("bij,bj->bi", rotation[batch], normals)
-        offsets = torch.einsum("bij,bj->bi", rotation, offsets)
-        hulls = torch.einsum("bij,bj->bi", rotation, hulls)
+        relative, normals = turned(relative, angle[batch]), turned(normals, angle[batch])
+        offsets, hulls = turned(offsets, angle), turned(hulls, angle)
+    turns = model.turns(normals, lengths, batch, len(chosen))
     x, origin = plane_features(
-        relative, normals, data["lengths"][rows], batch, len(chosen), hulls if reference == "hull" else None
+        relative, normals, lengths, batch, len(chosen), hulls if model.reference == "hull" else None, turns
     )
-    return x, batch, (offsets - origin) / POSITION_SCALE
+    target = (offsets - origin) / POSITION_SCALE
+    return x, batch, target if turns is None else turned(target, -turns)
 
 
 def centroid_loss(residual: torch.Tensor, delta: float) -> torch.Tensor:
@@ -141,7 +141,7 @@ def centroid_loss(residual: torch.Tensor, delta: float) -> torch.Tensor:
 def _rmse(model: MetGNN, data: dict[str, torch.Tensor], sets: int) -> float:
     model.eval()
     with torch.no_grad():
-        x, batch, target = _batch(data, torch.arange(sets), None, model.reference)
+        x, batch, target = _batch(data, torch.arange(sets), None, model)
         error = (model(x, batch, sets) - target) * POSITION_SCALE
     return float(error.pow(2).sum(1).mean().sqrt())
 
@@ -174,7 +174,7 @@ def train_met_gnn(
         model.train()
         total = 0.0
         for chosen in torch.randperm(len(train), generator=generator).split(settings.batch_size):
-            x, batch, target = _batch(train_data, chosen, generator, model.reference)
+            x, batch, target = _batch(train_data, chosen, generator, model)
             residual = model(x, batch, len(chosen)) - target
             loss = centroid_loss(residual, delta)
             optimiser.zero_grad()
