@@ -75,15 +75,19 @@ def _silu(a):
 
 
 @numba.njit(cache=True)
+def _turned(x, y, cos, sin):
+    """The vector ``(x, y)`` turned by the angle whose cosine and sine are ``cos`` and ``sin``."""
+    return cos * x - sin * y, sin * x + cos * y
+
+
+@numba.njit(cache=True)
 def _to_map_frame(jacobian, cos, sin, out):
     """``out = R(θ)·jacobian·R(−θ)`` for 2 × 2 matrices: a Jacobian in the set's frame, in the map's."""
     left = np.empty((2, 2))
     for c in range(2):
-        left[0, c] = cos * jacobian[0, c] - sin * jacobian[1, c]
-        left[1, c] = sin * jacobian[0, c] + cos * jacobian[1, c]
+        left[0, c], left[1, c] = _turned(jacobian[0, c], jacobian[1, c], cos, sin)
     for r in range(2):
-        out[r, 0] = cos * left[r, 0] - sin * left[r, 1]
-        out[r, 1] = sin * left[r, 0] + cos * left[r, 1]
+        out[r, 0], out[r, 1] = _turned(left[r, 0], left[r, 1], cos, sin)
 
 
 @numba.njit(cache=True)
@@ -113,9 +117,8 @@ def _learned_centroid(
     frame_normals = np.empty((count, 2))
     for j in range(count):
         dx, dy = (centroids[j, 0] - reference[0]) / scale, (centroids[j, 1] - reference[1]) / scale
-        u[j, 0], u[j, 1] = cos * dx + sin * dy, -sin * dx + cos * dy
-        frame_normals[j, 0] = cos * normals[j, 0] + sin * normals[j, 1]
-        frame_normals[j, 1] = -sin * normals[j, 0] + cos * normals[j, 1]
+        u[j, 0], u[j, 1] = _turned(dx, dy, cos, -sin)
+        frame_normals[j, 0], frame_normals[j, 1] = _turned(normals[j, 0], normals[j, 1], cos, -sin)
     # features in PLANE_FEATURES order: u, n, ℓ/S, the segment's ends u ∓ ℓ/(2S)·t with t = (−n_y, n_x), n·u
     half = 0.5 * lengths / scale
     x = np.empty((count, 10))
@@ -137,9 +140,10 @@ def _learned_centroid(
         pooled, slope = _silu(pooled @ head_weights[k] + head_biases[k])
         head_slopes.append(slope)
     offset = pooled @ head_weights[last] + head_biases[last]
+    turned_x, turned_y = _turned(offset[0], offset[1], cos, sin)
     rho = reference.copy()
-    rho[0] += scale * (cos * offset[0] - sin * offset[1])
-    rho[1] += scale * (sin * offset[0] + cos * offset[1])
+    rho[0] += scale * turned_x
+    rho[1] += scale * turned_y
     d_centroids = np.zeros((count, 2, 2))
     d_normals = np.zeros((count, 2, 2))
     if not jacobians:
@@ -151,8 +155,7 @@ def _learned_centroid(
     grad /= count
     # ∂(S·R(θ)·g)/∂θ: the output turned (S·J·R(θ)·g, J the quarter turn), and every u', n' turned by −θ
     d_theta = np.empty(2)
-    d_theta[0] = -scale * (sin * offset[0] + cos * offset[1])
-    d_theta[1] = scale * (cos * offset[0] - sin * offset[1])
+    d_theta[0], d_theta[1] = -scale * turned_y, scale * turned_x
     frame_d_theta = np.zeros(2)  # in the set's frame, before R(θ)
     total_d_u = np.zeros((2, 2))
     for j in range(count):
@@ -180,8 +183,9 @@ def _learned_centroid(
         d_centroids[j] += through_reference @ reference_d_centroids[j]
         d_normals[j] += through_reference @ reference_d_normals[j]
     if frame_plane >= 0:
-        d_theta[0] += cos * frame_d_theta[0] - sin * frame_d_theta[1]
-        d_theta[1] += sin * frame_d_theta[0] + cos * frame_d_theta[1]
+        map_d_theta = _turned(frame_d_theta[0], frame_d_theta[1], cos, sin)
+        d_theta[0] += map_d_theta[0]
+        d_theta[1] += map_d_theta[1]
         nx, ny = normals[frame_plane, 0], normals[frame_plane, 1]
         squared = nx * nx + ny * ny  # θ = atan2(n_y, n_x): ∂θ/∂n = (−n_y, n_x)/|n|²
         for r in range(2):
